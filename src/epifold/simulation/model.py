@@ -1,0 +1,190 @@
+"""A tissue model: one mesh with its materials, drag, constraints and growth sources.
+
+It owns everything that is constant during a run (reference geometry, scatter pattern) and
+turns a state into the nonlinear problem of one backward-Euler step:
+
+    g(x) = g_elast(x; Fg_n) + c (x - x_{n-1}) / dt - f_applied = 0,     K = K_elast + c/dt I
+
+with c the nodal drag coefficients of eq. (14) at x_{n-1} (spec sections 2.1-2.3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from epifold.growth.base import GrowthContext, GrowthSource
+from epifold.mesh.prism_mesh import PrismMesh
+from epifold.physics.drag import nodal_drag_coefficients
+from epifold.physics.elasticity import ElasticModel, ElementFields
+from epifold.physics.growth_kinematics import growth_increment, rigid_rotation_angle_z
+from epifold.physics.neohookean import lame_parameters
+from epifold.physics.prism import shape_function_gradients_np
+from epifold.solver.assembly import ReducedAssembler
+from epifold.solver.constraints import DofConstraints, ReducedDofs
+from epifold.solver.newton import Evaluation
+
+__all__ = ["TissueModel", "StepProblem", "standard_constraints"]
+
+
+def standard_constraints(
+    mesh: PrismMesh, *, symmetry_y_fixed: bool = True, circumference_no_bending: bool = True
+) -> DofConstraints:
+    """The paper's boundary conditions (section 1, Fig. S1F).
+
+    symmetry_y_fixed: nodes on the y = 0 symmetry line keep their reference y.
+    circumference_no_bending: in every column of circumference nodes, x and y of all nodes are
+    bound to the basal node (the column's master) through the master-slave mechanism (eq. 27-30).
+    """
+    c = DofConstraints(mesh.num_dofs)
+    if symmetry_y_fixed and np.any(mesh.node_on_symmetry_line):
+        nodes = np.flatnonzero(mesh.node_on_symmetry_line)
+        c = c.fix(3 * nodes + 1, mesh.positions_um[nodes, 1])
+    if circumference_no_bending and mesh.node_columns.size:
+        cols = mesh.node_columns
+        valid = cols >= 0
+        # a column is on the circumference if any of its nodes is
+        on_circ = np.any(valid & mesh.node_on_circumference[np.where(valid, cols, 0)], axis=1)
+        slaves, masters = [], []
+        for col in cols[on_circ]:
+            col = col[col >= 0]
+            for node in col[1:]:
+                slaves.append(node)
+                masters.append(col[0])
+        if slaves:
+            s, m = np.asarray(slaves), np.asarray(masters)
+            for comp in (0, 1):
+                c = c.bind(3 * s + comp, 3 * m + comp)
+    return c
+
+
+@dataclass(frozen=True, eq=False)
+class StepProblem:
+    """The nonlinear system of one step, evaluated by the Newton solver."""
+
+    model: "TissueModel"
+    previous_positions_flat: np.ndarray  # (n_full,) x_{n-1}
+    growth_gradients: np.ndarray  # (E, 3, 3) Fg_n
+    dt_s: float
+    drag_diagonal_full: np.ndarray  # (n_full,) c_i / dt per DOF, Pa µm
+
+    @property
+    def reduced(self) -> ReducedDofs:
+        return self.model.reduced
+
+    def evaluate(self, positions_flat: np.ndarray, *, with_matrix: bool) -> Evaluation:
+        m = self.model
+        x = positions_flat.reshape(-1, 3)
+        nodal = self.drag_diagonal_full * (positions_flat - self.previous_positions_flat)
+        if m.applied_forces_pn is not None:
+            nodal = nodal - m.applied_forces_pn.reshape(-1)
+        if with_matrix:
+            g_e, K_e, min_je = m.elastic.residual_and_tangent(x, self.growth_gradients)
+            K = m.assembler.matrix(K_e, self.drag_diagonal_full)
+        else:
+            g_e, min_je = m.elastic.residual(x, self.growth_gradients)
+            K = None
+        return Evaluation(m.assembler.vector(g_e, nodal), K, min_je)
+
+
+class TissueModel:
+    """Everything constant during a run.
+
+    Parameters
+    ----------
+    mesh: the prism mesh (checked).
+    youngs_modulus_pa, poisson_ratio: (E,) or scalars.
+    apical_viscosity_pa_s_per_um, basal_viscosity_pa_s_per_um: (E,) or scalars, drag coefficients
+        applied on the element's exposed apical / basal triangles.
+    constraints: DofConstraints (default: ``standard_constraints(mesh)``).
+    growth_sources: sequence of GrowthSource, applied in order each step.
+    applied_forces_pn: optional constant nodal forces (N, 3) in pN (= Pa µm^2).
+    """
+
+    def __init__(
+        self,
+        mesh: PrismMesh,
+        *,
+        youngs_modulus_pa,
+        poisson_ratio,
+        apical_viscosity_pa_s_per_um=0.0,
+        basal_viscosity_pa_s_per_um=0.0,
+        constraints: DofConstraints | None = None,
+        growth_sources=(),
+        applied_forces_pn: np.ndarray | None = None,
+    ):
+        E = mesh.num_elements
+        self.mesh = mesh
+        self.youngs_modulus_pa = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (E,)).copy()
+        self.poisson_ratio = np.broadcast_to(np.asarray(poisson_ratio, float), (E,)).copy()
+        if np.any(self.youngs_modulus_pa <= 0):
+            raise ValueError("Young's modulus must be > 0 Pa for every element")
+        if np.any((self.poisson_ratio <= -1) | (self.poisson_ratio >= 0.5)):
+            raise ValueError("Poisson ratio must be in (-1, 0.5) for every element")
+        mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)
+        self.elastic = ElasticModel(mesh.positions_um, mesh.elements, mu, lam)
+        self.apical_viscosity = np.broadcast_to(np.asarray(apical_viscosity_pa_s_per_um, float), (E,)).copy()
+        self.basal_viscosity = np.broadcast_to(np.asarray(basal_viscosity_pa_s_per_um, float), (E,)).copy()
+        self._apical_exposed = mesh.element_has_exposed_apical_face
+        self._basal_exposed = mesh.element_has_exposed_basal_face
+        self.constraints = constraints if constraints is not None else standard_constraints(mesh)
+        self.reduced = self.constraints.reduce()
+        self.assembler = ReducedAssembler(mesh.elements, self.reduced)
+        self.growth_sources: tuple[GrowthSource, ...] = tuple(growth_sources)
+        self.applied_forces_pn = None if applied_forces_pn is None else np.asarray(applied_forces_pn, float)
+        # shape-function gradients at the element centre (xi = eta = 1/3, zeta = 0), for the
+        # element's rigid rotation (eq. 16-19)
+        centre = shape_function_gradients_np(np.array([[1 / 3, 1 / 3, 0.0]]))[0]  # (6, 3)
+        X = mesh.positions_um[mesh.elements]  # (E, 6, 3)
+        J = np.einsum("ai,eaj->eji", centre, X)
+        self._centre_grad = np.einsum("ai,eij->eaj", centre, np.linalg.inv(J))  # (E, 6, 3)
+
+    # --- per-step pieces ---------------------------------------------------------------------
+    def deformation_gradient_at_centres(self, positions_um: np.ndarray) -> np.ndarray:
+        """Total F = dx/dX at each element centre, (E, 3, 3)."""
+        return np.einsum("eai,eaj->eij", positions_um[self.mesh.elements], self._centre_grad)
+
+    def element_centres_relative(self, positions_um: np.ndarray) -> np.ndarray:
+        """(E, 2) element centres relative to the current xy bounding box of the tissue."""
+        lo = positions_um[:, :2].min(axis=0)
+        span = np.maximum(positions_um[:, :2].max(axis=0) - lo, 1e-300)
+        centres = positions_um[self.mesh.elements].mean(axis=1)[:, :2]
+        return (centres - lo) / span
+
+    def grown(self, positions_um: np.ndarray, growth_gradients: np.ndarray, t0_s: float, t1_s: float) -> np.ndarray:
+        """Fg after growing over [t0, t1] from the configuration at t0 (eq. 15-19)."""
+        if not self.growth_sources:
+            return growth_gradients
+        ctx = GrowthContext(t0_s, t1_s, self.mesh.num_elements, self.element_centres_relative(positions_um))
+        theta_z = None
+        fg = growth_gradients
+        for source in self.growth_sources:
+            planar = source.growth(ctx)
+            if planar is None:
+                continue
+            if theta_z is None:
+                theta_z = rigid_rotation_angle_z(self.deformation_gradient_at_centres(positions_um))
+            inc = growth_increment(planar.rates_per_s, planar.orientation_rad, planar.duration_s, theta_z)
+            fg = inc @ fg
+        return fg
+
+    def drag_coefficients(self, positions_um: np.ndarray) -> np.ndarray:
+        """Nodal drag coefficients c_i (Pa s µm) at the given (previous-step) positions."""
+        return nodal_drag_coefficients(
+            positions_um, self.mesh.elements, self._apical_exposed, self._basal_exposed,
+            self.apical_viscosity, self.basal_viscosity,
+        )
+
+    def step_problem(self, previous_positions_um, growth_gradients, dt_s: float) -> StepProblem:
+        c = self.drag_coefficients(previous_positions_um)
+        return StepProblem(
+            model=self,
+            previous_positions_flat=np.asarray(previous_positions_um, float).reshape(-1),
+            growth_gradients=growth_gradients,
+            dt_s=float(dt_s),
+            drag_diagonal_full=np.repeat(c / dt_s, 3),
+        )
+
+    def fields(self, positions_um, growth_gradients) -> ElementFields:
+        return self.elastic.fields(positions_um, growth_gradients)

@@ -1,0 +1,111 @@
+"""Newton-Raphson for one backward-Euler step (spec eq. 6 and the loop of section 2.8).
+
+Converged when the largest update |dx| is below ``update_tolerance_um`` (spec: 1e-8) *and* the
+reduced residual is small: |g| <= max(residual_atol, residual_rtol * |g_0|). The residual check
+after the last update uses a residual-only evaluation, so a converged step costs one cheap
+extra kernel call, not one extra tangent. A failure is returned, never raised: the caller decides
+whether to retry with a smaller step.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from epifold.solver.constraints import ReducedDofs
+
+__all__ = ["NewtonOptions", "NewtonResult", "Evaluation", "NonlinearProblem", "newton_solve"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class NewtonOptions:
+    update_tolerance_um: float = 1e-8
+    residual_rtol: float = 1e-8
+    residual_atol: float = 1e-10  # Pa µm^2 (pN): forces below this are round-off
+    max_iterations: int = 25
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    residual: np.ndarray  # (n_red,) reduced residual, pN
+    matrix: object | None  # CSR reduced tangent, or None for residual-only evaluations
+    min_det_fe: np.ndarray  # (E,) smallest det Fe per element
+
+
+class NonlinearProblem(Protocol):
+    reduced: ReducedDofs
+
+    def evaluate(self, positions_flat: np.ndarray, *, with_matrix: bool) -> Evaluation: ...
+
+
+@dataclass(frozen=True)
+class NewtonResult:
+    converged: bool
+    iterations: int  # linear solves performed
+    positions_flat: np.ndarray  # (n_full,) last iterate (the solution when converged)
+    residual_norms: list[float]  # max-norm of the reduced residual before each solve (+ final)
+    update_norms: list[float]  # max-norm of each update, µm
+    reason: str = ""
+    bad_elements: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    timings_s: dict = field(default_factory=dict)  # assembly / factorization / solve
+
+
+def _bad(ev: Evaluation) -> np.ndarray:
+    return np.flatnonzero(~(ev.min_det_fe > 0))  # catches NaN too
+
+
+def newton_solve(
+    problem: NonlinearProblem, x0_flat: np.ndarray, *, linear_solver, options: NewtonOptions
+) -> NewtonResult:
+    red = problem.reduced
+    x = red.enforce(x0_flat)
+    residual_norms: list[float] = []
+    update_norms: list[float] = []
+    timing = {"assembly": 0.0, "factorization": 0.0, "solve": 0.0}
+    r0 = None
+
+    def fail(reason, bad=None):
+        return NewtonResult(False, len(update_norms), x, residual_norms, update_norms, reason,
+                            np.zeros(0, np.int64) if bad is None else bad, timing)
+
+    for k in range(options.max_iterations + 1):
+        need_matrix = k < options.max_iterations
+        t = time.perf_counter()
+        ev = problem.evaluate(x, with_matrix=need_matrix)
+        timing["assembly"] += time.perf_counter() - t
+        bad = _bad(ev)
+        if bad.size:
+            return fail(f"inverted element(s) (det Fe <= 0) after {k} Newton iteration(s)", bad)
+        rnorm = float(np.max(np.abs(ev.residual))) if ev.residual.size else 0.0
+        if not np.isfinite(rnorm):
+            return fail("non-finite residual (NaN/inf)")
+        residual_norms.append(rnorm)
+        if r0 is None:
+            r0 = rnorm
+        small_residual = rnorm <= max(options.residual_atol, options.residual_rtol * r0)
+        if (k == 0 and rnorm <= options.residual_atol) or (
+            k > 0 and update_norms[-1] < options.update_tolerance_um and small_residual
+        ):
+            return NewtonResult(True, len(update_norms), x, residual_norms, update_norms, "", _bad(ev), timing)
+        if not need_matrix:
+            break
+        t = time.perf_counter()
+        try:
+            factor = linear_solver.factorize(ev.matrix)
+        except Exception as exc:  # singular matrix or backend failure: a failed step
+            return fail(f"linear solver failed: {exc}")
+        timing["factorization"] += time.perf_counter() - t
+        t = time.perf_counter()
+        delta = -factor.solve(ev.residual)
+        timing["solve"] += time.perf_counter() - t
+        if not np.all(np.isfinite(delta)):
+            return fail("non-finite Newton update")
+        x = x + red.expand_increment(delta)
+        update_norms.append(float(np.max(np.abs(delta))) if delta.size else 0.0)
+    return fail(
+        f"no convergence in {options.max_iterations} Newton iterations "
+        f"(last |dx| = {update_norms[-1]:.3g} µm, |g| = {residual_norms[-1]:.3g} pN)"
+    )
