@@ -113,7 +113,7 @@ def test_prepare_output_dir_overwrite_refuses_unrelated_folder(tmp_path):
     assert (out / "chapter1.tex").read_text() == "years of work"
 
 
-def test_prepare_output_dir_overwrite_refuses_working_folder_and_git_checkouts(tmp_path, monkeypatch):
+def test_prepare_output_dir_overwrite_refuses_working_folder_and_git(tmp_path, monkeypatch):
     project = tmp_path / "project"
     (project / "src").mkdir(parents=True)
     (project / "scenario.toml").write_text("# the user's own scenario")

@@ -118,7 +118,9 @@ def test_missing_checkpoint_is_file_not_found(tmp_path):
 def test_latest_checkpoint_picks_newest_valid_and_warns_on_corrupt(tmp_path):
     assert latest_checkpoint(tmp_path / "checkpoints") is None  # no folder yet
     for step in (10, 20, 30):
-        save_checkpoint(checkpoint_path(tmp_path, step), arrays={"t": np.array(float(step))}, metadata={})
+        save_checkpoint(
+            checkpoint_path(tmp_path, step), arrays={"t": np.array(float(step))}, metadata={}
+        )
     assert latest_checkpoint(tmp_path).name == "step_00000030.npz"
     # Step 100 sorts after 30 numerically (and as text), step 9 before.
     save_checkpoint(checkpoint_path(tmp_path, 100), arrays={}, metadata={})

@@ -16,7 +16,9 @@ from epifold.mesh.prism_mesh import reference_jacobian_determinants
 
 # One prism column per triangle of a 2 x 2 grid, two layers, epifold order.
 _XY = np.array([[x, y] for x in (0.0, 10.0, 20.0) for y in (0.0, 9.0, 18.0)])
-_TRIS = np.array([[0, 3, 4], [0, 4, 1], [1, 4, 5], [1, 5, 2], [3, 6, 7], [3, 7, 4], [4, 7, 8], [4, 8, 5]])
+_TRIS = np.array(
+    [[0, 3, 4], [0, 4, 1], [1, 4, 5], [1, 5, 2], [3, 6, 7], [3, 7, 4], [4, 7, 8], [4, 8, 5]]
+)
 REF = np.concatenate([np.column_stack([_XY, np.full(9, z)]) for z in (0.0, 4.0, 8.0)])
 ELEMENTS = np.concatenate([np.column_stack([_TRIS + 9 * k, _TRIS + 9 * (k + 1)]) for k in range(2)])
 assert np.all(reference_jacobian_determinants(REF, ELEMENTS) > 0)
@@ -29,7 +31,10 @@ def state(k: int):
     pos = REF * (1.0 + 0.05 * k)
     pos[:, 2] += 0.3 * k * np.sin(pos[:, 0] / 7.0)
     point_data = {"displacement_um": pos - REF, "node_id": np.arange(len(REF), dtype=np.int64)}
-    cell_data = {"volume_ratio": np.full(len(ELEMENTS), 1.0 + 0.1 * k), "layer": np.arange(len(ELEMENTS)) % 2}
+    cell_data = {
+        "volume_ratio": np.full(len(ELEMENTS), 1.0 + 0.1 * k),
+        "layer": np.arange(len(ELEMENTS)) % 2,
+    }
     return pos, point_data, cell_data
 
 
@@ -152,7 +157,8 @@ def test_xdmf_export_reads_back_with_meshio_time_series_reader(tmp_path, monkeyp
     xdmf, h5 = export_xdmf(out)
     assert (xdmf.name, h5.name) == ("series.xdmf", "series.h5")
     assert list(elsewhere.iterdir()) == []
-    assert sorted(p.name for p in out.iterdir()) == ["frames", "series.h5", "series.pvd", "series.xdmf"]
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["frames", "series.h5", "series.pvd", "series.xdmf"]
 
     with meshio.xdmf.TimeSeriesReader(xdmf) as reader:
         points, cells = reader.read_points_cells()

@@ -44,12 +44,14 @@ def make_tissue(nx=3, ny=2, layers=2, *, straight=False, seed=0):
     """
     rng = np.random.default_rng(seed)
     gx, gy = np.meshgrid(np.arange(nx + 1) * 10.0, np.arange(ny + 1) * 8.0, indexing="ij")
-    xy = np.column_stack([gx.ravel(), gy.ravel()]) + rng.uniform(-1.5, 1.5, ((nx + 1) * (ny + 1), 2))
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    xy += rng.uniform(-1.5, 1.5, xy.shape)
     p = len(xy)
     tris = []
     for i in range(nx):
         for j in range(ny):
-            a, b, c, d = i * (ny + 1) + j, (i + 1) * (ny + 1) + j, (i + 1) * (ny + 1) + j + 1, i * (ny + 1) + j + 1
+            a, b = i * (ny + 1) + j, (i + 1) * (ny + 1) + j
+            c, d = b + 1, a + 1
             tris += [(a, b, c), (a, c, d)]  # counter-clockwise seen from +z
     tris = np.array(tris)
     thickness = 6.0 + rng.uniform(0.0, 3.0, p)
@@ -58,7 +60,9 @@ def make_tissue(nx=3, ny=2, layers=2, *, straight=False, seed=0):
         shift = 0.0 if (straight or k == 0) else rng.uniform(-1.0, 1.0, (p, 2))
         layers_xyz.append(np.column_stack([xy + shift, thickness * k / layers]))
     positions = np.concatenate(layers_xyz)
-    elements = np.concatenate([np.column_stack([tris + k * p, tris + (k + 1) * p]) for k in range(layers)])
+    elements = np.concatenate(
+        [np.column_stack([tris + k * p, tris + (k + 1) * p]) for k in range(layers)]
+    )
     assert np.all(reference_jacobian_determinants(positions, elements) > 0)
     return positions, elements
 

@@ -109,7 +109,8 @@ def read_pvd(path: str | os.PathLike[str]) -> list[Frame]:
         file = ds.get("file", "")
         m = _FRAME_RE.match(PurePosixPath(file).name)
         if m is None or ds.get("timestep") is None:
-            raise ValueError(f"{path}: unexpected DataSet entry {ET.tostring(ds, encoding='unicode')}")
+            entry = ET.tostring(ds, encoding="unicode").strip()
+            raise ValueError(f"{path}: unexpected DataSet entry {entry}")
         frames.append(Frame(index=int(m.group(1)), time_s=float(ds.get("timestep")), file=file))
     return frames
 
@@ -126,7 +127,9 @@ def _pvd_bytes(frames: list[Frame]) -> bytes:
     for f in frames:
         # repr(float) is the shortest text that parses back to the same double, so a resumed
         # run compares times exactly.
-        ET.SubElement(coll, "DataSet", timestep=repr(float(f.time_s)), group="", part="0", file=f.file)
+        ET.SubElement(
+            coll, "DataSet", timestep=repr(float(f.time_s)), group="", part="0", file=f.file
+        )
     ET.indent(root)
     return b'<?xml version="1.0"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
 

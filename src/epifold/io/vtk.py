@@ -8,8 +8,9 @@ counter-clockwise seen from the apical side, and nodes 3-5 above them. That is e
 VTK's linear wedge (``VTK_WEDGE`` = 13) wants the opposite turn: the right-hand normal of its
 triangle (0, 1, 2) points *away* from triangle (3, 4, 5). meshio's VTU/VTK writers apply the
 permutation :data:`VTK_WEDGE_ORDER` = [0, 2, 1, 3, 5, 4] on write and undo it on read
-(nschloe/meshio#863; meshio >= 5.3 is required), so ParaView's Cell Size filter gives positive volumes for
-positive epifold prisms. ``tests/unit/test_io_vtk.py`` checks that on the raw VTU connectivity.
+(nschloe/meshio#863; epifold requires meshio >= 5.3), so ParaView's Cell Size filter gives
+positive volumes for positive epifold prisms (``tests/unit/test_io_vtk.py`` checks this on the
+raw VTU connectivity with VTK's face orientation).
 
 Formats that meshio does *not* permute (XDMF: ParaView's XDMF reader copies wedge connectivity
 verbatim into VTK_WEDGE) must be given ``elements[:, VTK_WEDGE_ORDER]``: see
@@ -44,13 +45,14 @@ def _as_vtk_array(name: str, data: np.ndarray, rows: int, what: str) -> np.ndarr
     arr = np.asarray(data)
     if arr.ndim == 0 or arr.shape[0] != rows:
         raise ValueError(
-            f"{what} {name!r} must have {rows} rows (one per {what.split()[0]}), got shape {arr.shape}"
+            f"{what} {name!r} must have {rows} rows (one per {what.split()[0]}), "
+            f"got shape {arr.shape}"
         )
     if arr.dtype == np.bool_:
         # VTU has no boolean arrays; 0/1 bytes are what ParaView thresholds on.
         arr = arr.astype(np.uint8)
     if arr.dtype.kind not in "iuf":
-        raise ValueError(f"{what} {name!r}: dtype {arr.dtype} cannot be written to VTK (numbers only)")
+        raise ValueError(f"{what} {name!r}: dtype {arr.dtype} cannot go into VTK (numbers only)")
     if arr.ndim > 2:
         # VTU arrays are (rows, components): (E, 3, 3) tensors become 9 components, row-major,
         # which ParaView shows as a tensor (XX, XY, XZ, YX, ...).
@@ -90,7 +92,9 @@ def prism_mesh_to_meshio(
         raise ValueError(f"positions_um must be (num_nodes, 3), got shape {points.shape}")
     cells = np.asarray(elements)
     if cells.ndim != 2 or cells.shape[1] != 6 or cells.dtype.kind not in "iu":
-        raise ValueError(f"elements must be (num_elements, 6) integers, got {cells.dtype} {cells.shape}")
+        raise ValueError(
+            f"elements must be (num_elements, 6) integers, got {cells.dtype} {cells.shape}"
+        )
     if cells.size and (cells.min() < 0 or cells.max() >= points.shape[0]):
         raise ValueError(f"element node index out of range 0..{points.shape[0] - 1}")
     n, e = points.shape[0], cells.shape[0]
