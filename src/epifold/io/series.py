@@ -36,7 +36,6 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from types import TracebackType
 
-import meshio
 import meshio.xdmf
 import numpy as np
 
