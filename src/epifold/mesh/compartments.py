@@ -35,17 +35,25 @@ class CompartmentRule:
         if len(self.names) == 0:
             raise MeshInputError(f"{key}: the rule needs at least one compartment")
         if len(self.names) != len(self.upper_bounds):
-            raise MeshInputError(f"{key}: {len(self.names)} names but {len(self.upper_bounds)} bounds")
+            raise MeshInputError(
+                f"{key}: {len(self.names)} names but {len(self.upper_bounds)} bounds"
+            )
         for i, name in enumerate(self.names):
             if not isinstance(name, str) or not name.strip():
-                raise MeshInputError(f"{key}[{i}]: compartment name must be a non-empty string, got {name!r}")
+                raise MeshInputError(
+                    f"{key}[{i}]: compartment name must be a non-empty string, got {name!r}"
+                )
         dup = {n for n in self.names if self.names.count(n) > 1}
         if dup:
-            raise MeshInputError(f"{key}: compartment names must be unique, repeated: {', '.join(sorted(dup))}")
+            raise MeshInputError(
+                f"{key}: compartment names must be unique, repeated: {', '.join(sorted(dup))}"
+            )
         previous = 0.0
         for i, (name, bound) in enumerate(zip(self.names, self.upper_bounds)):
             if not isinstance(bound, (int, float)) or isinstance(bound, bool) or math.isnan(bound):
-                raise MeshInputError(f"{key}[{i}] ({name!r}): upper bound must be a number, got {bound!r}")
+                raise MeshInputError(
+                    f"{key}[{i}] ({name!r}): upper bound must be a number, got {bound!r}"
+                )
             if bound <= previous:
                 raise MeshInputError(
                     f"{key}[{i}] ({name!r}): upper bound {bound:g} must be greater than the previous "
@@ -82,14 +90,19 @@ def compartment_rule(
     if isinstance(spec, CompartmentRule):
         return spec
     if isinstance(spec, (str, bytes)) or not isinstance(spec, Sequence):
-        raise MeshInputError(f"compartments: expected a list of (name, x_rel_upper_bound) pairs, got {spec!r}")
+        raise MeshInputError(
+            f"compartments: expected a list of (name, x_rel_upper_bound) pairs, got {spec!r}"
+        )
     names, bounds = [], []
     for i, entry in enumerate(spec):
         if isinstance(entry, (str, bytes)) or not isinstance(entry, Sequence) or len(entry) != 2:
-            raise MeshInputError(f"compartments[{i}]: expected a (name, x_rel_upper_bound) pair, got {entry!r}")
+            raise MeshInputError(
+                f"compartments[{i}]: expected a (name, x_rel_upper_bound) pair, got {entry!r}"
+            )
         names.append(entry[0])
         bound = entry[1]
-        bounds.append(float(bound) if isinstance(bound, (int, float, np.floating, np.integer)) and not isinstance(bound, bool) else bound)
+        numeric = isinstance(bound, (int, float, np.floating, np.integer)) and not isinstance(bound, bool)
+        bounds.append(float(bound) if numeric else bound)  # non-numbers are reported by the rule
     return CompartmentRule(names=tuple(names), upper_bounds=tuple(bounds))
 
 

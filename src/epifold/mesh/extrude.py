@@ -65,25 +65,33 @@ WING_DISC_LAYERS = (
 def normalize_layers(layers: Sequence[Layer | tuple]) -> tuple[Layer, ...]:
     """Validate layers given as :class:`Layer` or ``(name, thickness_um, rows)`` tuples."""
     if isinstance(layers, (str, bytes)) or not isinstance(layers, Sequence) or len(layers) == 0:
-        raise MeshInputError(f"layers: expected a non-empty list of (name, thickness_um, rows), got {layers!r}")
+        raise MeshInputError(
+            f"layers: expected a non-empty list of (name, thickness_um, rows), got {layers!r}"
+        )
     out: list[Layer] = []
     for i, entry in enumerate(layers):
         if isinstance(entry, Layer):
             layer = entry
-        elif isinstance(entry, Sequence) and not isinstance(entry, (str, bytes)) and len(entry) in (2, 3):
+        elif isinstance(entry, Sequence) and not isinstance(entry, (str, bytes)) and 2 <= len(entry) <= 3:
             layer = Layer(*entry)
         else:
             raise MeshInputError(f"layers[{i}]: expected (name, thickness_um, rows), got {entry!r}")
         if not isinstance(layer.name, str) or not layer.name.strip():
-            raise MeshInputError(f"layers[{i}]: name must be a non-empty string, got {layer.name!r}")
+            raise MeshInputError(
+                f"layers[{i}]: name must be a non-empty string, got {layer.name!r}"
+            )
         t = layer.thickness_um
         if isinstance(t, bool) or not isinstance(t, (int, float, np.floating, np.integer)) or not (
             np.isfinite(t) and t > 0
         ):
-            raise MeshInputError(f"layers[{i}] ({layer.name!r}): thickness_um must be a positive number, got {t!r}")
+            raise MeshInputError(
+                f"layers[{i}] ({layer.name!r}): thickness_um must be a positive number, got {t!r}"
+            )
         r = layer.rows
         if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1:
-            raise MeshInputError(f"layers[{i}] ({layer.name!r}): rows must be an integer >= 1, got {r!r}")
+            raise MeshInputError(
+                f"layers[{i}] ({layer.name!r}): rows must be an integer >= 1, got {r!r}"
+            )
         out.append(Layer(layer.name, float(t), int(r)))
     names = [layer.name for layer in out]
     dup = sorted({n for n in names if names.count(n) > 1})
@@ -138,7 +146,8 @@ def extrude(
     node_surface = np.repeat(level_surface, n_p)
 
     element_layer = np.repeat(np.repeat(np.arange(len(layer_list), dtype=np.int64), rows), n_t)
-    node_columns = np.arange(n_p, dtype=np.int64)[:, None] + (np.arange(n_levels, dtype=np.int64) * n_p)[None, :]
+    levels = np.arange(n_levels, dtype=np.int64)
+    node_columns = np.arange(n_p, dtype=np.int64)[:, None] + (levels * n_p)[None, :]  # (P, levels)
 
     centres = xy[tris].mean(axis=1)  # (T, 2): the same for every row
     comp_tri = assign_compartments(centres, rule, (float(xy[:, 0].min()), float(xy[:, 0].max())))
@@ -207,7 +216,9 @@ def build_outline_mesh(
     elif isinstance(outline, (str, os.PathLike)):
         shape = read_outline(resolve_data_path(Path(outline), data_dir))
     else:
-        raise MeshInputError(f"outline: expected an Outline, a shape name or a file path, got {outline!r}")
+        raise MeshInputError(
+            f"outline: expected an Outline, a shape name or a file path, got {outline!r}"
+        )
     scaled = scale_outline(shape, length_x_um=length_x_um, width_y_um=width_y_um)
     if half_domain:
         scaled = half_outline(scaled)

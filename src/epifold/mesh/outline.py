@@ -229,10 +229,14 @@ def read_outline(path: str | os.PathLike) -> Outline:
         raise MeshInputError(f"{name}:1: expected the number of points on line 1")
     head = lines[0].split()
     if len(head) != 1 or not _is_int(head[0]):
-        raise MeshInputError(f"{name}:1: expected one integer (the number of points), got {lines[0].strip()!r}")
+        raise MeshInputError(
+            f"{name}:1: expected one integer (the number of points), got {lines[0].strip()!r}"
+        )
     declared = int(head[0])
     if declared < 3:
-        raise MeshInputError(f"{name}:1: an outline needs at least 3 points, header says {declared}")
+        raise MeshInputError(
+            f"{name}:1: an outline needs at least 3 points, header says {declared}"
+        )
 
     coords: list[tuple[float, float]] = []
     line_no: list[int] = []
@@ -255,13 +259,17 @@ def read_outline(path: str | os.PathLike) -> Outline:
         try:
             x, y = float(tokens[1]), float(tokens[2])
         except ValueError:
-            raise MeshInputError(f"{name}:{k}: coordinates {tokens[1]!r} {tokens[2]!r} are not numbers") from None
+            raise MeshInputError(
+                f"{name}:{k}: coordinates {tokens[1]!r} {tokens[2]!r} are not numbers"
+            ) from None
         if not (np.isfinite(x) and np.isfinite(y)):
             raise MeshInputError(f"{name}:{k}: coordinates must be finite, got {x} {y}")
         coords.append((x, y))
         line_no.append(k)
     if len(coords) != declared:
-        raise MeshInputError(f"{name}:1: header says {declared} points but the file has {len(coords)}")
+        raise MeshInputError(
+            f"{name}:1: header says {declared} points but the file has {len(coords)}"
+        )
 
     pts, lns = _repair_trace(np.array(coords), np.array(line_no, dtype=np.int64))
     _check_closed_and_simple(pts, lns, name)
@@ -369,7 +377,8 @@ def rectangle_outline(length_x_um: float = 1.0, width_y_um: float = 1.0) -> Outl
     _positive(width_y_um, "width_y_um")
     hx, hy = 0.5 * length_x_um, 0.5 * width_y_um
     pts = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
-    return Outline(points=pts, source=f"rectangle({length_x_um:g} x {width_y_um:g} µm)", corners=np.arange(4))
+    source = f"rectangle({length_x_um:g} x {width_y_um:g} µm)"
+    return Outline(points=pts, source=source, corners=np.arange(4))
 
 
 def _positive(value: float, key: str) -> None:
@@ -388,7 +397,9 @@ def scale_outline(outline: Outline, *, length_x_um: float, width_y_um: float) ->
     _positive(length_x_um, "length_x_um")
     _positive(width_y_um, "width_y_um")
     if outline.is_half_domain:
-        raise MeshInputError(f"{outline.source}: scale the full outline before cutting it to a half domain")
+        raise MeshInputError(
+            f"{outline.source}: scale the full outline before cutting it to a half domain"
+        )
     p = outline.points
     lo, hi = p.min(axis=0), p.max(axis=0)
     extent = hi - lo
@@ -418,7 +429,9 @@ def half_outline(outline: Outline) -> Outline:
     n = p.shape[0]
     y = p[:, 1]
     if not np.any(y < 0):
-        raise MeshInputError(f"{outline.source}: no part of the outline lies below y = 0; nothing to cut")
+        raise MeshInputError(
+            f"{outline.source}: no part of the outline lies below y = 0; nothing to cut"
+        )
     if not np.any(y > 0):
         raise MeshInputError(f"{outline.source}: no part of the outline lies above y = 0")
     q = np.roll(p, -1, axis=0)  # (N, 2) edge ends
@@ -494,7 +507,9 @@ def resample_outline(outline: Outline, spacing_um: float) -> Outline:
     out[sym, 1] = 0.0
     out[np.roll(sym, 1), 1] = 0.0  # the end point of the last edge of a run
     if out.shape[0] < 3:
-        raise MeshInputError(f"{outline.source}: target side {spacing_um:g} µm is too coarse (fewer than 3 boundary points)")
+        raise MeshInputError(
+            f"{outline.source}: target side {spacing_um:g} µm is too coarse (fewer than 3 boundary points)"
+        )
     result = Outline(
         points=out,
         source=outline.source,

@@ -67,7 +67,9 @@ class _Lines:
 
     def next(self, what: str) -> tuple[int, list[str]]:
         if self.at_end():
-            raise MeshInputError(f"{self.name}:{self.last_line}: unexpected end of file, expected {what}")
+            raise MeshInputError(
+                f"{self.name}:{self.last_line}: unexpected end of file, expected {what}"
+            )
         item = self.items[self.pos]
         self.pos += 1
         return item
@@ -157,7 +159,9 @@ def read_tissuefolding_mesh(
         ``file:line: ...`` (line of the first bad element) for elements with det J <= 0.
     """
     if on_reference_mismatch not in ("raise", "warn"):
-        raise MeshInputError(f"on_reference_mismatch must be 'raise' or 'warn', got {on_reference_mismatch!r}")
+        raise MeshInputError(
+            f"on_reference_mismatch must be 'raise' or 'warn', got {on_reference_mismatch!r}"
+        )
     file = resolve_data_path(Path(path), data_dir)
     name = str(file)
     lines = _Lines(name, file.read_text())
@@ -229,7 +233,9 @@ def read_tissuefolding_mesh(
             raise lines.error(extra_line, "unexpected content after the end of the mesh")
 
     positions = node_values
-    _check_reference(name, positions, conn, ref.reshape(n_elem, 6, 3), elem_line, reference_tol_um, on_reference_mismatch)
+    _check_reference(
+        name, positions, conn, ref.reshape(n_elem, 6, 3), elem_line, reference_tol_um, on_reference_mismatch
+    )
 
     node_surface = node_codes[:, 0].astype(np.int8)
     circumference = node_codes[:, 2] == 1
@@ -258,7 +264,8 @@ def read_tissuefolding_mesh(
     placement = element_placement_from_nodes(conn, node_surface)
     rule = compartment_rule(compartments)
     centres = positions[conn].mean(axis=1)  # (E, 3)
-    comp = assign_compartments(centres, rule, (float(positions[:, 0].min()), float(positions[:, 0].max())))
+    x_range = (float(positions[:, 0].min()), float(positions[:, 0].max()))
+    comp = assign_compartments(centres, rule, x_range)
     mesh = PrismMesh(
         positions_um=positions,
         elements=conn,
