@@ -88,8 +88,18 @@ class Outline:
         pts = np.ascontiguousarray(self.points, dtype=np.float64)
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "corners", np.unique(np.asarray(self.corners, dtype=np.int64)))
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 3:
+            raise MeshInputError(f"{self.source}: outline points must be (N >= 3, 2), got {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise MeshInputError(f"{self.source}: outline points contain NaN or infinity")
         if self.symmetry_edges is None:
             object.__setattr__(self, "symmetry_edges", np.zeros(pts.shape[0], dtype=bool))
+        sym = np.asarray(self.symmetry_edges, dtype=bool)
+        object.__setattr__(self, "symmetry_edges", sym)
+        if sym.shape != (pts.shape[0],):
+            raise MeshInputError(f"{self.source}: symmetry_edges must have shape ({pts.shape[0]},)")
+        if self.corners.size and (self.corners[0] < 0 or self.corners[-1] >= pts.shape[0]):
+            raise MeshInputError(f"{self.source}: corner index out of range 0..{pts.shape[0] - 1}")
 
     @property
     def num_points(self) -> int:
