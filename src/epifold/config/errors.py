@@ -52,7 +52,7 @@ class ScenarioError(ValueError):
         self.key = key
         self.detail = _one_line(message)
         self.unknown_key = unknown_key
-        self.others = tuple(others)
+        self.others = tuple(_one_line(o) for o in others)
         super().__init__(self._format())
 
     @property

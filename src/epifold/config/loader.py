@@ -148,7 +148,12 @@ def format_toml(data: dict[str, Any], *, comment: str | None = None) -> str:
     """
     lines: list[str] = []
     if comment:
-        lines.extend("# " + line if not line.startswith("#") else line for line in comment.splitlines())
+        for line in comment.splitlines():
+            # TOML comments may not hold control characters: show them escaped.
+            line = "".join(
+                f"\\u{ord(c):04X}" if (ord(c) < 0x20 and c != "\t") or ord(c) == 0x7F else c for c in line
+            )
+            lines.append(line if line.startswith("#") else "# " + line)
     _emit_table([], data, lines, array_item=False)
     return "\n".join(lines).lstrip("\n") + "\n"
 
@@ -174,15 +179,31 @@ def data_path_keys(scenario: Scenario) -> list[tuple[str, str]]:
 # ---------------------------------------------------------------------------------------------
 # TOML writing
 
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
 
 def _is_table_array(value: Any) -> bool:
     return isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value)
 
 
+_TOML_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+
+
+def _toml_string(text: str) -> str:
+    # TOML basic strings forbid raw control characters and DEL: escape them, keep the rest.
+    out = []
+    for ch in text:
+        if ch in _TOML_ESCAPES:
+            out.append(_TOML_ESCAPES[ch])
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 def _toml_key(key: str) -> str:
-    return key if _BARE_KEY.match(key) else json.dumps(key, ensure_ascii=False)
+    return key if _BARE_KEY.fullmatch(key) else _toml_string(key)
 
 
 def _toml_value(value: Any) -> str:
@@ -195,8 +216,7 @@ def _toml_value(value: Any) -> str:
             raise ValueError(f"cannot write a non-finite number to a scenario: {value!r}")
         return repr(value)
     if isinstance(value, str):
-        # JSON string escapes are valid TOML basic-string escapes.
-        return json.dumps(value, ensure_ascii=False)
+        return _toml_string(value)
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     if isinstance(value, dict):
@@ -226,6 +246,22 @@ def _emit_table(path: list[str], table: dict[str, Any], lines: list[str], *, arr
 
 
 def _effective_data_dir(
+    scenario: Scenario,
+    source: str,
+    explicit: str | os.PathLike[str] | None,
+    base_dir: str | os.PathLike[str] | None,
+) -> str | None:
+    try:
+        return _effective_data_dir_unchecked(scenario, source, explicit, base_dir)
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        # A path the OS cannot even look up (NUL byte, too long): not a data directory.
+        key = None if explicit is not None else "scenario.data_dir"
+        raise ScenarioError(source, f"unusable data directory path ({exc})", key=key) from None
+
+
+def _effective_data_dir_unchecked(
     scenario: Scenario,
     source: str,
     explicit: str | os.PathLike[str] | None,
@@ -270,7 +306,7 @@ def _check_data_files(scenario: Scenario, source: str) -> None:
     for key, value in _iter_data_paths(scenario, ""):
         try:
             found = resolve_data_path(value, explicit)
-        except FileNotFoundError:
+        except (OSError, ValueError):  # missing, or a path the OS cannot look up
             searched = ", ".join(dict.fromkeys(str(c.resolve()) for c in candidate_data_dirs(explicit)))
             raise ScenarioError(
                 source,
@@ -382,7 +418,8 @@ class _Located:
             if isinstance(part, int):
                 text += f"[{part}]"
             else:
-                text += ("." if text else "") + part
+                # As TOML writes it: bare when possible, else quoted with escapes (one line).
+                text += ("." if text else "") + _toml_key(part)
         if extra:
             text += extra if extra.startswith("[") or not text else "." + extra
         return text
@@ -542,6 +579,15 @@ def _scenario_error_from_validation(exc: ValidationError, source: str, raw: Any)
         )
     ]
     described = [_describe(e, raw) for e in errors]
+    # A misspelt key is reported as unknown; the required key it was meant to be is then also
+    # "missing", which is the same mistake: keep the unknown-key report, first.
+    suggested = set()
+    for key, msg, unknown in described:
+        m = re.match(r"\(did you mean '([^']+)'\?\)", msg) if unknown else None
+        if m:
+            suggested.add(key.rpartition(".")[0] + "." + m.group(1) if "." in key else m.group(1))
+    described = [d for d in described if not (d[1] == "required key is missing" and d[0] in suggested)]
+    described.sort(key=lambda d: not d[2])
     if not described:  # pragma: no cover - pydantic always reports at least one error
         return ScenarioError(source, "invalid scenario")
     first_key, first_msg, first_unknown = described[0]
