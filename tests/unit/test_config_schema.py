@@ -12,9 +12,13 @@ from pydantic import ValidationError
 
 from epifold.config import (
     FileMesh,
+    Layer,
     OutlineMesh,
     Scenario,
     ScenarioError,
+    ScenarioInfo,
+    TimeSettings,
+    UniformGrowth,
     dump_scenario_toml,
     load_scenario,
     scenario_from_dict,
@@ -206,6 +210,18 @@ def test_load_records_the_data_dir_used(tf_data, tmp_path):
     f = tmp_path / "s.toml"
     f.write_text(format_toml(d))
     assert load_scenario(f).scenario.data_dir == str(data_root.resolve())
+
+
+def test_models_can_be_built_in_python():
+    s = Scenario(
+        scenario=ScenarioInfo(name="py"),
+        mesh=OutlineMesh(outline="circle", length_x_um=40.0, half_domain=False, layers=[Layer(name="a", thickness_um=5.0, rows=3)]),
+        growth=[UniformGrowth(type="uniform", rates_per_h=[0.01, 0.01, 0.0], end_h=2.0)],
+        time=TimeSettings(end_h=2.0, step_h=0.25),
+    )
+    assert s.mesh.width_y_um == 40.0 and s.boundary.symmetry_y_fixed is False
+    assert s.growth[0].end_s == 7200.0 and s.time.num_steps == 8
+    assert scenario_from_dict(tomllib.loads(dump_scenario_toml(s))) == s
 
 
 def test_check_files_false_skips_missing_data():

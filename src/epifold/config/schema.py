@@ -819,10 +819,14 @@ class Scenario(_Model):
             return data
         boundary = data.get("boundary", {})
         mesh = data.get("mesh")
-        if not isinstance(boundary, dict) or "symmetry_y_fixed" in boundary or not isinstance(mesh, dict):
+        if not isinstance(boundary, dict) or "symmetry_y_fixed" in boundary:
             return data
-        flag_key = "half_domain" if "outline" in mesh else "symmetric_y"
-        half = mesh.get(flag_key, True)
+        if isinstance(mesh, _MeshBase):
+            half: Any = mesh.is_half
+        elif isinstance(mesh, dict):
+            half = mesh.get("half_domain" if "outline" in mesh else "symmetric_y", True)
+        else:
+            return data
         if isinstance(half, bool):
             data = {**data, "boundary": {**boundary, "symmetry_y_fixed": half}}
         return data
