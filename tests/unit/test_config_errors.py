@@ -74,7 +74,7 @@ CASES = [
     ),
     pytest.param(
         "[time]\nstep_h = -0.5\n",
-        "key 'time.step_s': must be > 0 (got -1800.0)",
+        "key 'time.step_h': must be > 0 (got -0.5 h = -1800.0 s)",
         id="step-negative-hours",
     ),
     pytest.param(
@@ -96,6 +96,16 @@ CASES = [
         "[time]\nstep_s = 900.0\nstep_h = 0.25\n",
         "key 'time.step_h': give step_s or step_h, not both",
         id="both-units",
+    ),
+    pytest.param(
+        "[output]\ninterval_h = 0\n",
+        "key 'output.interval_h': must be > 0 (got 0 h = 0.0 s)",
+        id="interval-zero-hours",
+    ),
+    pytest.param(
+        "[time]\nend_h = 0.1\nstep_h = 0.25\n",
+        "key 'time.step_h': must be <= end - start = 360 s (got 0.25 h = 900.0 s)",
+        id="step-longer-than-span-hours",
     ),
     pytest.param(
         "[time]\nstep_h = 'fast'\n",

@@ -456,8 +456,44 @@ def _fixed_tuple_length(annotation: Any) -> int | None:
     return None
 
 
+def _raw_at(raw: Any, parts: list[str | int]) -> Any:
+    node = raw
+    for part in parts:
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            node = node[part]
+        else:
+            return None
+    return node
+
+
 def _describe(err: dict[str, Any], raw: Any) -> tuple[str, str, bool]:
     """(key, message, is_unknown_key) for one pydantic error."""
+    # Hours are converted to seconds before validation, so a bad ``step_h`` fails as
+    # ``step_s``: name the key and the value the user wrote.
+    key, message, unknown = _describe_one(err, raw)
+    where = _Located(tuple(err.get("loc", ())))
+    parts, model = where.parts, where.parent_model
+    ctx_key = (err.get("ctx") or {}).get("key") if err.get("type") == "scenario" else None
+    if isinstance(ctx_key, str) and re.fullmatch(r"[a-z_]+", ctx_key):
+        # a model-level check that names one of the model's own keys
+        parts, model = [*where.parts, ctx_key], where.annotation if _is_model(where.annotation) else None
+    last = parts[-1] if parts else None
+    if unknown or not isinstance(last, str) or not last.endswith("_s") or model is None:
+        return key, message, unknown
+    quantity = last[:-2]
+    if quantity not in getattr(model, "time_keys", ()):
+        return key, message, unknown
+    container = _raw_at(raw, parts[:-1])
+    if not isinstance(container, dict) or f"{quantity}_h" not in container or last in container:
+        return key, message, unknown
+    hours = format_value(container[f"{quantity}_h"])
+    message = re.sub(r"\(got ([^()]*)\)$", lambda m: f"(got {hours} h = {m.group(1)} s)", message)
+    return key[: -len(last)] + f"{quantity}_h", message, unknown
+
+
+def _describe_one(err: dict[str, Any], raw: Any) -> tuple[str, str, bool]:
     kind = err.get("type", "")
     loc = tuple(err.get("loc", ()))
     ctx = err.get("ctx") or {}
