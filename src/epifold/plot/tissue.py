@@ -37,14 +37,28 @@ __all__ = [
 ]
 
 SECONDS_PER_HOUR = 3600.0
-# Layer fill colours, basal to apical (a thin ECM below, the columnar cells, apical actin).
-_LAYER_COLOURS = ("#9e9e9e", "#a8d5a2", "#e07b6a", "#8fb3de", "#e2c36b", "#c39bd3")
+# Layer fill colours: the wing-disc layers by name, other layers from a palette in order.
+_NAMED_LAYER_COLOURS = {
+    "basal_ecm": "#9e9e9e", "ecm": "#9e9e9e", "columnar": "#a8d5a2", "apical_actin": "#e07b6a", "actin": "#e07b6a",
+}
+_LAYER_PALETTE = ("#a8d5a2", "#8fb3de", "#e2c36b", "#c39bd3", "#f4a582", "#80cdc1")
 _APICAL_LINE = "#b2182b"
 _BASAL_LINE = "#2166ac"
 # Quad faces of a prism's lateral sides: basal edge (a, b) and the apical nodes above them.
 _LATERAL_EDGES = ((0, 1), (1, 2), (2, 0))
 # The nine edges of a prism: basal triangle, apical triangle, vertical edges.
 _PRISM_EDGES = ((0, 1), (1, 2), (2, 0), (3, 4), (4, 5), (5, 3), (0, 3), (1, 4), (2, 5))
+
+
+def _layer_colours(mesh: PrismMesh) -> list[str]:
+    out, k = [], 0
+    for name in mesh.layer_names:
+        if name in _NAMED_LAYER_COLOURS:
+            out.append(_NAMED_LAYER_COLOURS[name])
+        else:
+            out.append(_LAYER_PALETTE[k % len(_LAYER_PALETTE)])
+            k += 1
+    return out
 
 
 def _is_half(mesh: PrismMesh) -> bool:
@@ -208,6 +222,23 @@ def _limits(points: np.ndarray, pad_fraction: float = 0.03) -> tuple[float, floa
     return x0 - pad, x1 + pad, y0 - pad, y1 + pad
 
 
+def _fit_box(limits: tuple[float, float, float, float], ax) -> tuple[float, float, float, float]:
+    """Widen the x or the y range of ``limits`` so that one µm is as long along x as along y in
+    the axes box (equal scale without letting matplotlib move the box or drop limits)."""
+    x0, x1, y0, y1 = limits
+    bbox = ax.get_position()
+    w_in, h_in = ax.figure.get_size_inches()
+    box_ratio = (bbox.height * h_in) / (bbox.width * w_in)  # height / width of the box
+    dx, dy = x1 - x0, y1 - y0
+    if dy < dx * box_ratio:
+        c, dy = 0.5 * (y0 + y1), dx * box_ratio
+        y0, y1 = c - dy / 2, c + dy / 2
+    else:
+        c, dx = 0.5 * (x0 + x1), dy / box_ratio
+        x0, x1 = c - dx / 2, c + dx / 2
+    return x0, x1, y0, y1
+
+
 def _top_view(fig, ax, cax, mesh: PrismMesh, positions: np.ndarray, *, mirror: bool, cell_values, cell_label):
     from matplotlib.tri import Triangulation
 
@@ -228,18 +259,19 @@ def _top_view(fig, ax, cax, mesh: PrismMesh, positions: np.ndarray, *, mirror: b
     if values_cell is None:
         z = points[np.unique(tris), 2]  # colour range of the apical surface only
         lo, hi = float(z.min()), float(z.max())
-        if hi - lo < 1e-6:
-            lo, hi = lo - 0.5, hi + 0.5
+        if hi - lo < 0.5:  # a flat surface: no colour contrast from round-off-sized heights
+            c = 0.5 * (lo + hi)
+            lo, hi = c - 0.25, c + 0.25
         art = ax.tripcolor(tri, points[:, 2], shading="gouraud", cmap="viridis", vmin=lo, vmax=hi)
         label = "apical height z (µm)"
     else:
         art = ax.tripcolor(tri, facecolors=values_cell[order], cmap="magma", edgecolors="none")
         label = cell_label or "value"
-    fig.colorbar(art, cax=cax, label=label)
-    x0, x1, y0, y1 = _limits(points[np.unique(tris)][:, :2])
+    bar = fig.colorbar(art, cax=cax, label=label)
+    bar.formatter.set_useOffset(False)
+    x0, x1, y0, y1 = _fit_box(_limits(points[np.unique(tris)][:, :2]), ax)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
-    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x, DV axis (µm)")
     ax.set_ylabel("y, AP axis (µm)")
     ax.axhline(_cut_y(mesh), color="white", lw=0.8, ls="--", alpha=0.8)
@@ -259,9 +291,8 @@ def _section_legend(fig, mesh: PrismMesh, profiles: Sequence[MidlineProfile]) ->
     from matplotlib.patches import Patch
 
     shown = np.unique(np.concatenate([p.polygon_layers for p in profiles]))
-    handles = [
-        Patch(facecolor=_LAYER_COLOURS[k % len(_LAYER_COLOURS)], label=mesh.layer_names[k]) for k in shown
-    ]
+    colours = _layer_colours(mesh)
+    handles = [Patch(facecolor=colours[k], label=mesh.layer_names[k]) for k in shown]
     handles += [
         Line2D([], [], color=_APICAL_LINE, lw=1.4, label="apical surface"),
         Line2D([], [], color=_BASAL_LINE, lw=1.0, label="basal surface"),
@@ -270,20 +301,21 @@ def _section_legend(fig, mesh: PrismMesh, profiles: Sequence[MidlineProfile]) ->
                fontsize=8, frameon=False)
 
 
-def _draw_section(ax, profile: MidlineProfile, limits: tuple[float, float, float, float]) -> None:
+def _draw_section(ax, mesh: PrismMesh, profile: MidlineProfile, limits: tuple[float, float, float, float]) -> None:
     from matplotlib.collections import PolyCollection
 
     if profile.polygons_xz_um:
-        colours = [_LAYER_COLOURS[k % len(_LAYER_COLOURS)] for k in profile.polygon_layers]
+        palette = _layer_colours(mesh)
+        colours = [palette[k] for k in profile.polygon_layers]
         # edges in the face colour hide the hairline seams between neighbouring pieces
         ax.add_collection(
             PolyCollection(profile.polygons_xz_um, facecolors=colours, edgecolors=colours, linewidths=0.4)
         )
     ax.plot(profile.basal_x_um, profile.basal_z_um, color=_BASAL_LINE, lw=1.0)
     ax.plot(profile.apical_x_um, profile.apical_z_um, color=_APICAL_LINE, lw=1.4)
-    ax.set_xlim(limits[0], limits[1])
-    ax.set_ylim(limits[2], limits[3])
-    ax.set_aspect("equal", adjustable="datalim")
+    x0, x1, z0, z1 = _fit_box(limits, ax)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(z0, z1)
     ax.set_ylabel("z (µm)")
 
 
@@ -338,7 +370,7 @@ def plot_tissue(
     ax_top = _add_axes(fig, _LEFT_IN, _BOTTOM_IN + h_sec + _GAP_IN, plot_w, h_top)
     cax = _add_axes(fig, _LEFT_IN + plot_w + 0.15, _BOTTOM_IN + h_sec + _GAP_IN, 0.18, h_top)
     _top_view(fig, ax_top, cax, mesh, positions, mirror=mirror, cell_values=cell_values, cell_label=cell_label)
-    _draw_section(ax_sec, profile, sec)
+    _draw_section(ax_sec, mesh, profile, sec)
     where = "y = 0, the symmetry line" if _is_half(mesh) else f"y = {profile.y_um:.3g} µm"
     ax_sec.set_title(f"cross-section along the midline ({where})", fontsize=10)
     ax_sec.set_xlabel("x, DV axis (µm)")
@@ -369,7 +401,7 @@ def plot_timeline(
     fig = _new_figure(width_in, height)
     for k, (t, pr) in enumerate(profiles):
         ax = _add_axes(fig, _LEFT_IN, _BOTTOM_IN + (len(profiles) - 1 - k) * (row_h + gap), plot_w, row_h)
-        _draw_section(ax, pr, (x0, x1, z0, z1))
+        _draw_section(ax, mesh, pr, (x0, x1, z0, z1))
         ax.text(0.01, 0.95, _time_label(t), transform=ax.transAxes, va="top", fontsize=9,
                 bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 1.5})
         if k == len(profiles) - 1:
