@@ -82,13 +82,18 @@ def _is_input_error(exc: BaseException) -> bool:
         known += (sys.modules["epifold.io.tissuefolding_modelinput"].ModelInputError,)
     if isinstance(exc, known):
         return True
-    return isinstance(exc, ValueError) and _raised_in(exc).startswith(_INPUT_MODULES)
+    # ValueError: a check of the input. ArithmeticError (overflow, division by zero): numbers
+    # of the input out of the range the module can handle, reported as such.
+    return isinstance(exc, (ValueError, ArithmeticError)) and _raised_in(exc).startswith(_INPUT_MODULES)
 
 
 def _message(exc: BaseException) -> str:
     if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
         return f"{exc.filename}: {exc.strerror.lower()}"
     text = _one_line(str(exc)) or type(exc).__name__
+    if isinstance(exc, ArithmeticError):
+        return (f"a value of the input is out of the range {_raised_in(exc)} can handle "
+                f"({type(exc).__name__}: {text}); --debug shows where")
     return text
 
 
@@ -202,7 +207,10 @@ class _ProgressBar:
             eta=eta,
         )
 
-    def close(self) -> None:
+    def close(self, *, keep: bool) -> None:
+        """Stop; ``keep=False`` erases the bar (after an error, so that the error is the one
+        line on stderr)."""
+        self.progress.live.transient = not keep
         self.progress.stop()
 
 
@@ -214,8 +222,10 @@ def _progress(quiet: bool, label: str) -> Iterator[Callable | None]:
     bar = _ProgressBar(label)
     try:
         yield bar
-    finally:
-        bar.close()
+    except BaseException:
+        bar.close(keep=False)
+        raise
+    bar.close(keep=True)
 
 
 @contextlib.contextmanager

@@ -72,6 +72,8 @@ CHECKPOINTS_KEPT = 3
 #: Generated meshes estimated larger than this are refused before meshing (a mistyped
 #: target_side_um or length would otherwise exhaust the memory of the machine).
 MAX_PRISMS = 5_000_000
+#: Smallest outline extent or triangle side meshed (µm).
+MIN_LENGTH_UM = 1e-6
 # Snapshots in the timeline picture.
 _TIMELINE_SNAPSHOTS = 5
 
@@ -156,10 +158,24 @@ def check_mesh_size(scenario: Scenario, source: str = "scenario") -> None:
     spec = scenario.mesh
     if not isinstance(spec, OutlineMesh):
         return
+    # Triangle crashes the process (segmentation fault) on outlines of ~1e-300 µm; nothing
+    # below a picometre is a tissue dimension anyway.
+    for key, value in (("length_x_um", spec.length_x_um), ("width_y_um", spec.width_y_um),
+                       ("target_side_um", spec.target_side_um)):
+        if value < MIN_LENGTH_UM:
+            raise ScenarioError(source, f"must be >= {MIN_LENGTH_UM:g} µm to mesh (got {value!r})", key=f"mesh.{key}")
+    if spec.target_side_um > max(spec.length_x_um, spec.width_y_um):
+        raise ScenarioError(
+            source,
+            f"a triangle side of {spec.target_side_um:g} µm is longer than the tissue "
+            f"({spec.length_x_um:g} × {spec.width_y_um:g} µm): lower target_side_um",
+            key="mesh.target_side_um",
+        )
     area = spec.length_x_um * spec.width_y_um * (0.5 if spec.half_domain else 1.0)
     rows = sum(layer.rows for layer in spec.layers)
-    with np.errstate(over="ignore"):
-        estimate = 2.0 * area / (math.sqrt(3.0) / 4.0 * spec.target_side_um**2) * rows
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        side = np.float64(spec.target_side_um)
+        estimate = float(2.0 * np.float64(area) / (math.sqrt(3.0) / 4.0 * side * side) * rows)
     if not estimate <= MAX_PRISMS:
         shown = "more than 10^300" if not math.isfinite(estimate) else f"about {estimate:.3g}"
         raise ScenarioError(
@@ -461,7 +477,6 @@ class _Run:
 
     def finish(self) -> None:
         self._final_frame()
-        self.save_checkpoint()
         self._final_outputs()
         self.summary.finish("completed")
         self.write_summary()
