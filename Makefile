@@ -24,7 +24,7 @@ venv: $(VENV)/.run-installed
 
 run: $(VENV)/.run-installed
 	$(BIN)/epifold run $(EXAMPLE) --out $(OUT) --overwrite
-	@echo "Outputs: $(OUT)/  (open $(OUT)/series.xdmf or $(OUT)/final.vtu in ParaView; pictures: $(OUT)/*.png)"
+	@echo "Open $(OUT)/series.pvd (or series.xdmf, final.vtu) in ParaView; pictures: $(OUT)/pictures/"
 
 test: $(VENV)/.test-installed
 	$(BIN)/python -m pytest -q

@@ -366,8 +366,9 @@ def plot_tissue(
     h_sec = float(np.clip(plot_w * (sec[3] - sec[2]) / (sec[1] - sec[0]), 0.9, 2.0 * plot_w))
     height = _BOTTOM_IN + h_sec + _GAP_IN + h_top + _TOP_IN
     fig = _new_figure(width_in, height)
-    ax_sec = _add_axes(fig, _LEFT_IN, _BOTTOM_IN, plot_w, h_sec)
+    # fig.axes: [top view, section, colour bar]
     ax_top = _add_axes(fig, _LEFT_IN, _BOTTOM_IN + h_sec + _GAP_IN, plot_w, h_top)
+    ax_sec = _add_axes(fig, _LEFT_IN, _BOTTOM_IN, plot_w, h_sec)
     cax = _add_axes(fig, _LEFT_IN + plot_w + 0.15, _BOTTOM_IN + h_sec + _GAP_IN, 0.18, h_top)
     _top_view(fig, ax_top, cax, mesh, positions, mirror=mirror, cell_values=cell_values, cell_label=cell_label)
     _draw_section(ax_sec, mesh, profile, sec)

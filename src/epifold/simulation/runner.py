@@ -74,8 +74,10 @@ CHECKPOINTS_KEPT = 3
 MAX_PRISMS = 5_000_000
 #: Smallest outline extent or triangle side meshed (µm).
 MIN_LENGTH_UM = 1e-6
-# Snapshots in the timeline picture.
+# Snapshots in the timeline picture; resolution of the final pictures and of those per frame.
 _TIMELINE_SNAPSHOTS = 5
+_FINAL_DPI = 120
+_FRAME_DPI = 90
 
 ProgressCallback = Callable[["RunProgress"], None]
 
@@ -327,17 +329,18 @@ class _Run:
         point, cell = self.frame_data()
         frame = self.series.write_frame(state.time_s, state.positions_um, self.sim.mesh.elements, point, cell)
         if self.scenario.output.pictures:
-            self.picture(Path(PICTURES_DIR) / f"tissue_{frame.index:06d}.png")
+            self.picture(Path(PICTURES_DIR) / f"tissue_{frame.index:06d}.png", dpi=_FRAME_DPI)
 
-    def picture(self, relative: Path, *, timeline: bool = False) -> None:
+    def picture(self, relative: Path, *, timeline: bool = False, dpi: int = _FINAL_DPI) -> None:
         from epifold.plot.tissue import plot_timeline, save_figure, save_tissue_picture
 
         path = self.out / relative
         try:
             if timeline:
-                save_figure(plot_timeline(self.sim.mesh, self._snapshots(), name=self.scenario.scenario.name), path)
+                fig = plot_timeline(self.sim.mesh, self._snapshots(), name=self.scenario.scenario.name)
+                save_figure(fig, path, dpi=dpi)
             else:
-                save_tissue_picture(path, self.sim.mesh, self.sim.state.positions_um,
+                save_tissue_picture(path, self.sim.mesh, self.sim.state.positions_um, dpi=dpi,
                                     time_s=self.sim.state.time_s, name=self.scenario.scenario.name)
         except Exception as exc:  # a picture never costs the run
             message = f"picture {relative} not made: {type(exc).__name__}: {exc}"

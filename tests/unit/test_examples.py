@@ -1,0 +1,129 @@
+"""Every example runs (shortened where it is long) and shows the physics it is there for; the
+README's Python example runs as written."""
+
+from __future__ import annotations
+
+import os
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from epifold.config import load_scenario, scenario_from_dict
+from epifold.plot.tissue import fold_depth_um, midline_profile
+from epifold.simulation.simulation import Simulation
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = ROOT / "examples"
+NAMES = ("default", "wing_disc_fold", "uniform_disc", "bilayer_curl", "tissuefolding_48h")
+
+
+def example(name: str, **sections) -> Simulation:
+    """The example with some sections replaced (e.g. a shorter [time])."""
+    d = tomllib.loads((EXAMPLES / f"{name}.toml").read_text())
+    for section, values in sections.items():
+        d[section] = values
+    return Simulation(scenario_from_dict(d, f"{name}.toml", base_dir=EXAMPLES))
+
+
+def apical_area_um2(sim: Simulation) -> float:
+    m, x = sim.mesh, sim.positions_um
+    tri = m.elements[m.element_has_exposed_apical_face][:, 3:]
+    return 0.5 * float(np.linalg.norm(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]), axis=1).sum())
+
+
+def test_every_example_validates():
+    assert sorted(p.stem for p in EXAMPLES.glob("*.toml")) == sorted(NAMES)
+    for name in NAMES:
+        s = load_scenario(EXAMPLES / f"{name}.toml")
+        assert s.scenario.name == name
+
+
+def test_uniform_disc_area_grows_as_the_growth(tmp_path):
+    sim = example("uniform_disc", time={"end_h": 4.0, "step_h": 0.5})
+    a0 = apical_area_um2(sim)
+    sim.run()
+    rx, ry, _ = sim.scenario.growth[0].rates_per_h
+    expected = np.exp((rx + ry) * 4.0)  # stress-free growth: the area follows Fg exactly
+    assert apical_area_um2(sim) / a0 == pytest.approx(expected, rel=2e-3)
+
+
+def fit_circle(x: np.ndarray, z: np.ndarray) -> tuple[float, float]:
+    """Radius and centre height of the least-squares circle through (x, z)."""
+    a = np.column_stack([x, z, np.ones_like(x)])
+    c = np.linalg.lstsq(a, x**2 + z**2, rcond=None)[0]
+    xc, zc = c[0] / 2, c[1] / 2
+    return float(np.sqrt(c[2] + xc**2 + zc**2)), float(zc)
+
+
+def test_bilayer_curls_with_the_growing_layer_outside():
+    sim = example("bilayer_curl", time={"end_h": 1.0, "step_h": 0.5})
+    sim.run()
+    ref, x = sim.mesh.positions_um, sim.positions_um
+    interface = np.isclose(ref[:, 2], 3.0) & (np.abs(ref[:, 0]) < 40.0)  # away from the free ends
+    radius, centre_z = fit_circle(x[interface, 0], x[interface, 2])
+    assert centre_z < x[interface, 2].min()  # centre of curvature below: ends down, upper layer convex
+    top = np.isclose(ref[:, 2], 6.0)
+    assert x[top & (np.abs(ref[:, 0]) > 49.0), 2].max() < x[top & (np.abs(ref[:, 0]) < 1.0), 2].min()
+    eps = np.exp(sim.scenario.growth[0].rates_per_h[0] * 1.0) - 1.0
+    timoshenko = 1.5 * eps / 6.0  # equal layers: 6 eps (1 + 1)^2 / (h (3 (1 + 1)^2 + 2 * 2))
+    # linear prisms are stiffer in bending by ~side^2 / (2 h^2) = 9 % (shear locking)
+    assert (1.0 / radius) / timoshenko == pytest.approx(0.92, abs=0.05)
+
+
+def fold(sim: Simulation) -> tuple[float, float]:
+    """Fold depth (µm) and the reference x of the deepest apical midline point."""
+    prof = midline_profile(sim.mesh, sim.positions_um)
+    on_line = sim.mesh.node_on_symmetry_line & (sim.mesh.node_surface == 1)
+    nodes = np.flatnonzero(on_line)[np.argsort(sim.mesh.positions_um[on_line, 0], kind="stable")]
+    return fold_depth_um(prof), float(sim.mesh.positions_um[nodes[np.argmin(prof.apical_z_um)], 0])
+
+
+def hinge_x_range(sim: Simulation) -> tuple[float, float]:
+    hinge = sim.mesh.compartment_mask("hinge")
+    xs = sim.mesh.element_centres_um()[hinge, 0]
+    return float(xs.min()), float(xs.max())
+
+
+@pytest.mark.parametrize(
+    ("name", "hours", "step_h", "min_depth_um"), [("default", 4.0, 1.0, 1.0), ("wing_disc_fold", 3.0, 0.5, 0.6)]
+)
+def test_wing_disc_folds_at_the_hinge(name, hours, step_h, min_depth_um):
+    sim = example(name, time={"end_h": hours, "step_h": step_h})
+    sim.run()
+    depth, where = fold(sim)
+    lo, hi = hinge_x_range(sim)
+    assert depth > min_depth_um
+    assert lo - 3.0 < where < hi + 3.0  # the fold is in the hinge (within a triangle side)
+
+
+def test_tissuefolding_48h_grows_and_lags_behind_its_growth(data_dir):
+    sim = example("tissuefolding_48h", time={"end_h": 4.0, "step_h": 0.5})
+    assert sim.mesh.num_elements == 204
+    a0 = apical_area_um2(sim)
+    sim.run()
+    rx, ry, _ = sim.scenario.growth[0].rates_per_h
+    ratio = apical_area_um2(sim) / a0
+    # the apical drag (16000 Pa s/µm) holds the apical surface back: it grows, but less than Fg
+    assert 1.1 < ratio < np.exp((rx + ry) * 4.0)
+    assert fold_depth_um(midline_profile(sim.mesh, sim.positions_um)) > 0.5  # and bends into a bowl
+
+
+def readme_python() -> str:
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert blocks, "README has no python example"
+    return blocks[0]
+
+
+def test_readme_python_example_runs(tmp_path, capsys, monkeypatch):
+    code = readme_python()
+    assert len(code.strip().splitlines()) <= 12
+    monkeypatch.chdir(tmp_path)
+    os.symlink(EXAMPLES, tmp_path / "examples")
+    exec(compile(code, "README.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert "Newton iterations" in out
+    assert (tmp_path / "outputs").is_dir()
