@@ -120,11 +120,18 @@ def test_run_writes_every_output(reference):
     assert "started 'tiny'" in log and "step 8/8" in log and "completed: 8 steps" in log
 
 
-def test_frames_follow_the_output_interval_when_it_is_not_a_multiple_of_the_step(tmp_path):
-    result = run_to_directory(scenario(output={"interval_s": 2000.0, "checkpoint_interval_steps": 0}), tmp_path / "o")
-    times = [f.time_s for f in read_pvd(tmp_path / "o" / "series.pvd")]
-    assert times == [0.0, 2700.0, 4500.0, 6300.0, 7200.0]  # first step end in each interval, and the end
-    assert result.frames == 5
+@pytest.mark.parametrize(
+    ("interval_s", "times"),
+    [
+        (2000.0, [0.0, 2700.0, 4500.0, 6300.0, 7200.0]),  # first step end in each interval, and the end
+        (300.0, [900.0 * k for k in range(9)]),  # shorter than a step: every step
+    ],
+)
+def test_frames_follow_the_output_interval(tmp_path, interval_s, times):
+    s = scenario(output={"interval_s": interval_s, "checkpoint_interval_steps": 0})
+    result = run_to_directory(s, tmp_path / "o")
+    assert [f.time_s for f in read_pvd(tmp_path / "o" / "series.pvd")] == times
+    assert result.frames == len(times) == check_scenario(s).num_frames
     assert list_checkpoints(tmp_path / "o" / "checkpoints") == []  # 0: no periodic checkpoints
 
 

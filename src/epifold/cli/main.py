@@ -265,7 +265,7 @@ def _report(result, given_out: Path) -> None:
     typer.echo(f"Outputs in {out}/:")
     typer.echo(f"  series.pvd, series.xdmf  time series for ParaView ({result.frames} frames)")
     typer.echo("  final.vtu                the last state")
-    typer.echo(f"  {SUMMARY_NAME}, log.txt   every step: time, Newton iterations, residual, wall time")
+    typer.echo(f"  {SUMMARY_NAME}, log.txt    every step: time, Newton iterations, residual, wall time")
     pictures = [p for p in result.pictures if not p.name[len("tissue_"):][:1].isdigit()]
     per_frame = len(result.pictures) - len(pictures)
     if pictures:

@@ -189,12 +189,35 @@ def check_mesh_size(scenario: Scenario, source: str = "scenario") -> None:
         )
 
 
-def _frame_count(scenario: Scenario) -> int:
+def _is_finished(scenario: Scenario, time_s: float) -> bool:
+    # the tolerance of Simulation.finished
+    return time_s >= scenario.time.end_s - 1e-9 * scenario.time.step_s
+
+
+def _frame_due(scenario: Scenario, step_index: int, time_s: float) -> bool:
+    """Frames at the start, at the first step end in each output interval, and at the end.
+
+    A function of the step alone (the step before it ended at time_s - step_s: only the last
+    step can be shorter, and it always gets a frame), so a resumed run writes the same frames.
+    """
     t = scenario.time
-    interval = scenario.output.interval_s
-    n = math.floor((t.end_s - t.start_s) / interval + 1e-9)
-    ends_on_slot = abs((t.end_s - t.start_s) / interval - round((t.end_s - t.start_s) / interval)) < 1e-9
-    return 1 + n + (0 if ends_on_slot else 1)
+    if step_index == 0 or _is_finished(scenario, time_s):
+        return True
+
+    def slot(x: float) -> int:
+        return math.floor((x - t.start_s) / scenario.output.interval_s + 1e-9)
+
+    return slot(time_s) > slot(max(t.start_s, time_s - t.step_s))
+
+
+def _frame_count(scenario: Scenario) -> int:
+    """Frames a run of the scenario writes (estimated for more than a million steps)."""
+    t = scenario.time
+    n = t.num_steps
+    if n > 1_000_000:
+        return min(n, math.floor((t.end_s - t.start_s) / scenario.output.interval_s)) + 2
+    times = [min(t.start_s + k * t.step_s, t.end_s) for k in range(n + 1)]
+    return sum(_frame_due(scenario, k, time) for k, time in enumerate(times))
 
 
 def check_scenario(
@@ -245,16 +268,17 @@ def _refuse_non_empty(out_dir: Path, overwrite: bool) -> None:
 
 
 @contextlib.contextmanager
-def _sigint_deferred() -> Iterator[None]:
-    """Ignore further Ctrl-C while the stop is being written (main thread only)."""
+def _signals_deferred() -> Iterator[None]:
+    """Ignore further Ctrl-C / SIGTERM while the stop is being written (main thread only)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -284,16 +308,8 @@ class _Run:
         self.num_steps = self.scenario.time.num_steps
 
     # --- schedule ------------------------------------------------------------------------------
-    def _slot(self, t: float) -> int:
-        return math.floor((t - self.scenario.time.start_s) / self.scenario.output.interval_s + 1e-9)
-
     def frame_due(self, step_index: int, time_s: float) -> bool:
-        """Frames at the start, at the first step end in each output interval, and at the end.
-        Stateless (a function of the step alone), so a resumed run writes the same frames."""
-        if step_index == 0 or self.sim.finished:
-            return True
-        previous = max(self.scenario.time.start_s, time_s - self.scenario.time.step_s)
-        return self._slot(time_s) > self._slot(previous)
+        return _frame_due(self.scenario, step_index, time_s)
 
     def checkpoint_due(self, step_index: int) -> bool:
         n = self.scenario.output.checkpoint_interval_steps
@@ -431,8 +447,9 @@ class _Run:
                     self.write_summary()  # first: a summary ahead of the checkpoint is truncated on resume
                     self.save_checkpoint()
                 self.notify("step")
+            self.finish()
         except KeyboardInterrupt:
-            with _sigint_deferred():
+            with _signals_deferred():
                 self.stop("interrupted", "interrupted (Ctrl-C or SIGTERM)")
             raise
         except StepFailedError as exc:
@@ -441,7 +458,6 @@ class _Run:
         except Exception as exc:
             self.stop("failed", f"{type(exc).__name__}: {exc}")
             raise
-        self.finish()
 
     def stop(self, status: str, message: str) -> None:
         """Write what a stopped run needs: the last good state as a checkpoint (and, for a
