@@ -181,6 +181,7 @@ def sheet_matrix(
     indefinite: bool = False,
     num_negative: int = 4,
     seed: int | None = 0,
+    shift_invert=None,
 ) -> SheetMatrix:
     """Assemble the tangent of an ``n x n x layers`` node prism sheet.
 
@@ -201,6 +202,9 @@ def sheet_matrix(
         How many negative eigenvalues the indefinite variant has.
     seed : int or None
         Seed of the random node renumbering; ``None`` keeps the banded tensor numbering.
+    shift_invert : callable or None
+        ``shift_invert(K)`` returns a function ``b -> K^{-1} b`` for the eigenvalue search of
+        the indefinite variant; default SuperLU (minutes at 400k DOF: pass a faster one).
 
     Returns
     -------
@@ -239,11 +243,14 @@ def sheet_matrix(
         mass = _assemble(ndof, [(me.reshape(-1), rows, cols)])
         # Shift-invert Lanczos around 0 for the smallest generalised eigenvalues of (K, M):
         # K is SPD here, so one LU of K drives it.
-        lu = spla.splu(
-            matrix.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-            options={"SymmetricMode": True},
-        )
-        op = spla.LinearOperator(matrix.shape, matvec=lu.solve, dtype=np.float64)
+        if shift_invert is None:
+            inverse = spla.splu(
+                matrix.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                options={"SymmetricMode": True},
+            ).solve
+        else:
+            inverse = shift_invert(matrix)
+        op = spla.LinearOperator(matrix.shape, matvec=inverse, dtype=np.float64)
         lam_k = spla.eigsh(
             matrix, k=num_negative + 1, M=mass, sigma=0.0, OPinv=op, which="LM",
             return_eigenvectors=False, tol=1e-10,

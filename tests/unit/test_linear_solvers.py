@@ -120,6 +120,20 @@ def test_cholespy_on_indefinite_falls_back_to_superlu(indefinite, x_true, caplog
     assert np.linalg.norm(x - x_true) / np.linalg.norm(x_true) < 1e-7
 
 
+def test_cholespy_sends_the_rest_of_a_failed_pattern_to_superlu(spd, indefinite, x_true):
+    """cholespy leaks each failed factor: after one failure it is not tried on that pattern."""
+    _require("cholespy")
+    solver = make_solver("cholespy")
+    assert solver.factorize(indefinite).backend == "superlu"
+    f = solver.factorize(on_pattern(indefinite, spd))
+    assert f.backend == "superlu"
+    b = spd @ x_true
+    assert _relres(spd, f.solve(b), b) < TOL
+    assert solver.analyses == 1  # the second matrix never reached CHOLMOD
+    other = sheet_matrix(12).matrix  # a new pattern is tried again
+    assert solver.factorize(other).backend == "cholespy"
+
+
 @pytest.mark.parametrize("name", ALL)
 def test_pattern_reuse_new_values(name, spd, indefinite):
     """Newton-like sequence on one pattern: the analysis is done once, answers stay right."""

@@ -412,17 +412,18 @@ class SuperLUSolver:
             self.analyses += 1
             lu = self._splu(transposed, self.permc_spec, 1.0, False)
             return _SuperLUNative(lu, None)
+        thresh, symmetric = self.diag_pivot_thresh, self.symmetric_mode
         if not self.reuse_ordering:
             self.analyses += 1
-            lu = self._splu(transposed, self.permc_spec, self.diag_pivot_thresh, self.symmetric_mode)
+            lu = self._splu(transposed, self.permc_spec, thresh, symmetric)
             return _SuperLUNative(lu, None)
         if self._pattern is not None and self._pattern.matches(a) and self._permuted is not None:
             indptr, indices, source = self._permuted
             b = sp.csc_array((a.data[source], indices, indptr), shape=a.shape)
-            lu = self._splu(b, "NATURAL", self.diag_pivot_thresh, self.symmetric_mode)
+            lu = self._splu(b, "NATURAL", thresh, symmetric)
             return _SuperLUNative(lu, self._q)
         self.analyses += 1
-        lu = self._splu(transposed, self.permc_spec, self.diag_pivot_thresh, self.symmetric_mode)
+        lu = self._splu(transposed, self.permc_spec, thresh, symmetric)
         # perm_c[i] is the new position of column i, so q = inverse(perm_c) lists old DOFs in
         # the new order, and Q A^T Q^T = transposed[q][:, q].
         q = np.empty_like(lu.perm_c)
@@ -507,7 +508,8 @@ class _FallbackBackend:
         try:
             native, negative = self._factorize_native(a)
         except _BackendFailure as err:
-            logger.warning("%s failed (%s); falling back to superlu", self.name, err)
+            log = logger.debug if err.quiet else logger.warning
+            log("%s failed (%s); falling back to superlu", self.name, err)
             generation.alive = False
             return superlu.factorize(a)
         return CheckedFactorization(
@@ -518,7 +520,14 @@ class _FallbackBackend:
 
 
 class _BackendFailure(Exception):
-    """A backend could not factorise (not SPD, zero pivot without pivoting, ...)."""
+    """A backend could not factorise (not SPD, zero pivot without pivoting, ...).
+
+    ``quiet``: already reported once, log at debug level only.
+    """
+
+    def __init__(self, message: str, *, quiet: bool = False):
+        super().__init__(message)
+        self.quiet = quiet
 
 
 # --------------------------------------------------------------------------------------------
@@ -593,7 +602,9 @@ class CholespySolver(_FallbackBackend):
 
     cholespy has no separate numeric refactorisation, so every ``factorize`` redoes the
     analysis. A matrix that is not positive definite makes CHOLMOD print a warning to stderr
-    and cholespy raise; that factorisation is then done by SuperLU (logged warning).
+    and cholespy raise; that factorisation is then done by SuperLU (logged warning). cholespy
+    2.2 leaks the failed factor (about one factor's size per failure, measured), so after one
+    failure every later matrix of the same pattern goes straight to SuperLU.
     """
 
     name = "cholespy"
@@ -606,11 +617,15 @@ class CholespySolver(_FallbackBackend):
         self._cholespy = cholespy
         self._pattern: _Pattern | None = None
         self._index32: tuple[np.ndarray, np.ndarray] | None = None
+        self._failed_on_pattern = False
 
     def _factorize_native(self, a: sp.csr_array):
         if self._pattern is None or not self._pattern.matches(a):
             self._pattern = _Pattern(a)
             self._index32 = (a.indptr.astype(np.int32), a.indices.astype(np.int32))
+            self._failed_on_pattern = False
+        if self._failed_on_pattern:
+            raise _BackendFailure("cholespy failed on this pattern before", quiet=True)
         indptr, indices = self._index32
         self.analyses += 1  # cholespy always analyses anew
         try:
@@ -618,7 +633,10 @@ class CholespySolver(_FallbackBackend):
                 a.shape[0], indptr, indices, a.data, self._cholespy.MatrixType.CSR
             )
         except (ValueError, RuntimeError) as err:  # "Matrix is not positive definite!"
-            raise _BackendFailure(str(err)) from err
+            self._failed_on_pattern = True
+            raise _BackendFailure(
+                f"{err}; SuperLU takes this pattern's later matrices too"
+            ) from err
         return _CholespyNative(solver), 0
 
 
