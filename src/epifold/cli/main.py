@@ -124,33 +124,23 @@ def _guard(fn: Callable[[], T], *, debug: bool, context: str | None = None) -> T
         raise
 
 
-class _DataDirError(ValueError):
-    pass
-
-
-def _data_dir(option: Path | None) -> Path | None:
+def _resolve_data_dir(option: Path | None) -> Path | None:
     """The data directory the command passes on: ``--data-dir``, else EPIFOLD_DATA_DIR; both
     override the scenario's ``scenario.data_dir`` key; with neither, the key, then
-    ``../shared/data`` apply (``epifold.datadir``)."""
+    ``../shared/data`` apply (``epifold.datadir``). A folder that does not exist: exit 2."""
     from epifold.datadir import ENV_VAR
 
-    if option is not None:
-        if not option.expanduser().is_dir():
-            raise _DataDirError(f"--data-dir {option}: data directory not found")
-        return option.expanduser()
     env = os.environ.get(ENV_VAR)
-    if env:
-        if not Path(env).expanduser().is_dir():
-            raise _DataDirError(f"{ENV_VAR}={env}: data directory not found")
-        return Path(env).expanduser()
-    return None
-
-
-def _resolve_data_dir(option: Path | None, debug: bool) -> Path | None:
-    try:
-        return _data_dir(option)
-    except _DataDirError as exc:
-        _input_failure(exc, debug=debug)
+    if option is not None:
+        folder, named = option.expanduser(), f"--data-dir {option}"
+    elif env:
+        folder, named = Path(env).expanduser(), f"{ENV_VAR}={env}"
+    else:
+        return None
+    if not folder.is_dir():
+        _error(f"{named}: data directory not found")
+        raise typer.Exit(EXIT_INPUT)
+    return folder
 
 
 # ---------------------------------------------------------------------------------------------
@@ -285,14 +275,19 @@ def _execute(call: Callable, *, out: Path, quiet: bool, debug: bool, context: st
         with _sigterm_as_interrupt(), _progress(quiet, label) as bar:
             result = _guard(lambda: call(bar), debug=debug, context=context)
     except KeyboardInterrupt:
-        where = ""
-        with contextlib.suppress(Exception):
-            import json
+        import json
 
-            doc = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-            t = doc["totals"]["final_time_s"]
-            where = f" at t = {t / 3600:.2f} h (step {doc['totals']['steps']})" if t is not None else ""
-        typer.echo(f"interrupted{where}; checkpoint written. Continue with: epifold resume {out}", err=True)
+        try:
+            totals = json.loads((out / "summary.json").read_text(encoding="utf-8"))["totals"]
+        except (OSError, ValueError, KeyError):
+            typer.echo("interrupted before the run started; nothing written", err=True)
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+        t = totals.get("final_time_s") or 0.0
+        typer.echo(
+            f"interrupted at t = {t / 3600:.2f} h (step {totals.get('steps', 0)}); checkpoint written. "
+            f"Continue with: epifold resume {out}",
+            err=True,
+        )
         raise typer.Exit(EXIT_INTERRUPTED) from None
     except StepFailedError as exc:
         if debug:
@@ -328,7 +323,7 @@ def run(
     from epifold.config.loader import load_scenario
     from epifold.simulation.runner import run_to_directory
 
-    data = _resolve_data_dir(data_dir, debug)
+    data = _resolve_data_dir(data_dir)
     scenario = _guard(lambda: load_scenario(file, data_dir=data), debug=debug)
     _execute(
         lambda bar: run_to_directory(scenario, out, overwrite=overwrite, progress=bar, data_dir=data, source=str(file)),
@@ -346,7 +341,7 @@ def resume(
     """Continue a stopped run from its newest checkpoint (same result as an uninterrupted run)."""
     from epifold.simulation.runner import resume_directory
 
-    data = _resolve_data_dir(data_dir, debug)
+    data = _resolve_data_dir(data_dir)
     _execute(
         lambda bar: resume_directory(directory, progress=bar, data_dir=data),
         out=directory, quiet=quiet, debug=debug, context=None, label=f"resume {directory}",
@@ -363,7 +358,7 @@ def validate(
     from epifold.config.loader import load_scenario
     from epifold.simulation.runner import check_scenario
 
-    data = _resolve_data_dir(data_dir, debug)
+    data = _resolve_data_dir(data_dir)
     scenario = _guard(lambda: load_scenario(file, data_dir=data), debug=debug)
     check = _guard(lambda: check_scenario(scenario, data_dir=data, source=str(file)), debug=debug, context=str(file))
     half = "simulated half, symmetric about y = 0" if check.half_domain else "whole tissue"
@@ -397,7 +392,7 @@ def import_tissuefolding(
     """Convert a TissueFolding .modelinput into an epifold scenario (prints what is not mapped)."""
     from epifold.io.tissuefolding_modelinput import convert_modelinput, write_scenario_toml
 
-    data = _resolve_data_dir(data_dir, debug)
+    data = _resolve_data_dir(data_dir)
     if out.exists() and not overwrite:
         _error(f"{out} already exists; pass --overwrite to replace it")
         raise typer.Exit(EXIT_INPUT)
