@@ -1,9 +1,10 @@
 """Where the TissueFolding input data lives.
 
 Data files are never copied into epifold; scenarios name them by a path relative to a data
-directory, resolved in this order: an explicit setting (scenario key ``data_dir`` or the CLI's
-``--data-dir``), the ``EPIFOLD_DATA_DIR`` environment variable, then ``../shared/data`` seen from
-the working directory and from the repository root.
+directory, resolved in this order: the CLI's ``--data-dir`` (an explicit argument), the
+``EPIFOLD_DATA_DIR`` environment variable, the scenario key ``data_dir`` (the config loader
+applies these three), then ``../shared/data`` seen from the working directory and from the
+repository root.
 """
 
 from __future__ import annotations

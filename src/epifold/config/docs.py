@@ -47,8 +47,8 @@ suggestion for a misspelt one), types are checked strictly (`1.0` is a number, `
   `_s` seconds, `_h` hours, `_per_h` fraction per hour (1/h), `_deg` degrees.
 - **Times in seconds or hours**: a key listed as `step_s` / `step_h` takes either form,
   exactly one of the two. The loaded scenario holds seconds only (a resolved dump writes `_s`).
-- **Data paths** name files relative to the data directory (`scenario.data_dir`, else
-  `EPIFOLD_DATA_DIR`, else `../shared/data`), e.g. `tissuefolding/meshes/Exp48hr-noPeri_04.mesh`.
+- **Data paths** name files relative to the data directory (`--data-dir`, else
+  `EPIFOLD_DATA_DIR`, else `scenario.data_dir`, else `../shared/data`), e.g. `tissuefolding/meshes/Exp48hr-noPeri_04.mesh`.
   Loading checks that they exist.
 - **Selectors** (`layers`, `compartments`, `placements`) pick elements; an empty list picks all.
   Placement follows TissueFolding's node rule: the lowest element row is `basal`, the highest

@@ -24,7 +24,7 @@ from pydantic import BaseModel, ValidationError
 
 from epifold.config.errors import ScenarioError
 from epifold.config.schema import DataPathMarker, Scenario, format_value
-from epifold.datadir import candidate_data_dirs, resolve_data_path
+from epifold.datadir import ENV_VAR, candidate_data_dirs, resolve_data_path
 
 __all__ = [
     "load_scenario",
@@ -267,6 +267,11 @@ def _effective_data_dir_unchecked(
     explicit: str | os.PathLike[str] | None,
     base_dir: str | os.PathLike[str] | None,
 ) -> str | None:
+    # Precedence (issue 3): an explicit folder (--data-dir) > EPIFOLD_DATA_DIR > the scenario
+    # key > ../shared/data. The environment variable overrides the key so that one scenario
+    # file runs on every machine that has the data somewhere else.
+    if explicit is None and os.environ.get(ENV_VAR):
+        explicit = os.environ[ENV_VAR]
     if explicit is not None:
         folder = Path(explicit).expanduser()
         if not folder.is_absolute():

@@ -255,7 +255,7 @@ class ScenarioInfo(_Model):
         min_length=1,
         description=(
             "Data directory that data-relative paths resolve against (relative to the scenario "
-            "file's folder). Omitted: EPIFOLD_DATA_DIR, then ../shared/data. The loader records "
+            "file's folder); --data-dir and EPIFOLD_DATA_DIR override it. Omitted: ../shared/data. The loader records "
             "the absolute folder it used here."
         ),
     )
