@@ -224,3 +224,19 @@ def test_scale_rejects_bad_sizes_and_half_outlines():
         scale_outline(rectangle_outline(), length_x_um=-1.0, width_y_um=1.0)
     with pytest.raises(MeshInputError, match="before cutting"):
         scale_outline(half_outline(rectangle_outline()), length_x_um=1.0, width_y_um=1.0)
+
+
+def test_degenerate_sizes_are_clean_errors_not_crashes():
+    """Triangle segfaults on ~1e-300 µm outlines and overflows on huge sides: refuse first."""
+    import pytest as _pytest
+
+    from epifold.mesh import MeshInputError, build_outline_mesh
+
+    for kwargs, match in (
+        (dict(length_x_um=1e-300, width_y_um=1e-300, target_side_um=1e-301), "extent"),
+        (dict(length_x_um=24.0, width_y_um=14.0, target_side_um=1e308), "longer than the outline"),
+        (dict(length_x_um=24.0, width_y_um=14.0, target_side_um=1e-4), "triangles"),
+        (dict(length_x_um=24.0, width_y_um=14.0, target_side_um=float("nan")), "positive number"),
+    ):
+        with _pytest.raises(MeshInputError, match=match):
+            build_outline_mesh("ellipse", **kwargs)

@@ -74,6 +74,31 @@ class PlanarMesh:
         return np.min(np.stack(angles, axis=1), axis=1)
 
 
+#: Below this outline extent (µm) Triangle can crash the process; no tissue is that small.
+MIN_EXTENT_UM = 1e-6
+#: More triangles than this would exhaust a laptop's memory long before the solve.
+MAX_TRIANGLES = 20_000_000
+
+
+def _check_size(outline: Outline, target_side_um: float) -> None:
+    lo, hi = outline.bounding_box()
+    extent = float(np.max(hi - lo))
+    if not (np.isfinite(target_side_um) and target_side_um > 0):
+        raise MeshInputError(f"{outline.source}: target_side_um must be a positive number, got {target_side_um!r}")
+    if not extent >= MIN_EXTENT_UM:
+        raise MeshInputError(f"{outline.source}: outline extent {extent:g} µm is below {MIN_EXTENT_UM:g} µm")
+    if target_side_um > extent:
+        raise MeshInputError(
+            f"{outline.source}: target_side_um = {target_side_um:g} µm is longer than the outline ({extent:g} µm)"
+        )
+    estimate = outline.area() / (np.sqrt(3.0) / 4.0 * target_side_um * target_side_um)
+    if not estimate <= MAX_TRIANGLES:
+        raise MeshInputError(
+            f"{outline.source}: target_side_um = {target_side_um:g} µm gives about {estimate:.3g} "
+            f"triangles (more than {MAX_TRIANGLES:,}): raise target_side_um"
+        )
+
+
 def triangulate_outline(
     outline: Outline, *, target_side_um: float, min_angle_deg: float = 30.0
 ) -> PlanarMesh:
@@ -92,6 +117,7 @@ def triangulate_outline(
     """
     if not (np.isfinite(min_angle_deg) and 0.0 < min_angle_deg <= 34.0):
         raise MeshInputError(f"min_angle_deg must be in (0, 34] degrees, got {min_angle_deg!r}")
+    _check_size(outline, target_side_um)
     boundary = resample_outline(outline, target_side_um)
     n = boundary.num_points
     segments = np.stack([np.arange(n), (np.arange(n) + 1) % n], axis=1)  # (n, 2)
