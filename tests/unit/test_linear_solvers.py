@@ -134,11 +134,21 @@ def test_cholespy_sends_the_rest_of_a_failed_pattern_to_superlu(spd, indefinite,
     assert solver.factorize(other).backend == "cholespy"
 
 
-@pytest.mark.parametrize("name", ALL)
-def test_pattern_reuse_new_values(name, spd, indefinite):
-    """Newton-like sequence on one pattern: the analysis is done once, answers stay right."""
+@pytest.mark.parametrize(
+    "name, options, reuses",
+    [
+        ("superlu", {"reuse_ordering": True}, True),
+        ("superlu", {}, False),  # the default orders every matrix anew (it does not pay)
+        ("qdldl", {}, True),
+        ("cholespy", {}, False),  # cholespy cannot refactorise
+        ("pardiso", {}, True),
+        ("pardiso", {"mtype": 11}, True),
+    ],
+)
+def test_pattern_reuse_new_values(name, options, reuses, spd, indefinite):
+    """Newton-like sequence on one pattern: analysed once where the backend can, all right."""
     _require(name)
-    solver = make_solver(name)
+    solver = make_solver(name, **options)
     rng = np.random.default_rng(11)
     capable = name in INDEFINITE_CAPABLE
     sequence = [spd, 2.5 * spd, indefinite if capable else 0.5 * spd, spd + sp.diags_array(
@@ -150,7 +160,7 @@ def test_pattern_reuse_new_values(name, spd, indefinite):
         f = solver.factorize(a)
         assert f.backend == name
         assert _relres(a, f.solve(b), b) < TOL
-    expected = len(sequence) if name == "cholespy" else 1  # cholespy cannot refactorise
+    expected = 1 if reuses else len(sequence)
     assert solver.analyses == expected
     # A new pattern is noticed and analysed anew.
     other = sheet_matrix(12).matrix
@@ -333,3 +343,19 @@ def test_pardiso_matrix_types(mtype, indefinite, x_true):
     f = make_solver("pardiso", mtype=mtype).factorize(indefinite)
     assert f.backend == "pardiso"
     assert _relres(indefinite, f.solve(b), b) < TOL
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_unsorted_csr_matrix_input(name, spd, x_true):
+    """scipy.sparse.csr_matrix with unsorted column indices: sorted on a copy, same answer."""
+    _require(name)
+    order = np.concatenate(
+        [np.arange(spd.indptr[i], spd.indptr[i + 1])[::-1] for i in range(spd.shape[0])]
+    )
+    a = sp.csr_matrix((spd.data[order], spd.indices[order], spd.indptr), shape=spd.shape)
+    a.has_sorted_indices = False
+    indices_before = a.indices.copy()
+    b = spd @ x_true
+    x = make_solver(name).factorize(a).solve(b)
+    assert _relres(spd, x, b) < TOL
+    assert np.array_equal(a.indices, indices_before)  # the caller's arrays are untouched

@@ -10,17 +10,19 @@ Backends
 --------
 ``"superlu"``
     ``scipy.sparse.linalg.splu``: always installed, the portable default and the fallback of
-    the others. Minimum degree on ``A + A^T`` with SuperLU's symmetric mode (measured: 12 %
-    less fill and 1.3-1.6x faster than the default COLAMD on prism-sheet tangents) and a small
-    diagonal pivot threshold, so SPD matrices keep diagonal pivots but an indefinite one may
-    still pivot off the diagonal.
+    the others. Minimum degree on ``A + A^T`` with SuperLU's symmetric mode (measured on
+    prism-sheet tangents: 11 % less fill, 1.2-1.4x faster than scipy's default COLAMD at 25k
+    DOF and 1.7-2.6x at 100k) and a small diagonal pivot threshold, so SPD matrices keep
+    diagonal pivots but an indefinite one may still pivot off the diagonal.
 ``"qdldl"``
-    ``qdldl.Solver``: LDL^T without pivoting, AMD ordering; wheels on all platforms.
+    ``qdldl.Solver``: LDL^T without pivoting, AMD ordering; wheels on all platforms, but 2-3x
+    slower than SuperLU at 100k DOF.
 ``"cholespy"``
-    ``cholespy.CholeskySolverD`` (CHOLMOD): SPD only, optional.
+    ``cholespy.CholeskySolverD`` (CHOLMOD): SPD only, optional; no refactorisation API.
 ``"pardiso"``
     Intel MKL PARDISO through ``pypardiso``'s MKL library (``pip install epifold[pardiso]``,
     x86-64 only): real symmetric indefinite (``mtype=-2``, Bunch-Kaufman pivoting, METIS).
+    The fastest by far: 6-9x SuperLU's speed at 100k DOF.
 
 Every factorisation checks ``||A x - b|| / ||b||`` after each solve (one SpMV). If it is not
 below ``residual_tol`` (default 1e-8) or not finite it does one step of iterative refinement,
@@ -73,12 +75,15 @@ logger = logging.getLogger(__name__)
 #: Relative residual ``||A x - b|| / ||b||`` above which a solve is refined, then redone.
 DEFAULT_RESIDUAL_TOL = 1e-8
 
-#: Installed backends are listed fastest first in this static order, derived from
-#: bench/bench_linear_solvers.py (numbers in docs/linear_solvers.md). "auto" takes the first
-#: installed one that also handles indefinite matrices: an SPD-only backend fails on every
-#: tangent past buckling and each failure costs a SuperLU factorisation on top.
-#: TODO(bench): fill in the measured numbers.
-PREFERENCE_ORDER: tuple[str, ...] = ("pardiso", "cholespy", "superlu", "qdldl")
+#: Installed backends are listed fastest first in this static order, measured with
+#: bench/bench_linear_solvers.py on the prism-sheet tangents (docs/linear_solvers.md; shared
+#: 2-core Xeon, median of 3). Numeric refactorisation on a fixed pattern, which every Newton
+#: iteration after the first pays, at 100k DOF SPD / indefinite: pardiso 2.1 / 2.0 s,
+#: superlu 14 / 16 s, cholespy 18 s / fails (SuperLU redoes it: 27 s), qdldl 39 / 42 s;
+#: at 400k DOF SPD pardiso 6.4 s. "auto" takes the first installed one that also handles
+#: indefinite matrices (so never cholespy): near buckling an SPD-only backend fails on every
+#: tangent and each failure costs a SuperLU factorisation on top.
+PREFERENCE_ORDER: tuple[str, ...] = ("pardiso", "superlu", "cholespy", "qdldl")
 
 
 
@@ -353,7 +358,7 @@ class SuperLUSolver:
     ----------
     permc_spec : str
         Column ordering. ``"MMD_AT_PLUS_A"`` (minimum degree on ``A + A^T``) suits symmetric
-        FE matrices; scipy's default ``"COLAMD"`` gave 12 % more fill and was 1.3-1.6x slower.
+        FE matrices; scipy's default ``"COLAMD"`` was 1.2-2.6x slower (docs/linear_solvers.md).
     diag_pivot_thresh : float
         Threshold partial pivoting: the diagonal pivot is kept while it is at least this
         fraction of the largest entry in its column. Small keeps SPD matrices on the diagonal
@@ -362,7 +367,9 @@ class SuperLUSolver:
         SuperLU's symmetric mode (diagonal pivots preferred, ordering of ``A + A^T`` kept).
     reuse_ordering : bool
         Keep the column ordering of the first matrix of a pattern and factorise later ones
-        pre-permuted with the natural order (skips the ordering, see docs/linear_solvers.md).
+        pre-permuted with the natural order. Off by default: it skips only the minimum-degree
+        step, measured 5-8 % of a factorisation (within noise), for ~6 % more memory
+        (docs/linear_solvers.md).
     residual_tol : float
         See the module docstring.
     """
@@ -376,7 +383,7 @@ class SuperLUSolver:
         permc_spec: str = "MMD_AT_PLUS_A",
         diag_pivot_thresh: float = 0.01,
         symmetric_mode: bool = True,
-        reuse_ordering: bool = True,
+        reuse_ordering: bool = False,
         residual_tol: float = DEFAULT_RESIDUAL_TOL,
     ):
         self.permc_spec = permc_spec
