@@ -309,15 +309,30 @@ def test_one_refinement_step_rescues_a_slightly_wrong_factorization(spd, x_true)
     assert f.backend == "fake"
 
 
-class _GarbageNative:
+class _NaNNative:
     def solve(self, b):
         return np.full(b.shape, np.nan)
 
 
-def test_garbage_falls_back_with_a_warning(spd, x_true, caplog):
+class _FailingNative:
+    """A backend whose solve phase reports an error (e.g. a PARDISO error code)."""
+
+    def solve(self, b):
+        from epifold.solver.linear import _BackendFailure
+
+        raise _BackendFailure("phase 33 error -4")
+
+
+class _WrongNative:
+    def solve(self, b):
+        return 1e3 * b
+
+
+@pytest.mark.parametrize("native", [_NaNNative(), _FailingNative(), _WrongNative()])
+def test_garbage_falls_back_with_a_warning(native, spd, x_true, caplog):
     solver = make_solver("superlu")
     f = CheckedFactorization(
-        spd, _GarbageNative(), backend="fake", residual_tol=1e-8,
+        spd, native, backend="fake", residual_tol=1e-8,
         fallback=lambda: solver.factorize(spd),
     )
     b = spd @ x_true

@@ -254,6 +254,14 @@ class CheckedFactorization:
         worst = float(np.max(rel)) if np.all(np.isfinite(rel)) else float("inf")
         return r, worst
 
+    def _native_solve(self, b: np.ndarray) -> np.ndarray:
+        """The backend's answer, NaN where the backend itself failed (the check catches it)."""
+        try:
+            return np.asarray(self._native.solve(b), dtype=np.float64).reshape(b.shape)
+        except _BackendFailure as err:
+            logger.debug("%s: solve failed (%s)", self.backend, err)
+            return np.full(b.shape, np.nan)
+
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """Solve ``A x = rhs``.
 
@@ -291,14 +299,14 @@ class CheckedFactorization:
             return np.zeros_like(b)
         bnorm = np.where(bnorm > 0, bnorm, 1.0)  # zero columns: absolute residual instead
 
-        x = np.asarray(self._native.solve(b), dtype=np.float64).reshape(b.shape)
+        x = self._native_solve(b)
         r, rel = self._relative_residual(x, b, bnorm)
         if rel <= self._tol:
             self.last_residual = rel
             return x
         if np.isfinite(rel):
             # One refinement step fixes the tiny-pivot losses of an unpivoted LDL^T.
-            x = x + np.asarray(self._native.solve(r), dtype=np.float64).reshape(b.shape)
+            x = x + self._native_solve(r)
             r, rel_refined = self._relative_residual(x, b, bnorm)
             logger.debug(
                 "%s: relative residual %.2e, %.2e after one refinement step",
