@@ -139,3 +139,23 @@ def test_assembler_matches_dense_reduction():
     sparse = ReducedAssembler(mesh.elements, red).matrix(K_e).toarray()
     assert np.abs(dense - sparse).max() < 1e-12 * np.abs(dense).max()
     assert red.slave_dofs.size > 0 and red.fixed_dofs.size > 0  # both mechanisms exercised
+
+
+def test_estimated_error_criterion_saves_an_iteration_without_losing_accuracy():
+    mesh = slab_mesh(4, 3, 2, lx=4.0, ly=3.0, lz=1.0)
+    growth = UniformGrowth((0.05, 0.02, 0.0), 20.0, 0.0, 3600.0, mesh.element_centres_um()[:, 0] > 2)
+    model = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3,
+                        apical_viscosity_pa_s_per_um=1000.0, basal_viscosity_pa_s_per_um=10.0,
+                        constraints=standard_constraints(mesh), growth_sources=[growth])
+    x0 = mesh.positions_um
+    fg = model.grown(x0, np.tile(np.eye(3), (mesh.num_elements, 1, 1)), 0.0, 900.0)
+    problem = model.step_problem(x0, fg, 900.0)
+    solve = lambda **kw: newton_solve(problem, x0.reshape(-1), linear_solver=SuperLUSolver(),
+                                      options=NewtonOptions(**kw))
+    exact = solve(update_tolerance_um=1e-14, residual_rtol=1e-15, update_criterion="last_update")
+    literal = solve(update_criterion="last_update")
+    estimated = solve(update_criterion="estimated_error")
+    assert literal.converged and estimated.converged
+    assert estimated.iterations == literal.iterations - 1
+    err = np.abs(estimated.positions_flat - exact.positions_flat).max()
+    assert err < 1e-8  # the tolerance is still met, by the true error

@@ -747,6 +747,15 @@ class SolverSettings(_Model):
         description="Also converged when ‖g‖ / ‖g₀‖ < this (relative residual, dimensionless).",
     )
     max_newton_iterations: int = Field(default=25, ge=1, le=1000, description="Newton iterations per step before the step fails.")
+    update_criterion: Literal["estimated_error", "last_update"] = Field(
+        default="estimated_error",
+        description=(
+            "How the Newton update is compared with update_tolerance_um: 'last_update' is the "
+            "spec's norm(δx) < tol; 'estimated_error' also stops when the error left after the "
+            "last update, θ/(1-θ)·‖δx‖ with θ the contraction of the last two updates, is below it "
+            "(same accuracy, one iteration fewer once convergence is quadratic)."
+        ),
+    )
     max_step_halvings: int = Field(
         default=4, ge=0, le=30, description="Times a failed step is retried with half the step."
     )

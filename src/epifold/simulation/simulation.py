@@ -64,6 +64,7 @@ class Simulation:
             update_tolerance_um=s.update_tolerance_um,
             residual_rtol=s.residual_tolerance,
             max_iterations=s.max_newton_iterations,
+            update_criterion=s.update_criterion,
         )
         self.linear_solver = _make_linear_solver(s.linear_solver)
         self.reports: list[StepReport] = []
