@@ -1,14 +1,15 @@
 """Benchmark epifold's sparse direct solver backends on prism-sheet FE tangents.
 
-For every matrix and backend configuration, in a fresh subprocess per case (so that peak
-memory, read from ``getrusage`` max RSS, is that case's alone):
+For every matrix and backend configuration, in a fresh subprocess per case (so that the peak
+memory is that case's alone):
 
 * factor: first ``factorize`` of a new solver object (ordering + symbolic + numeric),
 * refactor: ``factorize`` of new values on the same pattern (numeric only where the backend
   can; cholespy cannot),
 * solve: one right-hand side, including epifold's residual check (one SpMV),
-* peak RSS: the process's RSS high-water mark during the case (VmHWM, reset after loading;
-  ``getrusage`` max RSS where that is impossible) minus the RSS after the matrix was loaded,
+* peak RSS: the process's RSS high-water mark during the case (one factorisation held at a
+  time; VmHWM, reset after loading; ``getrusage`` max RSS where that is impossible) minus the
+  RSS after the matrix was loaded,
 
 each the median of ``--repeats`` repeats. Results are printed as a markdown table and written to
 ``bench/results/linear_solvers.md`` (git-ignored; the curated table is docs/linear_solvers.md).
@@ -124,6 +125,9 @@ def worker(matrix_file: str, config: str, repeats: int) -> dict:
         t = time.perf_counter()
         f = solver.factorize(a)
         t_fact.append(time.perf_counter() - t)
+        # Drop the first factors before the second factorisation, so that the peak is one
+        # factorisation's for every backend (pardiso and qdldl overwrite theirs in place).
+        del f
         t = time.perf_counter()
         f = solver.factorize(a_new)
         t_refact.append(time.perf_counter() - t)
