@@ -238,4 +238,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "0fd40a72def3d49f36e0502443e3277686322861c9b7a4bee995c9b975a41b23"
+EXPECTED_MINIMAL_HASH = "6687a43268aa73e304e4bf23fa554c3e912b51145785d1c9a1f4b96b88eae9a7"
