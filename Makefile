@@ -29,8 +29,11 @@ run: $(VENV)/.run-installed
 test: $(VENV)/.test-installed
 	$(BIN)/python -m pytest -q
 
+# Benchmarks are scripts, not tests (minutes; tables go to bench/results/).
 bench: $(VENV)/.test-installed
-	$(BIN)/python bench/run_all.py
+	$(BIN)/python bench/bench_engine.py
+	$(BIN)/python bench/bench_linear_solvers.py
+	$(BIN)/python bench/bilayer_convergence.py
 
 docs: $(VENV)/.run-installed
 	$(BIN)/python -m epifold.config.docs > docs/scenario.md
