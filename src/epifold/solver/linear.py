@@ -703,8 +703,8 @@ def _default_threads() -> int:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         cores = os.cpu_count() or 1
-    # PARDISO's factorisation of 10^5-10^6 DOF sheets stops scaling well past a few threads,
-    # and parameter sweeps run several simulations side by side.
+    # The cap is a guess (scaling measured only up to 2 cores: 1.1-1.4x at 100k DOF): parameter
+    # sweeps run several simulations side by side and must not oversubscribe the machine.
     return max(1, min(cores, 8))
 
 
