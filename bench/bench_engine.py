@@ -133,8 +133,10 @@ def main():
     results = []
     for kind, size in cases:
         bk = backends
-        if size >= 16:  # the slow portable backends would take minutes per factorization here
-            bk = [b for b in backends if b in ("pardiso", "qdldl", "cholespy")] or backends[:1]
+        if size >= 16:  # the other backends take minutes per factorization at ~400k DOF
+            bk = backends[:1]
+        elif size >= 4:
+            bk = backends[:2]
         cmd = [sys.executable, __file__, "--case", f"{kind}:{size}", "--repeats", str(args.repeats),
                "--backends", ",".join(bk)]
         proc = subprocess.run(cmd, capture_output=True, text=True)
