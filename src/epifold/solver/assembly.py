@@ -31,14 +31,17 @@ class ReducedAssembler:
         rows = np.broadcast_to(r[:, :, None], r.shape + (18,))  # (E, 18, 18)
         cols = np.broadcast_to(r[:, None, :], r.shape + (18,))
         valid = ((rows >= 0) & (cols >= 0)).reshape(-1)
-        self._valid_entries = np.flatnonzero(valid)  # positions in K_elem.ravel()
         keys = rows.reshape(-1)[valid] * n + cols.reshape(-1)[valid]
         diag = np.arange(n, dtype=np.int64)
         all_keys = np.concatenate([keys, diag * n + diag])
         unique_keys, inverse = np.unique(all_keys, return_inverse=True)  # row-major = CSR order
         self.nnz = int(unique_keys.size)
         index_dtype = np.int32 if self.nnz < 2**31 - 1 else np.int64
-        self._entry_position = inverse[: keys.size].astype(index_dtype)
+        # every entry of K_elem.ravel() gets a destination; entries of fixed DOFs go to a dummy
+        # slot past the end, so the hot path needs no gather of the valid entries
+        entry_position = np.full(valid.size, self.nnz, dtype=index_dtype)
+        entry_position[valid] = inverse[: keys.size]
+        self._entry_position = entry_position
         self._diag_position = inverse[keys.size :].astype(index_dtype)
         row_of = unique_keys // n
         self._indices = (unique_keys % n).astype(index_dtype)
@@ -48,8 +51,8 @@ class ReducedAssembler:
 
     def matrix(self, element_matrices: np.ndarray, nodal_diagonal_full: np.ndarray | None = None):
         """CSR of sum_e K_e (reduced) + diag(N_r^T d) for a full-DOF diagonal d (drag c_i/dt)."""
-        values = np.asarray(element_matrices).reshape(-1)[self._valid_entries]
-        data = np.bincount(self._entry_position, weights=values, minlength=self.nnz)
+        values = np.asarray(element_matrices).reshape(-1)
+        data = np.bincount(self._entry_position, weights=values, minlength=self.nnz + 1)[: self.nnz]
         if nodal_diagonal_full is not None:
             data[self._diag_position] += self.reduced.reduce_vector(nodal_diagonal_full)
         return sp.csr_matrix((data, self._indices, self._indptr), shape=self._shape)
