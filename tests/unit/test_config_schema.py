@@ -238,4 +238,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "6687a43268aa73e304e4bf23fa554c3e912b51145785d1c9a1f4b96b88eae9a7"
+EXPECTED_MINIMAL_HASH = "9dba90286ed540aa63d78f04fb755c107755f5d43e6db58c77d92aae83b8fc95"

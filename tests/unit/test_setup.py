@@ -77,3 +77,26 @@ def test_material_rules_apply_in_order_and_drag_overrides_per_compartment():
     assert np.all(model.youngs_modulus_pa[~ecm & ~right] == 25.0)
     assert np.all(model.apical_viscosity[right] == 7.0) and np.all(model.apical_viscosity[~right] == 100.0)
     assert np.all(model.basal_viscosity == 1.0)
+
+
+def test_every_shipped_tissuefolding_mesh_loads_through_a_scenario(data_dir):
+    """All six meshes; TwoPrisms.mesh (a node typo on line 12) needs on_reference_mismatch."""
+    import warnings
+
+    names = ["SinglePrism.mesh", "TwoPrisms.mesh", "Wind48hrSymY_02.mesh", "Exp48hr-noPeri_04.mesh",
+             "Exp48hr-noPeri_06.mesh", "Exp48hr-noPeri_08.mesh"]
+    expected = {"SinglePrism.mesh": (6, 1), "TwoPrisms.mesh": (8, 2), "Exp48hr-noPeri_04.mesh": (198, 204),
+                "Exp48hr-noPeri_06.mesh": (652, 810), "Exp48hr-noPeri_08.mesh": (3576, 5440)}
+    for name in names:
+        d = {"scenario": {"name": "tf", "data_dir": str(data_dir)},
+             "mesh": {"file": f"tissuefolding/meshes/{name}", "symmetric_y": name.startswith(("Exp", "Wind")),
+                      "on_reference_mismatch": "warn"},
+             "time": {"end_h": 1.0, "step_s": 900.0}}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            scenario = scenario_from_dict(d, f"{name}.toml")
+            mesh = build_mesh(scenario)
+            model = build_model(scenario, mesh)
+        if name in expected:
+            assert (mesh.num_nodes, mesh.num_elements) == expected[name]
+        assert model.reduced.num_reduced > 0

@@ -445,6 +445,14 @@ class FileMesh(_MeshBase):
     symmetric_y: bool = Field(
         default=True, description="The mesh is the half y >= 0 of a tissue symmetric about y = 0."
     )
+    on_reference_mismatch: Literal["raise", "warn"] = Field(
+        default="raise",
+        description=(
+            "An element line whose 18 reference coordinates disagree with its nodes' coordinates "
+            "(e.g. TissueFolding's TwoPrisms.mesh, line 12): 'raise' an error naming the line, or "
+            "'warn' and use the node coordinates."
+        ),
+    )
     compartments: _Compartments = Field(
         default=_DEFAULT_COMPARTMENTS,
         min_length=1,

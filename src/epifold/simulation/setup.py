@@ -42,7 +42,10 @@ def build_mesh(scenario: Scenario, *, data_dir: str | os.PathLike | None = None)
             data_dir=data_dir,
         )
     assert isinstance(spec, FileMesh)
-    mesh = read_tissuefolding_mesh(spec.file, symmetric_y=spec.symmetric_y, compartments=compartments, data_dir=data_dir)
+    mesh = read_tissuefolding_mesh(
+        spec.file, symmetric_y=spec.symmetric_y, compartments=compartments, data_dir=data_dir,
+        on_reference_mismatch=spec.on_reference_mismatch,
+    )
     # A .mesh file has no layers: its elements form one layer; TissueFolding's apical / basal /
     # mid properties are selected by element placement instead.
     return dataclasses.replace(
