@@ -25,7 +25,7 @@ from epifold.solver.linear import (
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 from fe_matrices import on_pattern, sheet_matrix  # noqa: E402
 
-ALL = ("superlu", "qdldl", "cholespy", "pardiso")
+ALL = ("superlu", "qdldl", "cholespy", "cholmod", "pardiso")
 ALWAYS = {"superlu", "qdldl"}
 INDEFINITE_CAPABLE = ("superlu", "qdldl", "pardiso")
 TOL = 1e-10
@@ -141,6 +141,7 @@ def test_cholespy_sends_the_rest_of_a_failed_pattern_to_superlu(spd, indefinite,
         ("superlu", {}, False),  # the default orders every matrix anew (it does not pay)
         ("qdldl", {}, True),
         ("cholespy", {}, False),  # cholespy cannot refactorise
+        ("cholmod", {}, True),
         ("pardiso", {}, True),
         ("pardiso", {"mtype": 11}, True),
     ],
@@ -239,7 +240,7 @@ def test_unsymmetric_matrix_is_still_solved(name, spd):
         assert f.backend == "superlu"
 
 
-@pytest.mark.parametrize("name", ["qdldl", "cholespy", "pardiso"])
+@pytest.mark.parametrize("name", ["qdldl", "cholespy", "cholmod", "pardiso"])
 def test_stale_factorization_raises(name, spd):
     """Backends that overwrite their native storage refuse to answer from it afterwards."""
     _require(name)
@@ -263,6 +264,7 @@ def test_auto_is_an_installed_backend_handling_indefinite(indefinite):
     installed = available_solvers()
     assert solver.name in installed
     assert solver.name == next(n for n in installed if n != "cholespy")
+    # an SPD-only backend picked by auto (cholmod) hands the indefinite matrix to SuperLU
     b = np.ones(indefinite.shape[0])
     assert _relres(indefinite, solver.factorize(indefinite).solve(b), b) < TOL
 
@@ -374,3 +376,21 @@ def test_unsorted_csr_matrix_input(name, spd, x_true):
     x = make_solver(name).factorize(a).solve(b)
     assert _relres(spd, x, b) < TOL
     assert np.array_equal(a.indices, indices_before)  # the caller's arrays are untouched
+
+
+def test_cholmod_hands_indefinite_matrices_to_superlu_and_recovers(spd, indefinite, x_true):
+    """Past a buckling point the tangent is indefinite: CHOLMOD fails cheaply, SuperLU answers,
+    and the next SPD tangent of the same pattern is CHOLMOD's again (same symbolic analysis)."""
+    _require("cholmod")
+    solver = make_solver("cholmod")
+    b = indefinite @ x_true
+    f = solver.factorize(on_pattern(spd, indefinite))
+    assert f.backend == "superlu"
+    assert _relres(indefinite, f.solve(b), b) < TOL
+    g = solver.factorize(on_pattern(spd, spd))
+    assert g.backend == "cholmod" and g.num_negative_eigenvalues == 0
+    b = spd @ x_true
+    assert _relres(spd, g.solve(b), b) < TOL
+    assert solver.analyses == 1
+    B = np.column_stack([b, 2 * b])
+    assert np.allclose(g.solve(B)[:, 1], 2 * g.solve(b))

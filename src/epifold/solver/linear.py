@@ -82,8 +82,10 @@ DEFAULT_RESIDUAL_TOL = 1e-8
 #: superlu 14 / 16 s, cholespy 18 s / fails (SuperLU redoes it: 27 s), qdldl 39 / 42 s;
 #: at 400k DOF SPD pardiso 6.4 s. "auto" takes the first installed one that also handles
 #: indefinite matrices (so never cholespy): near buckling an SPD-only backend fails on every
-#: tangent and each failure costs a SuperLU factorisation on top.
-PREFERENCE_ORDER: tuple[str, ...] = ("pardiso", "superlu", "cholespy", "qdldl")
+#: tangent and each failure costs a SuperLU factorisation on top. The exception is cholmod
+#: (cvxopt), measured on epifold's own tangent (Exp48hr-noPeri_08, 9 878 DOF): 0.10 s against
+#: superlu 0.43 s; CHOLMOD stops at the first non-positive pivot, so its failures are cheap.
+PREFERENCE_ORDER: tuple[str, ...] = ("pardiso", "cholmod", "superlu", "cholespy", "qdldl")
 
 
 
@@ -656,6 +658,69 @@ class CholespySolver(_FallbackBackend):
 
 
 # --------------------------------------------------------------------------------------------
+# CHOLMOD through cvxopt (wheels on Linux, macOS x86-64/arm64 and Windows)
+
+
+class _CholmodNative:
+    def __init__(self, cholmod, cvxopt, factor):
+        self._cholmod, self._cvxopt, self._factor = cholmod, cvxopt, factor
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        rhs = self._cvxopt.matrix(np.asfortranarray(b, dtype=np.float64).reshape(b.shape[0], -1))
+        self._cholmod.solve(self._factor, rhs)  # in place
+        x = np.array(rhs)
+        return x.ravel() if b.ndim == 1 else x
+
+
+class CholmodSolver(_FallbackBackend):
+    """Supernodal Cholesky (CHOLMOD, AMD ordering) through ``cvxopt``: SPD matrices only.
+
+    The symbolic analysis is done once per pattern (``cholmod.symbolic``); every Newton
+    iteration only redoes the numeric factorisation. The portable fast backend: on the
+    Exp48hr-noPeri_08 tangent (9 878 DOF) it refactorises in 0.10 s against SuperLU's 0.43 s
+    (PARDISO 0.045 s; docs/performance.md). A matrix that is not positive definite (past a
+    buckling point) stops CHOLMOD at its first non-positive pivot, so a failure costs a fraction
+    of a factorisation before SuperLU takes that matrix: "auto" may therefore pick it
+    (``cheap_failure``), unlike cholespy, which leaks failed factors.
+    """
+
+    name = "cholmod"
+    supports_indefinite = False
+    cheap_failure = True
+
+    def __init__(self, *, residual_tol: float = DEFAULT_RESIDUAL_TOL):
+        super().__init__(residual_tol=residual_tol)
+        import cvxopt
+        import cvxopt.cholmod
+
+        self._cvxopt, self._cholmod = cvxopt, cvxopt.cholmod
+        self._cholmod.options["print"] = 0  # no stderr chatter on a non-SPD matrix
+        self._pattern: _Pattern | None = None
+        self._triplets = None  # (I, J) of the upper triangle, cvxopt int matrices
+        self._source: np.ndarray | None = None
+        self._factor = None
+
+    def _factorize_native(self, a: sp.csr_array):
+        cvx = self._cvxopt
+        if self._pattern is None or not self._pattern.matches(a):
+            indptr, indices, self._source = _upper_with_diagonal(a, "csc")
+            cols = np.repeat(np.arange(a.shape[0], dtype=np.int64), np.diff(indptr))
+            self._triplets = (cvx.matrix(np.asarray(indices, dtype=np.int64)), cvx.matrix(cols))
+            self._pattern, self._factor = _Pattern(a), None
+        rows, cols = self._triplets
+        values = cvx.matrix(np.append(a.data, 0.0)[self._source])
+        A = cvx.spmatrix(values, rows, cols, a.shape)
+        if self._factor is None:
+            self._factor = self._cholmod.symbolic(A, uplo="U")
+            self.analyses += 1
+        try:
+            self._cholmod.numeric(A, self._factor)
+        except ArithmeticError as err:  # "not positive definite"
+            raise _BackendFailure(f"CHOLMOD: matrix is not positive definite ({err})") from err
+        return _CholmodNative(self._cholmod, cvx, self._factor), 0
+
+
+# --------------------------------------------------------------------------------------------
 # MKL PARDISO through ctypes (the library that pypardiso installs and finds)
 
 _PARDISO_ERRORS = {
@@ -884,6 +949,7 @@ _CLASSES = {
     "superlu": SuperLUSolver,
     "qdldl": QDLDLSolver,
     "cholespy": CholespySolver,
+    "cholmod": CholmodSolver,
     "pardiso": PardisoSolver,
 }
 
@@ -900,6 +966,8 @@ def _installed(name: str) -> bool:
         except (ImportError, OSError, AttributeError):
             return False
         return True
+    if name == "cholmod":
+        return importlib.util.find_spec("cvxopt") is not None
     return importlib.util.find_spec(name) is not None
 
 
@@ -938,11 +1006,12 @@ def make_solver(name: str = "auto", **options) -> LinearSolver:
         if unknown:
             raise ValueError(f"'auto' accepts only residual_tol, got {sorted(unknown)}")
         key = next(
-            n for n in PREFERENCE_ORDER if _installed(n) and _CLASSES[n].supports_indefinite
+            n for n in PREFERENCE_ORDER
+            if _installed(n) and (_CLASSES[n].supports_indefinite or getattr(_CLASSES[n], "cheap_failure", False))
         )
     if key not in _CLASSES:
         raise ValueError(f"unknown linear solver {name!r}: choose from 'auto', {list(_CLASSES)}")
     if not _installed(key):
-        extra = {"pardiso": "epifold[pardiso]", "cholespy": "epifold[cholespy]"}.get(key, key)
+        extra = {"pardiso": "epifold[pardiso]", "cholespy": "epifold[cholespy]", "cholmod": "cvxopt"}.get(key, key)
         raise ImportError(f"linear solver {key!r} is not installed (pip install {extra})")
     return _CLASSES[key](**options)
