@@ -16,33 +16,11 @@ from typer.testing import CliRunner
 from epifold.cli.main import app
 from epifold.datadir import ENV_VAR
 
-TINY = """
-[scenario]
-name = "tiny"
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tiny_scenario import tiny_scenario_toml  # noqa: E402
 
-[mesh]
-outline = "circle"
-length_x_um = 20.0
-target_side_um = 5.0
-
-[[mesh.layers]]
-name = "columnar"
-thickness_um = 4.0
-rows = 2
-
-[[growth]]
-type = "uniform"
-rates_per_h = [0.05, 0.05, 0.0]
-
-[time]
-end_s = 1800.0
-step_s = 900.0
-
-[output]
-interval_s = 900.0
-checkpoint_interval_steps = 1
-pictures = PICTURES
-"""
+TINY = tiny_scenario_toml(end_s=1800.0, interval_s=900.0, checkpoint_every=1, pictures=True).replace(
+    "pictures = true", "pictures = PICTURES")
 
 runner = CliRunner()
 

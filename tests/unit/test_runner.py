@@ -25,34 +25,10 @@ from epifold.io.vtk import read_vtu
 from epifold.simulation.runner import check_scenario, resume_directory, run_to_directory
 from epifold.simulation.stepper import StepFailedError
 
-TINY = """
-[scenario]
-name = "tiny"
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tiny_scenario import RATE_PER_H, tiny_scenario_toml  # noqa: E402
 
-[mesh]
-outline = "circle"
-length_x_um = 20.0
-target_side_um = 5.0
-
-[[mesh.layers]]
-name = "columnar"
-thickness_um = 4.0
-rows = 2
-
-[[growth]]
-type = "uniform"
-rates_per_h = [0.05, 0.05, 0.0]
-
-[time]
-end_s = 7200.0
-step_s = 900.0
-
-[output]
-interval_s = 1800.0
-checkpoint_interval_steps = 3
-pictures = false
-"""
-RATE_PER_H = 0.05
+TINY = tiny_scenario_toml(end_s=7200.0, interval_s=1800.0, checkpoint_every=3)
 
 
 def tiny(**sections) -> dict:
