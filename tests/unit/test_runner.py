@@ -252,3 +252,43 @@ def test_kill_minus_nine_and_resume_reproduce_the_uninterrupted_run(tmp_path):
     assert [f.time_s for f in read_pvd(killed / "series.pvd")] == [f.time_s for f in read_pvd(tmp_path / "whole" / "series.pvd")]
     doc = json.loads((killed / "summary.json").read_text())
     assert doc["status"] == "completed" and [s["step"] for s in doc["steps"]] == list(range(1, 101))
+
+
+class _StepCounter:
+    """A state updater that counts completed steps in ``extras`` (and checks the hook order)."""
+
+    def before_step(self, model, state, dt_s):
+        assert dt_s > 0
+        return state
+
+    def after_step(self, model, previous, state):
+        count = previous.extras.get("test.steps", np.zeros(1))
+        return state.with_extras(**{"test.steps": count + 1})
+
+
+def test_state_extras_survive_checkpoint_and_resume(tmp_path, monkeypatch):
+    import epifold.simulation.simulation as simulation_module
+
+    real_build_model = simulation_module.build_model
+
+    def build_model_with_counter(*args, **kwargs):
+        model = real_build_model(*args, **kwargs)
+        model.state_updaters = (_StepCounter(),)
+        return model
+
+    monkeypatch.setattr(simulation_module, "build_model", build_model_with_counter)
+    out = tmp_path / "extras"
+
+    def progress(p):
+        if p.event == "step" and p.step_index == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_to_directory(scenario(), out, progress=progress)
+    arrays, _ = load_checkpoint(list_checkpoints(out / "checkpoints")[-1][1])
+    np.testing.assert_array_equal(arrays["extra.test.steps"], [5.0])
+    result = resume_directory(out)
+    assert result.status == "completed"
+    arrays, meta = load_checkpoint(list_checkpoints(out / "checkpoints")[-1][1])
+    assert meta["step_index"] == 8
+    np.testing.assert_array_equal(arrays["extra.test.steps"], [8.0])

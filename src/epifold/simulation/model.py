@@ -11,6 +11,7 @@ with c the nodal drag coefficients of eq. (14) at x_{n-1} (spec sections 2.1-2.3
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -25,7 +26,24 @@ from epifold.solver.assembly import ReducedAssembler
 from epifold.solver.constraints import DofConstraints, ReducedDofs
 from epifold.solver.newton import Evaluation
 
-__all__ = ["TissueModel", "StepProblem", "standard_constraints"]
+if TYPE_CHECKING:
+    from epifold.simulation.state import TissueState
+
+__all__ = ["TissueModel", "StepProblem", "StateUpdater", "standard_constraints"]
+
+
+class StateUpdater(Protocol):
+    """Something that changes the state between nominal steps (not inside the Newton solve).
+
+    ``before_step`` gets the state at the start of a step of length dt_s and returns the state the
+    step starts from (e.g. with pinned positions recorded in ``extras``, or Fg relaxed at an event
+    time); ``after_step`` gets the states before and after the step and returns the state to keep
+    (e.g. with remodelled Fg). Return the given state unchanged when there is nothing to do.
+    """
+
+    def before_step(self, model: "TissueModel", state: "TissueState", dt_s: float) -> "TissueState": ...
+
+    def after_step(self, model: "TissueModel", previous: "TissueState", state: "TissueState") -> "TissueState": ...
 
 
 def standard_constraints(
@@ -100,6 +118,8 @@ class TissueModel:
     constraints: DofConstraints (default: ``standard_constraints(mesh)``).
     growth_sources: sequence of GrowthSource, applied in order each step.
     applied_forces_pn: optional constant nodal forces (N, 3) in pN (= Pa µm^2).
+    state_updaters: sequence of StateUpdater, called around every nominal step (remodelling,
+        events, pinning): ``before_step`` in order before it, ``after_step`` in order after it.
     """
 
     def __init__(
@@ -113,6 +133,7 @@ class TissueModel:
         constraints: DofConstraints | None = None,
         growth_sources=(),
         applied_forces_pn: np.ndarray | None = None,
+        state_updaters=(),
     ):
         E = mesh.num_elements
         self.mesh = mesh
@@ -132,6 +153,7 @@ class TissueModel:
         self.reduced = self.constraints.reduce()
         self.assembler = ReducedAssembler(mesh.elements, self.reduced)
         self.growth_sources: tuple[GrowthSource, ...] = tuple(growth_sources)
+        self.state_updaters: tuple[StateUpdater, ...] = tuple(state_updaters)
         self.applied_forces_pn = None if applied_forces_pn is None else np.asarray(applied_forces_pn, float)
         # shape-function gradients at the element centre (xi = eta = 1/3, zeta = 0), for the
         # element's rigid rotation (eq. 16-19)

@@ -50,6 +50,9 @@ from epifold.io.summary import LOG_NAME, SUMMARY_NAME, RunLog, RunSummary, packa
 from epifold.io.vtk import read_vtu, write_vtu
 from epifold.mesh.prism_mesh import PrismMesh
 
+# checkpoint member names of TissueState.extras: "extra.<owner>.<name>"
+EXTRA_PREFIX = "extra."
+
 __all__ = [
     "MAX_PRISMS",
     "SCENARIO_NAME",
@@ -379,7 +382,11 @@ class _Run:
             return
         self.store.save(
             state.step_index,
-            arrays={"positions_um": state.positions_um, "growth_gradients": state.growth_gradients},
+            arrays={
+                "positions_um": state.positions_um,
+                "growth_gradients": state.growth_gradients,
+                **{EXTRA_PREFIX + k: v for k, v in state.extras.items()},
+            },
             metadata={
                 "time_s": state.time_s,
                 "step_index": state.step_index,
@@ -659,8 +666,10 @@ def resume_directory(
     positions, fg = arrays.get("positions_um"), arrays.get("growth_gradients")
     if positions is None or fg is None or positions.shape != sim.mesh.positions_um.shape or fg.shape != (sim.mesh.num_elements, 3, 3):
         raise CheckpointError(f"{path}: arrays positions_um / growth_gradients missing or of the wrong shape")
+    extras = {k[len(EXTRA_PREFIX):]: v for k, v in arrays.items() if k.startswith(EXTRA_PREFIX)}
     sim.state = TissueState(
-        time_s=float(meta["time_s"]), step_index=int(meta["step_index"]), positions_um=positions, growth_gradients=fg
+        time_s=float(meta["time_s"]), step_index=int(meta["step_index"]), positions_um=positions, growth_gradients=fg,
+        extras=extras,
     )
     summary = RunSummary.from_json(out / SUMMARY_NAME, scenario_hash=digest, resume_from_time_s=sim.state.time_s)
     with RunLog(out / LOG_NAME) as log, SeriesWriter(out, resume=True) as series:

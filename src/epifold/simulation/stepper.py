@@ -75,6 +75,8 @@ def advance(
     """One nominal step of length dt_s from ``state``; returns (new state, report)."""
     t_wall = time.perf_counter()
     t_end = state.time_s + dt_s
+    for updater in model.state_updaters:
+        state = updater.before_step(model, state, dt_s)
     current = state
     sub_dt = dt_s
     halvings_in_row = 0
@@ -94,6 +96,7 @@ def advance(
                 step_index=current.step_index,
                 positions_um=result.positions_flat.reshape(-1, 3),
                 growth_gradients=fg,
+                extras=current.extras,
             )
             iterations.append(result.iterations)
             last_residual = result.residual_norms[-1]
@@ -108,7 +111,9 @@ def advance(
         sub_dt = dt / 2.0
         halvings_in_row += 1
         total_halvings += 1
-    new_state = TissueState(t_end, state.step_index + 1, current.positions_um, current.growth_gradients)
+    new_state = TissueState(t_end, state.step_index + 1, current.positions_um, current.growth_gradients, current.extras)
+    for updater in model.state_updaters:
+        new_state = updater.after_step(model, state, new_state)
     report = StepReport(
         step_index=new_state.step_index, time_s=t_end, dt_s=dt_s, substeps=len(iterations),
         halvings=total_halvings, newton_iterations=int(sum(iterations)),
