@@ -1,4 +1,4 @@
-"""The ``epifold`` command line: run, resume, validate, import-tissuefolding.
+"""The ``epifold`` command line: run, resume, validate, import-tissuefolding, analyze, plot.
 
 Exit codes: 0 success; 2 bad input (scenario, mesh, outline, data file, output folder,
 checkpoint), reported as ONE line on stderr naming the file and the key or line, no traceback
@@ -45,7 +45,8 @@ app = typer.Typer(
 )
 
 # Modules whose ValueErrors describe bad input (as opposed to a bug elsewhere).
-_INPUT_MODULES = ("epifold.config", "epifold.mesh", "epifold.datadir", "epifold.io", "epifold.simulation.setup")
+_INPUT_MODULES = ("epifold.config", "epifold.mesh", "epifold.datadir", "epifold.io", "epifold.simulation.setup",
+                  "epifold.analysis")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -405,6 +406,97 @@ def import_tissuefolding(
     for w in warnings:
         typer.echo(f"warning: {_one_line(w)}", err=True)
     typer.echo(f"wrote {out}; check it with: epifold validate {out}")
+
+
+def _floats(text: str | None, what: str) -> tuple[float, ...] | None:
+    """Comma-separated numbers of an option, or exit 2 with one line."""
+    if text is None:
+        return None
+    from epifold.analysis.score import parse_positions
+
+    try:
+        return parse_positions(text)
+    except ValueError as exc:
+        _error(f"{what} {exc}")
+        raise typer.Exit(EXIT_INPUT) from None
+
+
+ExperimentalOption = Annotated[
+    Optional[str],
+    typer.Option("--experimental", help="Relative DV positions (0..1) of the experimental folds, e.g. 0.3,0.5,0.7; "
+                 "gives the fold-position score.", show_default=False),
+]
+ThresholdOption = Annotated[
+    Optional[float],
+    typer.Option("--threshold-um", help="Fold detection distance (µm; default: the scenario's "
+                 "analysis.fold_distance_um, else 3; 6 for loose folds).", show_default=False),
+]
+TimesOption = Annotated[
+    Optional[str],
+    typer.Option("--times", help="Simulation times in hours, e.g. 64,72,84 (nearest frames).", show_default=False),
+]
+
+
+def _threshold(directory: Path, given: float | None) -> float:
+    from epifold.analysis.run import open_run
+
+    if given is not None:
+        return given
+    return open_run(directory).fold_distance_um or 3.0
+
+
+@app.command()
+def analyze(
+    directory: Annotated[Path, typer.Argument(metavar="DIR", help="Output folder of a run (finished or running).",
+                                              show_default=False)],
+    experimental: ExperimentalOption = None,
+    threshold_um: ThresholdOption = None,
+    times: TimesOption = None,
+    debug: DebugOption = False,
+) -> None:
+    """Detect the folds (section 3.1), score their midline positions (3.2): DIR/folds.csv, summary.json."""
+    from epifold.analysis.run import analyze_run, write_analysis
+
+    exp = _floats(experimental, "--experimental")
+    at = _floats(times, "--times")
+    threshold = _guard(lambda: _threshold(directory, threshold_um), debug=debug)
+    result = _guard(lambda: analyze_run(directory, experimental_positions=exp, threshold_um=threshold, times_h=at),
+                    debug=debug)
+    csv_path, _ = _guard(lambda: write_analysis(result), debug=debug)
+    for t in result.times:
+        where = ", ".join(f"{f.relative_position:.3f}" for f in t.folds) or "-"
+        score = "" if t.score is None else f"; score {t.score.score_percent:.1f} %"
+        typer.echo(f"t = {t.time_h:7.2f} h: {t.detection.num_folds} fold region(s), {len(t.folds)} at the midline "
+                   f"(relative DV positions {where}){score}")
+    typer.echo(f"wrote {csv_path} and the 'analysis' entry of {directory / 'summary.json'}")
+
+
+@app.command()
+def plot(
+    directory: Annotated[Path, typer.Argument(metavar="DIR", help="Output folder of a run, or a sweep folder "
+                                              "(with sweep.json).", show_default=False)],
+    times: TimesOption = None,
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Picture folder (default DIR/pictures).",
+                                                show_default=False)] = None,
+    experimental: ExperimentalOption = None,
+    threshold_um: ThresholdOption = None,
+    debug: DebugOption = False,
+) -> None:
+    """Pictures of a run (top view, section, indentation map, strain, kymograph, summary) or a sweep's score map."""
+    exp = _floats(experimental, "--experimental")
+    at = _floats(times, "--times")
+    if (directory / "sweep.json").is_file():
+        from epifold.plot.sweep import plot_sweep_dir
+
+        written = _guard(lambda: plot_sweep_dir(directory, out_dir=out), debug=debug)
+    else:
+        from epifold.plot.run import plot_run
+
+        threshold = _guard(lambda: _threshold(directory, threshold_um), debug=debug)
+        written = _guard(lambda: plot_run(directory, times_h=at, out_dir=out, experimental_positions=exp,
+                                          threshold_um=threshold), debug=debug)
+    for path in written:
+        typer.echo(str(path))
 
 
 def _version_callback(value: bool) -> None:
