@@ -72,7 +72,8 @@ def draw_indentation_map(ax, mesh: PrismMesh, positions: np.ndarray, detection: 
     mirror = _is_half(mesh) if mirror is None else mirror
     ids, tri = _apical_polygons(mesh, positions, mirror)
     fold = detection.element_fold[ids]
-    ax.add_collection(PolyCollection(tri[fold < 0], facecolors=_TISSUE, edgecolors="none", zorder=1))
+    # edges in the face colour hide the hairline seams between neighbouring triangles
+    ax.add_collection(PolyCollection(tri[fold < 0], facecolors=_TISSUE, edgecolors=_TISSUE, linewidths=0.3, zorder=1))
     artists = []
     for fid in range(detection.num_folds):
         sel = fold == fid

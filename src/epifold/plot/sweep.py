@@ -124,7 +124,7 @@ def plot_sweep(table: SweepTable, *, thumbnails: bool = True, thumbnail_limit: i
         label = f"{s:.0f} %" if np.isfinite(s) else (status or "no score")
         folds = c.get("fold_count", "")
         if folds not in ("", None) and status == "done":
-            label += f"\n{folds} folds"
+            label += f"\n{folds} fold" + ("" if folds == "1" else "s")
         if show_thumbs and status == "done":
             _thumbnail(fig, ax, table.path / f"case-{c['case']}", j, i, len(xs), len(ys))
         ax.text(j, i - 0.5 + 0.04, label, ha="center", va="bottom", fontsize=8, zorder=5,
@@ -134,7 +134,10 @@ def plot_sweep(table: SweepTable, *, thumbnails: bool = True, thumbnail_limit: i
     for k in range(1, len(ys)):
         ax.axhline(k - 0.5, color="white", lw=1.5)
     cax = _add_axes(fig, left + cell_in * len(xs) + 0.25, bottom, 0.2, cell_in * len(ys))
-    fig.colorbar(image, cax=cax, label="fold-position score (%)")
+    from matplotlib.cm import ScalarMappable
+
+    # an opaque bar even when the cells are drawn translucent under thumbnails
+    fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), cax=cax, label="fold-position score (%)")
     fig.suptitle(f"{table.path.name}: fold-position score over {px}" + (f" × {py}" if py else ""), fontsize=11,
                  y=1.0 - 0.15 / height)
     return fig
