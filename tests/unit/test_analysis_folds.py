@@ -148,3 +148,12 @@ def test_parse_positions():
     for bad in ("", "0.3,,0.5", "0.3,x"):
         with pytest.raises(ValueError):
             parse_positions(bad)
+
+
+@pytest.mark.parametrize("threshold", [3.0, 6.0])
+def test_nearest_partner_boxes_mark_the_same_regions_as_every_pair_box(threshold):
+    mesh, pos = folded_sheet(3, half=False)
+    fast = detect_folds(mesh, pos, threshold_um=threshold)
+    full = detect_folds(mesh, pos, threshold_um=threshold, exhaustive_boxes=True)
+    np.testing.assert_array_equal(fast.element_fold, full.element_fold)
+    assert fast.pairs.shape == full.pairs.shape  # every facing pair is still reported

@@ -10,7 +10,11 @@ Detection, on each chosen surface (apical by default; basal on request):
    "facing" is read here: without it the two flanks of a tight ridge (a fold of the *other*
    surface) would count too, which the paper's threshold choice is meant to avoid (section 3.1);
 3. every face of the same surface whose centroid lies in the axis-aligned bounding box of the
-   pair's two triangles joins the pair (Fig. S1G iii);
+   pair's two triangles joins the pair (Fig. S1G iii). The boxes are those of each face with
+   its *nearest* facing partner: every face of every facing pair is marked anyway (step 2), and
+   the boxes of the farther partners of a face add nothing on the folds tested, while their
+   number grows with threshold^2 per face (300 000 pairs for a 7 600-prism sheet at 6 µm);
+   ``exhaustive_boxes=True`` takes every pair's box;
 4. the marked elements are extended through the tissue thickness: their whole element columns
    (Fig. S1G iv, :func:`epifold.analysis.topology.element_columns`);
 5. continuous regions are labelled by connected components (``scipy.sparse.csgraph``) of the
@@ -37,6 +41,7 @@ Lengths in µm.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -102,16 +107,56 @@ def _facing_pairs(centroids: np.ndarray, normals: np.ndarray, threshold_um: floa
     return pairs[opposed & facing]
 
 
+def _nearest_partner_pairs(centroids: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """The pairs (i, j) in which j is the nearest facing partner of i, or i of j (deduplicated)."""
+    both = np.concatenate([pairs, pairs[:, ::-1]])  # (2K, 2) each pair from both ends
+    dist = np.linalg.norm(centroids[both[:, 0]] - centroids[both[:, 1]], axis=1)
+    order = np.lexsort((dist, both[:, 0]))  # by face, nearest first
+    face = both[order, 0]
+    first = np.ones(face.size, bool)
+    first[1:] = face[1:] != face[:-1]
+    nearest = np.sort(both[order][first], axis=1)
+    return np.unique(nearest, axis=0)
+
+
+def _faces_in_boxes(x, tris, centroids, boxes, threshold_um, chunk: int = 20000):
+    """(members, owner): faces whose centroid lies in the axis-aligned bounding box of the two
+    triangles of pair ``boxes[owner]`` (Fig. S1G iii). Candidates come from one KD-tree ball
+    query per box (the ball around the box centre holds the box), tested in chunks so that
+    memory stays bounded."""
+    tree = cKDTree(centroids)
+    tol = 1e-9 * max(threshold_um, 1.0)
+    members_out, owner_out = [], []
+    for start in range(0, boxes.shape[0], chunk):
+        part = boxes[start:start + chunk]
+        corners = x[tris[part].reshape(part.shape[0], 6)]  # (k, 6, 3)
+        lo, hi = corners.min(axis=1) - tol, corners.max(axis=1) + tol
+        centre, radius = 0.5 * (lo + hi), 0.5 * np.linalg.norm(hi - lo, axis=1)
+        cand = tree.query_ball_point(centre, radius)
+        lengths = np.fromiter(map(len, cand), np.int64, len(cand))
+        flat = np.fromiter(itertools.chain.from_iterable(cand), np.int64, int(lengths.sum()))
+        owner = np.repeat(np.arange(part.shape[0]), lengths)
+        c = centroids[flat]
+        inside = np.all((c >= lo[owner]) & (c <= hi[owner]), axis=1)
+        members_out.append(flat[inside])
+        owner_out.append(owner[inside] + start)
+    return np.concatenate(members_out), np.concatenate(owner_out)
+
+
 def detect_folds(
     mesh: PrismMesh,
     positions_um: np.ndarray | None = None,
     *,
     threshold_um: float = DEFAULT_THRESHOLD_UM,
     surfaces: tuple[str, ...] = ("apical",),
+    exhaustive_boxes: bool = False,
 ) -> FoldDetection:
     """Fold regions of the tissue at ``positions_um`` (default: the reference positions).
 
     See the module docstring for the algorithm. ``threshold_um`` must be positive.
+    ``exhaustive_boxes``: take the bounding box of every facing pair instead of each face's
+    pair with its nearest facing partner (the same regions on the test folds, at a cost that
+    grows with the number of pairs, ~ threshold^2 per face).
     """
     if not (threshold_um > 0 and np.isfinite(threshold_um)):
         raise ValueError(f"fold threshold must be a positive distance in µm, got {threshold_um!r}")
@@ -129,22 +174,13 @@ def detect_folds(
         if pairs.size == 0:
             continue
         seeds.append(ids[pairs])
-        # Faces in each pair's bounding box (Fig. S1G iii): candidates from a ball around the
-        # box centre that holds the box, then the exact box test on the centroids.
-        corners = x[tris[pairs].reshape(len(pairs), 6)]  # (K, 6, 3)
-        lo, hi = corners.min(axis=1), corners.max(axis=1)
-        tol = 1e-9 * max(threshold_um, 1.0)
-        lo, hi = lo - tol, hi + tol
-        centre = 0.5 * (lo + hi)
-        radius = 0.5 * np.linalg.norm(hi - lo, axis=1)
-        tree = cKDTree(centroids)
-        for k, members in enumerate(tree.query_ball_point(centre, radius)):
-            members = np.asarray(members, dtype=np.int64)
-            c = centroids[members]
-            inside = members[np.all((c >= lo[k]) & (c <= hi[k]), axis=1)]
-            a = ids[pairs[k, 0]]
-            src.append(np.full(inside.size + 1, a))
-            dst.append(np.concatenate([ids[inside], [ids[pairs[k, 1]]]]))
+        # every face of a facing pair is on the fold (Fig. S1G ii), joined to its partner
+        src.append(ids[pairs[:, 0]])
+        dst.append(ids[pairs[:, 1]])
+        boxes = pairs if exhaustive_boxes else _nearest_partner_pairs(centroids, pairs)
+        members, owner = _faces_in_boxes(x, tris, centroids, boxes, threshold_um)
+        src.append(ids[boxes[owner, 0]])
+        dst.append(ids[members])
     if not src:
         return FoldDetection(np.full(e, -1, np.int64), 0, np.zeros((0, 2), np.int64), float(threshold_um),
                              tuple(surfaces))
