@@ -60,8 +60,13 @@ def test_strain_and_kymograph_figures_are_labelled(tmp_path):
 
     art = fig.axes[0].collections[0]
     lo, hi = art.get_clim()
-    largest = max(np.abs(column_mean(mesh, maps.dv)).max(), np.abs(column_mean(mesh, maps.ap)).max())
-    assert lo == pytest.approx(-hi) and hi == pytest.approx(largest) and largest > 0.05
+    from epifold.plot.folds import STRAIN_PERCENTILE
+
+    shown = mesh.element_has_exposed_apical_face
+    values = np.abs(np.concatenate([column_mean(mesh, maps.dv)[shown], column_mean(mesh, maps.ap)[shown]]))
+    # half-domain picture: the mirrored copy repeats every value, which leaves the percentile as is
+    assert lo == pytest.approx(-hi) and hi == pytest.approx(np.percentile(values, STRAIN_PERCENTILE))
+    assert hi > 0.05
     # the column mean of a two-row column is the mean of its two elements
     col = column_mean(mesh, maps.dv)
     e = int(np.argmax(np.abs(maps.dv)))

@@ -30,6 +30,7 @@ __all__ = [
 _FOLD_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
                  "#bcbd22", "#17becf", "#393b79", "#e7ba52", "#843c39")
 _TISSUE = "#d9d9d9"
+STRAIN_PERCENTILE = 99.0  # colour range of the strain maps: this percentile of |strain|
 _OUTLINE = "#4d4d4d"
 
 
@@ -132,7 +133,11 @@ def plot_strain_maps(mesh: PrismMesh, positions: np.ndarray, maps: StrainMaps, *
     mirror = _is_half(mesh)
     ids, tri = _apical_polygons(mesh, positions, mirror)
     dv, ap = column_mean(mesh, maps.dv)[ids], column_mean(mesh, maps.ap)[ids]
-    lim = float(max(np.abs(dv).max(), np.abs(ap).max(), 1e-6))
+    # a symmetric range over the 99th percentile of |strain|: a few distorted elements (at a
+    # fold, at the rim) would otherwise wash the map out; the bar's arrows say when it clips
+    magnitude = np.abs(np.concatenate([dv, ap]))
+    lim = float(max(np.percentile(magnitude, STRAIN_PERCENTILE), 1e-6))
+    clipped = bool(magnitude.max() > lim)
     norm = Normalize(-lim, lim)
     x0, x1, y0, y1 = _limits(tri.reshape(-1, 2))
     left, right, bottom, top, gap = 0.8, 1.25, 0.6, 0.6, 0.75
@@ -152,7 +157,8 @@ def plot_strain_maps(mesh: PrismMesh, positions: np.ndarray, maps: StrainMaps, *
         ax.set_ylabel("y, AP axis (µm)")
         ax.set_title(f"elastic strain along {what}", fontsize=10)
     cax = _add_axes(fig, left + plot_w + 0.2, bottom, 0.18, 2 * plot_h + gap)
-    fig.colorbar(art, cax=cax, label="Green-Lagrange elastic strain (–), column mean")
+    fig.colorbar(art, cax=cax, label="Green-Lagrange elastic strain (–), column mean",
+                 extend="both" if clipped else "neither")
     fig.suptitle(title or "accumulated elastic strain", fontsize=11, y=1.0 - 0.1 / height)
     return fig
 
