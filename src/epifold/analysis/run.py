@@ -35,6 +35,7 @@ from epifold.analysis.score import FoldScore, fold_position_score
 from epifold.analysis.topology import mesh_from_frame
 from epifold.io.atomic import OutputDirError, atomic_write_text
 from epifold.io.series import PVD_NAME, Frame, read_pvd
+from epifold.io.summary import LOG_NAME, SUMMARY_NAME
 from epifold.io.vtk import read_vtu
 from epifold.mesh.prism_mesh import NodeSurface, PrismMesh
 
@@ -52,9 +53,9 @@ __all__ = [
 ]
 
 FOLDS_CSV = "folds.csv"
-SUMMARY_NAME = "summary.json"
+# epifold.simulation.runner.SCENARIO_NAME; not imported from there, which would load the
+# scenario schema and the simulation stack for reading a folder
 SCENARIO_NAME = "scenario.toml"
-LOG_NAME = "log.txt"
 SECONDS_PER_HOUR = 3600.0
 RELATIVE_POSITION_DEFINITION = (
     "(x_fold - x_min) / (x_max - x_min): x of the fold's deepest apical midline point, x_min and "

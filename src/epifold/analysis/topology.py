@@ -18,7 +18,6 @@ Lengths in µm.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix

@@ -104,7 +104,7 @@ def plot_indentation_map(mesh: PrismMesh, positions: np.ndarray, detection: Fold
     mirror = _is_half(mesh)
     xy = positions[:, :2] if not mirror else np.concatenate([positions[:, :2], positions[:, :2] * [1, -1]])
     x0, x1, y0, y1 = _limits(xy)
-    left, right, bottom, top = 0.8, 1.1, 0.6, 0.45
+    left, right, bottom, top = 0.8, 1.1, 0.6, 0.75
     plot_w = width_in - left - right
     plot_h = float(np.clip(plot_w * (y1 - y0) / (x1 - x0), 1.0, 2.0 * plot_w))
     fig = _new_figure(width_in, bottom + plot_h + top)
