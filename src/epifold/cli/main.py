@@ -407,6 +407,11 @@ def import_tissuefolding(
     typer.echo(f"wrote {out}; check it with: epifold validate {out}")
 
 
+from epifold.cli.growth import app as _growth_map_app  # noqa: E402 (light: typer only)
+
+app.add_typer(_growth_map_app, name="growth-map")
+
+
 def _version_callback(value: bool) -> None:
     if value:
         from importlib.metadata import PackageNotFoundError, version

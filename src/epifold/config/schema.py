@@ -56,6 +56,9 @@ __all__ = [
     "DragOverride",
     "Drag",
     "UniformGrowth",
+    "GridGrowth",
+    "RingGrowth",
+    "CloneGrowth",
     "GrowthSource",
     "TimeSettings",
     "FixedNodes",
@@ -625,6 +628,166 @@ class UniformGrowth(_Model):
         return math.inf if self.end_s is None else self.end_s
 
 
+def _times_h_to_s(data: Any, quantity: str) -> Any:
+    """``<quantity>_h`` (a list of hours) -> ``<quantity>_s`` (a list of seconds), raw input."""
+    if not isinstance(data, dict) or f"{quantity}_h" not in data:
+        return data
+    key_h, key_s = f"{quantity}_h", f"{quantity}_s"
+    if key_s in data:
+        raise scenario_error(key_h, f"give {key_s} or {key_h}, not both")
+    out = dict(data)
+    value = out.pop(key_h)
+    if not isinstance(value, (list, tuple)) or not all(_is_number(v) for v in value):
+        raise scenario_error(key_h, f"must be a list of numbers (got {format_value(value)})")
+    out[key_s] = [float(v) * SECONDS_PER_HOUR for v in value]
+    return out
+
+
+class _WindowedGrowth(_Model):
+    """Shared keys of the growth sources after 'uniform': window and selectors."""
+
+    time_keys: ClassVar[tuple[str, ...]] = ("start", "end")
+
+    start_s: float = Field(default=0.0, description="Start of the growth window (s); or start_h (h).")
+    end_s: float | None = Field(
+        default=None, description="End of the growth window (s); or end_h (h). Omitted: no end."
+    )
+    layers: _Selector = Field(
+        default=(),
+        description="Layer names it applies to, e.g. columnar, basal_ecm, lateral_ecm, apical_actin (empty: all).",
+    )
+    compartments: _Selector = Field(default=(), description="Compartment names (empty: all).")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _check_window_raw(cls, data: Any) -> Any:
+        _check_window(data, "start", "end", start_default=0.0)
+        return data
+
+    @property
+    def end_or_inf_s(self) -> float:
+        """End of the window (s), +inf when open-ended."""
+        return math.inf if self.end_s is None else self.end_s
+
+
+class GridGrowth(_WindowedGrowth):
+    """``[[growth]]`` with ``type = "grid"``: one growth phase from a TissueFolding growth map.
+
+    Each step every selected element reads [r_x, r_y, r_z] (1/h) and θg at the relative position
+    of its centre in the tissue's xy bounding box (spec section 2.4), bilinearly ('linear') or
+    from the nearest grid corner ('step'); the angle is averaged only over corners of planar
+    aspect ratio >= 1.1. Several phases are several [[growth]] entries with their windows.
+    """
+
+    kind_tag: ClassVar[str] = "grid"
+
+    type: Literal["grid"] = Field(description="Growth source kind.")
+    file: DataPath = Field(
+        description="Data-relative path of the growth map (e.g. tissuefolding/growth_maps/Growth48-64hr)."
+    )
+    interpolation: Literal["linear", "step"] = Field(
+        default="linear", description="'linear' (bilinear in the 4 surrounding grid points) or 'step' (nearest corner)."
+    )
+    positions: Literal["current", "pinned"] = Field(
+        default="current",
+        description=(
+            "'current': relative positions in the current bounding box, every step; 'pinned': taken "
+            "at the first step and at pin_times, kept in between (they follow the material)."
+        ),
+    )
+    pin_times_s: Annotated[tuple[float, ...], BeforeValidator(_as_tuple)] = Field(
+        default=(),
+        description="Times (s) at which pinned positions are taken again; or pin_times_h (h). Same for every pinned map.",
+    )
+    z_range: Annotated[tuple[float, float], BeforeValidator(_as_tuple)] = Field(
+        default=(0.0, 1.0),
+        description="Only elements whose centre's relative z in the tissue height (0 basal, 1 apical) is in [z0, z1] grow.",
+    )
+    scale: float = Field(default=1.0, ge=0.0, description="All rates of the map times this factor.")
+    isotropic: bool = Field(
+        default=False, description="Replace r_x and r_y by their mean (no orientation; same area growth)."
+    )
+    volume_map: Annotated[str | None, DataPathMarker()] = Field(
+        default=None,
+        description=(
+            "Data-relative path of a cell volume map (line 1 'gridX gridY', then one value per grid "
+            "point in the growth-map order): rates times volume / mean volume of the map (Fig. S5F)."
+        ),
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _pin_hours(cls, data: Any) -> Any:
+        return _times_h_to_s(data, "pin_times")
+
+    @model_validator(mode="after")
+    def _check(self) -> "GridGrowth":
+        z0, z1 = self.z_range
+        if not (0.0 <= z0 <= z1 <= 1.0):
+            raise scenario_error("z_range", f"must be [z0, z1] with 0 <= z0 <= z1 <= 1 (got [{z0:g}, {z1:g}])")
+        if self.pin_times_s and self.positions != "pinned":
+            raise scenario_error("pin_times_s", "only with positions = 'pinned'")
+        if self.volume_map is not None and not self.volume_map:
+            raise scenario_error("volume_map", "must not be empty")
+        return self
+
+
+class RingGrowth(_WindowedGrowth):
+    """``[[growth]]`` with ``type = "ring"``: rates fading with the distance d from a centre.
+
+    r(d) = rates at d <= inner radius, falling linearly to 0 at the outer radius, 0 beyond; d is
+    measured in xy from the element's current centre (epifold's definition: the specification
+    gives no profile).
+    """
+
+    kind_tag: ClassVar[str] = "ring"
+
+    type: Literal["ring"] = Field(description="Growth source kind.")
+    centre_um: Annotated[tuple[float, float], BeforeValidator(_as_tuple)] = Field(description="Centre [x, y] (µm).")
+    inner_radius_um: float = Field(ge=0.0, description="Full rate within this distance (µm).")
+    outer_radius_um: float = Field(gt=0.0, description="No growth beyond this distance (µm); > inner radius.")
+    rates_per_h: Annotated[tuple[float, float, float], BeforeValidator(_as_tuple)] = Field(
+        description="Rates [r_x, r_y, r_z] at full strength (1/h)."
+    )
+    angle_deg: float = Field(default=0.0, description="Growth orientation about z (degrees).")
+
+    @model_validator(mode="after")
+    def _check(self) -> "RingGrowth":
+        if self.outer_radius_um <= self.inner_radius_um:
+            raise scenario_error(
+                "outer_radius_um",
+                f"must be > inner_radius_um ({self.outer_radius_um:g} <= {self.inner_radius_um:g})",
+            )
+        return self
+
+
+class CloneGrowth(_WindowedGrowth):
+    """``[[growth]]`` with ``type = "clone"``: a mutant clone growing ``multiplier`` times faster.
+
+    The clone is the set of selected elements whose reference centre lies within radius_um of
+    the centre (chosen once at the start, like TissueFolding's "induce mutant clones"). During
+    its window every other growth source's rates in those elements are multiplied.
+    """
+
+    kind_tag: ClassVar[str] = "clone"
+
+    type: Literal["clone"] = Field(description="Growth source kind.")
+    centre_um: Annotated[tuple[float, float] | None, BeforeValidator(_as_tuple)] = Field(
+        default=None, description="Clone centre [x, y] on the reference mesh (µm); or centre_rel."
+    )
+    centre_rel: Annotated[tuple[float, float] | None, BeforeValidator(_as_tuple)] = Field(
+        default=None, description="Clone centre relative to the reference xy bounding box ([0, 1] each)."
+    )
+    radius_um: float = Field(gt=0.0, description="Clone radius (µm); Fig. S6C: about 2 (4 µm across).")
+    multiplier: float = Field(ge=0.0, description="Growth-rate factor in the clone (3.0 = 300 %).")
+
+    @model_validator(mode="after")
+    def _check(self) -> "CloneGrowth":
+        if (self.centre_um is None) == (self.centre_rel is None):
+            raise scenario_error("centre_um", "give exactly one of centre_um and centre_rel")
+        return self
+
+
 def _growth_kind(value: Any) -> str | None:
     if isinstance(value, dict):
         kind = value.get("type")
@@ -634,10 +797,15 @@ def _growth_kind(value: Any) -> str | None:
 
 # A discriminated union on ``type`` so grid maps and clones join as further members.
 GrowthSource = Annotated[
-    Union[Annotated[UniformGrowth, Tag("uniform")]],
+    Union[
+        Annotated[UniformGrowth, Tag("uniform")],
+        Annotated[GridGrowth, Tag("grid")],
+        Annotated[RingGrowth, Tag("ring")],
+        Annotated[CloneGrowth, Tag("clone")],
+    ],
     Discriminator(_growth_kind, custom_error_type="growth_type", custom_error_message="unknown growth type"),
 ]
-GROWTH_TYPES: tuple[str, ...] = ("uniform",)
+GROWTH_TYPES: tuple[str, ...] = ("uniform", "grid", "ring", "clone")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -820,7 +988,7 @@ class Scenario(_Model):
     )
     drag: Drag = Field(default=Drag(), description="External viscous drag.")
     growth: Annotated[tuple[GrowthSource, ...], BeforeValidator(_as_tuple)] = Field(
-        default=(), description="Growth sources (type = 'uniform')."
+        default=(), description="Growth sources (type = 'uniform', 'grid', 'ring' or 'clone')."
     )
     time: TimeSettings = Field(default=TimeSettings(), description="Time span and step.")
     boundary: Boundary = Field(default=Boundary(), description="Boundary conditions.")
@@ -867,6 +1035,13 @@ class Scenario(_Model):
         for i, g in enumerate(self.growth):
             check(g.layers, layers, f"growth[{i}].layers", "layer")
             check(g.compartments, compartments, f"growth[{i}].compartments", "compartment")
+        pinned = [(i, g.pin_times_s) for i, g in enumerate(self.growth) if getattr(g, "positions", None) == "pinned"]
+        for i, times in pinned[1:]:
+            if times != pinned[0][1]:
+                raise scenario_error(
+                    f"growth[{i}].pin_times_s",
+                    f"every pinned grid map shares one set of pins: differs from growth[{pinned[0][0]}].pin_times_s",
+                )
         for i, o in enumerate(self.drag.compartments):
             if o.name not in compartments:
                 raise scenario_error(

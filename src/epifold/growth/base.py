@@ -25,6 +25,11 @@ class GrowthContext:
     t_end_s: float
     num_elements: int
     element_centres_rel: np.ndarray  # (E, 2) element centres relative to the xy bounding box, in [0, 1]
+    # Optional, for sources that need them (None when the caller does not provide them):
+    element_centres_um: np.ndarray | None = None  # (E, 3) current element centres (µm), e.g. ring growth
+    # (E, 2) relative positions pinned on the mesh at chosen times (growth.pinning), for grid maps
+    # that follow material points instead of the current bounding box.
+    pinned_centres_rel: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

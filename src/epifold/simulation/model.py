@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from epifold.growth.base import GrowthContext, GrowthSource
+from epifold.growth.pinning import PINNED_REL_POSITIONS_KEY
 from epifold.mesh.prism_mesh import PrismMesh
 from epifold.physics.drag import nodal_drag_coefficients
 from epifold.physics.elasticity import ElasticModel, ElementFields
@@ -174,11 +175,17 @@ class TissueModel:
         centres = positions_um[self.mesh.elements].mean(axis=1)[:, :2]
         return (centres - lo) / span
 
-    def grown(self, positions_um: np.ndarray, growth_gradients: np.ndarray, t0_s: float, t1_s: float) -> np.ndarray:
-        """Fg after growing over [t0, t1] from the configuration at t0 (eq. 15-19)."""
+    def grown(self, positions_um: np.ndarray, growth_gradients: np.ndarray, t0_s: float, t1_s: float,
+              extras=None) -> np.ndarray:
+        """Fg after growing over [t0, t1] from the configuration at t0 (eq. 15-19).
+
+        ``extras`` (TissueState.extras) supplies pinned relative positions to grid maps."""
         if not self.growth_sources:
             return growth_gradients
-        ctx = GrowthContext(t0_s, t1_s, self.mesh.num_elements, self.element_centres_relative(positions_um))
+        pinned = None if extras is None else extras.get(PINNED_REL_POSITIONS_KEY)
+        ctx = GrowthContext(t0_s, t1_s, self.mesh.num_elements, self.element_centres_relative(positions_um),
+                            element_centres_um=positions_um[self.mesh.elements].mean(axis=1),
+                            pinned_centres_rel=pinned)
         theta_z = None
         fg = growth_gradients
         for source in self.growth_sources:

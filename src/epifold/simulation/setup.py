@@ -14,13 +14,15 @@ import numpy as np
 
 from epifold.config.errors import ScenarioError
 from epifold.config.schema import FILE_MESH_LAYER, FileMesh, OutlineMesh, Scenario
-from epifold.growth import UniformGrowth
+from epifold.growth import GridGrowth, GrowthPinning, RingGrowth, ScaledGrowth, UniformGrowth, clone_mask
+from epifold.growth.grid import normalised_volume_field, relative_z_mask
+from epifold.growth.gridmap import GrowthMapError, read_growth_map, read_scalar_map
 from epifold.mesh import build_outline_mesh
 from epifold.mesh.prism_mesh import ElementPlacement, NodeSurface, PrismMesh
 from epifold.mesh.tissuefolding import read_tissuefolding_mesh
 from epifold.simulation.model import TissueModel, standard_constraints
 
-__all__ = ["build_mesh", "build_model", "element_materials", "element_drag", "growth_sources"]
+__all__ = ["build_mesh", "build_model", "element_materials", "element_drag", "growth_sources", "growth_state_updaters"]
 
 _PLACEMENT_NAMES = {ElementPlacement.APICAL: "apical", ElementPlacement.BASAL: "basal", ElementPlacement.MIDDLE: "middle"}
 
@@ -102,17 +104,25 @@ def element_drag(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") 
 
 
 def growth_sources(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -> list:
+    """The scenario's growth sources in order; clones wrap every other source (growth.clone)."""
     out = []
+    clones = []
     for i, g in enumerate(scenario.growth):
         mask = _selector_mask(mesh, source, f"growth[{i}]", g.layers, g.compartments)
+        name = f"growth[{i}]"
         if g.type == "uniform":
-            out.append(UniformGrowth(tuple(g.rates_per_h), g.angle_deg, g.start_s, g.end_or_inf_s, mask, name=f"growth[{i}]"))
+            out.append(UniformGrowth(tuple(g.rates_per_h), g.angle_deg, g.start_s, g.end_or_inf_s, mask, name=name))
+        elif g.type in ("grid", "ring", "clone"):
+            built = _extra_growth_source(scenario, mesh, source, i, g, mask)
+            (clones if g.type == "clone" else out).append(built)
         else:  # pragma: no cover - the schema admits only known types
             raise ScenarioError(source, f"unsupported growth type {g.type!r}", key=f"growth[{i}].type")
+    for clone_mask_, multiplier, start_s, end_s, name in clones:
+        out = [ScaledGrowth(s, clone_mask_, multiplier, start_s, end_s, name=f"{name}({s.name})") for s in out]
     return out
 
 
-_REGIONS = {
+_REGIONS = {_REGIONS = {
     "apical": lambda m: m.node_surface == NodeSurface.APICAL,
     "basal": lambda m: m.node_surface == NodeSurface.BASAL,
     "circumference": lambda m: m.node_on_circumference,
@@ -145,4 +155,42 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
         basal_viscosity_pa_s_per_um=basal,
         constraints=constraints,
         growth_sources=growth_sources(scenario, mesh, source),
+        state_updaters=growth_state_updaters(scenario),
     )
+
+
+def _extra_growth_source(scenario: Scenario, mesh: PrismMesh, source: str, i: int, g, mask: np.ndarray):
+    """A grid / ring source, or a clone as (mask, multiplier, start_s, end_s, name)."""
+    name = f"growth[{i}]"
+    if g.type == "ring":
+        return RingGrowth(tuple(g.centre_um), g.inner_radius_um, g.outer_radius_um, tuple(g.rates_per_h),
+                          g.angle_deg, g.start_s, g.end_or_inf_s, mask, name=name)
+    X = mesh.positions_um
+    if g.type == "clone":
+        centre = g.centre_um
+        if centre is None:
+            lo, hi = X[:, :2].min(axis=0), X[:, :2].max(axis=0)
+            centre = lo + np.asarray(g.centre_rel) * (hi - lo)
+        members = mask & clone_mask(X, mesh.elements, centre, g.radius_um)
+        if not np.any(members):
+            raise ScenarioError(source, f"the clone holds no element (no selected element centre within "
+                                f"{g.radius_um:g} µm of {tuple(float(c) for c in centre)})", key=f"{name}.radius_um")
+        return members, g.multiplier, g.start_s, g.end_or_inf_s, name
+    try:
+        growth_map = read_growth_map(scenario.data_path(g.file))
+        volume = None
+        if g.volume_map is not None:
+            volume = normalised_volume_field(read_scalar_map(scenario.data_path(g.volume_map)))
+    except (GrowthMapError, OSError, ValueError) as exc:
+        key = f"{name}.volume_map" if g.volume_map is not None and "volume" in str(exc).lower() else f"{name}.file"
+        raise ScenarioError(source, str(exc), key=key) from None
+    mask = mask & relative_z_mask(X, mesh.elements, g.z_range)
+    return GridGrowth(growth_map, g.start_s, g.end_or_inf_s, mask, interpolation=g.interpolation,
+                      pinned=g.positions == "pinned", scale=g.scale, isotropic=g.isotropic,
+                      volume_field=volume, name=name)
+
+
+def growth_state_updaters(scenario: Scenario) -> list:
+    """State updaters the growth sources need: the pinning of grid-map positions, if any map is pinned."""
+    pinned = [g for g in scenario.growth if getattr(g, "positions", None) == "pinned"]
+    return [GrowthPinning(tuple(pinned[0].pin_times_s))] if pinned else []

@@ -57,7 +57,7 @@ class StepFailedError(RuntimeError):
 
 def _substep(model: TissueModel, state: TissueState, dt: float, linear_solver, options: NewtonOptions):
     x_prev = state.positions_um
-    fg = model.grown(x_prev, state.growth_gradients, state.time_s, state.time_s + dt)
+    fg = model.grown(x_prev, state.growth_gradients, state.time_s, state.time_s + dt, extras=state.extras)
     problem = model.step_problem(x_prev, fg, dt)
     result: NewtonResult = newton_solve(problem, x_prev.reshape(-1), linear_solver=linear_solver, options=options)
     return fg, result
