@@ -17,7 +17,10 @@ from epifold.simulation.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
-NAMES = ("default", "wing_disc_fold", "uniform_disc", "bilayer_curl", "tissuefolding_48h")
+NAMES = (
+    "default", "wing_disc_fold", "uniform_disc", "bilayer_curl", "tissuefolding_48h",
+    "wing_disc_uniform", "wing_disc_experimental", "wing_disc_clone",
+)
 
 
 def example(name: str, **sections) -> Simulation:
@@ -109,6 +112,46 @@ def test_tissuefolding_48h_grows_and_lags_behind_its_growth(data_dir):
     # the apical drag (16000 Pa s/µm) holds the apical surface back: it grows, but less than Fg
     assert 1.1 < ratio < np.exp((rx + ry) * 4.0)
     assert fold_depth_um(midline_profile(sim.mesh, sim.positions_um)) > 0.5  # and bends into a bowl
+
+
+def test_wing_disc_uniform_grows_its_apical_surface(data_dir):
+    sim = example("wing_disc_uniform", time={"start_h": 48.0, "end_h": 49.0, "step_h": 0.5})
+    a0 = apical_area_um2(sim)
+    sim.run()
+    rx, ry, _ = sim.scenario.growth[0].rates_per_h
+    assert np.allclose(np.linalg.det(sim.state.growth_gradients), np.exp((rx + ry) * 1.0), rtol=1e-12)
+    assert 1.0 < apical_area_um2(sim) / a0 < np.exp((rx + ry) * 1.0)
+
+
+def map_growth_exponent(sim, source_index: int, hours: float) -> np.ndarray:
+    """(E,) tr(r) t of a grid source at the pinned positions: det Fg = exp of it."""
+    from epifold.growth.pinning import PINNED_REL_POSITIONS_KEY
+
+    src = sim.model.growth_sources[source_index]
+    src = getattr(src, "inner", src)
+    rates, _ = src.rates_and_angles(sim.state.extras[PINNED_REL_POSITIONS_KEY])
+    return rates.sum(axis=1) * hours
+
+
+def test_wing_disc_experimental_grows_by_the_first_phase_map_at_its_pins(data_dir):
+    sim = example("wing_disc_experimental", time={"start_h": 48.0, "end_h": 49.0, "step_h": 0.5})
+    assert [g.file.rsplit("/", 1)[1] for g in sim.scenario.growth] == ["Growth48-64hr", "Growth64-80hr", "Growth80-96hr"]
+    sim.run()
+    pins = sim.state.extras["growth.pinned_rel_positions"]
+    assert np.array_equal(pins, sim.model.element_centres_relative(sim.mesh.positions_um))  # taken at 48 h
+    expected = np.exp(map_growth_exponent(sim, 0, 1.0))
+    assert np.allclose(np.linalg.det(sim.state.growth_gradients), expected, rtol=1e-12)
+    assert expected.max() / expected.min() > 1.02  # the map is not uniform
+
+
+def test_wing_disc_clone_grows_three_times_as_fast(data_dir):
+    sim = example("wing_disc_clone", time={"start_h": 48.0, "end_h": 49.0, "step_h": 0.5})
+    sim.run()
+    clone = sim.model.growth_sources[0].element_mask
+    assert 2 <= clone.sum() <= 12  # a ~4 µm disc at 4 µm resolution, both rows
+    factor = np.where(clone, sim.scenario.growth[2].multiplier, 1.0)
+    expected = np.exp(factor * map_growth_exponent(sim, 0, 1.0))
+    assert np.allclose(np.linalg.det(sim.state.growth_gradients), expected, rtol=1e-12)
 
 
 def readme_python() -> str:

@@ -195,3 +195,13 @@ def test_growth_map_build_command_writes_a_readable_map(tmp_path):
     assert res.exit_code == 2 and f"{bad}:2:" in res.output
     info = CliRunner().invoke(app, ["growth-map", "info", str(out)])
     assert info.exit_code == 0 and "3 x 2 grid" in info.output
+
+
+def test_angles_are_averaged_as_axes_across_the_180_degree_seam():
+    rates = np.tile(np.array([0.1, 0.02, 0.0]), (2, 2, 1))
+    angles = np.array([[80.0, 80.0], [270.0, 270.0]])  # 270 deg is the axis of 90 deg
+    _, a = interpolate_growth_map(GrowthMap(rates, angles), np.array([[0.25, 0.5], [0.75, 0.5]]))
+    # heaviest corner 80 -> 270 taken as 90: 0.75*80 + 0.25*90; heaviest 270: 0.25*260 + 0.75*270
+    assert a[0] == pytest.approx(82.5, abs=1e-12)
+    assert a[1] == pytest.approx(267.5, abs=1e-12)
+    assert (a[1] - a[0]) % 180.0 == pytest.approx(5.0, abs=1e-12)

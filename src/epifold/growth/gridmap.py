@@ -153,7 +153,9 @@ def interpolate_growth_map(growth_map: GrowthMap, rel_xy: np.ndarray, *, method:
 
     ``method`` "linear": bilinear in the four surrounding grid points; the angle is the
     bilinear-weighted mean over the corners whose aspect ratio is >= ANISOTROPY_THRESHOLD only
-    (0 where none is). ``method`` "step": everything from the nearest of the four corners.
+    (0 where none is), each corner's angle first shifted by a multiple of 180° to within 90° of
+    the angle of the heaviest such corner (angles are axes). Where the corners' angles lie within
+    90° of each other (the usual case) this is the plain weighted mean. ``method`` "step": everything from the nearest of the four corners.
     """
     i0, f = _corners(growth_map.shape, rel_xy)
     R, A = growth_map.rates_per_h, growth_map.angles_deg
@@ -165,20 +167,20 @@ def interpolate_growth_map(growth_map: GrowthMap, rel_xy: np.ndarray, *, method:
     fx, fy = f[:, 0], f[:, 1]
     weights = np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], axis=1)  # (E, 4)
     offsets = ((0, 0), (1, 0), (0, 1), (1, 1))
-    rates = np.zeros((len(f), 3))
-    num = np.zeros(len(f))
-    den = np.zeros(len(f))
-    for k, (di, dj) in enumerate(offsets):
-        ii, jj = i0[:, 0] + di, i0[:, 1] + dj
-        r = R[ii, jj]  # (E, 3)
-        rates += weights[:, k, None] * r
-        big = np.maximum(np.abs(r[:, 0]), np.abs(r[:, 1]))
-        small = np.minimum(np.abs(r[:, 0]), np.abs(r[:, 1]))
-        oriented = big >= ANISOTROPY_THRESHOLD * small
-        oriented &= big > 0.0  # a corner without planar growth has no orientation either
-        w = np.where(oriented, weights[:, k], 0.0)
-        num += w * A[ii, jj]
-        den += w
+    corner_rates = np.stack([R[i0[:, 0] + di, i0[:, 1] + dj] for di, dj in offsets], axis=1)  # (E, 4, 3)
+    corner_angles = np.stack([A[i0[:, 0] + di, i0[:, 1] + dj] for di, dj in offsets], axis=1)  # (E, 4)
+    rates = np.einsum("ek,ekc->ec", weights, corner_rates)
+    big = np.maximum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))
+    small = np.minimum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))
+    oriented = (big >= ANISOTROPY_THRESHOLD * small) & (big > 0.0)  # no planar growth: no orientation
+    w = np.where(oriented, weights, 0.0)  # (E, 4)
+    # θg is an axis (θ and θ + 180° are the same growth; the shipped maps hold e.g. 270 and -90):
+    # bring every corner within 90° of the heaviest oriented corner before the weighted mean, so
+    # that axes across the ±90° seam average to their common axis, not to the perpendicular one.
+    ref = np.take_along_axis(corner_angles, np.argmax(w, axis=1)[:, None], axis=1)  # (E, 1)
+    aligned = ref + (corner_angles - ref + 90.0) % 180.0 - 90.0  # (E, 4), in [ref - 90, ref + 90)
+    num = np.sum(w * aligned, axis=1)
+    den = np.sum(w, axis=1)
     angles = np.divide(num, den, out=np.zeros_like(num), where=den > 0.0)
     return rates, angles
 

@@ -122,7 +122,7 @@ def growth_sources(scenario: Scenario, mesh: PrismMesh, source: str = "scenario"
     return out
 
 
-_REGIONS = {_REGIONS = {
+_REGIONS = {
     "apical": lambda m: m.node_surface == NodeSurface.APICAL,
     "basal": lambda m: m.node_surface == NodeSurface.BASAL,
     "circumference": lambda m: m.node_on_circumference,
