@@ -163,18 +163,27 @@ def test_morphogenesis_36h_numbers(modelinputs):
     assert d["drag"] == {"apical_pa_s_per_um": 16000.0, "basal_pa_s_per_um": 10.0}
     assert d["time"] == {"start_s": 0.0, "end_s": 36000.0, "step_s": 900.0}
     assert d["boundary"] == {"symmetry_y_fixed": True, "circumference_no_bending": True}
-    assert "growth" not in d  # all five are grid maps, none mapped
+    # The three columnar grid maps; the two z-only maps of the lateral ECM need that layer.
+    pinned = {"interpolation": "linear", "positions": "pinned", "pin_times_s": [57600.0, 115200.0], "layers": ["columnar"]}
+    assert d["growth"] == [
+        {"type": "grid", "file": "tissuefolding/growth_maps/Growth48-64hr", "start_s": 10.0, "end_s": 57600.0, **pinned},
+        {"type": "grid", "file": "tissuefolding/growth_maps/Growth64-80hr", "start_s": 57600.0, "end_s": 115200.0, **pinned},
+        {"type": "grid", "file": "tissuefolding/growth_maps/Growth80-96hr", "start_s": 115200.0, "end_s": 172800.0, **pinned},
+    ]
 
 
 def test_morphogenesis_36h_warning_lists_the_unmapped_options(modelinputs):
     _, warnings = convert_modelinput(modelinputs / "morphogenesis_36h.modelinput")
     w = unmapped_warning(warnings)
-    # The five grid growth functions, with their files and windows.
-    assert len(re.findall(r"growth function \d \(line \d+, type 3 grid map\)", w)) == 5
-    for name in ("Growth48-64hr", "Growth64-80hr", "Growth80-96hr", "Growth48-64hr-zOnly", "Growth64-96hr-zOnly"):
+    # The two z-only grid maps of the lateral ECM, a layer this mesh does not have, are listed;
+    # the three columnar maps and the grid options are mapped.
+    assert len(re.findall(r"growth function \d \(line \d+, type 3 grid map, its layers \(lateral_ecm\) are not in this mesh\)", w)) == 2
+    for name in ("Growth48-64hr-zOnly", "Growth64-96hr-zOnly"):
         assert f"Filename(full-path) = ../GrowthMaps/{name}," in w or f"Filename(full-path) = ../GrowthMaps/{name};" in w
+    for name in ("Growth48-64hr,", "Growth64-80hr,", "Growth80-96hr,"):
+        assert f"../GrowthMaps/{name}" not in w
     assert "InitialTime(sec) = 115200, FinalTime(sec) = 172800" in w
-    assert "GridGrowthsInterpolationType(0=step,1=linear) = 1" in w
+    assert "GridGrowthsInterpolationType" not in w and "PinningUpdateTimes" not in w
     # Explicit ECM with remodelling, actin, adhesion, node collapse.
     assert "ThereIsExplicitECM(bool) = 1" in w
     assert "ECMColumnarYoungsModulus = 1600" in w and "ECMRemodellingHalfLife(hour) = 8.0" in w
@@ -216,14 +225,21 @@ def test_every_option_is_mapped_or_listed(modelinputs):
 
 def test_paperversion_growth_functions_and_time(modelinputs):
     d, warnings = convert_modelinput(modelinputs / "paperversion_full_options.modelinput")
-    # Its two uniform (type 1) functions apply to no columnar tissue or never start: listed, not mapped.
-    assert "growth" not in d
+    # Its two uniform (type 1) functions apply to no tissue or never start, so does its ring, one
+    # grid map never starts and one applies to nothing: listed, not mapped. The two other grid
+    # maps are mapped with the author's file paths (warned: not in the data directory).
+    assert [(g["type"], g["start_s"], g["end_s"]) for g in d["growth"]] == [("grid", 57600.0, 115200.0), ("grid", 115200.0, 172800.0)]
+    assert d["growth"][0]["file"].endswith("Growth_56-88hr_1_0_1_0_2")
+    assert sum("Growth_56-88hr_1_0_1_0_2' is a path on the author's machine" in x for x in warnings) == 1
     w = unmapped_warning(warnings)
-    assert "growth function 1 (line 105, type 1 uniform, ApplyToColumnarLayer = 0" in w
+    assert "growth function 1 (line 105, type 1 uniform, ApplyTo* all 0: applies to no tissue)" in w
     assert "MaxValue(fractionPerHour-DV,AP,AB) = 0.01444 0.01444 0.0" in w
     assert "growth function 7 (line 169, type 1 uniform, FinalTime not after InitialTime: never active)" in w
-    assert "growth function 2 (line 115, type 2 ring)" in w
-    assert len(re.findall(r"type 3 grid map", w)) == 4
+    assert "growth function 2 (line 115, type 2 ring, FinalTime not after InitialTime: never active)" in w
+    assert "growth function 3 (line 128, type 3 grid map, FinalTime not after InitialTime: never active)" in w
+    assert "growth function 6 (line 159, type 3 grid map, ApplyTo* all 0: applies to no tissue)" in w
+    # its clone's relative centre (2.05, 1.5) lies outside the tissue: listed
+    assert "cloneInformation" in w
     # SimulationLength 0 cannot be a scenario (end > start): one step, and a warning says so.
     assert d["time"] == {"start_s": 0.0, "end_s": 2.0, "step_s": 2.0}
     assert any("SimulationLength 0 s" in x and "end_s set to one step (2 s)" in x for x in warnings)
@@ -244,7 +260,7 @@ def test_uniform_growth_is_mapped(tmp_path, modelinputs):
     f = tmp_path / "uniform.modelinput"
     f.write_text(head + tail)
     d, warnings = convert_modelinput(f)
-    assert d["growth"] == [
+    assert d["growth"][:1] == [
         {
             "type": "uniform",
             "rates_per_h": [0.01444, 0.01444, 0.0],

@@ -276,6 +276,13 @@ def render_markdown() -> str:
         models = _models_in(info.annotation) or []
         is_array = _is_array(info.annotation)
         default = info.get_default(call_default_factory=True)
+        if len(models) > 1 and is_array:
+            # Arrays of alternatives selected by ``type`` ([[growth]]): one subsection per type.
+            out += [f"## `[[{name}]]`", "", _cell(info.description or ""), ""]
+            for model in models:
+                tag = getattr(model, "kind_tag", "")
+                out += _render_model(model, name, array=True, level=3, title=f"`[[{name}]]` with `type = \"{tag}\"`")
+            continue
         if len(models) > 1:
             # Alternatives (the mesh): one subsection each, named by the key that selects it.
             out += [f"## `[{name}]`", "", _cell(info.description or ""), ""]

@@ -40,7 +40,8 @@ __all__ = [
 ]
 
 #: TissueFolding's GrowthFunctionType code of uniform growth (MaxValue + Angle, no centre), as
-#: in paperversion_full_options.modelinput; 2 is a ring (Centre, radii), 3 a grid growth map.
+#: in paperversion_full_options.modelinput; 2 is a ring (Centre, radii), 3 a grid growth map;
+#: all three are mapped (epifold.growth).
 UNIFORM_GROWTH_TYPE = 1
 _GROWTH_TYPE_NAMES = {1: "uniform", 2: "ring", 3: "grid map"}
 
@@ -360,8 +361,10 @@ class _Converter:
         self.map_materials()
         self.map_drag()
         self.map_growth()
+        self.map_clones()
         self.map_boundary()
         self.map_output()
+        self.finish_growth()
         self.collect_unmapped()
         warnings = list(self.warnings)
         if self.defaults_used:
@@ -483,6 +486,7 @@ class _Converter:
             return
         self.take(s.get("NumberofGrowthFunctions"))
         growth: list[dict[str, Any]] = []
+        self.growth_blocks: list[tuple[str, ModelInputBlock, dict[str, Any]]] = []
         has_grid = False
         for block in s.blocks:
             kind_entry = block.get("GrowthFunctionType")
@@ -491,49 +495,177 @@ class _Converter:
             title = f"GrowthOptions growth function {block.index} (line {block.line}, type {kind} {label}"
             if kind == 3:
                 has_grid = True
-            if kind != UNIFORM_GROWTH_TYPE:
+            if kind not in (UNIFORM_GROWTH_TYPE, 2, 3):
                 self.unmapped.append((title + ")", list(block.entries)))
                 continue
             start = block.get("InitialTime")
             end = block.get("FinalTime")
-            rates = block.get("MaxValue")
-            angle = block.get("Angle")
-            columnar = block.get("ApplyToColumnarLayer")
-            if start is None or end is None or rates is None:
-                raise kind_entry.error("uniform growth needs InitialTime, FinalTime and MaxValue")
+            if start is None or end is None:
+                raise kind_entry.error(f"{label} growth needs InitialTime and FinalTime")
             start_s, end_s = _seconds(start), _seconds(end)
-            applies = columnar is not None and columnar.bool()
             if end_s <= start_s:
                 self.unmapped.append((title + ", FinalTime not after InitialTime: never active)", list(block.entries)))
                 continue
-            if not applies:
-                self.unmapped.append((title + ", ApplyToColumnarLayer = 0: applies to no epifold tissue)", list(block.entries)))
+            targets = self.growth_targets(block)
+            if not targets:
+                self.unmapped.append((title + ", ApplyTo* all 0: applies to no tissue)", list(block.entries)))
                 continue
-            item: dict[str, Any] = {
-                "type": "uniform",
-                "rates_per_h": _rates_per_h(rates),
-                "angle_deg": angle.float() if angle is not None else 0.0,
-                "start_s": start_s,
-                "end_s": end_s,
-                "layers": ["columnar"],
-            }
-            growth.append(item)
-            for e in (kind_entry, start, end, rates, angle, columnar):
+            item: dict[str, Any] = {"type": {1: "uniform", 2: "ring", 3: "grid"}[kind]}
+            if kind == 3:
+                item.update(self.grid_growth_item(block, kind_entry, s))
+            else:
+                rates = block.get("MaxValue")
+                if rates is None:
+                    raise kind_entry.error(f"{label} growth needs MaxValue")
+                angle = block.get("Angle")
+                if kind == 2:
+                    item.update(self.ring_growth_item(block, kind_entry))
+                item["rates_per_h"] = _rates_per_h(rates)
+                item["angle_deg"] = angle.float() if angle is not None else 0.0
+                self.take(rates)
+                self.take(angle)
+            item.update({"start_s": start_s, "end_s": end_s, "layers": targets})
+            for e in (kind_entry, start, end):
                 self.take(e)
-            for e in block.entries:
-                if e.name in ("ApplyToPeripodialMembrane", "ApplyToBasalECM", "ApplyToLateralECM"):
-                    self.take_if(e, (0.0,))  # targets epifold lacks; listed below when set
-                elif e.name == "zRange":
-                    self.take_if_range(e)
-            leftover = [e for e in block.entries if e.ident not in self.consumed]
-            if leftover:
-                self.unmapped.append((title + f", mapped to growth[{len(growth) - 1}] without these)", leftover))
+            growth.append(item)
+            self.growth_blocks.append((title, block, item))
         if not has_grid:
             # Grid-map options only matter with grid growth functions.
             for key in ("GridGrowthsPinnedOnInitialMesh", "PinningUpdateTimes", "GridGrowthsInterpolationType"):
                 self.take(s.get(key))
         if growth:
             self.scenario["growth"] = growth
+
+    #: TissueFolding ApplyTo* flags and the layer names (contract between branches) they select.
+    _GROWTH_TARGETS = {
+        "ApplyToColumnarLayer": "columnar",
+        "ApplyToBasalECM": "basal_ecm",
+        "ApplyToLateralECM": "lateral_ecm",
+        "ApplyToPeripodialMembrane": None,  # epifold has no peripodial membrane
+    }
+
+    def growth_targets(self, block: ModelInputBlock) -> list[str]:
+        """Layer names the block's set ApplyTo* flags select (flags at 0 consumed; peripodial left)."""
+        layers = []
+        for e in block.entries:
+            if e.name in self._GROWTH_TARGETS:
+                if not e.bool():
+                    self.take(e)
+                elif self._GROWTH_TARGETS[e.name] is not None:
+                    layers.append(self._GROWTH_TARGETS[e.name])
+        return layers
+
+    def ring_growth_item(self, block: ModelInputBlock, kind_entry: ModelInputEntry) -> dict[str, Any]:
+        centre, inner, outer = block.get("Centre"), block.get("InnerRadius"), block.get("OuterRadius")
+        if centre is None or inner is None or outer is None:
+            raise kind_entry.error("ring growth needs Centre, InnerRadius and OuterRadius")
+        for e in (centre, inner, outer):
+            self.take(e)
+        return {"centre_um": list(centre.floats(2)), "inner_radius_um": inner.float(), "outer_radius_um": outer.float()}
+
+    def grid_growth_item(self, block: ModelInputBlock, kind_entry: ModelInputEntry, section) -> dict[str, Any]:
+        file_entry = block.get("Filename")
+        if file_entry is None:
+            raise kind_entry.error("grid growth needs Filename")
+        self.take(file_entry)
+        item: dict[str, Any] = {"file": self.data_file(file_entry, "tissuefolding/growth_maps")}
+        interp = self.take(section.get("GridGrowthsInterpolationType"))
+        if interp is not None:
+            if interp.int() not in (0, 1):
+                raise interp.error(f"must be 0 (step) or 1 (linear), got {interp.int()}")
+            item["interpolation"] = "linear" if interp.int() == 1 else "step"
+        pinned = self.take(section.get("GridGrowthsPinnedOnInitialMesh"))
+        if pinned is not None and pinned.bool():
+            item["positions"] = "pinned"
+            times = self.take(section.get("PinningUpdateTimes"))
+            if times is not None:
+                count = times.int(0)
+                values = times.floats(count + 1)[1:]
+                unit = (times.annotation or "").lower()
+                scale = 3600.0 if "hour" in unit or "(hr" in unit else 1.0
+                item["pin_times_s"] = [v * scale for v in values]
+        elif pinned is not None:
+            self.take(section.get("PinningUpdateTimes"))  # only used when pinned
+        z = block.get("zRange")
+        if z is not None:
+            z0, z1 = z.floats(2)
+            self.take(z)
+            if not (z0 <= 0.0 and z1 >= 1.0):
+                item["z_range"] = [z0, z1]
+        return item
+
+    def data_file(self, entry: ModelInputEntry, folder: str) -> str:
+        """``folder/<basename>`` when the data directory has it, else the path as written (warned)."""
+        written = entry.string()
+        base = Path(written.replace("\\", "/")).name
+        candidate = f"{folder}/{base}"
+        root = find_data_dir(self.data_dir)
+        if root is not None and (root / candidate).is_file():
+            return candidate
+        self.warnings.append(
+            f"{self.basename}:{entry.line}: {entry.name} '{written}' is a path on the author's machine "
+            f"and {candidate} is not in the data directory: kept as is"
+        )
+        return written
+
+    def map_clones(self) -> None:
+        s = self.section("MutationOptions")
+        if s is None:
+            return
+        count = s.get("numberOfClones")
+        info = s.get("cloneInformation")
+        n = count.int() if count is not None else 0
+        if n == 0:
+            self.take(count)
+            self.take(info)
+            return
+        if info is None:
+            raise count.error(f"{n} clone(s) but no cloneInformation")
+        values = info.floats(5 * n)
+        clones = []
+        for k in range(n):
+            rel_x, rel_y, radius, absolute, value = values[5 * k : 5 * k + 5]
+            if absolute != 0.0 or not (0.0 <= rel_x <= 1.0 and 0.0 <= rel_y <= 1.0) or radius <= 0.0:
+                return  # absolute clone rates or a centre outside the tissue: listed as unmapped
+            clones.append({"type": "clone", "centre_rel": [rel_x, rel_y], "radius_um": radius, "multiplier": value})
+        self.take(count)
+        self.take(info)
+        self.scenario.setdefault("growth", []).extend(clones)
+
+    def finish_growth(self) -> None:
+        """Drop growth targets (layers) the scenario's mesh lacks, listing their flags as unmapped."""
+        if not getattr(self, "growth_blocks", None):
+            return
+        from pydantic import TypeAdapter
+
+        from epifold.config.schema import FILE_MESH_LAYER, MeshSpec
+
+        try:
+            known = set(TypeAdapter(MeshSpec).validate_python(self.scenario["mesh"]).layer_names)
+        except Exception:  # an invalid mesh section is reported by the scenario validation
+            known = {FILE_MESH_LAYER}
+        flag_of = {v: k for k, v in self._GROWTH_TARGETS.items() if v is not None}
+        kept = []
+        for title, block, item in self.growth_blocks:
+            missing = [layer for layer in item["layers"] if layer not in known]
+            item["layers"] = [layer for layer in item["layers"] if layer in known]
+            for layer in item["layers"]:
+                self.take(block.get(flag_of[layer]))
+            if not item["layers"]:
+                self.unmapped.append((title + f", its layers ({', '.join(missing)}) are not in this mesh)", list(block.entries)))
+                for e in block.entries:
+                    self.consumed.discard(e.ident)
+                continue
+            kept.append(item)
+            leftover = [e for e in block.entries if e.ident not in self.consumed]
+            if leftover:
+                index = len(kept) - 1
+                self.unmapped.append((title + f", mapped to growth[{index}] without these)", leftover))
+        clones = [g for g in self.scenario.get("growth", []) if g["type"] == "clone"]
+        if kept or clones:
+            self.scenario["growth"] = kept + clones
+        else:
+            self.scenario.pop("growth", None)
 
     def take_if_range(self, entry: ModelInputEntry) -> None:
         # zRange 0 1 covers the whole thickness, which is what an epifold growth source does.
@@ -660,8 +792,12 @@ def convert_modelinput(
     Maps: MeshFile, symmetricInY (mesh and symmetry-line fixing), TimeStep and SimulationLength,
     YoungsModulusApical/Basal/Mid (material rules by placement) and PoissonsRatio, the disc
     proper apical/basal external viscosities, bindCircumferenceXYToBasal, NodeFixingOptions
-    surface and circumference fixes without external viscosity, uniform growth functions
-    (type 1 on the columnar layer: rates per hour, angle, window in seconds), SaveImages and
+    surface and circumference fixes without external viscosity, growth functions of type 1
+    (uniform), 2 (ring: Centre, InnerRadius, OuterRadius) and 3 (grid map: Filename found as
+    tissuefolding/growth_maps/<name> in the data directory, zRange) with their windows and
+    ApplyTo* flags as layers (columnar, basal_ecm, lateral_ecm, where the mesh has them),
+    GridGrowthsPinnedOnInitialMesh / PinningUpdateTimes / GridGrowthsInterpolationType, clones
+    of MutationOptions with a relative centre in the tissue and a fold increase, SaveImages and
     DataSaveInterval.
     """
     parsed = parse_modelinput(path)
