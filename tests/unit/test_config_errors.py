@@ -154,13 +154,18 @@ CASES = [
         id="rates-too-long",
     ),
     pytest.param(
-        "[[growth]]\ntype = 'grid'\n",
-        "key 'growth[0].type': must be one of 'uniform' (got 'grid')",
+        "[[growth]]\ntype = 'spline'\n",
+        "key 'growth[0].type': must be one of 'uniform', 'grid', 'ring', 'clone' (got 'spline')",
         id="growth-type",
     ),
     pytest.param(
+        "[[growth]]\ntype = 'grid'\n",
+        "key 'growth[0].file': required key is missing",
+        id="growth-grid-file-missing",
+    ),
+    pytest.param(
         "[[growth]]\nrates_per_h = [0.1, 0.1, 0.0]\n",
-        "key 'growth[0].type': required key is missing (one of 'uniform')",
+        "key 'growth[0].type': required key is missing (one of 'uniform', 'grid', 'ring', 'clone')",
         id="growth-type-missing",
     ),
     pytest.param(
