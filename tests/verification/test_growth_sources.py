@@ -237,3 +237,20 @@ def test_volume_field_scales_rates_and_z_range_selects_elements():
     iso = dataclasses.replace(src, isotropic=True, volume_field=None, scale=1.0)
     r2, a2 = iso.rates_and_angles(rel)
     assert np.allclose(r2[:, :2], 0.075) and np.all(a2 == 0.0)
+
+
+def test_shipped_z_only_map_grows_a_free_slab_in_z_only(tf_data):
+    from epifold.growth import read_growth_map
+
+    gm = read_growth_map(tf_data / "growth_maps" / "Growth48-64hr-zOnly")
+    mesh = slab_mesh(3, 3, 2, lx=6.0, ly=4.0, lz=2.0)
+    src = GridGrowth(gm, 0.0, 1e9, all_elements(mesh))
+    model = free_model(mesh, [src])
+    state, _ = advance(model, TissueState.initial(mesh.positions_um, mesh.num_elements), H,
+                       linear_solver=SuperLUSolver(), options=TIGHT)
+    rz = src.rates_and_angles(model.element_centres_relative(mesh.positions_um))[0][:, 2]  # (E,) 1/h
+    assert rz.min() > 0
+    expected = np.zeros((mesh.num_elements, 3, 3))
+    expected[:, 0, 0] = expected[:, 1, 1] = 1.0
+    expected[:, 2, 2] = np.exp(rz * 1.0)
+    assert np.abs(state.growth_gradients - expected).max() < 1e-12

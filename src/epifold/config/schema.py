@@ -648,6 +648,8 @@ class _WindowedGrowth(_Model):
 
     time_keys: ClassVar[tuple[str, ...]] = ("start", "end")
 
+    # Declared here so that it comes first in every subclass (each narrows it to its Literal).
+    type: str = Field(description="Growth source kind.")
     start_s: float = Field(default=0.0, description="Start of the growth window (s); or start_h (h).")
     end_s: float | None = Field(
         default=None, description="End of the growth window (s); or end_h (h). Omitted: no end."
