@@ -63,6 +63,11 @@ __all__ = [
     "SolverSettings",
     "OutputSettings",
     "AnalysisSettings",
+    "ECMSettings",
+    "ActinSettings",
+    "StiffnessSettings",
+    "ForceRelaxation",
+    "STIFFNESS_PATTERNS",
     "Scenario",
 ]
 
@@ -804,6 +809,121 @@ class AnalysisSettings(_Model):
 
 
 # ---------------------------------------------------------------------------------------------
+# [ecm], [actin], [stiffness], [[force_relaxation]]: tissue structure and mechanics (issue 4)
+
+# Layer names of the explicit layers (contract between branches; see epifold.mesh.explicit_layers).
+BASAL_ECM_LAYER, LATERAL_ECM_LAYER, APICAL_ACTIN_LAYER = "basal_ecm", "lateral_ecm", "apical_actin"
+STIFFNESS_PATTERNS = ("uniform", "apical", "midline", "apical_basal")
+
+
+class ECMSettings(_Model):
+    """``[ecm]``: an explicit basement membrane (TissueFolding's ThereIsExplicitECM).
+
+    The section switches it on. The basal-most element row becomes layer 'basal_ecm' and, with
+    ``lateral``, the other elements with a node on the circumference become 'lateral_ecm'
+    (geometry unchanged: the rows of the mesh are used as they are). Both get this material,
+    after every ``[[materials]]`` rule, and remodel with the half-life when one is given
+    (specification eq. 20-23).
+    """
+
+    time_keys: ClassVar[tuple[str, ...]] = ("remodelling_half_life",)
+
+    youngs_modulus_pa: float = Field(default=1600.0, gt=0, description="Young's modulus of the ECM (Pa).")
+    poisson_ratio: float = Field(default=0.29, gt=-1, lt=0.5, description="Poisson ratio of the ECM.")
+    lateral: bool = Field(
+        default=True, description="Also wrap the circumference in ECM (layer 'lateral_ecm', TissueFolding's AddLateralECM)."
+    )
+    remodelling_half_life_s: float | None = Field(
+        default=None,
+        gt=0,
+        description="Remodelling half-life t½ (s); or remodelling_half_life_h (h). Omitted: no remodelling.",
+    )
+
+
+class ActinSettings(_Model):
+    """``[actin]``: an explicit apical actomyosin layer (TissueFolding's ThereIsExplicitActin).
+
+    The section switches it on: the apical-most element row (outside the ECM) becomes layer
+    'apical_actin'. Without ``youngs_modulus_pa`` it keeps what the material rules give its
+    apical elements (TissueFolding's YoungsModulusApical).
+    """
+
+    youngs_modulus_pa: float | None = Field(
+        default=None, gt=0, description="Young's modulus of the actin layer (Pa); omitted: from the material rules."
+    )
+    poisson_ratio: float = Field(
+        default=0.29, gt=-1, lt=0.5, description="Poisson ratio of the actin layer (used with youngs_modulus_pa)."
+    )
+
+
+class StiffnessSettings(_Model):
+    """``[stiffness]``: stiffness heterogeneity through the thickness (Fig. S2, S4) and noise.
+
+    ``pattern`` makes material rules by element placement (apical / middle / basal row, the
+    data README's node rule), placed before the ``[[materials]]`` rules: 'uniform' gives every
+    element ``youngs_modulus_pa``; 'apical' (apical surface stiffer than the cell body, Fig. S4A)
+    gives the apical elements ``ratio`` × it; 'midline' (Fig. S2B, S4B) the middle elements;
+    'apical_basal' (Fig. S2A, S4C) the apical and the basal elements. The explicit ECM and actin
+    materials still come last.
+
+    ``noise_percent`` p multiplies the Young's modulus of every element outside the ECM layers by
+    1 + p/100 · u, with u uniform on [-1, 1] drawn per element by NumPy's default generator
+    seeded with ``noise_seed`` (so the relative spread has standard deviation p/100/√3; the same
+    seed gives the same moduli).
+    """
+
+    pattern: Literal["uniform", "apical", "midline", "apical_basal"] | None = Field(
+        default=None, description="Heterogeneity pattern; omitted: the [[materials]] rules alone."
+    )
+    youngs_modulus_pa: float | None = Field(
+        default=None, gt=0, description="Young's modulus of the rest of the tissue (Pa); needed with pattern.",
+        json_schema_extra={"rule": "given with pattern"},
+    )
+    ratio: float = Field(default=1.0, gt=0, description="Modulus of the stiffer part over the rest (dimensionless).")
+    poisson_ratio: float = Field(default=0.29, gt=-1, lt=0.5, description="Poisson ratio of the pattern's rules.")
+    noise_percent: float = Field(
+        default=0.0, ge=0, lt=100, description="Noise amplitude on Young's moduli (% of the value, uniform ±)."
+    )
+    noise_seed: int = Field(default=0, ge=0, description="Seed of the noise (same seed, same moduli).")
+
+    @model_validator(mode="after")
+    def _check_pattern(self) -> StiffnessSettings:
+        if self.pattern is not None and self.youngs_modulus_pa is None:
+            raise scenario_error("youngs_modulus_pa", f"needed with pattern = '{self.pattern}'")
+        if self.pattern is None and self.youngs_modulus_pa is not None:
+            raise scenario_error("pattern", "give a pattern with youngs_modulus_pa")
+        return self
+
+    def material_rules(self) -> tuple[MaterialRule, ...]:
+        """The pattern's material rules (empty without a pattern)."""
+        if self.pattern is None:
+            return ()
+        assert self.youngs_modulus_pa is not None
+        stiff = {"uniform": (), "apical": ("apical",), "midline": ("middle",), "apical_basal": ("apical", "basal")}
+        rules = [MaterialRule(youngs_modulus_pa=self.youngs_modulus_pa, poisson_ratio=self.poisson_ratio)]
+        if stiff[self.pattern]:
+            rules.append(
+                MaterialRule(
+                    placements=stiff[self.pattern],
+                    youngs_modulus_pa=self.ratio * self.youngs_modulus_pa,
+                    poisson_ratio=self.poisson_ratio,
+                )
+            )
+        return tuple(rules)
+
+
+class ForceRelaxation(_Model):
+    """``[[force_relaxation]]``: at this time all accumulated elastic strain is absorbed into the
+    reference (Fg ← Fe·Fg), leaving the tissue stress-free in its current shape (Fig. S6B)."""
+
+    time_keys: ClassVar[tuple[str, ...]] = ("time",)
+
+    time_s: float = Field(
+        description="Time of the relaxation (s); or time_h (h). Applied at the first step starting at or after it."
+    )
+
+
+# ---------------------------------------------------------------------------------------------
 # The scenario
 
 
@@ -814,8 +934,10 @@ class Scenario(_Model):
     mesh: MeshSpec = Field(description="The tissue mesh: generated from an outline, or read from a file.")
     materials: Annotated[tuple[MaterialRule, ...], BeforeValidator(_as_tuple)] = Field(
         default=_DEFAULT_MATERIALS,
-        min_length=1,
-        description="Material rules, applied in order; later ones override earlier ones.",
+        description=(
+            "Material rules, applied in order; later ones override earlier ones. With a "
+            "[stiffness] pattern they follow its rules and default to none."
+        ),
         json_schema_extra={"rule": "every layer × compartment × placement gets a material"},
     )
     drag: Drag = Field(default=Drag(), description="External viscous drag.")
@@ -827,6 +949,14 @@ class Scenario(_Model):
     solver: SolverSettings = Field(default=SolverSettings(), description="Solver settings.")
     output: OutputSettings = Field(default=OutputSettings(), description="Outputs.")
     analysis: AnalysisSettings = Field(default=AnalysisSettings(), description="Fold detection.")
+    ecm: ECMSettings | None = Field(default=None, description="Explicit basement membrane (omitted: none).")
+    actin: ActinSettings | None = Field(default=None, description="Explicit apical actin layer (omitted: none).")
+    stiffness: StiffnessSettings = Field(
+        default=StiffnessSettings(), description="Stiffness heterogeneity pattern and noise."
+    )
+    force_relaxation: Annotated[tuple[ForceRelaxation, ...], BeforeValidator(_as_tuple)] = Field(
+        default=(), description="Force-relaxation events."
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -848,9 +978,53 @@ class Scenario(_Model):
             data = {**data, "boundary": {**boundary, "symmetry_y_fixed": half}}
         return data
 
+    @property
+    def layer_names(self) -> tuple[str, ...]:
+        """Layer names of the built mesh: the mesh's, plus the explicit ECM / actin layers."""
+        names = list(self.mesh.layer_names)
+        if self.ecm is not None and BASAL_ECM_LAYER not in names:
+            names.insert(0, BASAL_ECM_LAYER)
+        if self.ecm is not None and self.ecm.lateral and LATERAL_ECM_LAYER not in names:
+            names.insert(names.index(BASAL_ECM_LAYER) + 1, LATERAL_ECM_LAYER)
+        if self.actin is not None and APICAL_ACTIN_LAYER not in names:
+            names.append(APICAL_ACTIN_LAYER)
+        return tuple(names)
+
+    def material_rules(self) -> tuple[MaterialRule, ...]:
+        """All material rules in the order they apply: the [stiffness] pattern, the
+        [[materials]] (their defaults only without a pattern), then the explicit ECM and actin."""
+        rules = [*self.stiffness.material_rules(), *self.materials]
+        if self.ecm is not None:
+            ecm_layers = (BASAL_ECM_LAYER, LATERAL_ECM_LAYER) if self.ecm.lateral else (BASAL_ECM_LAYER,)
+            rules.append(
+                MaterialRule(layers=ecm_layers, youngs_modulus_pa=self.ecm.youngs_modulus_pa, poisson_ratio=self.ecm.poisson_ratio)
+            )
+        if self.actin is not None and self.actin.youngs_modulus_pa is not None:
+            rules.append(
+                MaterialRule(
+                    layers=(APICAL_ACTIN_LAYER,),
+                    youngs_modulus_pa=self.actin.youngs_modulus_pa,
+                    poisson_ratio=self.actin.poisson_ratio,
+                )
+            )
+        return tuple(rules)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _pattern_replaces_default_materials(cls, data: Any) -> Any:
+        # With a [stiffness] pattern the default material rules would override it: they default
+        # to none instead (decided on the raw input, so a dumped scenario reloads the same).
+        if not isinstance(data, dict) or "materials" in data:
+            return data
+        stiffness = data.get("stiffness")
+        pattern = stiffness.get("pattern") if isinstance(stiffness, dict) else getattr(stiffness, "pattern", None)
+        return {**data, "materials": ()} if pattern is not None else data
+
     @model_validator(mode="after")
     def _check_references(self) -> Scenario:
-        layers = self.mesh.layer_names
+        if not self.materials and self.stiffness.pattern is None:
+            raise scenario_error("materials", "give at least one material rule (or a [stiffness] pattern)")
+        layers = self.layer_names
         compartments = self.mesh.compartment_names
 
         def check(names: tuple[str, ...], known: tuple[str, ...], key: str, what: str) -> None:
@@ -874,13 +1048,17 @@ class Scenario(_Model):
                     f"unknown compartment '{o.name}' (defined: {', '.join(compartments)})",
                 )
 
-        placements = self.mesh.layer_placements()
+        placements = {
+            BASAL_ECM_LAYER: ("basal",), LATERAL_ECM_LAYER: PLACEMENTS, APICAL_ACTIN_LAYER: ("apical",),
+            **self.mesh.layer_placements(),
+        }
+        rules = self.material_rules()
         for layer in layers:
             for compartment in compartments:
                 for placement in placements[layer]:
                     if not any(
                         r.matches(layer=layer, compartment=compartment, placement=placement)
-                        for r in self.materials
+                        for r in rules
                     ):
                         raise scenario_error(
                             "materials",

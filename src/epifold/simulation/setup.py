@@ -17,16 +17,34 @@ from epifold.config.schema import FILE_MESH_LAYER, FileMesh, OutlineMesh, Scenar
 from epifold.growth import UniformGrowth
 from epifold.mesh import build_outline_mesh
 from epifold.mesh.prism_mesh import ElementPlacement, NodeSurface, PrismMesh
+from epifold.mesh.explicit_layers import ECM_LAYERS, assign_explicit_layers
 from epifold.mesh.tissuefolding import read_tissuefolding_mesh
 from epifold.simulation.model import TissueModel, standard_constraints
+from epifold.simulation.remodelling import ECMRemodelling, ForceRelaxation
 
-__all__ = ["build_mesh", "build_model", "element_materials", "element_drag", "growth_sources"]
+__all__ = ["build_mesh", "build_model", "element_materials", "element_drag", "growth_sources", "state_updaters"]
 
 _PLACEMENT_NAMES = {ElementPlacement.APICAL: "apical", ElementPlacement.BASAL: "basal", ElementPlacement.MIDDLE: "middle"}
 
 
 def build_mesh(scenario: Scenario, *, data_dir: str | os.PathLike | None = None) -> PrismMesh:
-    """The mesh the scenario describes (generated from an outline, or read from a file)."""
+    """The mesh the scenario describes (generated from an outline, or read from a file), with
+    the explicit ECM / actin layers of [ecm] / [actin] (epifold.mesh.explicit_layers)."""
+    mesh = _build_plain_mesh(scenario, data_dir=data_dir)
+    if scenario.ecm is None and scenario.actin is None:
+        return mesh
+    try:
+        return assign_explicit_layers(
+            mesh,
+            basal_ecm=scenario.ecm is not None,
+            lateral_ecm=scenario.ecm is not None and scenario.ecm.lateral,
+            apical_actin=scenario.actin is not None,
+        )
+    except ValueError as exc:
+        raise ScenarioError(mesh.source, str(exc), key="ecm" if scenario.ecm is not None else "actin") from None
+
+
+def _build_plain_mesh(scenario: Scenario, *, data_dir: str | os.PathLike | None = None) -> PrismMesh:
     spec = scenario.mesh
     data_dir = data_dir or scenario.scenario.data_dir
     compartments = [(c.name, c.x_rel_max) for c in spec.compartments]
@@ -72,7 +90,8 @@ def element_materials(scenario: Scenario, mesh: PrismMesh, source: str = "scenar
     """(E,) Young's modulus (Pa) and Poisson ratio from the ordered material rules."""
     E = np.full(mesh.num_elements, np.nan)
     nu = np.full(mesh.num_elements, np.nan)
-    for i, rule in enumerate(scenario.materials):
+    # [stiffness] pattern rules, [[materials]], then the [ecm] / [actin] rules (Scenario.material_rules)
+    for i, rule in enumerate(scenario.material_rules()):
         m = _selector_mask(mesh, source, f"materials[{i}]", rule.layers, rule.compartments, rule.placements)
         E[m] = rule.youngs_modulus_pa
         nu[m] = rule.poisson_ratio
@@ -85,6 +104,12 @@ def element_materials(scenario: Scenario, mesh: PrismMesh, source: str = "scenar
             f"{', '.join(layers)}); add a rule without selectors first as the default",
             key="materials",
         )
+    noise = scenario.stiffness.noise_percent
+    if noise > 0:
+        # uniform ±noise % per element outside the ECM (distribution in StiffnessSettings' docstring)
+        u = np.random.default_rng(scenario.stiffness.noise_seed).uniform(-1.0, 1.0, mesh.num_elements)
+        noisy = ~np.isin(mesh.element_layer, [k for k, n in enumerate(mesh.layer_names) if n in ECM_LAYERS])
+        E = np.where(noisy, E * (1.0 + noise / 100.0 * u), E)
     return E, nu
 
 
@@ -145,4 +170,16 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
         basal_viscosity_pa_s_per_um=basal,
         constraints=constraints,
         growth_sources=growth_sources(scenario, mesh, source),
+        state_updaters=state_updaters(scenario, mesh),
     )
+
+
+def state_updaters(scenario: Scenario, mesh: PrismMesh) -> list:
+    """Force relaxation events, then ECM remodelling (both before each step's solve)."""
+    out: list = []
+    if scenario.force_relaxation:
+        out.append(ForceRelaxation(tuple(sorted(r.time_s for r in scenario.force_relaxation))))
+    if scenario.ecm is not None and scenario.ecm.remodelling_half_life_s is not None:
+        mask = np.isin(mesh.element_layer, [k for k, n in enumerate(mesh.layer_names) if n in ECM_LAYERS])
+        out.append(ECMRemodelling(mask, scenario.ecm.remodelling_half_life_s))
+    return out
