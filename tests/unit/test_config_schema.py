@@ -238,4 +238,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "9dba90286ed540aa63d78f04fb755c107755f5d43e6db58c77d92aae83b8fc95"
+EXPECTED_MINIMAL_HASH = "7cfb8ba88000fd16bc43763afb0d776e8c5609fd3f04387eea10179088f5b1b3"

@@ -175,10 +175,8 @@ def test_morphogenesis_36h_warning_lists_the_unmapped_options(modelinputs):
         assert f"Filename(full-path) = ../GrowthMaps/{name}," in w or f"Filename(full-path) = ../GrowthMaps/{name};" in w
     assert "InitialTime(sec) = 115200, FinalTime(sec) = 172800" in w
     assert "GridGrowthsInterpolationType(0=step,1=linear) = 1" in w
-    # Explicit ECM with remodelling, actin, adhesion, node collapse.
-    assert "ThereIsExplicitECM(bool) = 1" in w
-    assert "ECMColumnarYoungsModulus = 1600" in w and "ECMRemodellingHalfLife(hour) = 8.0" in w
-    assert "ThereIsExplicitActin(bool) = 1" in w
+    # Adhesion, node collapse (explicit ECM and actin are mapped: [ecm], [actin]).
+    assert "ThereIsExplicitECM" not in w and "ECMColumnarYoungsModulus" not in w and "ThereIsExplicitActin" not in w
     assert "ThereIsAdhesion(bool) = 1" in w and "CollapseNodesOnAdhesion(bool) = 1" in w
     assert "ThereIsNodeCollapse(bool) = 1" in w
     assert "ImagesSaveDirectory(relative_path_to_od) = ./ScreenShots/" in w
@@ -201,6 +199,8 @@ def test_every_option_is_mapped_or_listed(modelinputs):
         "FixBasalExtVisc", "CircumferenceFix", "FixCircWithExtVisc", "ApicCircumFix", "FixApicCircWithExtVisc",
         "BasalCircumFix", "FixBasalCircWithExtVisc", "LinkerApicCircumFix", "FixLinkerApicCircWithExtVisc",
         "LinkerBasalCircumFix", "FixLinkerBasalCircWithExtVisc", "NotumFix", "FixNotumExtVisc",
+        "ThereIsExplicitECM", "ECMRemodellingHalfLife", "ECMColumnarYoungsModulus", "ECMPeripodialYoungsModulus",
+        "AddLateralECM", "ThereIsExplicitActin",
     }
     for name in NAMES:
         m = parse_modelinput(modelinputs / f"{name}.modelinput")
@@ -229,7 +229,7 @@ def test_paperversion_growth_functions_and_time(modelinputs):
     assert any("SimulationLength 0 s" in x and "end_s set to one step (2 s)" in x for x in warnings)
     # Everything else of this everything-file is listed.
     for option in ("bindEllipses(bool,nFunctions) = 1 2", "StretcherAttached(bool) = 0", "numberOfClones(int) = 1",
-                   "ThereIsExplicitECM(bool) = 1", "ECMRemodellingHalfLife(hour) = 1.0", "PipetteAspitarionActive(bool) = 0",
+                   "LateralECMThickness(microns) = 0.2", "PipetteAspitarionActive(bool) = 0",
                    "MarkerEllipseXCenters(fractionOfTissueSize) = -0.1 0.35"):
         assert option in w
 
@@ -286,7 +286,9 @@ def test_pipette_fixed_basal_surface_and_noise(modelinputs):
     d, warnings = convert_modelinput(modelinputs / "pipette.modelinput")
     assert d["boundary"]["fixed_nodes"] == [{"region": "basal", "axes": ["x", "y", "z"]}]
     w = unmapped_warning(warnings)
-    assert "Noise(%-int) = 20 (line 30, after YoungsModulusApical, YoungsModulusBasal, YoungsModulusMid)" in w
+    # the Young's modulus noise is mapped ([stiffness] noise_percent)
+    assert d["stiffness"] == {"noise_percent": 20.0, "noise_seed": 0}
+    assert "Noise(%-int) = 20 (line 30, after YoungsModulusApical, YoungsModulusBasal, YoungsModulusMid)" not in w
     assert "PipetteAspitarionActive(bool) = 1" in w and "Pressures(Pa) = 300 600" in w
 
 

@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 # Bump when the meaning of a resolved scenario changes, so old hashes stop matching.
-_HASH_VERSION = "epifold-scenario/3"  # 2: solver.update_criterion, 3: mesh.on_reference_mismatch
+_HASH_VERSION = "epifold-scenario/4"  # 2: solver.update_criterion, 3: mesh.on_reference_mismatch, 4: ecm, actin, stiffness, force_relaxation
 
 
 # ---------------------------------------------------------------------------------------------

@@ -828,6 +828,10 @@ class ECMSettings(_Model):
 
     time_keys: ClassVar[tuple[str, ...]] = ("remodelling_half_life",)
 
+    enabled: bool = Field(
+        default=True,
+        description="Explicit ECM on (true when the section is given; a scenario without [ecm] has false).",
+    )
     youngs_modulus_pa: float = Field(default=1600.0, gt=0, description="Young's modulus of the ECM (Pa).")
     poisson_ratio: float = Field(default=0.29, gt=-1, lt=0.5, description="Poisson ratio of the ECM.")
     lateral: bool = Field(
@@ -848,6 +852,10 @@ class ActinSettings(_Model):
     apical elements (TissueFolding's YoungsModulusApical).
     """
 
+    enabled: bool = Field(
+        default=True,
+        description="Explicit actin layer on (true when the section is given; a scenario without [actin] has false).",
+    )
     youngs_modulus_pa: float | None = Field(
         default=None, gt=0, description="Young's modulus of the actin layer (Pa); omitted: from the material rules."
     )
@@ -949,8 +957,8 @@ class Scenario(_Model):
     solver: SolverSettings = Field(default=SolverSettings(), description="Solver settings.")
     output: OutputSettings = Field(default=OutputSettings(), description="Outputs.")
     analysis: AnalysisSettings = Field(default=AnalysisSettings(), description="Fold detection.")
-    ecm: ECMSettings | None = Field(default=None, description="Explicit basement membrane (omitted: none).")
-    actin: ActinSettings | None = Field(default=None, description="Explicit apical actin layer (omitted: none).")
+    ecm: ECMSettings = Field(default=ECMSettings(enabled=False), description="Explicit basement membrane (omitted: none).")
+    actin: ActinSettings = Field(default=ActinSettings(enabled=False), description="Explicit apical actin layer (omitted: none).")
     stiffness: StiffnessSettings = Field(
         default=StiffnessSettings(), description="Stiffness heterogeneity pattern and noise."
     )
@@ -982,11 +990,11 @@ class Scenario(_Model):
     def layer_names(self) -> tuple[str, ...]:
         """Layer names of the built mesh: the mesh's, plus the explicit ECM / actin layers."""
         names = list(self.mesh.layer_names)
-        if self.ecm is not None and BASAL_ECM_LAYER not in names:
+        if self.ecm.enabled and BASAL_ECM_LAYER not in names:
             names.insert(0, BASAL_ECM_LAYER)
-        if self.ecm is not None and self.ecm.lateral and LATERAL_ECM_LAYER not in names:
+        if self.ecm.enabled and self.ecm.lateral and LATERAL_ECM_LAYER not in names:
             names.insert(names.index(BASAL_ECM_LAYER) + 1, LATERAL_ECM_LAYER)
-        if self.actin is not None and APICAL_ACTIN_LAYER not in names:
+        if self.actin.enabled and APICAL_ACTIN_LAYER not in names:
             names.append(APICAL_ACTIN_LAYER)
         return tuple(names)
 
@@ -994,12 +1002,12 @@ class Scenario(_Model):
         """All material rules in the order they apply: the [stiffness] pattern, the
         [[materials]] (their defaults only without a pattern), then the explicit ECM and actin."""
         rules = [*self.stiffness.material_rules(), *self.materials]
-        if self.ecm is not None:
+        if self.ecm.enabled:
             ecm_layers = (BASAL_ECM_LAYER, LATERAL_ECM_LAYER) if self.ecm.lateral else (BASAL_ECM_LAYER,)
             rules.append(
                 MaterialRule(layers=ecm_layers, youngs_modulus_pa=self.ecm.youngs_modulus_pa, poisson_ratio=self.ecm.poisson_ratio)
             )
-        if self.actin is not None and self.actin.youngs_modulus_pa is not None:
+        if self.actin.enabled and self.actin.youngs_modulus_pa is not None:
             rules.append(
                 MaterialRule(
                     layers=(APICAL_ACTIN_LAYER,),

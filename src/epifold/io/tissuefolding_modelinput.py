@@ -358,6 +358,7 @@ class _Converter:
         self.map_mesh()
         self.map_time()
         self.map_materials()
+        self.map_ecm_and_actin()
         self.map_drag()
         self.map_growth()
         self.map_boundary()
@@ -455,9 +456,49 @@ class _Converter:
             {"placements": ["apical"], "youngs_modulus_pa": e_apical.float(), "poisson_ratio": poisson},
         ]
         for e in s.entries:
+            if e.name == "Noise" and e.line == e_mid.line and e.float() > 0:
+                # Young's modulus noise (% of the value): epifold's [stiffness] noise, uniform ±%.
+                self.take(e)
+                self.scenario["stiffness"] = {"noise_percent": e.float(), "noise_seed": 0}
+                self.defaults_used.append("Young's modulus Noise: epifold's noise_seed 0 (uniform ± %)")
             # No noise and no internal viscosity is what epifold does.
-            if e.name == "Noise" or e.name in ("ApicalViscosity", "BasalViscosity", "MidLineViscosity"):
+            elif e.name == "Noise" or e.name in ("ApicalViscosity", "BasalViscosity", "MidLineViscosity"):
                 self.take_if(e, (0.0,))
+
+    def map_ecm_and_actin(self) -> None:
+        """ExplicitECMOptions -> [ecm], ExplicitActinOptions -> [actin] (layers by element
+        placement, as ThereIsExplicitECM / ThereIsExplicitActin select them)."""
+        s = self.section("ExplicitECMOptions")
+        on = self.take(s.get("ThereIsExplicitECM")) if s else None
+        if on is not None and on.bool():
+            ecm: dict[str, Any] = {}
+            modulus = self.take(s.get("ECMColumnarYoungsModulus"))
+            if modulus is not None:
+                ecm["youngs_modulus_pa"] = modulus.float()
+            else:
+                self.defaults_used.append("ECMColumnarYoungsModulus absent: ecm.youngs_modulus_pa 1600 Pa")
+            half_life = self.take(s.get("ECMRemodellingHalfLife"))
+            if half_life is not None and half_life.float() > 0:
+                ecm["remodelling_half_life_s"] = _seconds(half_life)
+            lateral = self.take(s.get("AddLateralECM"))
+            # Absent (as in morphogenesis_36h, whose lateral ECM grows in z): a lateral ECM.
+            ecm["lateral"] = lateral.bool() if lateral is not None else True
+            if self.section("PeripodialMembraneParameters") is None or not self._peripodial_on():
+                self.take(s.get("ECMPeripodialYoungsModulus"))  # no peripodial membrane: no effect
+            ecm["poisson_ratio"] = self.scenario.get("materials", [{}])[0].get("poisson_ratio", 0.29)
+            self.scenario["ecm"] = ecm
+        elif on is not None:
+            for e in s.entries:  # options of an ECM that is off
+                self.take(e)
+        a = self.section("ExplicitActinOptions")
+        actin = self.take(a.get("ThereIsExplicitActin")) if a else None
+        if actin is not None and actin.bool():
+            self.scenario["actin"] = {}
+
+    def _peripodial_on(self) -> bool:
+        p = self.section("PeripodialMembraneParameters")
+        entry = p.get("AddPeripodialMembrane") if p else None
+        return entry is not None and entry.bool()
 
     def map_drag(self) -> None:
         s = self.section("ExternalViscositySetup")
@@ -658,7 +699,9 @@ def convert_modelinput(
         every option not mapped, with its value and line.
 
     Maps: MeshFile, symmetricInY (mesh and symmetry-line fixing), TimeStep and SimulationLength,
-    YoungsModulusApical/Basal/Mid (material rules by placement) and PoissonsRatio, the disc
+    YoungsModulusApical/Basal/Mid (material rules by placement) and PoissonsRatio, their Noise
+    ([stiffness] noise_percent), ExplicitECMOptions ([ecm]: ECMColumnarYoungsModulus,
+    ECMRemodellingHalfLife, AddLateralECM), ThereIsExplicitActin ([actin]), the disc
     proper apical/basal external viscosities, bindCircumferenceXYToBasal, NodeFixingOptions
     surface and circumference fixes without external viscosity, uniform growth functions
     (type 1 on the columnar layer: rates per hour, angle, window in seconds), SaveImages and

@@ -31,17 +31,17 @@ def build_mesh(scenario: Scenario, *, data_dir: str | os.PathLike | None = None)
     """The mesh the scenario describes (generated from an outline, or read from a file), with
     the explicit ECM / actin layers of [ecm] / [actin] (epifold.mesh.explicit_layers)."""
     mesh = _build_plain_mesh(scenario, data_dir=data_dir)
-    if scenario.ecm is None and scenario.actin is None:
+    if not (scenario.ecm.enabled or scenario.actin.enabled):
         return mesh
     try:
         return assign_explicit_layers(
             mesh,
-            basal_ecm=scenario.ecm is not None,
-            lateral_ecm=scenario.ecm is not None and scenario.ecm.lateral,
-            apical_actin=scenario.actin is not None,
+            basal_ecm=scenario.ecm.enabled,
+            lateral_ecm=scenario.ecm.enabled and scenario.ecm.lateral,
+            apical_actin=scenario.actin.enabled,
         )
     except ValueError as exc:
-        raise ScenarioError(mesh.source, str(exc), key="ecm" if scenario.ecm is not None else "actin") from None
+        raise ScenarioError(mesh.source, str(exc), key="ecm" if scenario.ecm.enabled else "actin") from None
 
 
 def _build_plain_mesh(scenario: Scenario, *, data_dir: str | os.PathLike | None = None) -> PrismMesh:
@@ -179,7 +179,7 @@ def state_updaters(scenario: Scenario, mesh: PrismMesh) -> list:
     out: list = []
     if scenario.force_relaxation:
         out.append(ForceRelaxation(tuple(sorted(r.time_s for r in scenario.force_relaxation))))
-    if scenario.ecm is not None and scenario.ecm.remodelling_half_life_s is not None:
+    if scenario.ecm.enabled and scenario.ecm.remodelling_half_life_s is not None:
         mask = np.isin(mesh.element_layer, [k for k, n in enumerate(mesh.layer_names) if n in ECM_LAYERS])
         out.append(ECMRemodelling(mask, scenario.ecm.remodelling_half_life_s))
     return out
