@@ -17,7 +17,7 @@ from epifold.simulation.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
-NAMES = ("default", "wing_disc_fold", "uniform_disc", "bilayer_curl", "tissuefolding_48h")
+NAMES = ("default", "wing_disc_fold", "uniform_disc", "bilayer_curl", "tissuefolding_48h", "wing_disc_ecm")
 
 
 def example(name: str, **sections) -> Simulation:
@@ -109,6 +109,23 @@ def test_tissuefolding_48h_grows_and_lags_behind_its_growth(data_dir):
     # the apical drag (16000 Pa s/µm) holds the apical surface back: it grows, but less than Fg
     assert 1.1 < ratio < np.exp((rx + ry) * 4.0)
     assert fold_depth_um(midline_profile(sim.mesh, sim.positions_um)) > 0.5  # and bends into a bowl
+
+
+def test_wing_disc_ecm_runs_with_its_membrane(data_dir):
+    sim = example("wing_disc_ecm", time={"start_h": 48.0, "end_h": 48.5, "step_s": 900.0})
+    m = sim.mesh
+    counts = {n: int(np.sum(m.element_layer == k)) for k, n in enumerate(m.layer_names)}
+    assert counts == {"basal_ecm": 1088, "lateral_ecm": 468, "columnar": 2913, "apical_actin": 971}
+    E = sim.model.youngs_modulus_pa
+    ecm = m.layer_mask("basal_ecm", "lateral_ecm")
+    assert np.all(E[ecm] == 1600.0) and np.all(E[m.layer_mask("apical_actin")] == 100.0)
+    assert np.all(E[m.layer_mask("columnar") & (m.element_placement == 2)] == 25.0)
+    reports = sim.run()
+    assert len(reports) == 2 and sim.time_s == 48.5 * 3600.0
+    fg = sim.state.growth_gradients
+    # the ECM does not grow; it remodels (Fg != I after the second step) in plane only
+    assert np.abs(fg[ecm] - np.eye(3)).max() > 1e-5
+    np.testing.assert_array_equal(fg[ecm, 2, 2], 1.0)
 
 
 def readme_python() -> str:
