@@ -152,3 +152,36 @@ def test_force_relaxation_waits_for_its_time():
     at = relax.before_step(model, TissueState(3600.0, 4, x, fg), 900.0)
     np.testing.assert_array_equal(at.extras[ForceRelaxation.EXTRA_KEY], [False, True])
     np.testing.assert_allclose(at.growth_gradients[:, 0, 0], 1.1)
+
+
+def test_force_relaxation_of_a_buckled_disc_through_the_scenario():
+    # A 2-row disc held at its rim and grown 10 %/h x 5 %/h for 1 h buckles: F varies inside the
+    # prisms (bending), which one Fg per element cannot absorb; only that part is left, so the
+    # elastic energy drops to ~1 % of its value (measured 3.6 of 378 Pa µm³), and the element
+    # mean stresses to ~0.2 %.
+    from epifold.config import scenario_from_dict
+    from epifold.simulation.simulation import Simulation
+
+    d = {
+        "scenario": {"name": "r"},
+        "mesh": {"outline": "circle", "length_x_um": 20.0, "target_side_um": 4.0,
+                 "layers": [{"name": "columnar", "thickness_um": 4.0, "rows": 2}]},
+        "growth": [{"type": "uniform", "rates_per_h": [0.1, 0.05, 0.0], "end_h": 1.0}],
+        "boundary": {"fixed_nodes": [{"region": "circumference", "axes": ["x", "y", "z"]}]},
+        "force_relaxation": [{"time_h": 1.0}],
+        "time": {"end_h": 1.5, "step_h": 0.25},
+    }
+    sim = Simulation(scenario_from_dict(d))
+    sim.run(until_s=3600.0)
+    (relax,) = sim.model.state_updaters
+    assert isinstance(relax, ForceRelaxation) and relax.times_s == (3600.0,)
+    before = sim.state
+    relaxed = relax.before_step(sim.model, before, 900.0)
+    e0 = sim.model.elastic.energy(before.positions_um, before.growth_gradients)
+    e1 = sim.model.elastic.energy(relaxed.positions_um, relaxed.growth_gradients)
+    vm0 = sim.model.fields(before.positions_um, before.growth_gradients).von_mises_pa.max()
+    vm1 = sim.model.fields(relaxed.positions_um, relaxed.growth_gradients).von_mises_pa.max()
+    assert vm0 > 5.0 and e1 < 0.02 * e0 and vm1 < 0.005 * vm0
+    np.testing.assert_array_equal(relaxed.positions_um, before.positions_um)
+    sim.run()
+    np.testing.assert_array_equal(sim.state.extras[ForceRelaxation.EXTRA_KEY], [True])
