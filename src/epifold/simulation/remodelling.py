@@ -7,7 +7,7 @@ Both change Fg between nominal steps through the StateUpdater hooks of
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,7 +37,6 @@ class ECMRemodelling:
     element_mask: np.ndarray  # (E,) bool
     half_life_s: float
     name: str = "ecm_remodelling"
-    _normals: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         relaxation_factor(1.0, self.half_life_s)  # validates the half-life
@@ -46,13 +45,11 @@ class ECMRemodelling:
         ids = np.flatnonzero(self.element_mask)
         if ids.size == 0:
             return state
-        key = id(model)
-        if key not in self._normals:  # reference axes depend only on the mesh: computed once
-            self._normals[key] = reference_normals(model.mesh.positions_um, model.mesh.elements[ids])
         fg = state.growth_gradients
         F = model.deformation_gradient_at_centres(state.positions_um)[ids]  # (M, 3, 3)
         fe = F @ np.linalg.inv(fg[ids])  # (M, 3, 3) Fe = F Fg^-1 (eq. 7)
-        n = intermediate_normals(fg[ids], self._normals[key])  # (M, 3)
+        N = reference_normals(model.mesh.positions_um, model.mesh.elements[ids])  # (M, 3)
+        n = intermediate_normals(fg[ids], N)  # (M, 3)
         fr = remodelling_increment(fe, n, relaxation_factor(dt_s, self.half_life_s))
         new = fg.copy()
         new[ids] = fr @ fg[ids]  # eq. 23
