@@ -39,7 +39,7 @@ __all__ = [
 SECONDS_PER_HOUR = 3600.0
 # Layer fill colours: the wing-disc layers by name, other layers from a palette in order.
 _NAMED_LAYER_COLOURS = {
-    "basal_ecm": "#9e9e9e", "ecm": "#9e9e9e", "columnar": "#a8d5a2", "apical_actin": "#e07b6a", "actin": "#e07b6a",
+    "basal_ecm": "#9e9e9e", "lateral_ecm": "#6f6f6f", "ecm": "#9e9e9e", "columnar": "#a8d5a2", "apical_actin": "#e07b6a", "actin": "#e07b6a",
 }
 _LAYER_PALETTE = ("#a8d5a2", "#8fb3de", "#e2c36b", "#c39bd3", "#f4a582", "#80cdc1")
 _APICAL_LINE = "#b2182b"
