@@ -163,31 +163,31 @@ def test_morphogenesis_36h_numbers(modelinputs):
     assert d["drag"] == {"apical_pa_s_per_um": 16000.0, "basal_pa_s_per_um": 10.0}
     assert d["time"] == {"start_s": 0.0, "end_s": 36000.0, "step_s": 900.0}
     assert d["boundary"] == {"symmetry_y_fixed": True, "circumference_no_bending": True}
-    # The three columnar grid maps; the two z-only maps of the lateral ECM need that layer.
-    pinned = {"interpolation": "linear", "positions": "pinned", "pin_times_s": [57600.0, 115200.0], "layers": ["columnar"]}
+    # The three columnar grid maps (the actin row is part of the columnar layer and grows with it)
+    # and the two z-only maps of the lateral ECM (explicit ECM is on in this file).
+    pinned = {"interpolation": "linear", "positions": "pinned", "pin_times_s": [57600.0, 115200.0]}
+    columnar = {**pinned, "layers": ["columnar", "apical_actin"]}
+    lateral = {**pinned, "layers": ["lateral_ecm"]}
+    maps = "tissuefolding/growth_maps/"
     assert d["growth"] == [
-        {"type": "grid", "file": "tissuefolding/growth_maps/Growth48-64hr", "start_s": 10.0, "end_s": 57600.0, **pinned},
-        {"type": "grid", "file": "tissuefolding/growth_maps/Growth64-80hr", "start_s": 57600.0, "end_s": 115200.0, **pinned},
-        {"type": "grid", "file": "tissuefolding/growth_maps/Growth80-96hr", "start_s": 115200.0, "end_s": 172800.0, **pinned},
+        {"type": "grid", "file": maps + "Growth48-64hr", "start_s": 10.0, "end_s": 57600.0, **columnar},
+        {"type": "grid", "file": maps + "Growth64-80hr", "start_s": 57600.0, "end_s": 115200.0, **columnar},
+        {"type": "grid", "file": maps + "Growth80-96hr", "start_s": 115200.0, "end_s": 172800.0, **columnar},
+        {"type": "grid", "file": maps + "Growth48-64hr-zOnly", "start_s": 0.0, "end_s": 115200.0, **lateral},
+        {"type": "grid", "file": maps + "Growth64-96hr-zOnly", "start_s": 115200.0, "end_s": 172800.0, **lateral},
     ]
 
 
 def test_morphogenesis_36h_warning_lists_the_unmapped_options(modelinputs):
     _, warnings = convert_modelinput(modelinputs / "morphogenesis_36h.modelinput")
     w = unmapped_warning(warnings)
-    # The two z-only grid maps of the lateral ECM, a layer this mesh does not have, are listed;
-    # the three columnar maps and the grid options are mapped.
-    assert len(re.findall(r"growth function \d \(line \d+, type 3 grid map, its layers \(lateral_ecm\) are not in this mesh\)", w)) == 2
-    for name in ("Growth48-64hr-zOnly", "Growth64-96hr-zOnly"):
-        assert f"Filename(full-path) = ../GrowthMaps/{name}," in w or f"Filename(full-path) = ../GrowthMaps/{name};" in w
-    for name in ("Growth48-64hr,", "Growth64-80hr,", "Growth80-96hr,"):
+    # Every grid map is mapped (the z-only ones to the explicit lateral ECM), and the grid options.
+    assert "not in this mesh" not in w and "GrowthFunctionType" not in w
+    for name in ("Growth48-64hr", "Growth64-80hr", "Growth80-96hr", "Growth48-64hr-zOnly", "Growth64-96hr-zOnly"):
         assert f"../GrowthMaps/{name}" not in w
-    assert "InitialTime(sec) = 115200, FinalTime(sec) = 172800" in w
     assert "GridGrowthsInterpolationType" not in w and "PinningUpdateTimes" not in w
-    # Explicit ECM with remodelling, actin, adhesion, node collapse.
-    assert "ThereIsExplicitECM(bool) = 1" in w
-    assert "ECMColumnarYoungsModulus = 1600" in w and "ECMRemodellingHalfLife(hour) = 8.0" in w
-    assert "ThereIsExplicitActin(bool) = 1" in w
+    # Adhesion, node collapse (explicit ECM and actin are mapped: [ecm], [actin]).
+    assert "ThereIsExplicitECM" not in w and "ECMColumnarYoungsModulus" not in w and "ThereIsExplicitActin" not in w
     assert "ThereIsAdhesion(bool) = 1" in w and "CollapseNodesOnAdhesion(bool) = 1" in w
     assert "ThereIsNodeCollapse(bool) = 1" in w
     assert "ImagesSaveDirectory(relative_path_to_od) = ./ScreenShots/" in w
@@ -210,6 +210,8 @@ def test_every_option_is_mapped_or_listed(modelinputs):
         "FixBasalExtVisc", "CircumferenceFix", "FixCircWithExtVisc", "ApicCircumFix", "FixApicCircWithExtVisc",
         "BasalCircumFix", "FixBasalCircWithExtVisc", "LinkerApicCircumFix", "FixLinkerApicCircWithExtVisc",
         "LinkerBasalCircumFix", "FixLinkerBasalCircWithExtVisc", "NotumFix", "FixNotumExtVisc",
+        "ThereIsExplicitECM", "ECMRemodellingHalfLife", "ECMColumnarYoungsModulus", "ECMPeripodialYoungsModulus",
+        "AddLateralECM", "ThereIsExplicitActin",
     }
     for name in NAMES:
         m = parse_modelinput(modelinputs / f"{name}.modelinput")
@@ -245,7 +247,7 @@ def test_paperversion_growth_functions_and_time(modelinputs):
     assert any("SimulationLength 0 s" in x and "end_s set to one step (2 s)" in x for x in warnings)
     # Everything else of this everything-file is listed.
     for option in ("bindEllipses(bool,nFunctions) = 1 2", "StretcherAttached(bool) = 0", "numberOfClones(int) = 1",
-                   "ThereIsExplicitECM(bool) = 1", "ECMRemodellingHalfLife(hour) = 1.0", "PipetteAspitarionActive(bool) = 0",
+                   "LateralECMThickness(microns) = 0.2", "PipetteAspitarionActive(bool) = 0",
                    "MarkerEllipseXCenters(fractionOfTissueSize) = -0.1 0.35"):
         assert option in w
 
@@ -302,7 +304,9 @@ def test_pipette_fixed_basal_surface_and_noise(modelinputs):
     d, warnings = convert_modelinput(modelinputs / "pipette.modelinput")
     assert d["boundary"]["fixed_nodes"] == [{"region": "basal", "axes": ["x", "y", "z"]}]
     w = unmapped_warning(warnings)
-    assert "Noise(%-int) = 20 (line 30, after YoungsModulusApical, YoungsModulusBasal, YoungsModulusMid)" in w
+    # the Young's modulus noise is mapped ([stiffness] noise_percent)
+    assert d["stiffness"] == {"noise_percent": 20.0, "noise_seed": 0}
+    assert "Noise(%-int) = 20 (line 30, after YoungsModulusApical, YoungsModulusBasal, YoungsModulusMid)" not in w
     assert "PipetteAspitarionActive(bool) = 1" in w and "Pressures(Pa) = 300 600" in w
 
 

@@ -22,14 +22,25 @@ def test_morphogenesis_36h_imports_its_grid_maps_and_grows_by_them(tf_data, data
     d, _ = convert_modelinput(tf_data / "modelinputs" / "morphogenesis_36h.modelinput",
                               mesh_file="tissuefolding/meshes/Exp48hr-noPeri_04.mesh", data_dir=data_dir)
     s = scenario_from_dict(d, "morphogenesis_36h", data_dir=data_dir)  # map files checked
-    assert [g.file for g in s.growth] == [f"tissuefolding/growth_maps/Growth{p}" for p in ("48-64hr", "64-80hr", "80-96hr")]
+    phases = ("48-64hr", "64-80hr", "80-96hr", "48-64hr-zOnly", "64-96hr-zOnly")
+    assert [g.file for g in s.growth] == [f"tissuefolding/growth_maps/Growth{p}" for p in phases]
     assert all(g.positions == "pinned" and g.pin_times_s == (57600.0, 115200.0) for g in s.growth)
     sim = Simulation(s)
     sim.step()
     pins = sim.state.extras["growth.pinned_rel_positions"]
-    rates, _ = sim.model.growth_sources[0].rates_and_angles(pins)
     active_h = (900.0 - 10.0) / 3600.0  # the first phase starts at InitialTime 10 s
-    assert np.allclose(np.linalg.det(sim.state.growth_gradients), np.exp(rates.sum(axis=1) * active_h), rtol=1e-12)
+    growing = sim.mesh.layer_mask("columnar", "apical_actin")
+    rates, _ = sim.model.growth_sources[0].rates_and_angles(pins)
+    det_fg = np.linalg.det(sim.state.growth_gradients)
+    assert np.allclose(det_fg[growing], np.exp(rates.sum(axis=1) * active_h)[growing], rtol=1e-12)
+    # the lateral ECM grows by the z-only map over the whole first step (it starts at 0 s); the
+    # in-plane remodelling of eq. (20-23) conserves no volume but leaves Fg_zz alone
+    lateral = sim.mesh.layer_mask("lateral_ecm")
+    z_rates, _ = sim.model.growth_sources[3].rates_and_angles(pins)
+    assert np.allclose(sim.state.growth_gradients[lateral, 2, 2], np.exp(z_rates[lateral, 2] * 0.25), rtol=1e-12)
+    assert np.all(z_rates[:, :2] == 0.0)
+    basal = sim.mesh.layer_mask("basal_ecm")
+    np.testing.assert_array_equal(sim.state.growth_gradients[basal, 2, 2], 1.0)
 
 
 def test_grid_options_ring_and_clone(tmp_path, data_dir):
