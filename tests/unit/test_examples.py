@@ -166,9 +166,16 @@ def test_wing_disc_ecm_runs_with_its_membrane(data_dir):
     reports = sim.run()
     assert len(reports) == 2 and sim.time_s == 48.5 * 3600.0
     fg = sim.state.growth_gradients
-    # the ECM does not grow; it remodels (Fg != I after the second step) in plane only
-    assert np.abs(fg[ecm] - np.eye(3)).max() > 1e-5
-    np.testing.assert_array_equal(fg[ecm, 2, 2], 1.0)
+    # the basal ECM does not grow; it remodels (Fg != I after the second step) in plane only
+    basal = m.layer_mask("basal_ecm")
+    assert np.abs(fg[basal] - np.eye(3)).max() > 1e-5
+    np.testing.assert_array_equal(fg[basal, 2, 2], 1.0)
+    # the lateral ECM grows in z only, by its z-only map (remodelling leaves Fg_zz alone)
+    lateral = m.layer_mask("lateral_ecm")
+    assert np.all(fg[lateral, 2, 2] > 1.0)
+    z_map = sim.model.growth_sources[3]
+    rates, _ = z_map.rates_and_angles(sim.state.extras["growth.pinned_rel_positions"])
+    np.testing.assert_allclose(fg[lateral, 2, 2], np.exp(rates[lateral, 2] * 0.5), rtol=1e-12)
 
 
 def readme_python() -> str:
