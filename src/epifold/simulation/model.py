@@ -10,7 +10,7 @@ with c the nodal drag coefficients of eq. (14) at x_{n-1} (spec sections 2.1-2.3
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
@@ -27,6 +27,7 @@ from epifold.solver.constraints import DofConstraints, ReducedDofs
 from epifold.solver.newton import Evaluation
 
 if TYPE_CHECKING:
+    from epifold.contact.model import ContactSettings, PackingTerms
     from epifold.simulation.state import TissueState
 
 __all__ = ["TissueModel", "StepProblem", "StateUpdater", "standard_constraints"]
@@ -86,24 +87,37 @@ class StepProblem:
     growth_gradients: np.ndarray  # (E, 3, 3) Fg_n
     dt_s: float
     drag_diagonal_full: np.ndarray  # (n_full,) c_i / dt per DOF, Pa µm
+    # step-specific constraints with the contact bindings, and the packing pairs (section 2.6);
+    # None: the model's own
+    step_reduced: ReducedDofs | None = None
+    step_assembler: ReducedAssembler | None = None
+    packing: "PackingTerms | None" = None
+    counts: dict = field(default_factory=dict)  # contact counts of this step (packing pairs, ...)
 
     @property
     def reduced(self) -> ReducedDofs:
-        return self.model.reduced
+        return self.model.reduced if self.step_reduced is None else self.step_reduced
 
     def evaluate(self, positions_flat: np.ndarray, *, with_matrix: bool) -> Evaluation:
         m = self.model
+        assembler = m.assembler if self.step_assembler is None else self.step_assembler
         x = positions_flat.reshape(-1, 3)
         nodal = self.drag_diagonal_full * (positions_flat - self.previous_positions_flat)
         if m.applied_forces_pn is not None:
             nodal = nodal - m.applied_forces_pn.reshape(-1)
+        if self.packing is not None:  # packing forces are external forces on the nodes (eq. 26)
+            f_i, B = self.packing.forces(x)
+            nodal = nodal - self.packing.nodal_forces(x, f_i)
         if with_matrix:
             g_e, K_e, min_je = m.elastic.residual_and_tangent(x, self.growth_gradients)
-            K = m.assembler.matrix(K_e, self.drag_diagonal_full)
+            if self.packing is None:
+                K = assembler.matrix(K_e, self.drag_diagonal_full)
+            else:
+                K = self.packing.scatter.matrix(K_e, self.drag_diagonal_full, self.packing.residual_blocks(B))
         else:
             g_e, min_je = m.elastic.residual(x, self.growth_gradients)
             K = None
-        return Evaluation(m.assembler.vector(g_e, nodal), K, min_je)
+        return Evaluation(assembler.vector(g_e, nodal), K, min_je)
 
 
 class TissueModel:
@@ -120,6 +134,9 @@ class TissueModel:
     applied_forces_pn: optional constant nodal forces (N, 3) in pN (= Pa µm^2).
     state_updaters: sequence of StateUpdater, called around every nominal step (remodelling,
         events, pinning): ``before_step`` in order before it, ``after_step`` in order after it.
+    contact: optional ContactSettings (packing, adhesion, node collapse, spec section 2.6); the
+        ContactModel built from it is ``self.contact`` and, with adhesion or collapse on, the
+        last of the state updaters.
     """
 
     def __init__(
@@ -134,6 +151,7 @@ class TissueModel:
         growth_sources=(),
         applied_forces_pn: np.ndarray | None = None,
         state_updaters=(),
+        contact: "ContactSettings | None" = None,
     ):
         E = mesh.num_elements
         self.mesh = mesh
@@ -154,6 +172,15 @@ class TissueModel:
         self.assembler = ReducedAssembler(mesh.elements, self.reduced)
         self.growth_sources: tuple[GrowthSource, ...] = tuple(growth_sources)
         self.state_updaters: tuple[StateUpdater, ...] = tuple(state_updaters)
+        self.contact = None
+        self._reduced_cache: tuple[bytes, ReducedDofs, ReducedAssembler] | None = None
+        if contact is not None and contact.any:
+            from epifold.contact.model import ContactModel
+
+            self.contact = ContactModel(mesh, contact, self.reduced, self.elastic.geometry.shape_gradients_ref,
+                                        self.elastic.geometry.element_volumes_um3)
+            if contact.adhesion or contact.collapse:
+                self.state_updaters = self.state_updaters + (self.contact,)
         self.applied_forces_pn = None if applied_forces_pn is None else np.asarray(applied_forces_pn, float)
         # shape-function gradients at the element centre (xi = eta = 1/3, zeta = 0), for the
         # element's rigid rotation (eq. 16-19)
@@ -198,15 +225,44 @@ class TissueModel:
             self.apical_viscosity, self.basal_viscosity,
         )
 
-    def step_problem(self, previous_positions_um, growth_gradients, dt_s: float) -> StepProblem:
+    def step_problem(self, previous_positions_um, growth_gradients, dt_s: float, extras: dict | None = None) -> StepProblem:
+        """The step's nonlinear problem; ``extras`` (the state's) carry the contact bindings."""
         c = self.drag_coefficients(previous_positions_um)
+        reduced, assembler, packing, counts = self.reduced, self.assembler, None, {}
+        if self.contact is not None:
+            bindings = self.contact.bindings(extras or {})
+            reduced, assembler = self.reduced_for(bindings)
+            packing = self.contact.packing_terms(np.asarray(previous_positions_um, float), growth_gradients,
+                                                 bindings, assembler)
+            counts = self.contact.counts(extras or {}, packing)
         return StepProblem(
             model=self,
             previous_positions_flat=np.asarray(previous_positions_um, float).reshape(-1),
             growth_gradients=growth_gradients,
             dt_s=float(dt_s),
             drag_diagonal_full=np.repeat(c / dt_s, 3),
+            step_reduced=reduced,
+            step_assembler=assembler,
+            packing=packing,
+            counts=counts,
         )
+
+    def reduced_for(self, bindings: np.ndarray) -> tuple[ReducedDofs, ReducedAssembler]:
+        """Reduced DOFs and assembler with extra node bindings (k, 2) rows (master, slave), all
+        three components (adhesion, collapse: eq. 27-30). Cached by the binding set: rebuilt only
+        when the bindings change (at step boundaries)."""
+        bindings = np.asarray(bindings, np.int64).reshape(-1, 2)
+        if bindings.size == 0:
+            return self.reduced, self.assembler
+        key = bindings.tobytes()
+        if self._reduced_cache is None or self._reduced_cache[0] != key:
+            m, s = bindings[:, 0], bindings[:, 1]
+            constraints = self.constraints
+            for comp in range(3):
+                constraints = constraints.bind(3 * s + comp, 3 * m + comp)
+            reduced = constraints.reduce()
+            self._reduced_cache = (key, reduced, ReducedAssembler(self.mesh.elements, reduced))
+        return self._reduced_cache[1], self._reduced_cache[2]
 
     def fields(self, positions_um, growth_gradients) -> ElementFields:
         return self.elastic.fields(positions_um, growth_gradients)

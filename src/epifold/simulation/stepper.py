@@ -36,6 +36,7 @@ class StepReport:
     final_residual: float  # max-norm of the reduced residual at convergence, pN
     wall_s: float
     timings_s: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)  # event counts of the last sub-step (contact: packing_pairs, ...)
 
 
 class StepFailedError(RuntimeError):
@@ -58,9 +59,9 @@ class StepFailedError(RuntimeError):
 def _substep(model: TissueModel, state: TissueState, dt: float, linear_solver, options: NewtonOptions):
     x_prev = state.positions_um
     fg = model.grown(x_prev, state.growth_gradients, state.time_s, state.time_s + dt)
-    problem = model.step_problem(x_prev, fg, dt)
+    problem = model.step_problem(x_prev, fg, dt, state.extras)
     result: NewtonResult = newton_solve(problem, x_prev.reshape(-1), linear_solver=linear_solver, options=options)
-    return fg, result
+    return fg, result, problem.counts
 
 
 def advance(
@@ -84,10 +85,11 @@ def advance(
     iterations: list[int] = []
     timings = {"assembly": 0.0, "factorization": 0.0, "solve": 0.0}
     last_residual = 0.0
+    counts: dict = {}
     # relative slack so that round-off in t + dt never creates a sliver sub-step
     while t_end - current.time_s > 1e-9 * max(1.0, dt_s):
         dt = min(sub_dt, t_end - current.time_s)
-        fg, result = _substep(model, current, dt, linear_solver, options)
+        fg, result, counts = _substep(model, current, dt, linear_solver, options)
         for k, v in result.timings_s.items():
             timings[k] = timings.get(k, 0.0) + v
         if result.converged:
@@ -118,6 +120,6 @@ def advance(
         step_index=new_state.step_index, time_s=t_end, dt_s=dt_s, substeps=len(iterations),
         halvings=total_halvings, newton_iterations=int(sum(iterations)),
         newton_iterations_per_substep=tuple(iterations), final_residual=float(last_residual),
-        wall_s=time.perf_counter() - t_wall, timings_s=timings,
+        wall_s=time.perf_counter() - t_wall, timings_s=timings, counts=dict(counts),
     )
     return new_state, report

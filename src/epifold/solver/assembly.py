@@ -13,7 +13,7 @@ import scipy.sparse as sp
 
 from epifold.solver.constraints import ReducedDofs
 
-__all__ = ["ReducedAssembler", "element_dofs"]
+__all__ = ["ReducedAssembler", "PairScatter", "element_dofs"]
 
 
 def element_dofs(elements: np.ndarray) -> np.ndarray:
@@ -51,11 +51,22 @@ class ReducedAssembler:
 
     def matrix(self, element_matrices: np.ndarray, nodal_diagonal_full: np.ndarray | None = None):
         """CSR of sum_e K_e (reduced) + diag(N_r^T d) for a full-DOF diagonal d (drag c_i/dt)."""
+        data = self.matrix_data(element_matrices, nodal_diagonal_full)
+        return sp.csr_matrix((data, self._indices, self._indptr), shape=self._shape)
+
+    def matrix_data(self, element_matrices: np.ndarray, nodal_diagonal_full: np.ndarray | None = None) -> np.ndarray:
+        """The (nnz,) CSR data vector of ``matrix`` (for ``PairScatter``, which extends the pattern)."""
         values = np.asarray(element_matrices).reshape(-1)
         data = np.bincount(self._entry_position, weights=values, minlength=self.nnz + 1)[: self.nnz]
         if nodal_diagonal_full is not None:
             data[self._diag_position] += self.reduced.reduce_vector(nodal_diagonal_full)
-        return sp.csr_matrix((data, self._indices, self._indptr), shape=self._shape)
+        return data
+
+    def pattern_keys(self) -> np.ndarray:
+        """(nnz,) sorted keys row * n + col of the CSR pattern."""
+        n = self._shape[0]
+        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(self._indptr))
+        return rows * n + self._indices
 
     def vector(self, element_vectors: np.ndarray, nodal_full: np.ndarray | None = None) -> np.ndarray:
         """Reduced residual N_r^T (sum_e g_e + g_nodal) from (E, 18) and an optional (n_full,)."""
@@ -66,3 +77,50 @@ class ReducedAssembler:
         if nodal_full is not None:
             out += self.reduced.reduce_vector(nodal_full)
         return out
+
+
+class PairScatter:
+    """The element pattern extended by node-pair blocks (packing, spec eq. 26), for one pair set.
+
+    Pair terms couple nodes that share no element, so they need entries outside the element
+    pattern, and the pair set changes from step to step. Built once per pair set (before the
+    Newton loop): the union of the element keys and the pair keys, where each element entry
+    lands in it (one gather per iteration) and a scatter index for the (P, 6, 6) pair blocks.
+    The element assembler itself is untouched.
+    """
+
+    def __init__(self, assembler: ReducedAssembler, pairs: np.ndarray):
+        self.assembler = assembler
+        red = assembler.reduced
+        n = red.num_reduced
+        pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+        dofs = (3 * pairs[:, :, None] + np.arange(3)).reshape(-1, 6)  # (P, 6) full DOFs (i x, y, z, j x, y, z)
+        r = red.dof_map[dofs]  # (P, 6)
+        rows = np.broadcast_to(r[:, :, None], r.shape + (6,)).reshape(-1)  # (P * 36,)
+        cols = np.broadcast_to(r[:, None, :], r.shape + (6,)).reshape(-1)
+        valid = (rows >= 0) & (cols >= 0)
+        pair_keys = rows[valid] * n + cols[valid]
+        element_keys = assembler.pattern_keys()
+        merged = np.union1d(element_keys, pair_keys)
+        self.nnz = int(merged.size)
+        self._same_pattern = self.nnz == assembler.nnz
+        self._element_position = None if self._same_pattern else np.searchsorted(merged, element_keys)
+        position = np.full(valid.size, self.nnz, dtype=np.int64)  # invalid entries -> dummy slot
+        position[valid] = np.searchsorted(merged, pair_keys)
+        self._pair_position = position
+        self._indices = (merged % n).astype(assembler._indices.dtype)
+        self._indptr = np.searchsorted(merged // n, np.arange(n + 1)).astype(assembler._indptr.dtype)
+        self._shape = (n, n)
+        self.num_pairs = int(pairs.shape[0])
+
+    def matrix(self, element_matrices: np.ndarray, nodal_diagonal_full: np.ndarray | None,
+               pair_blocks: np.ndarray):
+        """CSR of the element + drag tangent (as ``ReducedAssembler.matrix``) + (P, 6, 6) pair blocks."""
+        element_data = self.assembler.matrix_data(element_matrices, nodal_diagonal_full)
+        data = np.bincount(self._pair_position, weights=np.asarray(pair_blocks).reshape(-1),
+                           minlength=self.nnz + 1)[: self.nnz]
+        if self._same_pattern:
+            data += element_data
+        else:
+            data[self._element_position] += element_data
+        return sp.csr_matrix((data, self._indices, self._indptr), shape=self._shape)

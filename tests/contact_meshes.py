@@ -1,0 +1,38 @@
+"""Meshes for the contact tests: two slabs whose apical surfaces face each other."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from epifold.mesh.prism_mesh import PrismMesh, element_placement_from_nodes
+from tests.slab import slab_mesh
+
+
+def facing_slabs(nx: int, ny: int, nz: int, *, lx: float, ly: float, lz: float, gap_um: float,
+                 shift_xy=(0.0, 0.0)) -> PrismMesh:
+    """Slab A on [0, lz] (apical face up) and its mirror image B on [lz + gap, 2 lz + gap]
+    (apical face down), B shifted in-plane by ``shift_xy``; nodes of A first."""
+    a = slab_mesh(nx, ny, nz, lx=lx, ly=ly, lz=lz)
+    n = a.num_nodes
+    xb = a.positions_um.copy()
+    xb[:, 2] = 2 * lz + gap_um - xb[:, 2]
+    xb[:, :2] += np.asarray(shift_xy, float)
+    # mirroring z reverses the orientation; reversing the triangles' winding restores it
+    eb = a.elements[:, [0, 2, 1, 3, 5, 4]] + n
+    elements = np.concatenate([a.elements, eb])
+    surface = np.concatenate([a.node_surface, a.node_surface])
+    mesh = PrismMesh(
+        positions_um=np.concatenate([a.positions_um, xb]),
+        elements=elements,
+        node_surface=surface,
+        node_on_circumference=np.concatenate([a.node_on_circumference] * 2),
+        node_on_symmetry_line=np.zeros(2 * n, dtype=bool),
+        element_layer=np.zeros(len(elements), int),
+        layer_names=("tissue",),
+        element_compartment=np.zeros(len(elements), int),
+        compartment_names=("tissue",),
+        element_placement=element_placement_from_nodes(elements, surface),
+        node_columns=np.concatenate([a.node_columns, a.node_columns + n]),
+        source="facing slabs",
+    )
+    return mesh.check()
