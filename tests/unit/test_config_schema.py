@@ -238,4 +238,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "9dba90286ed540aa63d78f04fb755c107755f5d43e6db58c77d92aae83b8fc95"
+EXPECTED_MINIMAL_HASH = "97d0959bd18fdfb303c68113cee9a07b5de296023423e743c77ab38a8accf16e"

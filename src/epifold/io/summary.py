@@ -17,7 +17,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -91,6 +91,9 @@ class StepRecord:
         Wall-clock time of the step including rejected attempts, s.
     halvings:
         Times the step size was halved before the step was accepted.
+    counts:
+        Event counts of the step by name (contact: ``packing_pairs``, ``adhesions``,
+        ``collapses``; empty when the model reports none).
     """
 
     step: int
@@ -100,6 +103,7 @@ class StepRecord:
     final_residual: float
     wall_s: float
     halvings: int = 0
+    counts: dict = field(default_factory=dict)
 
 
 class RunSummary:
@@ -166,6 +170,7 @@ class RunSummary:
         wall_s: float,
         halvings: int = 0,
         step: int | None = None,
+        counts: dict | None = None,
     ) -> StepRecord:
         """Append the record of one accepted step and return it.
 
@@ -194,6 +199,7 @@ class RunSummary:
             final_residual=float(final_residual),
             wall_s=float(wall_s),
             halvings=int(halvings),
+            counts={str(k): int(v) for k, v in (counts or {}).items()},
         )
         self.records.append(rec)
         return rec
@@ -243,7 +249,8 @@ class RunSummary:
             },
             "totals": totals,
             "segments": self.segments,
-            "steps": [asdict(r) for r in self.records],
+            # an empty ``counts`` is left out, so runs without counted events keep the old records
+            "steps": [{k: v for k, v in asdict(r).items() if k != "counts" or v} for r in self.records],
         }
 
     def to_json(self, path: str | os.PathLike[str]) -> Path:

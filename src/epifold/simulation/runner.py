@@ -426,7 +426,7 @@ class _Run:
             r = self.sim.reports[-1]
             self.summary.record_step(
                 step=r.step_index, time_s=r.time_s, dt_s=r.dt_s, newton_iterations=r.newton_iterations,
-                final_residual=r.final_residual, wall_s=r.wall_s, halvings=r.halvings,
+                final_residual=r.final_residual, wall_s=r.wall_s, halvings=r.halvings, counts=r.counts,
             )
             self.log.write(
                 f"step {r.step_index}/{self.num_steps}: t = {r.time_s:.6g} s ({r.time_s / 3600:.4g} h), "

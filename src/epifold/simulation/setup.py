@@ -20,7 +20,7 @@ from epifold.mesh.prism_mesh import ElementPlacement, NodeSurface, PrismMesh
 from epifold.mesh.tissuefolding import read_tissuefolding_mesh
 from epifold.simulation.model import TissueModel, standard_constraints
 
-__all__ = ["build_mesh", "build_model", "element_materials", "element_drag", "growth_sources"]
+__all__ = ["build_mesh", "build_model", "element_materials", "element_drag", "growth_sources", "contact_settings"]
 
 _PLACEMENT_NAMES = {ElementPlacement.APICAL: "apical", ElementPlacement.BASAL: "basal", ElementPlacement.MIDDLE: "middle"}
 
@@ -145,4 +145,18 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
         basal_viscosity_pa_s_per_um=basal,
         constraints=constraints,
         growth_sources=growth_sources(scenario, mesh, source),
+        contact=contact_settings(scenario),
+    )
+
+
+def contact_settings(scenario: Scenario):
+    """ContactSettings of the scenario's [contact] section (spec section 2.6)."""
+    from epifold.contact.model import ContactSettings
+
+    c = scenario.contact
+    return ContactSettings(
+        packing=c.packing, packing_threshold_fraction=c.packing_threshold_fraction, saturation=c.saturation,
+        midpoint_fraction=c.midpoint_fraction, force_per_volume_pa_per_um=c.force_per_volume_pa_per_um,
+        adhesion=c.adhesion, adhesion_threshold_fraction=c.adhesion_threshold_fraction,
+        collapse=c.collapse, collapse_fraction=c.collapse_fraction,
     )
