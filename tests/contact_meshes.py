@@ -36,3 +36,17 @@ def facing_slabs(nx: int, ny: int, nz: int, *, lx: float, ly: float, lz: float, 
         source="facing slabs",
     )
     return mesh.check()
+
+
+def write_tissuefolding_mesh(path, mesh: PrismMesh) -> None:
+    """Write ``mesh`` in TissueFolding's .mesh format (see the data README), for scenario tests."""
+    lines = [str(mesh.num_nodes)]
+    for x, s, c in zip(mesh.positions_um, mesh.node_surface, mesh.node_on_circumference):
+        lines.append(f"{x[0]!r} {x[1]!r} {x[2]!r} {int(s)} 0 {int(c)}")
+    lines.append(str(mesh.num_elements))
+    for el in mesh.elements:
+        coords = " ".join(repr(float(v)) for v in mesh.positions_um[el].ravel())
+        lines.append("1 " + " ".join(str(int(n)) for n in el) + " " + coords)
+    lines.append("0")
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
