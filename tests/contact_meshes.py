@@ -42,7 +42,7 @@ def write_tissuefolding_mesh(path, mesh: PrismMesh) -> None:
     """Write ``mesh`` in TissueFolding's .mesh format (see the data README), for scenario tests."""
     lines = [str(mesh.num_nodes)]
     for x, s, c in zip(mesh.positions_um, mesh.node_surface, mesh.node_on_circumference):
-        lines.append(f"{x[0]!r} {x[1]!r} {x[2]!r} {int(s)} 0 {int(c)}")
+        lines.append(f"{float(x[0])!r} {float(x[1])!r} {float(x[2])!r} {int(s)} 0 {int(c)}")
     lines.append(str(mesh.num_elements))
     for el in mesh.elements:
         coords = " ".join(repr(float(v)) for v in mesh.positions_um[el].ravel())
