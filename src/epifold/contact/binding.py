@@ -11,9 +11,11 @@ is applied by ``TissueModel.reduced_for`` (a ``DofConstraints.bind`` per pair).
   ``fraction`` (10 %) of their reference distance.
 
 A pair is accepted only if no element of either node would flip (det F <= 0 at a Gauss point)
-after the move; a rejected adhesion pair is left to the packing potential. Nodes that already
-carry a constraint (fixed DOFs, no-bending columns, an earlier binding) are not bound again, so
-every binding is a simple two-node group whose mid-point move keeps all constraints satisfied.
+after the move; a rejected adhesion pair is left to the packing potential. A node is bound at
+most once (a node already in a contact binding is skipped). Where one node of the pair carries a
+constraint of the boundary conditions (fixed DOFs, a no-bending column), the free node moves onto
+it instead of both to the mid-point and becomes its slave, so the constraint stays satisfied;
+pairs of two constrained nodes are not bound.
 """
 
 from __future__ import annotations
@@ -75,23 +77,27 @@ def collapse_candidates(positions_um: np.ndarray, reference_um: np.ndarray, edge
 
 def bind_pairs(
     positions_um: np.ndarray, candidates: np.ndarray, eligible: np.ndarray, node_elements: NodeElements,
-    elements: np.ndarray, shape_gradients_ref: np.ndarray,
+    elements: np.ndarray, shape_gradients_ref: np.ndarray, constrained: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Accept candidate pairs in order: both nodes eligible and unused, no element flips.
 
-    Each accepted pair (master, slave) moves both nodes to their mid-point. Hand-written greedy
-    loop: acceptance depends on the moves already made, and the candidates per step are few.
+    Each accepted pair (master, slave) moves both nodes to their mid-point, or the free node onto
+    the ``constrained`` one (its master). Hand-written greedy loop: acceptance depends on the
+    moves already made, and the candidates per step are few.
     Returns (new positions (N, 3), accepted pairs (k, 2) int64 as (master, slave)).
     """
     x = np.array(positions_um, dtype=float)
     free = np.array(eligible, dtype=bool)
+    fixed = np.zeros(x.shape[0], dtype=bool) if constrained is None else constrained
     accepted = []
     for i, j in candidates.tolist():
-        if not (free[i] and free[j]):
+        if not (free[i] and free[j]) or (fixed[i] and fixed[j]):
             continue
+        if fixed[j]:
+            i, j = j, i  # the constrained node is the master and stays where it is
         ids = node_elements.of(i, j)
         old_i, old_j = x[i].copy(), x[j].copy()
-        mid = 0.5 * (old_i + old_j)
+        mid = old_i if fixed[i] else 0.5 * (old_i + old_j)
         x[i] = x[j] = mid
         if np.all(min_det_f(x, elements, shape_gradients_ref, ids) > 0):
             accepted.append((i, j))

@@ -125,13 +125,13 @@ class ContactModel:
         self._sharing_keys = element_sharing_keys(self._elements, N)
         self._node_elements = NodeElements(self._elements, N)
         self._edges = element_edges(self._elements)
-        # nodes with a constraint of their own (fixed DOF, slave or master of a no-bending
-        # column) are never bound by contact: see binding.py
+        # nodes with a constraint of the boundary conditions (fixed DOF, slave or master of a
+        # no-bending column): their partner moves onto them (see binding.py)
         constrained = np.zeros(3 * N, dtype=bool)
         constrained[base_reduced.fixed_dofs] = True
         constrained[base_reduced.slave_dofs] = True
         constrained[base_reduced.master_dofs] = True
-        self._bindable = ~constrained.reshape(N, 3).any(axis=1)
+        self._constrained = constrained.reshape(N, 3).any(axis=1)
 
     # --- bindings kept in the state ---------------------------------------------------------
     @staticmethod
@@ -155,19 +155,21 @@ class ContactModel:
         if not (s.adhesion or s.collapse):
             return state
         bound = self.bindings(state.extras)
-        eligible = self._bindable.copy()
+        eligible = np.ones(self.mesh.num_nodes, dtype=bool)
         eligible[bound.ravel()] = False
         x = state.positions_um
         updates = {}
         if s.adhesion:
             thresholds = packing_thresholds(x, self._elements, s.adhesion_threshold_fraction)
             candidates, _ = find_close_pairs(x, self._groups, thresholds, self._sharing_keys)
-            x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref)
+            x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
+                                self._constrained)
             eligible[new.ravel()] = False
             updates[ADHESION_KEY] = np.concatenate([self.pairs_in(state.extras, ADHESION_KEY), new])
         if s.collapse:
             candidates, _ = collapse_candidates(x, self.mesh.positions_um, self._edges, s.collapse_fraction)
-            x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref)
+            x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
+                                self._constrained)
             updates[COLLAPSE_KEY] = np.concatenate([self.pairs_in(state.extras, COLLAPSE_KEY), new])
         from epifold.simulation.state import TissueState
 
