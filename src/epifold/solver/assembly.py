@@ -64,9 +64,11 @@ class ReducedAssembler:
 
     def pattern_keys(self) -> np.ndarray:
         """(nnz,) sorted keys row * n + col of the CSR pattern."""
-        n = self._shape[0]
-        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(self._indptr))
-        return rows * n + self._indices
+        if getattr(self, "_pattern_keys", None) is None:  # computed on first use, then kept
+            n = self._shape[0]
+            rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(self._indptr))
+            self._pattern_keys = rows * n + self._indices
+        return self._pattern_keys
 
     def vector(self, element_vectors: np.ndarray, nodal_full: np.ndarray | None = None) -> np.ndarray:
         """Reduced residual N_r^T (sum_e g_e + g_nodal) from (E, 18) and an optional (n_full,)."""
@@ -100,16 +102,29 @@ class PairScatter:
         cols = np.broadcast_to(r[:, None, :], r.shape + (6,)).reshape(-1)
         valid = (rows >= 0) & (cols >= 0)
         pair_keys = rows[valid] * n + cols[valid]
-        element_keys = assembler.pattern_keys()
-        merged = np.union1d(element_keys, pair_keys)
+        element_keys = assembler.pattern_keys()  # sorted, unique
+        # keys outside the element pattern (few): found by binary search, not by a union of the
+        # whole pattern (np.union1d / np.unique of ~1e6 keys is what made this slow)
+        at = np.minimum(np.searchsorted(element_keys, pair_keys), element_keys.size - 1)
+        new_keys = np.unique(pair_keys[element_keys[at] != pair_keys])
+        self._same_pattern = new_keys.size == 0
+        self._element_position = None
+        merged, indices, indptr = element_keys, assembler._indices, assembler._indptr
+        if not self._same_pattern:
+            insert_at = np.searchsorted(element_keys, new_keys)  # (m,)
+            merged = np.insert(element_keys, insert_at, new_keys)
+            indices = np.insert(indices, insert_at, (new_keys % n).astype(indices.dtype))
+            per_row = np.bincount(new_keys // n, minlength=n)
+            indptr = indptr + np.concatenate([[0], np.cumsum(per_row)]).astype(indptr.dtype)
+            # each element entry shifts by the number of new keys inserted before it
+            shift = np.zeros(element_keys.size + 1, dtype=np.int64)
+            np.add.at(shift, insert_at, 1)
+            self._element_position = np.arange(element_keys.size) + np.cumsum(shift[:-1])
         self.nnz = int(merged.size)
-        self._same_pattern = self.nnz == assembler.nnz
-        self._element_position = None if self._same_pattern else np.searchsorted(merged, element_keys)
         position = np.full(valid.size, self.nnz, dtype=np.int64)  # invalid entries -> dummy slot
         position[valid] = np.searchsorted(merged, pair_keys)
         self._pair_position = position
-        self._indices = (merged % n).astype(assembler._indices.dtype)
-        self._indptr = np.searchsorted(merged // n, np.arange(n + 1)).astype(assembler._indptr.dtype)
+        self._indices, self._indptr = indices, indptr
         self._shape = (n, n)
         self.num_pairs = int(pairs.shape[0])
 
