@@ -118,3 +118,33 @@ def test_assembled_packing_tangent_is_the_derivative_of_the_residual():
     own = red.dof_map[: 3 * n_a][red.dof_map[: 3 * n_a] >= 0]
     assert np.abs(K[np.ix_(own, cross)]).max() > 1e-3 * scale
     assert model.assembler.matrix(np.zeros((mesh.num_elements, 18, 18))).nnz < ev.matrix.nnz
+
+
+def test_pair_scatter_equals_a_dense_reduction_inside_and_outside_the_element_pattern():
+    from epifold.solver.assembly import PairScatter, ReducedAssembler
+    from epifold.simulation.model import standard_constraints
+
+    mesh = facing_slabs(2, 2, 1, lx=2.0, ly=2.0, lz=1.0, gap_um=0.5)
+    red = standard_constraints(mesh, symmetry_y_fixed=False).fix([5], mesh.positions_um[1, 2]).reduce()
+    asm = ReducedAssembler(mesh.elements, red)
+    rng = np.random.default_rng(7)
+    K_e = rng.standard_normal((mesh.num_elements, 18, 18))
+    diag = rng.uniform(1, 2, mesh.num_dofs)
+    n_a = mesh.num_nodes // 2
+    N = np.zeros((mesh.num_dofs, red.num_reduced))  # eq. (29) with fixed DOFs dropped
+    keep = red.dof_map >= 0
+    N[np.flatnonzero(keep), red.dof_map[keep]] = 1.0
+    for pairs in (np.array([[0, 1], [1, 4]]), np.array([[0, n_a + 0], [4, n_a + 4], [1, 2]])):
+        blocks = rng.standard_normal((len(pairs), 6, 6))
+        scatter = PairScatter(asm, pairs)
+        K_full = np.zeros((mesh.num_dofs, mesh.num_dofs))
+        for p, (i, j) in enumerate(pairs):
+            d = np.r_[3 * i: 3 * i + 3, 3 * j: 3 * j + 3]
+            K_full[np.ix_(d, d)] += blocks[p]
+        expected = asm.matrix(K_e, diag).toarray() + N.T @ K_full @ N
+        got = scatter.matrix(K_e, diag, blocks)
+        np.testing.assert_allclose(got.toarray(), expected, rtol=1e-13, atol=1e-12)
+        assert got.has_sorted_indices
+    assert PairScatter(asm, np.array([[0, 1]])).nnz == asm.nnz  # nodes of one element: same pattern
+    # across the slabs: the two off-diagonal 3 x 3 blocks are new, the diagonal ones exist
+    assert PairScatter(asm, np.array([[0, n_a]])).nnz == asm.nnz + 18
