@@ -114,7 +114,8 @@ def find_close_pairs(
     pos = np.searchsorted(sharing_keys, keys)
     shares = (pos < sharing_keys.size) & (sharing_keys[np.minimum(pos, sharing_keys.size - 1)] == keys)
     d = np.linalg.norm(positions_um[pairs[:, 0]] - positions_um[pairs[:, 1]], axis=1)
-    keep = ~shares & (d < 0.5 * (thresholds_um[pairs[:, 0]] + thresholds_um[pairs[:, 1]]))
+    # d > 0: coincident nodes have no direction e_i (bound nodes coincide and are left out anyway)
+    keep = ~shares & (d > 0) & (d < 0.5 * (thresholds_um[pairs[:, 0]] + thresholds_um[pairs[:, 1]]))
     if node_group_id is not None:
         keep &= node_group_id[pairs[:, 0]] != node_group_id[pairs[:, 1]]
     pairs, d = pairs[keep], d[keep]
