@@ -34,6 +34,7 @@ bench: $(VENV)/.test-installed
 	$(BIN)/python bench/bench_engine.py
 	$(BIN)/python bench/bench_linear_solvers.py
 	$(BIN)/python bench/bilayer_convergence.py
+	$(BIN)/python bench/bench_contact.py
 
 docs: $(VENV)/.run-installed
 	$(BIN)/python -m epifold.config.docs > docs/scenario.md
