@@ -8,9 +8,10 @@ Measured (medians over --repeats; the machine is shared and noisy):
 - detection: ``ContactModel.packing_terms`` (threshold grid, k-d tree search, shared-element
   filter, pair pattern extension) - once per step;
 - bindings: ``ContactModel.before_step`` with adhesion and collapse on (their searches; the
-  pairs found are not kept) - once per step;
+  pairs found are not kept) - once per step; both include the side-length grid, which a real
+  step computes once for both searches when adhesion moves no node;
 - pair terms per Newton iteration: packing forces, their blocks and the extended-pattern matrix,
-  minus the element-only assembly they replace;
+  minus the element-only assembly they replace (fastest of 3 x --repeats each);
 - one full 900 s step (``advance``) with packing on, from the flat disc.
 Contact share = (detection + bindings + iterations x pair terms) / step time, with the contact
 parts timed on the squeezed disc and the step (and its Newton iterations) the first 900 s step
@@ -80,7 +81,11 @@ def main():
     no_bindings = np.zeros((0, 2), np.int64)
     contact = model.contact
 
-    detect_s, terms = _median_time(lambda: contact.packing_terms(x, fg, no_bindings, model.assembler), args.repeats)
+    def detect():
+        contact._side_cache = None  # time the side-length grid too (it is cached per positions)
+        return contact.packing_terms(x, fg, no_bindings, model.assembler)
+
+    detect_s, terms = _median_time(detect, args.repeats)
     assert terms is not None and terms.num_pairs > 0, "the squeezed disc should have packing pairs"
 
     binder = ContactSettings(packing=False, adhesion=True, collapse=True)
@@ -88,7 +93,11 @@ def main():
 
     bind_model = ContactModel(mesh, binder, model.reduced, model.elastic.geometry.shape_gradients_ref,
                               model.elastic.geometry.element_volumes_um3)
-    bind_s, bound = _median_time(lambda: bind_model.before_step(model, state, 900.0), args.repeats)
+    def bind():
+        bind_model._side_cache = None  # its own grid: counted twice here, once in a real step
+        return bind_model.before_step(model, state, 900.0)
+
+    bind_s, bound = _median_time(bind, args.repeats)
 
     problem = model.step_problem(x, fg, 900.0)
     xf = x.reshape(-1)
@@ -103,8 +112,16 @@ def main():
     def without_pairs():
         return model.assembler.matrix(K_e, problem.drag_diagonal_full)
 
-    pair_s, _ = _median_time(with_pairs, args.repeats)
-    plain_s, _ = _median_time(without_pairs, args.repeats)
+    def fastest(fn, n):  # a difference of two ~50 ms timings: the minimum is the stable estimate
+        times = []
+        for _ in range(n):
+            t = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t)
+        return min(times)
+
+    pair_s = fastest(with_pairs, 3 * args.repeats)
+    plain_s = fastest(without_pairs, 3 * args.repeats)
     pair_extra_s = max(pair_s - plain_s, 0.0)
 
     # one full step as bench_engine.py times it: the first 900 s step of the flat disc (packing on,
@@ -132,7 +149,10 @@ def main():
         f"| {row['prisms']} | {row['packing_pairs']} | {detect_s:.4f} | {bind_s:.4f} | {pair_extra_s:.4f} | "
         f"{plain_s:.4f} | {iters} | {step_s:.3f} | {row['backend']} | {row['contact_share_percent']:.1f} % |",
     ])
+    import os
+
     print(table)
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     out = ROOT / "bench" / "results"
     out.mkdir(parents=True, exist_ok=True)
     (out / "contact.md").write_text(table + "\n")

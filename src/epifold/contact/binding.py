@@ -53,26 +53,29 @@ def min_det_f(positions_um: np.ndarray, elements: np.ndarray, shape_gradients_re
 
 
 def element_edges(elements: np.ndarray) -> np.ndarray:
-    """(E * 9, 2) node pairs of every prism edge (duplicates between elements kept)."""
-    return elements[:, _EDGES].reshape(-1, 2)
+    """(n_edges, 2) unique node pairs (i < j) of the prism edges of the mesh."""
+    edges = np.sort(elements[:, _EDGES].reshape(-1, 2), axis=1)
+    return np.unique(edges.astype(np.int64), axis=0)
 
 
-def collapse_candidates(positions_um: np.ndarray, reference_um: np.ndarray, edges: np.ndarray, fraction: float):
-    """Unique edges (i < j) whose current length is below ``fraction`` of the reference one.
+def _squared_lengths(positions_um: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    d = positions_um[edges[:, 0]] - positions_um[edges[:, 1]]
+    return np.einsum("ki,ki->k", d, d)
+
+
+def collapse_candidates(positions_um: np.ndarray, reference_um: np.ndarray, edges: np.ndarray, fraction: float,
+                        reference_squared_lengths: np.ndarray | None = None):
+    """Edges (from ``element_edges``) whose current length is below ``fraction`` of the reference one.
 
     Returns (pairs (k, 2), lengths (k,) µm) sorted by length relative to the reference.
     """
-    cur = np.linalg.norm(positions_um[edges[:, 0]] - positions_um[edges[:, 1]], axis=1)
-    ref = np.linalg.norm(reference_um[edges[:, 0]] - reference_um[edges[:, 1]], axis=1)
-    close = cur < fraction * ref
+    ref2 = _squared_lengths(reference_um, edges) if reference_squared_lengths is None else reference_squared_lengths
+    cur2 = _squared_lengths(positions_um, edges)
+    close = cur2 < fraction**2 * ref2
     if not np.any(close):
         return np.zeros((0, 2), np.int64), np.zeros(0)
-    pairs = np.sort(edges[close], axis=1)
-    rel = cur[close] / ref[close]
-    pairs, first = np.unique(pairs, axis=0, return_index=True)
-    rel = rel[first]
-    order = np.argsort(rel, kind="stable")
-    return pairs[order].astype(np.int64), (cur[close][first])[order]
+    order = np.argsort(cur2[close] / ref2[close], kind="stable")
+    return edges[close][order], np.sqrt(cur2[close][order])
 
 
 def bind_pairs(
@@ -104,6 +107,8 @@ def bind_pairs(
             free[i] = free[j] = False
         else:  # would flip an element: undo (adhesion falls back on packing)
             x[i], x[j] = old_i, old_j
+    if not accepted:
+        return positions_um, np.zeros((0, 2), np.int64)  # unchanged: the same array (see ContactModel)
     return x, np.array(accepted, dtype=np.int64).reshape(-1, 2)
 
 

@@ -23,9 +23,9 @@ from epifold.contact.binding import NodeElements, bind_pairs, binding_groups, co
 from epifold.contact.packing import (
     element_sharing_keys,
     find_close_pairs,
+    nodal_side_lengths,
     nodal_volumes_um3,
     packing_forces_and_blocks,
-    packing_thresholds,
 )
 from epifold.mesh.prism_mesh import NodeSurface, PrismMesh
 from epifold.solver.assembly import PairScatter, ReducedAssembler
@@ -125,6 +125,8 @@ class ContactModel:
         self._sharing_keys = element_sharing_keys(self._elements, N)
         self._node_elements = NodeElements(self._elements, N)
         self._edges = element_edges(self._elements)
+        d = mesh.positions_um[self._edges[:, 0]] - mesh.positions_um[self._edges[:, 1]]
+        self._edge_reference_squared = np.einsum("ki,ki->k", d, d)
         # nodes with a constraint of the boundary conditions (fixed DOF, slave or master of a
         # no-bending column): their partner moves onto them (see binding.py)
         constrained = np.zeros(3 * N, dtype=bool)
@@ -132,6 +134,15 @@ class ContactModel:
         constrained[base_reduced.slave_dofs] = True
         constrained[base_reduced.master_dofs] = True
         self._constrained = constrained.reshape(N, 3).any(axis=1)
+        self._side_cache: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _side_lengths(self, positions_um: np.ndarray) -> np.ndarray:
+        """(N,) local side length per node, kept for the last positions seen: the adhesion search
+        (before_step) and the packing search of the same step share it unless adhesion moved
+        nodes (comparing the positions costs far less than the grid)."""
+        if self._side_cache is None or not np.array_equal(self._side_cache[0], positions_um):
+            self._side_cache = (np.array(positions_um, float), nodal_side_lengths(positions_um, self._elements))
+        return self._side_cache[1]
 
     # --- bindings kept in the state ---------------------------------------------------------
     @staticmethod
@@ -160,14 +171,15 @@ class ContactModel:
         x = state.positions_um
         updates = {}
         if s.adhesion:
-            thresholds = packing_thresholds(x, self._elements, s.adhesion_threshold_fraction)
+            thresholds = s.adhesion_threshold_fraction * self._side_lengths(x)
             candidates, _ = find_close_pairs(x, self._groups, thresholds, self._sharing_keys)
             x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
                                 self._constrained)
             eligible[new.ravel()] = False
             updates[ADHESION_KEY] = np.concatenate([self.pairs_in(state.extras, ADHESION_KEY), new])
         if s.collapse:
-            candidates, _ = collapse_candidates(x, self.mesh.positions_um, self._edges, s.collapse_fraction)
+            candidates, _ = collapse_candidates(x, self.mesh.positions_um, self._edges, s.collapse_fraction,
+                                                self._edge_reference_squared)
             x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
                                 self._constrained)
             updates[COLLAPSE_KEY] = np.concatenate([self.pairs_in(state.extras, COLLAPSE_KEY), new])
@@ -186,7 +198,7 @@ class ContactModel:
         if not s.packing:
             return None
         N = self.mesh.num_nodes
-        thresholds = packing_thresholds(positions_um, self._elements, s.packing_threshold_fraction)
+        thresholds = s.packing_threshold_fraction * self._side_lengths(positions_um)
         groups = binding_groups(bindings, N) if bindings.size else None
         pairs, d = find_close_pairs(positions_um, self._groups, thresholds, self._sharing_keys, groups)
         if pairs.shape[0] == 0:

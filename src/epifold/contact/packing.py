@@ -32,6 +32,7 @@ from scipy.spatial import cKDTree
 __all__ = [
     "local_side_length_grid",
     "packing_thresholds",
+    "nodal_side_lengths",
     "element_sharing_keys",
     "find_close_pairs",
     "packing_forces_and_blocks",
@@ -58,8 +59,9 @@ def local_side_length_grid(positions_um: np.ndarray, elements: np.ndarray, shape
     lo = x[:, :2].min(axis=0)
     span = np.maximum(x[:, :2].max(axis=0) - lo, 1e-12)
     xe = x[elements]  # (E, 6, 3)
-    sides = np.linalg.norm(xe[:, _IN_PLANE_EDGES[:, 0]] - xe[:, _IN_PLANE_EDGES[:, 1]], axis=-1).mean(axis=1)  # (E,)
-    cell = _cell_index(xe.mean(axis=1)[:, :2], lo, span, shape)
+    edge = xe[:, _IN_PLANE_EDGES[:, 0]] - xe[:, _IN_PLANE_EDGES[:, 1]]  # (E, 6, 3)
+    sides = np.sqrt(np.einsum("eki,eki->ek", edge, edge)).mean(axis=1)  # (E,)
+    cell = _cell_index(xe[:, :, :2].mean(axis=1), lo, span, shape)
     ncell = shape[0] * shape[1]
     count = np.bincount(cell, minlength=ncell)
     total = np.bincount(cell, weights=sides, minlength=ncell)
@@ -67,10 +69,15 @@ def local_side_length_grid(positions_um: np.ndarray, elements: np.ndarray, shape
     return values, lo, span
 
 
+def nodal_side_lengths(positions_um: np.ndarray, elements: np.ndarray, shape=GRID_SHAPE) -> np.ndarray:
+    """(N,) local average side length (µm) of the grid cell each node lies in."""
+    values, lo, span = local_side_length_grid(positions_um, elements, shape)
+    return values[_cell_index(np.asarray(positions_um)[:, :2], lo, span, shape)]
+
+
 def packing_thresholds(positions_um: np.ndarray, elements: np.ndarray, fraction: float, shape=GRID_SHAPE) -> np.ndarray:
     """(N,) Δ per node (µm): ``fraction`` of the local average side length of the node's cell."""
-    values, lo, span = local_side_length_grid(positions_um, elements, shape)
-    return fraction * values[_cell_index(np.asarray(positions_um)[:, :2], lo, span, shape)]
+    return fraction * nodal_side_lengths(positions_um, elements, shape)
 
 
 def element_sharing_keys(elements: np.ndarray, num_nodes: int) -> np.ndarray:
@@ -126,7 +133,11 @@ def find_close_pairs(
 def nodal_volumes_um3(reference_element_volumes_um3: np.ndarray, growth_gradients: np.ndarray,
                       elements: np.ndarray, num_nodes: int) -> np.ndarray:
     """(N,) grown volume associated to each node: 1/6 of each element's V_ref det Fg (µm³)."""
-    vol = reference_element_volumes_um3 * np.linalg.det(growth_gradients)  # (E,)
+    g = growth_gradients  # (E, 3, 3); explicit determinant: np.linalg.det is slower on many 3 x 3
+    det = (g[:, 0, 0] * (g[:, 1, 1] * g[:, 2, 2] - g[:, 1, 2] * g[:, 2, 1])
+           - g[:, 0, 1] * (g[:, 1, 0] * g[:, 2, 2] - g[:, 1, 2] * g[:, 2, 0])
+           + g[:, 0, 2] * (g[:, 1, 0] * g[:, 2, 1] - g[:, 1, 1] * g[:, 2, 0]))
+    vol = reference_element_volumes_um3 * det  # (E,)
     return np.bincount(elements.ravel(), weights=np.repeat(vol / 6.0, 6), minlength=num_nodes)
 
 

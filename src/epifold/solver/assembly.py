@@ -108,22 +108,18 @@ class PairScatter:
         at = np.minimum(np.searchsorted(element_keys, pair_keys), element_keys.size - 1)
         new_keys = np.unique(pair_keys[element_keys[at] != pair_keys])
         self._same_pattern = new_keys.size == 0
-        self._element_position = None
         merged, indices, indptr = element_keys, assembler._indices, assembler._indptr
+        self._insert_at = None
         if not self._same_pattern:
-            insert_at = np.searchsorted(element_keys, new_keys)  # (m,)
-            merged = np.insert(element_keys, insert_at, new_keys)
-            indices = np.insert(indices, insert_at, (new_keys % n).astype(indices.dtype))
+            # the new entries go in at these positions of the element data (np.insert: one copy)
+            self._insert_at = np.searchsorted(element_keys, new_keys)  # (m,)
+            merged = np.insert(element_keys, self._insert_at, new_keys)
+            indices = np.insert(indices, self._insert_at, (new_keys % n).astype(indices.dtype))
             per_row = np.bincount(new_keys // n, minlength=n)
             indptr = indptr + np.concatenate([[0], np.cumsum(per_row)]).astype(indptr.dtype)
-            # each element entry shifts by the number of new keys inserted before it
-            shift = np.zeros(element_keys.size + 1, dtype=np.int64)
-            np.add.at(shift, insert_at, 1)
-            self._element_position = np.arange(element_keys.size) + np.cumsum(shift[:-1])
         self.nnz = int(merged.size)
-        position = np.full(valid.size, self.nnz, dtype=np.int64)  # invalid entries -> dummy slot
-        position[valid] = np.searchsorted(merged, pair_keys)
-        self._pair_position = position
+        self._pair_valid = valid
+        self._pair_position = np.searchsorted(merged, pair_keys)  # (valid entries,)
         self._indices, self._indptr = indices, indptr
         self._shape = (n, n)
         self.num_pairs = int(pairs.shape[0])
@@ -131,11 +127,9 @@ class PairScatter:
     def matrix(self, element_matrices: np.ndarray, nodal_diagonal_full: np.ndarray | None,
                pair_blocks: np.ndarray):
         """CSR of the element + drag tangent (as ``ReducedAssembler.matrix``) + (P, 6, 6) pair blocks."""
-        element_data = self.assembler.matrix_data(element_matrices, nodal_diagonal_full)
-        data = np.bincount(self._pair_position, weights=np.asarray(pair_blocks).reshape(-1),
-                           minlength=self.nnz + 1)[: self.nnz]
-        if self._same_pattern:
-            data += element_data
-        else:
-            data[self._element_position] += element_data
+        data = self.assembler.matrix_data(element_matrices, nodal_diagonal_full)
+        if self._insert_at is not None:
+            data = np.insert(data, self._insert_at, 0.0)
+        # few entries (36 per pair): np.add.at sums the repeated positions
+        np.add.at(data, self._pair_position, np.asarray(pair_blocks).reshape(-1)[self._pair_valid])
         return sp.csr_matrix((data, self._indices, self._indptr), shape=self._shape)
