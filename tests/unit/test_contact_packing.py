@@ -148,3 +148,27 @@ def test_pair_scatter_equals_a_dense_reduction_inside_and_outside_the_element_pa
     assert PairScatter(asm, np.array([[0, 1]])).nnz == asm.nnz  # nodes of one element: same pattern
     # across the slabs: the two off-diagonal 3 x 3 blocks are new, the diagonal ones exist
     assert PairScatter(asm, np.array([[0, n_a]])).nnz == asm.nnz + 18
+
+
+def test_coarsened_assembler_equals_a_fresh_one_with_the_bindings():
+    from epifold.solver.assembly import ReducedAssembler
+    from epifold.simulation.model import standard_constraints
+
+    mesh = facing_slabs(3, 2, 2, lx=3.0, ly=2.0, lz=1.0, gap_um=0.5)
+    base = standard_constraints(mesh, symmetry_y_fixed=False).fix([2], mesh.positions_um[0, 2])
+    n_a = mesh.num_nodes // 2
+    # adhesion-like (across the slabs), collapse-like (one element edge), and onto node 0 (fixed z)
+    pairs = np.array([[5, n_a + 5], [1, 13], [0, n_a + 7]])
+    bound = base
+    for k in range(3):
+        bound = bound.bind(3 * pairs[:, 1] + k, 3 * pairs[:, 0] + k)
+    red = bound.reduce()
+    fresh = ReducedAssembler(mesh.elements, red)
+    coarse = ReducedAssembler(mesh.elements, base.reduce()).coarsened(red)
+    rng = np.random.default_rng(11)
+    K_e = rng.standard_normal((mesh.num_elements, 18, 18))
+    g_e = rng.standard_normal((mesh.num_elements, 18))
+    diag = rng.uniform(1, 2, mesh.num_dofs)
+    assert coarse.nnz == fresh.nnz
+    np.testing.assert_allclose(coarse.matrix(K_e, diag).toarray(), fresh.matrix(K_e, diag).toarray(), rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(coarse.vector(g_e, diag), fresh.vector(g_e, diag), rtol=1e-13, atol=1e-12)

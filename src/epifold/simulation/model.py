@@ -261,7 +261,7 @@ class TissueModel:
             for comp in range(3):
                 constraints = constraints.bind(3 * s + comp, 3 * m + comp)
             reduced = constraints.reduce()
-            self._reduced_cache = (key, reduced, ReducedAssembler(self.mesh.elements, reduced))
+            self._reduced_cache = (key, reduced, self.assembler.coarsened(reduced))
         return self._reduced_cache[1], self._reduced_cache[2]
 
     def fields(self, positions_um, growth_gradients) -> ElementFields:

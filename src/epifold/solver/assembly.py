@@ -62,6 +62,34 @@ class ReducedAssembler:
             data[self._diag_position] += self.reduced.reduce_vector(nodal_diagonal_full)
         return data
 
+    def coarsened(self, reduced: ReducedDofs) -> "ReducedAssembler":
+        """The assembler for ``reduced``, a coarsening of this one's reduced DOFs (the same
+        constraints plus more bindings/fixed DOFs: every old group lies in one new group), built
+        from this pattern (1 key per non-zero) instead of from the elements (324 per prism):
+        what a new adhesion or collapse needs, several times faster than ``ReducedAssembler(...)``."""
+        old_n, n = self._shape[0], reduced.num_reduced
+        new_index = reduced.dof_map[self.reduced.free_dofs]  # (old_n,) new reduced index or -1
+        old_keys = self.pattern_keys()
+        rows, cols = new_index[old_keys // old_n], new_index[old_keys % old_n]
+        valid = (rows >= 0) & (cols >= 0)
+        unique_keys, inverse = np.unique(rows[valid] * n + cols[valid], return_inverse=True)
+        out = ReducedAssembler.__new__(ReducedAssembler)
+        out.reduced = reduced
+        out.nnz = int(unique_keys.size)
+        index_dtype = np.int32 if out.nnz < 2**31 - 1 else np.int64
+        old_to_new = np.full(self.nnz + 1, out.nnz, dtype=index_dtype)  # the old dummy slot too
+        old_to_new[np.flatnonzero(valid)] = inverse
+        out._entry_position = old_to_new[self._entry_position]
+        diag = np.arange(n, dtype=np.int64)
+        out._diag_position = np.searchsorted(unique_keys, diag * n + diag).astype(index_dtype)
+        out._indices = (unique_keys % n).astype(index_dtype)
+        out._indptr = np.searchsorted(unique_keys // n, np.arange(n + 1)).astype(index_dtype)
+        r = self._element_dof_reduced
+        out._element_dof_reduced = np.where(r >= 0, new_index[np.maximum(r, 0)], -1)
+        out._shape = (n, n)
+        out._pattern_keys = unique_keys
+        return out
+
     def pattern_keys(self) -> np.ndarray:
         """(nnz,) sorted keys row * n + col of the CSR pattern."""
         if getattr(self, "_pattern_keys", None) is None:  # computed on first use, then kept
