@@ -11,7 +11,7 @@ Measured (medians over --repeats; the machine is shared and noisy):
   pairs found are not kept) - once per step; both include the side-length grid, which a real
   step computes once for both searches when adhesion moves no node;
 - pair terms per Newton iteration: packing forces, their blocks and the extended-pattern matrix,
-  minus the element-only assembly they replace (fastest of 3 x --repeats each);
+  minus the element-only assembly they replace (fastest of 5 x --repeats alternating runs);
 - one full 900 s step (``advance``) with packing on, from the flat disc.
 Contact share = (detection + bindings + iterations x pair terms) / step time, with the contact
 parts timed on the squeezed disc and the step (and its Newton iterations) the first 900 s step
@@ -112,17 +112,16 @@ def main():
     def without_pairs():
         return model.assembler.matrix(K_e, problem.drag_diagonal_full)
 
-    def fastest(fn, n):  # a difference of two ~50 ms timings: the minimum is the stable estimate
-        times = []
-        for _ in range(n):
+    # a difference of two ~30 ms timings of which ~2 ms differ: run them alternately and take the
+    # fastest of each (the least disturbed by the other processes on the machine)
+    times = {with_pairs: [], without_pairs: []}
+    for _ in range(5 * args.repeats):
+        for fn in times:
             t = time.perf_counter()
             fn()
-            times.append(time.perf_counter() - t)
-        return min(times)
-
-    pair_s = fastest(with_pairs, 3 * args.repeats)
-    plain_s = fastest(without_pairs, 3 * args.repeats)
-    pair_extra_s = max(pair_s - plain_s, 0.0)
+            times[fn].append(time.perf_counter() - t)
+    pair_s, plain_s = min(times[with_pairs]), min(times[without_pairs])
+    pair_extra_s = pair_s - plain_s
 
     # one full step as bench_engine.py times it: the first 900 s step of the flat disc (packing on,
     # its detection included; the squeezed state is far from equilibrium and would need many
@@ -146,7 +145,7 @@ def main():
         "| prisms | packing pairs | detection (s) | adhesion+collapse search (s) | pair terms / iteration (s) | "
         "element assembly (s) | Newton its | step (s) | backend | contact share |",
         "|---|---|---|---|---|---|---|---|---|---|",
-        f"| {row['prisms']} | {row['packing_pairs']} | {detect_s:.4f} | {bind_s:.4f} | {pair_extra_s:.4f} | "
+        f"| {row['prisms']} | {row['packing_pairs']} | {detect_s:.4f} | {bind_s:.4f} | {pair_extra_s:.5f} | "
         f"{plain_s:.4f} | {iters} | {step_s:.3f} | {row['backend']} | {row['contact_share_percent']:.1f} % |",
     ])
     import os
