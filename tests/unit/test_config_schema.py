@@ -238,4 +238,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "7cfb8ba88000fd16bc43763afb0d776e8c5609fd3f04387eea10179088f5b1b3"
+EXPECTED_MINIMAL_HASH = "f6beaf64a8089f03f24ca55704c0343808174e75c45b0c9eaf3baffb2453c35a"

@@ -163,6 +163,7 @@ def test_morphogenesis_36h_numbers(modelinputs):
     assert d["drag"] == {"apical_pa_s_per_um": 16000.0, "basal_pa_s_per_um": 10.0}
     assert d["time"] == {"start_s": 0.0, "end_s": 36000.0, "step_s": 900.0}
     assert d["boundary"] == {"symmetry_y_fixed": True, "circumference_no_bending": True}
+    assert d["contact"] == {"adhesion": True, "collapse": True}
     # The three columnar grid maps (the actin row is part of the columnar layer and grows with it)
     # and the two z-only maps of the lateral ECM (explicit ECM is on in this file).
     pinned = {"interpolation": "linear", "positions": "pinned", "pin_times_s": [57600.0, 115200.0]}
@@ -186,10 +187,10 @@ def test_morphogenesis_36h_warning_lists_the_unmapped_options(modelinputs):
     for name in ("Growth48-64hr", "Growth64-80hr", "Growth80-96hr", "Growth48-64hr-zOnly", "Growth64-96hr-zOnly"):
         assert f"../GrowthMaps/{name}" not in w
     assert "GridGrowthsInterpolationType" not in w and "PinningUpdateTimes" not in w
-    # Adhesion, node collapse (explicit ECM and actin are mapped: [ecm], [actin]).
+    # Explicit ECM and actin are mapped: [ecm], [actin].
     assert "ThereIsExplicitECM" not in w and "ECMColumnarYoungsModulus" not in w and "ThereIsExplicitActin" not in w
-    assert "ThereIsAdhesion(bool) = 1" in w and "CollapseNodesOnAdhesion(bool) = 1" in w
-    assert "ThereIsNodeCollapse(bool) = 1" in w
+    # Adhesion and node collapse are mapped to [contact].
+    assert "ThereIsAdhesion" not in w and "CollapseNodesOnAdhesion" not in w and "ThereIsNodeCollapse" not in w
     assert "ImagesSaveDirectory(relative_path_to_od) = ./ScreenShots/" in w
     # Mapped options are not listed as unmapped.
     for mapped in ("TimeStep", "YoungsModulusApical", "DiscProperApicalExternalViscosity", "bindCircumferenceXYToBasal", "DataSaveInterval"):
@@ -211,7 +212,7 @@ def test_every_option_is_mapped_or_listed(modelinputs):
         "BasalCircumFix", "FixBasalCircWithExtVisc", "LinkerApicCircumFix", "FixLinkerApicCircWithExtVisc",
         "LinkerBasalCircumFix", "FixLinkerBasalCircWithExtVisc", "NotumFix", "FixNotumExtVisc",
         "ThereIsExplicitECM", "ECMRemodellingHalfLife", "ECMColumnarYoungsModulus", "ECMPeripodialYoungsModulus",
-        "AddLateralECM", "ThereIsExplicitActin",
+        "AddLateralECM", "ThereIsExplicitActin", "ThereIsAdhesion", "CollapseNodesOnAdhesion", "ThereIsNodeCollapse",
     }
     for name in NAMES:
         m = parse_modelinput(modelinputs / f"{name}.modelinput")

@@ -364,6 +364,7 @@ class _Converter:
         self.map_growth()
         self.map_clones()
         self.map_boundary()
+        self.map_contact()
         self.map_output()
         self.finish_growth()
         self.collect_unmapped()
@@ -730,6 +731,27 @@ class _Converter:
             return
         if low <= 0.0 and high >= 1.0:
             self.take(entry)
+
+    def map_contact(self) -> None:
+        """AdhesionOptions / NodeCollapseOptions -> [contact] (spec section 2.6). Packing is always
+        on in TissueFolding and in epifold's default. Absent sections: off, as TissueFolding."""
+        contact: dict[str, Any] = {}
+        adhesion = self.section("AdhesionOptions")
+        on = self.take(adhesion.get("ThereIsAdhesion")) if adhesion else None
+        contact["adhesion"] = on.bool() if on is not None else False
+        if on is None:
+            self.defaults_used.append("ThereIsAdhesion absent: contact.adhesion = false")
+        merge = adhesion.get("CollapseNodesOnAdhesion") if adhesion else None
+        # epifold's adhesion always moves both nodes to the mid-point and merges their DOFs
+        # (spec 2.6.2), i.e. CollapseNodesOnAdhesion = 1; 0 has no equivalent and stays listed.
+        if merge is not None and merge.bool():
+            self.take(merge)
+        collapse = self.section("NodeCollapseOptions")
+        on = self.take(collapse.get("ThereIsNodeCollapse")) if collapse else None
+        contact["collapse"] = on.bool() if on is not None else False
+        if on is None:
+            self.defaults_used.append("ThereIsNodeCollapse absent: contact.collapse = false")
+        self.scenario["contact"] = contact
 
     def map_boundary(self) -> None:
         boundary = self.scenario["boundary"]
