@@ -1,4 +1,4 @@
-"""The ``epifold`` command line: run, resume, validate, import-tissuefolding.
+"""The ``epifold`` command line: run, resume, validate, import-tissuefolding, sweep.
 
 Exit codes: 0 success; 2 bad input (scenario, mesh, outline, data file, output folder,
 checkpoint), reported as ONE line on stderr naming the file and the key or line, no traceback
@@ -405,6 +405,50 @@ def import_tissuefolding(
     for w in warnings:
         typer.echo(f"warning: {_one_line(w)}", err=True)
     typer.echo(f"wrote {out}; check it with: epifold validate {out}")
+
+
+@app.command()
+def sweep(
+    file: Annotated[Path, typer.Argument(metavar="FILE", help="Sweep TOML file (docs/sweeps.md).", show_default=False)],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Sweep folder (created; run again to continue it).",
+                                      show_default=False)],
+    scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Address of a running dask scheduler, "
+                                                     "tcp://HOST:PORT (docs/cluster.md).", show_default=False)] = None,
+    workers: Annotated[Optional[int], typer.Option("--workers", min=1, help="Local worker processes (default: one "
+                                                   "per core).", show_default=False)] = None,
+    quiet: QuietOption = False,
+    data_dir: DataDirOption = None,
+    debug: DebugOption = False,
+) -> None:
+    """Run every case of a parameter sweep on dask (skips cases already done, resumes the others).
+
+    Exit code 0 when every case is done, 1 when some failed (see cases.csv), 2 bad input, 130 interrupted.
+    """
+    from epifold.sweep import load_sweep, run_sweep
+    from epifold.sweep.cli import SweepBar, report
+
+    data = _resolve_data_dir(data_dir)
+    spec = _guard(lambda: load_sweep(file, data_dir=data), debug=debug)
+    bar = None if quiet else SweepBar(spec.name)
+    try:
+        with _sigterm_as_interrupt():
+            result = _guard(lambda: run_sweep(spec, out, scheduler=scheduler, workers=workers, progress=bar), debug=debug)
+    except BaseException as exc:
+        if bar is not None:
+            bar.close(keep=isinstance(exc, KeyboardInterrupt))
+        if isinstance(exc, KeyboardInterrupt):
+            typer.echo(f"interrupted; the running cases stopped at a checkpoint. Continue with the same command "
+                       f"(epifold sweep {file} --out {out})", err=True)
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+        raise
+    if bar is not None:
+        bar.close(keep=True)
+    if not quiet:
+        report(result, out)
+    if result.counts["failed"]:
+        if quiet:
+            _error(f"{result.counts['failed']} of {len(result.rows)} cases failed; see {out / 'cases.csv'}")
+        raise typer.Exit(EXIT_FAILED)
 
 
 def _version_callback(value: bool) -> None:

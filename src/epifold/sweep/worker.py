@@ -1,0 +1,202 @@
+"""What a dask worker does for one case: run (or resume) it in its folder, analyse it, and
+return its row.
+
+The function is sent to the workers by the sweep runner (``client.submit(run_case, ...)``), so
+it and its arguments must pickle; the analysis is any picklable callable
+``analyzer(case_dir, experimental_positions) -> dict | None`` (the ``RunAnalysis.to_dict()``
+contract of ``epifold.analysis.analyze_run``).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from epifold.config.schema import Scenario
+
+__all__ = [
+    "THREAD_ENV",
+    "CaseTask",
+    "CaseOutcome",
+    "Analyzer",
+    "default_analyzer",
+    "limit_threads",
+    "run_case",
+    "case_is_complete",
+]
+
+#: Environment of a worker process: one thread for BLAS/OpenMP and for XLA's CPU backend, so that
+#: N single-threaded workers on N cores do not oversubscribe them (dask's nanny sets the BLAS
+#: ones by default; XLA reads its flags once, when JAX first creates its CPU client).
+THREAD_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "VECLIB_MAXIMUM_THREADS": "1",
+    "NUMEXPR_NUM_THREADS": "1",
+    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+}
+
+Analyzer = Callable[[Path, Sequence[float] | None], Mapping[str, Any] | None]
+
+#: How often (s) a running case asks the client whether the sweep was interrupted.
+_STOP_POLL_S = 0.5
+
+
+@dataclass(frozen=True)
+class CaseTask:
+    """Everything a worker needs for one case (pickled to the worker)."""
+
+    case: str
+    folder: str  # absolute
+    scenario: Scenario
+    data_dir: str | None
+    experimental_positions: tuple[float, ...] | None
+    analyzer: Analyzer | None
+    stop_event: str | None  # name of a distributed.Event set when the sweep is interrupted
+    source: str
+
+
+@dataclass(frozen=True)
+class CaseOutcome:
+    """What a worker sends back: the row's values (see epifold.sweep.table.CaseRow)."""
+
+    case: str
+    status: str  # done, failed, pending (interrupted)
+    wall_s: float | None
+    steps: int | None
+    newton_iterations_mean: float | None
+    analysis: dict[str, Any] | None
+    message: str
+    analysis_note: str | None = None  # why the analysis columns are empty (logged once)
+    pid: int = 0
+
+
+def default_analyzer(case_dir: Path, experimental_positions: Sequence[float] | None) -> dict[str, Any]:
+    """``epifold.analysis.analyze_run(case_dir, experimental_positions=...).to_dict()``.
+
+    Imported here, lazily, so that a sweep runs (with empty analysis columns) where the analysis
+    package is not available; ImportError then tells the runner so.
+    """
+    from epifold.analysis import analyze_run  # ImportError where the analysis is missing
+
+    return analyze_run(case_dir, experimental_positions=None if experimental_positions is None
+                       else list(experimental_positions)).to_dict()
+
+
+def limit_threads() -> None:
+    """Set :data:`THREAD_ENV` in this process where not set already (for workers of a cluster
+    started elsewhere: effective for XLA if JAX has not started its backend in this process)."""
+    for key, value in THREAD_ENV.items():
+        os.environ.setdefault(key, value)
+
+
+def case_is_complete(folder: Path, scenario_hash: str) -> bool:
+    """The folder holds a completed run (summary.json status 'completed') of this scenario."""
+    import json
+
+    try:
+        doc = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(doc, dict) and doc.get("status") == "completed" and doc.get("scenario_hash") == scenario_hash
+
+
+def _can_resume(folder: Path) -> bool:
+    from epifold.io.checkpoint import CHECKPOINTS_DIR, list_checkpoints
+
+    if not ((folder / "scenario.toml").is_file() and (folder / "summary.json").is_file()):
+        return False
+    try:
+        return bool(list_checkpoints(folder / CHECKPOINTS_DIR))
+    except OSError:
+        return False
+
+
+class _StopWatcher:
+    """Runner progress callback: raises KeyboardInterrupt in the case when the sweep's stop
+    event is set, so the runner writes its checkpoint and an 'interrupted' summary."""
+
+    def __init__(self, name: str | None):
+        self.event = None
+        self.last = 0.0
+        if name is not None:
+            try:
+                from distributed import Event
+
+                self.event = Event(name)
+            except (ImportError, ValueError):  # not inside a dask worker (a direct call)
+                self.event = None
+
+    def __call__(self, progress) -> None:
+        if self.event is None or progress.event == "end":
+            return
+        now = time.monotonic()
+        if now - self.last < _STOP_POLL_S:
+            return
+        self.last = now
+        if self.event.is_set():
+            raise KeyboardInterrupt
+
+
+def _totals(folder: Path) -> tuple[float | None, int | None, float | None]:
+    import json
+
+    try:
+        totals = json.loads((folder / "summary.json").read_text(encoding="utf-8"))["totals"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None, None, None
+    steps = int(totals.get("steps") or 0)
+    newton = totals.get("newton_iterations")
+    mean = float(newton) / steps if steps and newton is not None else None
+    return float(totals.get("wall_s") or 0.0), steps, mean
+
+
+def run_case(task: CaseTask) -> CaseOutcome:
+    """Run one case to its end in ``task.folder`` and analyse it.
+
+    A folder with a checkpoint of this case is resumed (the run ends exactly as an uninterrupted
+    one); a folder without one is started afresh. Expected failures (a step that does not
+    converge, bad input, a folder of another scenario) come back as status 'failed' with the
+    one-line message; anything else raises, so that dask retries the case (``retries``).
+    """
+    limit_threads()
+    from epifold.config.errors import ScenarioError
+    from epifold.io.atomic import OutputDirError
+    from epifold.io.checkpoint import CheckpointError
+    from epifold.mesh.errors import MeshInputError
+    from epifold.mesh.prism_mesh import InvertedElementError
+    from epifold.simulation.runner import run_to_directory
+    from epifold.simulation.stepper import StepFailedError
+
+    folder = Path(task.folder)
+    pid = os.getpid()
+    resumable = _can_resume(folder)
+    try:
+        run_to_directory(
+            task.scenario, folder, resume=resumable, overwrite=folder.exists() and not resumable,
+            progress=_StopWatcher(task.stop_event), data_dir=task.data_dir, source=task.source,
+        )
+    except KeyboardInterrupt:
+        wall, steps, mean = _totals(folder)
+        return CaseOutcome(task.case, "pending", wall, steps, mean, None, "interrupted; resumes on the next run", pid=pid)
+    except (StepFailedError, ScenarioError, OutputDirError, CheckpointError, MeshInputError, InvertedElementError,
+            FileNotFoundError) as exc:
+        wall, steps, mean = _totals(folder)
+        return CaseOutcome(task.case, "failed", wall, steps, mean, None, " ".join(str(exc).split()), pid=pid)
+    wall, steps, mean = _totals(folder)
+    analysis, note = None, None
+    if task.analyzer is not None:
+        try:
+            result = task.analyzer(folder, task.experimental_positions)
+            analysis = None if result is None else dict(result)
+        except ImportError as exc:
+            note = f"analysis not available ({type(exc).__name__}: {exc}); analysis columns left empty"
+        except Exception as exc:  # the run is done and kept; only its analysis failed: say so
+            message = f"analysis failed: {type(exc).__name__}: {' '.join(str(exc).split())}"
+            return CaseOutcome(task.case, "done", wall, steps, mean, None, message, pid=pid)
+    return CaseOutcome(task.case, "done", wall, steps, mean, analysis, "", analysis_note=note, pid=pid)
