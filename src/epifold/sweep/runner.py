@@ -334,17 +334,16 @@ def _mark_running(client, by_key, rows) -> bool:
 
 
 def _stop(client, stop, futures, by_key, rows, log) -> None:
-    """Ctrl-C: ask running cases to stop at a checkpoint, wait for them, cancel the rest."""
+    """Ctrl-C: ask every case to stop, wait until they have. A running case stops at its next
+    step with a checkpoint; a queued one returns at once when it starts (run_case checks the
+    event first), so no case goes on writing into its folder behind a restarted sweep's back
+    (dask cannot stop a running task from outside: cancelling only forgets its result)."""
     from distributed import wait
 
     log.write("interrupted: stopping the running cases at their next step")
     try:
         stop.set()
-        running = [f for f in futures if not f.done() and rows[by_key[f.key].id].status == "running"]
-        queued = [f for f in futures if not f.done() and f not in running]
-        client.cancel(queued)
-        if running:
-            wait(running, timeout=STOP_WAIT_S)
+        wait([f for f in futures if not f.done()], timeout=STOP_WAIT_S)
     except Exception as exc:  # still mark the tables; the checkpoints are there
         log.warning(f"while stopping: {type(exc).__name__}: {exc}")
     for f in futures:

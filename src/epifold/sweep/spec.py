@@ -16,7 +16,8 @@ A sweep file is TOML (the full syntax is in ``docs/sweeps.md``)::
     # "materials.0.youngs_modulus_pa" = 400.0
     # "drag.apical_pa_s_per_um" = 8000.0
 
-Parameter keys are dotted paths into the scenario; an integer part indexes an array of tables
+In ``[[cases]]`` each case sets the keys it names; a key a case leaves out keeps the base's value
+(its cell in cases.csv is empty). Parameter keys are dotted paths into the scenario; an integer part indexes an array of tables
 (``growth.0.rates_per_h``; ``growth[0].rates_per_h`` is accepted and written as the former).
 Unquoted dotted keys (``drag.apical_pa_s_per_um = [...]``, which TOML reads as nested tables)
 mean the same. A parameter ``..._h`` replaces a ``..._s`` key of the base (and vice versa), so a
@@ -214,10 +215,6 @@ def sweep_from_dict(
         for k in entries:
             if k not in keys:
                 keys.append(k)
-    for case_where, entries in assignments:
-        missing = [k for k in keys if k not in entries]
-        if missing:
-            raise SweepError(source, f"every case must set the same keys: '{missing[0]}' is missing", key=case_where)
     if len(assignments) > MAX_CASES:
         raise SweepError(source, f"{len(assignments)} cases; epifold refuses more than {MAX_CASES:,}", key=where)
 
@@ -225,7 +222,7 @@ def sweep_from_dict(
     cases: list[SweepCase] = []
     seen: dict[str, int] = {}
     for index, (case_where, entries) in enumerate(assignments):
-        params = {k: entries[k] for k in keys}
+        params = {k: entries[k] for k in keys if k in entries}  # a case may leave a key at the base's value
         cid = case_id(index, params, width)
         digest = cid.split("-", 1)[1]
         if digest in seen:

@@ -132,6 +132,9 @@ class _StopWatcher:
             except (ImportError, ValueError):  # not inside a dask worker (a direct call)
                 self.event = None
 
+    def stopped(self) -> bool:
+        return self.event is not None and self.event.is_set()
+
     def __call__(self, progress) -> None:
         if self.event is None or progress.event == "end":
             return
@@ -176,10 +179,13 @@ def run_case(task: CaseTask) -> CaseOutcome:
     folder = Path(task.folder)
     pid = os.getpid()
     resumable = _can_resume(folder)
+    watcher = _StopWatcher(task.stop_event)
+    if watcher.stopped():  # the sweep was interrupted before this case started
+        return CaseOutcome(task.case, "pending", None, None, None, None, "not started: the sweep was interrupted", pid=pid)
     try:
         run_to_directory(
             task.scenario, folder, resume=resumable, overwrite=folder.exists() and not resumable,
-            progress=_StopWatcher(task.stop_event), data_dir=task.data_dir, source=task.source,
+            progress=watcher, data_dir=task.data_dir, source=task.source,
         )
     except KeyboardInterrupt:
         wall, steps, mean = _totals(folder)

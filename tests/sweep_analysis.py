@@ -1,0 +1,29 @@
+"""A small deterministic stand-in for epifold.analysis.analyze_run, computed from a case's final
+state, so that the sweep tests check real numbers in the analysis columns of cases.csv."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def apical_height_analysis(case_dir: Path, experimental_positions=None) -> dict:
+    """The RunAnalysis.to_dict() shape: 'fold' = the highest node; score = its height (µm) × 10."""
+    from epifold.io.vtk import read_vtu
+
+    positions, _, _, _ = read_vtu(Path(case_dir) / "final.vtu")  # (N, 3) µm
+    z = positions[:, 2]
+    x = positions[:, 0]
+    top = int(np.argmax(z))
+    relative = float((x[top] - x.min()) / (x.max() - x.min()))
+    offset = 0.0 if not experimental_positions else float(experimental_positions[0])
+    return {
+        "times_h": [],
+        "final": {
+            "time_h": 0.0,
+            "fold_count": int(np.sum(z > z.mean())),
+            "fold_relative_positions": [relative, relative / 2],
+            "score_percent": float(z.max()) * 10.0 + offset,
+        },
+    }

@@ -1,0 +1,252 @@
+"""Sweeps on a dask LocalCluster (2 worker processes, shared by the module): results equal to
+direct runs, a killed worker, an interrupted and restarted sweep, failed cases.
+
+Every case is the tiny scenario of tests/tiny_scenario.py (a 20 µm disc, ~60 prisms).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import sys
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import cloudpickle
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from epifold.cli.main import app
+from epifold.config.loader import format_toml
+from epifold.io.vtk import read_vtu
+from epifold.simulation.runner import run_to_directory
+from epifold.sweep import THREAD_ENV, load_sweep, run_sweep, start_local_cluster
+from epifold.sweep.table import columns
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import sweep_analysis  # noqa: E402
+from sweep_analysis import apical_height_analysis  # noqa: E402
+from tiny_scenario import tiny_scenario_toml  # noqa: E402
+
+# The workers do not have tests/ on their path: send the test analysis by value.
+cloudpickle.register_pickle_by_value(sweep_analysis)
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster, client = start_local_cluster(2)
+    yield client
+    client.close()
+    cluster.close()
+
+
+def write_sweep(folder: Path, *, steps: int = 4, sweep: dict | None = None, grid=None, cases=None,
+                base: dict | None = None, rate_per_h: float | None = None) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    raw = tomllib.loads(tiny_scenario_toml(end_s=steps * 900.0, interval_s=1800.0, checkpoint_every=2))
+    if rate_per_h is not None:
+        raw["growth"][0]["rates_per_h"] = [rate_per_h, rate_per_h, 0.0]
+    for section, values in (base or {}).items():
+        raw.setdefault(section, {}).update(values)
+    (folder / "base.toml").write_text(format_toml(raw))
+    doc: dict = {"sweep": {"name": "test", "base": "base.toml", **(sweep or {})}}
+    if grid is not None:
+        doc["grid"] = grid
+    if cases is not None:
+        doc["cases"] = cases
+    (folder / "sweep.toml").write_text(format_toml(doc))
+    return folder / "sweep.toml"
+
+
+def read_rows(out: Path) -> list[dict[str, str]]:
+    with open(out / "cases.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+GRID = {"growth.0.rates_per_h": [[0.05, 0.05, 0.0], [0.08, 0.08, 0.0]], "drag.apical_pa_s_per_um": [8000.0, 16000.0]}
+
+
+def test_workers_run_single_threaded(client):
+    """Each worker process has the one-thread environment (BLAS, OpenMP, XLA) and one thread."""
+    envs = client.run(lambda: {k: os.environ.get(k) for k in THREAD_ENV})
+    assert len(envs) == 2
+    for env in envs.values():
+        assert env == THREAD_ENV
+    assert set(client.nthreads().values()) == {1}
+
+
+def test_grid_sweep_matches_direct_runs(client, tmp_path):
+    file = write_sweep(tmp_path, grid=GRID, sweep={"experimental_positions": [0.5]})
+    spec = load_sweep(file)
+    out = tmp_path / "out"
+    result = run_sweep(spec, out, client=client, analyzer=apical_height_analysis)
+    assert result.counts == {"done": 4, "failed": 0, "running": 0, "pending": 0}
+
+    rows = read_rows(out)
+    assert list(rows[0]) == columns(spec.parameters)
+    assert [r["case"] for r in rows] == [c.id for c in spec.cases] and len({r["case"] for r in rows}) == 4
+    expected_params = [("0.05;0.05;0.0", "8000.0"), ("0.05;0.05;0.0", "16000.0"), ("0.08;0.08;0.0", "8000.0"),
+                       ("0.08;0.08;0.0", "16000.0")]
+    assert [(r["growth.0.rates_per_h"], r["drag.apical_pa_s_per_um"]) for r in rows] == expected_params
+    for case, row in zip(spec.cases, rows):
+        direct = tmp_path / "direct" / case.id
+        ref = run_to_directory(case.scenario, direct)
+        case_dir = out / case.folder
+        swept, _, _, _ = read_vtu(case_dir / "final.vtu")
+        np.testing.assert_array_equal(swept, read_vtu(direct / "final.vtu")[0])  # bit-identical
+        np.testing.assert_array_equal(swept, ref.positions_um)
+        summary = json.loads((direct / "summary.json").read_text())["totals"]
+        analysis = apical_height_analysis(direct, [0.5])["final"]
+        assert row["status"] == "done" and row["message"] == ""
+        assert int(row["steps"]) == summary["steps"] == 4
+        assert float(row["newton_iterations_mean"]) == summary["newton_iterations"] / 4
+        assert int(row["fold_count"]) == analysis["fold_count"] > 0
+        assert [float(x) for x in row["fold_relative_positions"].split(";")] == analysis["fold_relative_positions"]
+        assert float(row["score_percent"]) == analysis["score_percent"]
+        assert float(row["wall_s"]) > 0
+    # faster growth lifts the tissue higher: the analysis columns differ between the cases
+    assert float(rows[2]["score_percent"]) != float(rows[0]["score_percent"])
+
+    doc = json.loads((out / "sweep.json").read_text())
+    assert doc["parameters"] == ["growth.0.rates_per_h", "drag.apical_pa_s_per_um"]
+    assert doc["base"] == str((tmp_path / "base.toml").resolve())
+    assert doc["counts"]["done"] == 4 and [c["folder"] for c in doc["cases"]] == [c.folder for c in spec.cases]
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(out / "cases.parquet").to_pylist()
+    assert [t["case"] for t in table] == [r["case"] for r in rows]
+    assert [t["score_percent"] for t in table] == [float(r["score_percent"]) for r in rows]
+
+
+def _worker_pids(client) -> dict[str, int]:
+    return client.run(os.getpid)
+
+
+def test_killed_worker_has_its_case_resumed_elsewhere(client, tmp_path):
+    """SIGKILL of the worker running a case: the case is rescheduled, resumes from its checkpoint,
+    and the sweep ends with every row exactly once, equal to a direct run."""
+    client.wait_for_workers(2)
+    # slow growth so that 100 steps stay easy
+    file = write_sweep(tmp_path, steps=100, grid={"drag.apical_pa_s_per_um": [8000.0, 12000.0, 16000.0, 20000.0]},
+                       rate_per_h=0.01)
+    spec = load_sweep(file)
+    out = tmp_path / "out"
+    box: dict = {}
+    thread = threading.Thread(target=lambda: box.setdefault("result", run_sweep(spec, out, client=client,
+                                                                                analyzer=apical_height_analysis)))
+    thread.start()
+    victim = None
+    try:
+        deadline = time.monotonic() + 120
+        while victim is None:
+            assert thread.is_alive(), "the sweep ended before a worker could be killed"
+            assert time.monotonic() < deadline, "no case reached its second checkpoint"
+            for case in spec.cases:
+                folder = out / case.folder
+                if (folder / "checkpoints" / "step_00000006.npz").exists() and not (folder / "final.vtu").exists():
+                    owner = [w for w, keys in client.processing().items() if any(case.id in str(k) for k in keys)]
+                    if owner:
+                        victim = case
+                        pid = _worker_pids(client)[owner[0]]
+                        os.kill(pid, signal.SIGKILL)
+                        break
+            time.sleep(0.005)
+    finally:
+        thread.join(timeout=300)
+    assert not thread.is_alive()
+    result = box["result"]
+    assert result.counts["done"] == 4
+    rows = read_rows(out)
+    assert sorted(r["case"] for r in rows) == sorted(c.id for c in spec.cases)  # none lost, none twice
+    assert all(r["status"] == "done" and int(r["steps"]) == 100 for r in rows)
+    log = (out / victim.folder / "log.txt").read_text()
+    assert "resumed from step_" in log  # continued, not restarted
+    ref = run_to_directory(victim.scenario, tmp_path / "direct")
+    np.testing.assert_allclose(read_vtu(out / victim.folder / "final.vtu")[0], ref.positions_um, rtol=0, atol=1e-10)
+    doc = json.loads((out / victim.folder / "summary.json").read_text())
+    assert [s["step"] for s in doc["steps"]] == list(range(1, 101)) and len(doc["segments"]) == 2
+    client.wait_for_workers(2)
+
+
+def test_interrupted_sweep_restarts_without_rerunning_finished_cases(client, tmp_path):
+    # one short case, three long ones: when the short one is done, the others are running or queued
+    cases = [{"time.end_s": 4 * 900.0, "drag.apical_pa_s_per_um": 16000.0}] + [
+        {"time.end_s": 60 * 900.0, "drag.apical_pa_s_per_um": d} for d in (8000.0, 12000.0, 16000.0)
+    ]
+    file = write_sweep(tmp_path, cases=cases, rate_per_h=0.01)
+    spec = load_sweep(file)
+    out = tmp_path / "out"
+
+    def interrupt(p):
+        if p.event == "case" and p.done >= 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, out, client=client, analyzer=apical_height_analysis, progress=interrupt)
+    rows = {r["case"]: r for r in read_rows(out)}
+    done = [c for c in spec.cases if rows[c.id]["status"] == "done"]
+    assert done and len(done) < 4
+    assert {rows[c.id]["status"] for c in spec.cases if c not in done} == {"pending"}
+    stopped = [c for c in spec.cases if (out / c.folder / "summary.json").exists() and c not in done]
+    assert stopped, "no long case was running when the sweep was interrupted"
+    for c in stopped:  # stopped at a checkpoint, not killed
+        assert json.loads((out / c.folder / "summary.json").read_text())["status"] == "interrupted"
+    stamps = {c.id: [(out / c.folder / n).stat().st_mtime_ns for n in ("final.vtu", "summary.json")] for c in done}
+
+    result = run_sweep(spec, out, client=client, analyzer=apical_height_analysis)
+    assert result.counts["done"] == 4 and result.skipped == len(done)
+    for c in done:  # not run again
+        assert [(out / c.folder / n).stat().st_mtime_ns for n in ("final.vtu", "summary.json")] == stamps[c.id]
+    for c in stopped:
+        assert "resumed from step_" in (out / c.folder / "log.txt").read_text()
+    rows = read_rows(out)
+    assert [r["case"] for r in rows] == [c.id for c in spec.cases]
+    assert [int(r["steps"]) for r in rows] == [4, 60, 60, 60]
+    assert [float(r["time.end_s"]) for r in rows] == [3600.0, 54000.0, 54000.0, 54000.0]
+
+
+def test_failed_cases_are_reported_and_the_others_finish(client, tmp_path):
+    cases = [
+        {"drag.apical_pa_s_per_um": 16000.0},
+        {"drag.apical_pa_s_per_um": -1.0},  # invalid: drag >= 0
+        {"solver.max_newton_iterations": 1},  # diverges: one Newton iteration is not enough
+    ]
+    file = write_sweep(tmp_path, cases=cases, base={"solver": {"max_step_halvings": 0}})
+    spec = load_sweep(file)
+    assert spec.cases[1].scenario is None and "must be >= 0 (got -1.0)" in spec.cases[1].error
+    out = tmp_path / "out"
+    result = run_sweep(spec, out, client=client, analyzer=apical_height_analysis)
+    rows = read_rows(out)
+    assert [r["status"] for r in rows] == ["done", "failed", "failed"]
+    assert rows[1]["message"] == f"{file} case {spec.cases[1].id}: key 'drag.apical_pa_s_per_um': must be >= 0 (got -1.0)"
+    assert "step 1 failed" in rows[2]["message"] and rows[2]["fold_count"] == ""
+    assert rows[2]["drag.apical_pa_s_per_um"] == "" and rows[2]["solver.max_newton_iterations"] == "1"
+    assert int(rows[0]["steps"]) == 4 and rows[0]["score_percent"] != ""
+    assert not (out / spec.cases[1].folder).exists()  # never started
+    assert result.counts == {"done": 1, "failed": 2, "running": 0, "pending": 0}
+    assert "ERROR" in (out / "log.txt").read_text()
+
+
+def test_cli_sweep_on_an_existing_scheduler(client, tmp_path):
+    file = write_sweep(tmp_path, grid={"drag.apical_pa_s_per_um": [8000.0, 16000.0]})
+    out = tmp_path / "out"
+    args = ["sweep", str(file), "--out", str(out), "--scheduler", client.scheduler.address, "--quiet"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert [r["status"] for r in read_rows(out)] == ["done", "done"]
+    # again: nothing to do, same rows
+    before = (out / "cases.csv").read_text()
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert [r["status"] for r in read_rows(out)] == ["done", "done"]
+    assert [r["wall_s"] for r in read_rows(out)] == [line.split(",")[3] for line in before.splitlines()[1:]]
+    # a case that fails: exit code 1
+    file = write_sweep(tmp_path / "bad", cases=[{"drag.apical_pa_s_per_um": -2.0}])
+    res = CliRunner().invoke(app, ["sweep", str(file), "--out", str(tmp_path / "bad" / "out"), "--scheduler",
+                                   client.scheduler.address, "--quiet"])
+    assert res.exit_code == 1 and "1 of 1 cases failed" in res.output
