@@ -27,3 +27,25 @@ def apical_height_analysis(case_dir: Path, experimental_positions=None) -> dict:
             "score_percent": float(z.max()) * 10.0 + offset,
         },
     }
+
+
+def xla_work_threads() -> tuple[int, list[int]]:
+    """(threads of this process that did at least a quarter of the work of a jitted matrix
+    product, the CPUs it may use)."""
+    import os
+
+    import jax
+    import jax.numpy as jnp
+    import psutil
+
+    a = jnp.ones((800, 800), dtype=jnp.float32)
+    f = jax.jit(lambda x: (x @ x).sum())
+    f(a).block_until_ready()
+    p = psutil.Process()
+    before = {t.id: t.user_time + t.system_time for t in p.threads()}
+    for _ in range(20):
+        f(a).block_until_ready()
+    after = {t.id: t.user_time + t.system_time for t in p.threads()}
+    used = [after[i] - before.get(i, 0.0) for i in after]
+    total = sum(used)
+    return sum(u > 0.25 * total for u in used), sorted(os.sched_getaffinity(0))

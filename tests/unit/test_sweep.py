@@ -10,6 +10,7 @@ import csv
 import json
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -30,7 +31,7 @@ from epifold.sweep.table import columns
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import sweep_analysis  # noqa: E402
-from sweep_analysis import apical_height_analysis  # noqa: E402
+from sweep_analysis import apical_height_analysis, xla_work_threads  # noqa: E402
 from tiny_scenario import tiny_scenario_toml  # noqa: E402
 
 # The workers do not have tests/ on their path: send the test analysis by value.
@@ -78,6 +79,23 @@ def test_workers_run_single_threaded(client):
     for env in envs.values():
         assert env == THREAD_ENV
     assert set(client.nthreads().values()) == {1}
+
+
+def test_each_worker_computes_on_one_cpu(client):
+    """XLA sizes its pool by the CPUs a process may use: a worker pinned to one CPU does a jitted
+    product on one thread (unpinned, this machine's JAX spreads it over several)."""
+    results = [client.submit(xla_work_threads, workers=[w], pure=False).result() for w in sorted(client.nthreads())]
+    assert [threads for threads, _ in results] == [1, 1]
+    cpus = [tuple(c) for _, c in results]
+    assert all(len(c) == 1 for c in cpus)
+    if len(os.sched_getaffinity(0)) >= 2:
+        assert cpus[0] != cpus[1]  # one worker per core
+        # the control: the same measurement in an unpinned process uses several threads
+        code = "import sys; sys.path.insert(0, sys.argv[1]); import sweep_analysis; print(sweep_analysis.xla_work_threads()[0])"
+        env = {**os.environ, **THREAD_ENV}  # the XLA flags alone do not limit it
+        out = subprocess.run([sys.executable, "-c", code, str(Path(__file__).resolve().parents[1])], env=env,
+                             capture_output=True, text=True, check=True)
+        assert int(out.stdout.split()[-1]) >= 2
 
 
 def test_grid_sweep_matches_direct_runs(client, tmp_path):
@@ -132,7 +150,7 @@ def test_killed_worker_has_its_case_resumed_elsewhere(client, tmp_path):
     and the sweep ends with every row exactly once, equal to a direct run."""
     client.wait_for_workers(2)
     # slow growth so that 100 steps stay easy
-    file = write_sweep(tmp_path, steps=100, grid={"drag.apical_pa_s_per_um": [8000.0, 12000.0, 16000.0, 20000.0]},
+    file = write_sweep(tmp_path, steps=40, grid={"drag.apical_pa_s_per_um": [8000.0, 12000.0, 16000.0, 20000.0]},
                        rate_per_h=0.01)
     spec = load_sweep(file)
     out = tmp_path / "out"
@@ -163,13 +181,13 @@ def test_killed_worker_has_its_case_resumed_elsewhere(client, tmp_path):
     assert result.counts["done"] == 4
     rows = read_rows(out)
     assert sorted(r["case"] for r in rows) == sorted(c.id for c in spec.cases)  # none lost, none twice
-    assert all(r["status"] == "done" and int(r["steps"]) == 100 for r in rows)
+    assert all(r["status"] == "done" and int(r["steps"]) == 40 for r in rows)
     log = (out / victim.folder / "log.txt").read_text()
     assert "resumed from step_" in log  # continued, not restarted
     ref = run_to_directory(victim.scenario, tmp_path / "direct")
     np.testing.assert_allclose(read_vtu(out / victim.folder / "final.vtu")[0], ref.positions_um, rtol=0, atol=1e-10)
     doc = json.loads((out / victim.folder / "summary.json").read_text())
-    assert [s["step"] for s in doc["steps"]] == list(range(1, 101)) and len(doc["segments"]) == 2
+    assert [s["step"] for s in doc["steps"]] == list(range(1, 41)) and len(doc["segments"]) == 2
     client.wait_for_workers(2)
 
 

@@ -32,7 +32,7 @@ from epifold.io.atomic import OutputDirError
 from epifold.io.summary import LOG_NAME, RunLog
 from epifold.sweep.spec import SweepSpec
 from epifold.sweep.table import CASES_CSV, SWEEP_JSON, CaseRow, read_cases_csv, write_tables
-from epifold.sweep.worker import THREAD_ENV, Analyzer, CaseOutcome, CaseTask, case_is_complete, default_analyzer, run_case
+from epifold.sweep.worker import THREAD_ENV, Analyzer, PinWorkerCPU, CaseOutcome, CaseTask, case_is_complete, default_analyzer, run_case
 
 __all__ = ["SweepProgress", "SweepResult", "run_sweep", "start_local_cluster", "DEFAULT_RETRIES"]
 
@@ -72,16 +72,29 @@ class SweepResult:
 
 
 def start_local_cluster(workers: int | None = None):
-    """A LocalCluster of ``workers`` processes (default one per core) with one thread each and
-    :data:`~epifold.sweep.worker.THREAD_ENV` in their environment. Returns (cluster, client)."""
+    """A LocalCluster of ``workers`` processes (default one per core) with one thread each,
+    :data:`~epifold.sweep.worker.THREAD_ENV` in their environment and each pinned to its own CPU
+    (:class:`~epifold.sweep.worker.PinWorkerCPU`). Returns (cluster, client)."""
     from distributed import Client, LocalCluster
 
-    n = workers if workers is not None else (os.cpu_count() or 1)
+    n = workers if workers is not None else len(_usable_cpus())
     cluster = LocalCluster(
         n_workers=n, threads_per_worker=1, processes=True, env=dict(THREAD_ENV),
         dashboard_address=None, silence_logs=50,
     )
-    return cluster, Client(cluster)
+    client = Client(cluster)
+    try:
+        client.register_plugin(PinWorkerCPU())
+    except BaseException:
+        client.close()
+        cluster.close()
+        raise
+    return cluster, client
+
+
+def _usable_cpus() -> set[int] | range:
+    # the CPUs this process may use (a job's share of a node), not all of the node's
+    return os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else range(os.cpu_count() or 1)
 
 
 def _now() -> str:

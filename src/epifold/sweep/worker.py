@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from distributed.diagnostics.plugin import WorkerPlugin
+
 from epifold.config.schema import Scenario
 
 __all__ = [
@@ -25,6 +27,8 @@ __all__ = [
     "Analyzer",
     "default_analyzer",
     "limit_threads",
+    "pin_to_one_cpu",
+    "PinWorkerCPU",
     "run_case",
     "case_is_complete",
 ]
@@ -93,6 +97,49 @@ def limit_threads() -> None:
     started elsewhere: effective for XLA if JAX has not started its backend in this process)."""
     for key, value in THREAD_ENV.items():
         os.environ.setdefault(key, value)
+
+
+def pin_to_one_cpu(index: int) -> int | None:
+    """Restrict every thread of this process to one CPU of those it may use now (the
+    ``index``-th, wrapping around), and return it; None where the OS has no CPU affinity
+    (macOS, Windows).
+
+    Why: XLA's CPU backend ignores its thread flags in recent JAX and sizes its thread pool by
+    the CPUs the process may run on (``sched_getaffinity``), so one CPU per worker process is
+    what keeps N workers from running N x N compute threads. Threads created later inherit the
+    affinity of their creator, so this must run before JAX starts its backend in the process.
+    """
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    cpus = sorted(os.sched_getaffinity(0))
+    cpu = cpus[index % len(cpus)]
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    for tid in tids:
+        try:
+            os.sched_setaffinity(tid, {cpu})
+        except OSError:  # a thread that ended meanwhile
+            pass
+    return cpu
+
+
+class PinWorkerCPU(WorkerPlugin):
+    """Dask worker plugin (``client.register_plugin``): pins each worker process of a
+    LocalCluster to its own CPU when it starts (worker ``name`` k -> the k-th CPU), restarted
+    workers included. Workers with non-integer names (a cluster started elsewhere) are left
+    alone: there the job scheduler's CPU binding applies (docs/cluster.md)."""
+
+    name = "epifold-pin-worker-cpu"
+    idempotent = True
+
+    def setup(self, worker) -> None:
+        if isinstance(worker.name, int):
+            pin_to_one_cpu(worker.name)
+
+    def teardown(self, worker) -> None:
+        return None
 
 
 def case_is_complete(folder: Path, scenario_hash: str) -> bool:
