@@ -51,7 +51,7 @@ def test_help_lists_the_commands_and_loads_no_jax():
     start = time.perf_counter()
     out = subprocess.run([sys.executable, "-m", "epifold.cli.main", "--help"], capture_output=True, text=True, check=True)
     assert time.perf_counter() - start < 10
-    for command in ("run", "resume", "validate", "import-tissuefolding"):
+    for command in ("run", "resume", "validate", "import-tissuefolding", "sweep"):
         assert command in out.stdout
     assert invoke("--version").stdout.startswith("epifold ")
 

@@ -149,7 +149,7 @@ def test_killed_worker_has_its_case_resumed_elsewhere(client, tmp_path):
     """SIGKILL of the worker running a case: the case is rescheduled, resumes from its checkpoint,
     and the sweep ends with every row exactly once, equal to a direct run."""
     client.wait_for_workers(2)
-    # slow growth so that 100 steps stay easy
+    # slow growth so that 40 steps stay easy
     file = write_sweep(tmp_path, steps=40, grid={"drag.apical_pa_s_per_um": [8000.0, 12000.0, 16000.0, 20000.0]},
                        rate_per_h=0.01)
     spec = load_sweep(file)

@@ -185,3 +185,12 @@ def test_the_example_sweep_loads():
     assert all(m.layers == ("basal_ecm",) for m in ecm)
     assert [m.youngs_modulus_pa for m in ecm[::2]] == [400.0, 800.0, 1600.0, 3200.0]
     assert spec.base == str((root / "examples" / "default.toml").resolve())
+
+
+def test_worker_cpu_index_from_dask_worker_names():
+    from epifold.sweep.worker import worker_cpu_index
+
+    assert worker_cpu_index(3) == 3
+    assert worker_cpu_index("SLURMCluster-12-5") == 5 and worker_cpu_index("node7-0") == 0
+    assert worker_cpu_index("tcp://10.0.0.1:4000") is None and worker_cpu_index("alpha") is None
+    assert worker_cpu_index(True) is None

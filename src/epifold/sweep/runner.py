@@ -260,6 +260,8 @@ def _run_cases(spec, out, todo, rows, save, notify, log, warnings, *, client, sc
         else:
             own_cluster, own_client = start_local_cluster(workers)
             client = own_client
+    if own_cluster is None:  # a cluster started elsewhere: one CPU per single-threaded worker too
+        client.register_plugin(PinWorkerCPU())
     token = uuid.uuid4().hex[:12]
     stop_name = f"epifold-sweep-stop-{token}"
     stop = Event(stop_name, client=client)

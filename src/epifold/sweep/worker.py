@@ -10,6 +10,7 @@ contract of ``epifold.analysis.analyze_run``).
 from __future__ import annotations
 
 import os
+import re
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ __all__ = [
     "limit_threads",
     "pin_to_one_cpu",
     "PinWorkerCPU",
+    "worker_cpu_index",
     "run_case",
     "case_is_complete",
 ]
@@ -125,18 +127,29 @@ def pin_to_one_cpu(index: int) -> int | None:
     return cpu
 
 
+def worker_cpu_index(name: Any) -> int | None:
+    """The worker's index among the worker processes of its machine or job, from its dask name:
+    ``3`` (a LocalCluster), ``"SLURMCluster-12-3"`` / ``"node7-3"`` (``dask worker --nworkers``
+    and dask-jobqueue append ``-<i>`` per process of a job); None for any other name."""
+    if isinstance(name, int) and not isinstance(name, bool):
+        return name
+    m = re.search(r"-(\d+)$", name) if isinstance(name, str) else None
+    return int(m.group(1)) if m else None
+
+
 class PinWorkerCPU(WorkerPlugin):
-    """Dask worker plugin (``client.register_plugin``): pins each worker process of a
-    LocalCluster to its own CPU when it starts (worker ``name`` k -> the k-th CPU), restarted
-    workers included. Workers with non-integer names (a cluster started elsewhere) are left
-    alone: there the job scheduler's CPU binding applies (docs/cluster.md)."""
+    """Dask worker plugin (``client.register_plugin``): pins each single-threaded worker process
+    to its own CPU of those its job may use (:func:`worker_cpu_index`), when it starts and when it
+    is restarted. Multi-threaded workers and workers with other names are left alone."""
 
     name = "epifold-pin-worker-cpu"
     idempotent = True
 
     def setup(self, worker) -> None:
-        if isinstance(worker.name, int):
-            pin_to_one_cpu(worker.name)
+        nthreads = getattr(getattr(worker, "state", None), "nthreads", None) or getattr(worker, "nthreads", None)
+        index = worker_cpu_index(worker.name)
+        if nthreads == 1 and index is not None:
+            pin_to_one_cpu(index)
 
     def teardown(self, worker) -> None:
         return None
