@@ -268,3 +268,32 @@ def test_cli_sweep_on_an_existing_scheduler(client, tmp_path):
     res = CliRunner().invoke(app, ["sweep", str(file), "--out", str(tmp_path / "bad" / "out"), "--scheduler",
                                    client.scheduler.address, "--quiet"])
     assert res.exit_code == 1 and "1 of 1 cases failed" in res.output
+
+
+def test_ctrl_c_in_a_terminal_stops_the_cases_at_a_checkpoint(tmp_path):
+    """Ctrl-C reaches the whole process group, the LocalCluster's workers included: they ignore
+    it, the sweep stops their cases at a checkpoint ('interrupted', not 'failed'), exit 130."""
+    file = write_sweep(tmp_path, steps=400, grid={"drag.apical_pa_s_per_um": [8000.0, 16000.0]}, rate_per_h=0.002)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "epifold.cli.main", "sweep", str(file), "--out", str(out), "--workers", "1", "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 180
+        while not list(out.glob("case-*/checkpoints/step_00000004.npz")):
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < deadline, "no case reached step 4"
+            time.sleep(0.02)
+        os.killpg(proc.pid, signal.SIGINT)  # what the terminal does on Ctrl-C
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "interrupted; the running cases stopped at a checkpoint" in err
+    rows = read_rows(out)
+    assert [r["status"] for r in rows] == ["pending", "pending"]
+    doc = json.loads((out / f"case-{rows[0]['case']}" / "summary.json").read_text())
+    assert doc["status"] == "interrupted" and 4 <= len(doc["steps"]) < 400

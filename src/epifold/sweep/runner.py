@@ -32,7 +32,7 @@ from epifold.io.atomic import OutputDirError
 from epifold.io.summary import LOG_NAME, RunLog
 from epifold.sweep.spec import SweepSpec
 from epifold.sweep.table import CASES_CSV, SWEEP_JSON, CaseRow, read_cases_csv, write_tables
-from epifold.sweep.worker import THREAD_ENV, Analyzer, PinWorkerCPU, CaseOutcome, CaseTask, case_is_complete, default_analyzer, run_case
+from epifold.sweep.worker import THREAD_ENV, Analyzer, IgnoreSigint, PinWorkerCPU, CaseOutcome, CaseTask, case_is_complete, default_analyzer, run_case
 
 __all__ = ["SweepProgress", "SweepResult", "run_sweep", "start_local_cluster", "DEFAULT_RETRIES"]
 
@@ -85,6 +85,7 @@ def start_local_cluster(workers: int | None = None):
     client = Client(cluster)
     try:
         client.register_plugin(PinWorkerCPU())
+        client.register_plugin(IgnoreSigint())
     except BaseException:
         client.close()
         cluster.close()
@@ -330,13 +331,19 @@ def _outcome(future, case, killed_worker_type) -> CaseOutcome:
         return CaseOutcome(case.id, "failed", None, None, None, None, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
 
 
+def _executing(dask_worker) -> list[str]:
+    return [str(ts.key) for ts in dask_worker.state.executing]
+
+
 def _mark_running(client, by_key, rows) -> bool:
     """Rows of cases a worker is processing now become 'running' (True if any row changed)."""
     try:
-        processing = client.processing()
+        # what each worker is executing now (client.processing() also lists the tasks queued on
+        # a worker behind the running one)
+        executing = client.run(_executing, on_error="return")
     except Exception:  # the scheduler is busy or restarting: try at the next poll
         return False
-    now_running = {str(k) for keys in processing.values() for k in keys}
+    now_running = {k for keys in executing.values() if isinstance(keys, list) for k in keys}
     changed = False
     for key, case in by_key.items():
         row = rows[case.id]
@@ -359,6 +366,8 @@ def _stop(client, stop, futures, by_key, rows, log) -> None:
     try:
         stop.set()
         wait([f for f in futures if not f.done()], timeout=STOP_WAIT_S)
+    except KeyboardInterrupt:  # a second Ctrl-C: stop waiting, still mark the tables
+        log.warning("while stopping: interrupted again; not waiting for the running cases")
     except Exception as exc:  # still mark the tables; the checkpoints are there
         log.warning(f"while stopping: {type(exc).__name__}: {exc}")
     for f in futures:

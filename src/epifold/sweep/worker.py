@@ -31,6 +31,7 @@ __all__ = [
     "pin_to_one_cpu",
     "PinWorkerCPU",
     "worker_cpu_index",
+    "IgnoreSigint",
     "run_case",
     "case_is_complete",
 ]
@@ -155,6 +156,25 @@ class PinWorkerCPU(WorkerPlugin):
         return None
 
 
+class IgnoreSigint(WorkerPlugin):
+    """Dask worker plugin for the workers of our own LocalCluster: they share the terminal's
+    process group, so Ctrl-C reaches them too; they ignore it and let the sweep (which gets it
+    as well) stop their cases at a checkpoint instead of dying mid-step."""
+
+    name = "epifold-ignore-sigint"
+    idempotent = True
+
+    def setup(self, worker) -> None:
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def teardown(self, worker) -> None:
+        return None
+
+
 def case_is_complete(folder: Path, scenario_hash: str) -> bool:
     """The folder holds a completed run (summary.json status 'completed') of this scenario."""
     import json
@@ -202,7 +222,11 @@ class _StopWatcher:
         if now - self.last < _STOP_POLL_S:
             return
         self.last = now
-        if self.event.is_set():
+        try:
+            stop = self.event.is_set()
+        except Exception:  # the worker lost its scheduler (it is shutting down): stop cleanly
+            stop = True
+        if stop:
             raise KeyboardInterrupt
 
 
