@@ -16,9 +16,8 @@ __all__ = ["SweepBar", "report"]
 class SweepBar:
     """One rich progress bar over the cases: done / failed / running, elapsed and ETA (on stderr).
 
-    The ETA is the mean wall time per case finished in this run times the cases left, divided
-    over the cases running at once (rich's own estimate assumes a steady rate, which the first
-    minutes of a sweep, all cases running and none done, do not have).
+    The ETA is the cases left at the rate cases have finished in this run so far (cases done
+    before it are not counted: they took no time here); '-' until the first one finishes.
     """
 
     def __init__(self, label: str):
@@ -43,7 +42,6 @@ class SweepBar:
         if p.event == "end" or left == 0:
             eta = "0:00:00"
         elif new > 0:
-            # Cases finished here took `elapsed` with ~max(running, 1) at once.
             seconds = elapsed / new * left
             eta = f"{int(seconds // 3600)}:{int(seconds % 3600 // 60):02d}:{int(seconds % 60):02d}"
         else:

@@ -78,6 +78,8 @@ def start_local_cluster(workers: int | None = None):
     from distributed import Client, LocalCluster
 
     n = workers if workers is not None else len(_usable_cpus())
+    if n < 1:
+        raise ValueError(f"a sweep needs at least one worker (got workers = {n})")
     cluster = LocalCluster(
         n_workers=n, threads_per_worker=1, processes=True, env=dict(THREAD_ENV),
         dashboard_address=None, silence_logs=50,
