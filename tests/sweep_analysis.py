@@ -49,3 +49,8 @@ def xla_work_threads() -> tuple[int, list[int]]:
     used = [after[i] - before.get(i, 0.0) for i in after]
     total = sum(used)
     return sum(u > 0.25 * total for u in used), sorted(os.sched_getaffinity(0))
+
+
+def missing_analysis(case_dir: Path, experimental_positions=None) -> dict:
+    """What the default analysis does where epifold.analysis.analyze_run is not there."""
+    raise ImportError("cannot import name 'analyze_run' from 'epifold.analysis'")

@@ -31,7 +31,7 @@ from epifold.sweep.table import columns
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import sweep_analysis  # noqa: E402
-from sweep_analysis import apical_height_analysis, xla_work_threads  # noqa: E402
+from sweep_analysis import apical_height_analysis, missing_analysis, xla_work_threads  # noqa: E402
 from tiny_scenario import tiny_scenario_toml  # noqa: E402
 
 # The workers do not have tests/ on their path: send the test analysis by value.
@@ -250,6 +250,17 @@ def test_failed_cases_are_reported_and_the_others_finish(client, tmp_path):
     assert "ERROR" in (out / "log.txt").read_text()
 
 
+def test_a_missing_analysis_leaves_its_columns_empty_and_is_logged_once(client, tmp_path):
+    file = write_sweep(tmp_path, grid={"drag.apical_pa_s_per_um": [8000.0, 16000.0]})
+    result = run_sweep(load_sweep(file), tmp_path / "out", client=client, analyzer=missing_analysis)
+    rows = read_rows(tmp_path / "out")
+    assert [r["status"] for r in rows] == ["done", "done"] and all(int(r["steps"]) == 4 for r in rows)
+    assert all(r[k] == "" for r in rows for k in ("fold_count", "fold_relative_positions", "score_percent"))
+    log = (tmp_path / "out" / "log.txt").read_text()
+    assert log.count("analysis not available (ImportError") == 1
+    assert len(result.warnings) == 1 and "analysis columns left empty" in result.warnings[0]
+
+
 def test_cli_sweep_on_an_existing_scheduler(client, tmp_path):
     file = write_sweep(tmp_path, grid={"drag.apical_pa_s_per_um": [8000.0, 16000.0]})
     out = tmp_path / "out"
@@ -297,3 +308,25 @@ def test_ctrl_c_in_a_terminal_stops_the_cases_at_a_checkpoint(tmp_path):
     assert [r["status"] for r in rows] == ["pending", "pending"]
     doc = json.loads((out / f"case-{rows[0]['case']}" / "summary.json").read_text())
     assert doc["status"] == "interrupted" and 4 <= len(doc["steps"]) < 400
+
+
+def test_a_case_with_unreadable_checkpoints_starts_again_and_a_changed_base_fails(client, tmp_path):
+    file = write_sweep(tmp_path, grid={"drag.apical_pa_s_per_um": [8000.0, 16000.0]})
+    spec = load_sweep(file)
+    out = tmp_path / "out"
+    run_sweep(spec, out, client=client, analyzer=None)
+    first = read_vtu(out / spec.cases[0].folder / "final.vtu")[0]
+    for p in (out / spec.cases[0].folder / "checkpoints").iterdir():
+        p.write_bytes(b"not a checkpoint")
+    (out / "cases.csv").write_text((out / "cases.csv").read_text().replace(f"{spec.cases[0].id},done", f"{spec.cases[0].id},running"))
+    result = run_sweep(spec, out, client=client, analyzer=None)
+    assert result.counts["done"] == 2 and result.skipped == 1
+    np.testing.assert_array_equal(read_vtu(out / spec.cases[0].folder / "final.vtu")[0], first)
+    assert "resumed" not in (out / spec.cases[0].folder / "log.txt").read_text()  # started afresh
+
+    # the base changes (longer): the folders hold runs of the old scenario and are not mixed up
+    text = (tmp_path / "base.toml").read_text().replace("end_s = 3600.0", "end_s = 4500.0")
+    (tmp_path / "base.toml").write_text(text)
+    result = run_sweep(load_sweep(file), out, client=client, analyzer=None)
+    assert result.counts["failed"] == 2
+    assert all("holds a run of another scenario" in r.message for r in result.rows)

@@ -266,11 +266,19 @@ def run_case(task: CaseTask) -> CaseOutcome:
     watcher = _StopWatcher(task.stop_event)
     if watcher.stopped():  # the sweep was interrupted before this case started
         return CaseOutcome(task.case, "pending", None, None, None, None, "not started: the sweep was interrupted", pid=pid)
-    try:
+    def run(resume: bool) -> None:
         run_to_directory(
-            task.scenario, folder, resume=resumable, overwrite=folder.exists() and not resumable,
+            task.scenario, folder, resume=resume, overwrite=folder.exists() and not resume,
             progress=watcher, data_dir=task.data_dir, source=task.source,
         )
+
+    try:
+        try:
+            run(resumable)
+        except CheckpointError:
+            if not resumable:
+                raise
+            run(False)  # no usable checkpoint in the case's own folder: start the case again
     except KeyboardInterrupt:
         wall, steps, mean = _totals(folder)
         return CaseOutcome(task.case, "pending", wall, steps, mean, None, "interrupted; resumes on the next run", pid=pid)
