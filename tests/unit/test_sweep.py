@@ -155,8 +155,13 @@ def test_killed_worker_has_its_case_resumed_elsewhere(client, tmp_path):
     spec = load_sweep(file)
     out = tmp_path / "out"
     box: dict = {}
-    thread = threading.Thread(target=lambda: box.setdefault("result", run_sweep(spec, out, client=client,
-                                                                                analyzer=apical_height_analysis)))
+    running_seen: list[int] = []
+
+    def progress(p):
+        running_seen.append(p.running)
+
+    thread = threading.Thread(target=lambda: box.setdefault("result", run_sweep(
+        spec, out, client=client, analyzer=apical_height_analysis, progress=progress)))
     thread.start()
     victim = None
     try:
@@ -179,6 +184,7 @@ def test_killed_worker_has_its_case_resumed_elsewhere(client, tmp_path):
     assert not thread.is_alive()
     result = box["result"]
     assert result.counts["done"] == 4
+    assert 1 <= max(running_seen) <= 2  # cases executing, never more than the 2 worker threads
     rows = read_rows(out)
     assert sorted(r["case"] for r in rows) == sorted(c.id for c in spec.cases)  # none lost, none twice
     assert all(r["status"] == "done" and int(r["steps"]) == 40 for r in rows)

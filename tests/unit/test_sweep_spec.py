@@ -194,3 +194,22 @@ def test_worker_cpu_index_from_dask_worker_names():
     assert worker_cpu_index("SLURMCluster-12-5") == 5 and worker_cpu_index("node7-0") == 0
     assert worker_cpu_index("tcp://10.0.0.1:4000") is None and worker_cpu_index("alpha") is None
     assert worker_cpu_index(True) is None
+
+
+def test_the_progress_bar_counts_cases_and_estimates_the_time_left(monkeypatch):
+    from epifold.sweep import SweepProgress
+    from epifold.sweep import cli as sweep_cli
+
+    clock = [100.0]
+    monkeypatch.setattr(sweep_cli.time, "monotonic", lambda: clock[0])
+    bar = sweep_cli.SweepBar("test")
+    task = bar.progress.tasks[0]
+    bar(SweepProgress(event="start", total=10, done=2, failed=0, running=0, pending=8, skipped=2))
+    assert task.completed == 2 and task.fields["eta"] == "-"  # nothing finished in this run yet
+    clock[0] = 160.0  # 3 more cases (2 done, 1 failed) in 60 s: 20 s per case, 5 left
+    bar(SweepProgress(event="case", total=10, done=4, failed=1, running=2, pending=3, skipped=2, case="x"))
+    assert task.completed == 5 and task.fields["eta"] == "0:01:40"
+    assert "4 done" in task.fields["states"] and "1 failed" in task.fields["states"] and "2 running" in task.fields["states"]
+    bar(SweepProgress(event="end", total=10, done=9, failed=1, running=0, pending=0, skipped=2))
+    assert task.completed == 10 and task.fields["eta"] == "0:00:00"
+    bar.close(keep=False)
