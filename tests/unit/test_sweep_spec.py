@@ -213,3 +213,9 @@ def test_the_progress_bar_counts_cases_and_estimates_the_time_left(monkeypatch):
     bar(SweepProgress(event="end", total=10, done=9, failed=1, running=0, pending=0, skipped=2))
     assert task.completed == 10 and task.fields["eta"] == "0:00:00"
     bar.close(keep=False)
+
+
+def test_cli_refuses_workers_with_a_scheduler(folder):
+    f = sweep_file(folder, '[sweep]\nbase = "base.toml"\n[grid]\n"drag.apical_pa_s_per_um" = [1.0]\n')
+    res = CliRunner().invoke(app, ["sweep", str(f), "--out", str(folder / "o"), "--scheduler", "tcp://h:1", "--workers", "2"])
+    assert res.exit_code == 2 and res.output.strip().startswith("error: --workers is for the local cluster")

@@ -427,6 +427,9 @@ def sweep(
     from epifold.sweep import load_sweep, run_sweep
     from epifold.sweep.cli import SweepBar, report
 
+    if scheduler is not None and workers is not None:
+        _error("--workers is for the local cluster; with --scheduler the cluster's own workers run the cases")
+        raise typer.Exit(EXIT_INPUT)
     data = _resolve_data_dir(data_dir)
     spec = _guard(lambda: load_sweep(file, data_dir=data), debug=debug)
     bar = None if quiet else SweepBar(spec.name)
