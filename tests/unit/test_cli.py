@@ -143,7 +143,9 @@ def test_import_tissuefolding(tmp_path, tf_data):
     assert f"wrote {target}" in result.stdout
     warnings = result.stderr.strip().splitlines()
     assert sum("not mapped" in w for w in warnings) == 1 and all(w.startswith("warning: ") for w in warnings)
-    assert "Growth48-64hr" in result.stderr  # the grid growth maps are listed as unmapped
+    # everything physical is mapped now (grid growth, ECM, actin, contact); only a picture folder is left
+    assert "Growth48-64hr" not in result.stderr and "ImagesSaveDirectory" in result.stderr
+    assert "tissuefolding/growth_maps/Growth48-64hr" in target.read_text()
     assert invoke("validate", str(target)).exit_code == 0
     again = invoke(*args)
     assert again.exit_code == 2 and "--overwrite" in one_error_line(again)
