@@ -214,7 +214,8 @@ def test_ecm_remodelling_and_relaxation_scenario_keys():
     assert s.ecm.remodelling_half_life_s == 8 * 3600.0
     mesh = build_mesh(s)
     updaters = build_model(s, mesh).state_updaters
-    relax, remodel = updaters
+    relax, remodel, contact = updaters  # contact (on by default) binds after the remodelling
+    assert type(contact).__name__ == "ContactModel"
     assert isinstance(relax, ForceRelaxation) and relax.times_s == (600.0, 36000.0)
     assert isinstance(remodel, ECMRemodelling) and remodel.half_life_s == 28800.0
     np.testing.assert_array_equal(remodel.element_mask, mesh.layer_mask("basal_ecm", "lateral_ecm"))

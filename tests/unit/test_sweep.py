@@ -336,3 +336,25 @@ def test_a_case_with_unreadable_checkpoints_starts_again_and_a_changed_base_fail
     result = run_sweep(load_sweep(file), out, client=client, analyzer=None)
     assert result.counts["failed"] == 2
     assert all("holds a run of another scenario" in r.message for r in result.rows)
+
+
+def test_sweep_rows_carry_the_real_fold_analysis_and_plot_draws_the_score_map(client, tmp_path):
+    """With the default analyzer (epifold.analysis.analyze_run) the row holds what analyze_run
+    gives on the case folder, and `epifold plot` on the sweep folder draws the score map."""
+    from epifold.analysis import analyze_run
+
+    file = write_sweep(tmp_path, grid={"drag.apical_pa_s_per_um": [8000.0, 16000.0], "drag.basal_pa_s_per_um": [5.0, 10.0]},
+                       sweep={"experimental_positions": [0.3, 0.7]})
+    spec = load_sweep(file)
+    out = tmp_path / "out"
+    result = run_sweep(spec, out, client=client)
+    assert result.counts["done"] == 4 and not result.warnings
+    for case, row in zip(spec.cases, read_rows(out)):
+        final = analyze_run(out / case.folder, experimental_positions=[0.3, 0.7]).to_dict()["final"]
+        assert int(row["fold_count"]) == final["fold_count"]
+        # the flat tiny disc has no fold: both experimental folds are missing, 100 % each
+        assert float(row["score_percent"]) == final["score_percent"] == 200.0
+    done = CliRunner().invoke(app, ["plot", str(out)])
+    assert done.exit_code == 0, done.output
+    picture = out / "pictures" / "score_map.png"
+    assert picture.is_file() and picture.stat().st_size > 10_000

@@ -173,7 +173,8 @@ def test_force_relaxation_of_a_buckled_disc_through_the_scenario():
     }
     sim = Simulation(scenario_from_dict(d))
     sim.run(until_s=3600.0)
-    (relax,) = sim.model.state_updaters
+    relax, contact = sim.model.state_updaters  # contact (on by default) comes last
+    assert type(contact).__name__ == "ContactModel"
     assert isinstance(relax, ForceRelaxation) and relax.times_s == (3600.0,)
     before = sim.state
     relaxed = relax.before_step(sim.model, before, 900.0)
