@@ -64,21 +64,26 @@ def load_scenario(path: str | os.PathLike[str], *, data_dir: str | os.PathLike[s
         One-line message: unreadable file, TOML syntax error (with line and column), unknown
         key, wrong type, value out of range, or a data file that does not exist.
     """
+    raw = read_toml_file(path, what="scenario file")
+    return scenario_from_dict(raw, str(path), data_dir=data_dir, base_dir=Path(path).parent)
+
+
+def read_toml_file(path: str | os.PathLike[str], *, what: str, error: type[ScenarioError] = ScenarioError) -> dict[str, Any]:
+    """The table of a TOML file, or ``error`` (a ScenarioError class) with a one-line message:
+    not found, not UTF-8, unreadable, or a TOML syntax error with its line and column."""
     source = str(path)
-    p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ScenarioError(source, "scenario file not found") from None
+        raise error(source, f"{what} not found") from None
     except UnicodeDecodeError as exc:
-        raise ScenarioError(source, f"not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+        raise error(source, f"not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
     except OSError as exc:
-        raise ScenarioError(source, f"cannot read the file ({exc.strerror or exc})") from None
+        raise error(source, f"cannot read the file ({exc.strerror or exc})") from None
     try:
-        raw = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, _toml_error_message(exc)) from None
-    return scenario_from_dict(raw, source, data_dir=data_dir, base_dir=p.parent)
+        raise error(source, _toml_error_message(exc)) from None
 
 
 def scenario_from_dict(

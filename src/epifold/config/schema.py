@@ -596,60 +596,8 @@ class Drag(_Model):
 # [[growth]]
 
 
-class UniformGrowth(_Model):
-    """``[[growth]]`` with ``type = "uniform"``: the same rates for every selected element.
-
-    Rates are in the local axes of the growth orientation (angle_deg about z), applied as
-    F_g ← R diag(exp(r Δt)) Rᵀ F_g every step (specification eq. 15) while the step lies in
-    [start_s, end_s).
-    """
-
-    kind_tag: ClassVar[str] = "uniform"
-    time_keys: ClassVar[tuple[str, ...]] = ("start", "end")
-
-    type: Literal["uniform"] = Field(description="Growth source kind.")
-    rates_per_h: Annotated[tuple[float, float, float], BeforeValidator(_as_tuple)] = Field(
-        description="Growth rates [r_x, r_y, r_z] along the local x, y, z (fraction per hour, 1/h)."
-    )
-    angle_deg: float = Field(
-        default=0.0, description="Growth orientation: angle of the local x axis about z (degrees)."
-    )
-    start_s: float = Field(default=0.0, description="Start of the growth window (s); or start_h (h).")
-    end_s: float | None = Field(
-        default=None, description="End of the growth window (s); or end_h (h). Omitted: no end."
-    )
-    layers: _Selector = Field(default=(), description="Layer names it applies to (empty: all).")
-    compartments: _Selector = Field(default=(), description="Compartment names (empty: all).")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _check_window_raw(cls, data: Any) -> Any:
-        _check_window(data, "start", "end", start_default=0.0)
-        return data
-
-    @property
-    def end_or_inf_s(self) -> float:
-        """End of the window (s), +inf when open-ended."""
-        return math.inf if self.end_s is None else self.end_s
-
-
-def _times_h_to_s(data: Any, quantity: str) -> Any:
-    """``<quantity>_h`` (a list of hours) -> ``<quantity>_s`` (a list of seconds), raw input."""
-    if not isinstance(data, dict) or f"{quantity}_h" not in data:
-        return data
-    key_h, key_s = f"{quantity}_h", f"{quantity}_s"
-    if key_s in data:
-        raise scenario_error(key_h, f"give {key_s} or {key_h}, not both")
-    out = dict(data)
-    value = out.pop(key_h)
-    if not isinstance(value, (list, tuple)) or not all(_is_number(v) for v in value):
-        raise scenario_error(key_h, f"must be a list of numbers (got {format_value(value)})")
-    out[key_s] = [float(v) * SECONDS_PER_HOUR for v in value]
-    return out
-
-
 class _WindowedGrowth(_Model):
-    """Shared keys of the growth sources after 'uniform': window and selectors."""
+    """Keys every growth source shares: its time window and the layer/compartment selectors."""
 
     time_keys: ClassVar[tuple[str, ...]] = ("start", "end")
 
@@ -675,6 +623,40 @@ class _WindowedGrowth(_Model):
     def end_or_inf_s(self) -> float:
         """End of the window (s), +inf when open-ended."""
         return math.inf if self.end_s is None else self.end_s
+
+
+class UniformGrowth(_WindowedGrowth):
+    """``[[growth]]`` with ``type = "uniform"``: the same rates for every selected element.
+
+    Rates are in the local axes of the growth orientation (angle_deg about z), applied as
+    F_g ← R diag(exp(r Δt)) Rᵀ F_g every step (specification eq. 15) while the step lies in
+    [start_s, end_s).
+    """
+
+    kind_tag: ClassVar[str] = "uniform"
+
+    type: Literal["uniform"] = Field(description="Growth source kind.")
+    rates_per_h: Annotated[tuple[float, float, float], BeforeValidator(_as_tuple)] = Field(
+        description="Growth rates [r_x, r_y, r_z] along the local x, y, z (fraction per hour, 1/h)."
+    )
+    angle_deg: float = Field(
+        default=0.0, description="Growth orientation: angle of the local x axis about z (degrees)."
+    )
+
+
+def _times_h_to_s(data: Any, quantity: str) -> Any:
+    """``<quantity>_h`` (a list of hours) -> ``<quantity>_s`` (a list of seconds), raw input."""
+    if not isinstance(data, dict) or f"{quantity}_h" not in data:
+        return data
+    key_h, key_s = f"{quantity}_h", f"{quantity}_s"
+    if key_s in data:
+        raise scenario_error(key_h, f"give {key_s} or {key_h}, not both")
+    out = dict(data)
+    value = out.pop(key_h)
+    if not isinstance(value, (list, tuple)) or not all(_is_number(v) for v in value):
+        raise scenario_error(key_h, f"must be a list of numbers (got {format_value(value)})")
+    out[key_s] = [float(v) * SECONDS_PER_HOUR for v in value]
+    return out
 
 
 class GridGrowth(_WindowedGrowth):

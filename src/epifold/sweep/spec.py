@@ -43,7 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from epifold.config.errors import ScenarioError
-from epifold.config.loader import _toml_error_message, scenario_from_dict
+from epifold.config.loader import _toml_error_message, read_toml_file, scenario_from_dict
 from epifold.config.schema import Scenario, format_value
 
 __all__ = ["SweepError", "SweepCase", "SweepSpec", "load_sweep", "sweep_from_dict", "case_id", "normalize_key"]
@@ -159,21 +159,8 @@ def load_sweep(path: str | os.PathLike[str], *, data_dir: str | os.PathLike[str]
         One line: unreadable file, TOML syntax, unknown or malformed key, a base that does not
         load, a parameter path that does not exist in the base, an empty grid.
     """
-    source = str(path)
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SweepError(source, "sweep file not found") from None
-    except UnicodeDecodeError as exc:
-        raise SweepError(source, f"not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise SweepError(source, f"cannot read the file ({exc.strerror or exc})") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(source, _toml_error_message(exc)) from None
-    return sweep_from_dict(raw, source, base_dir=p.parent, data_dir=data_dir)
+    raw = read_toml_file(path, what="sweep file", error=SweepError)
+    return sweep_from_dict(raw, str(path), base_dir=Path(path).parent, data_dir=data_dir)
 
 
 def sweep_from_dict(
