@@ -40,13 +40,19 @@ def fold_colour(fold_id: int) -> str:
 
 
 def _apical_polygons(mesh: PrismMesh, positions: np.ndarray, mirror: bool):
-    """(element ids, (F, 3, 2) apical triangles in x-y), mirrored copies appended when asked."""
+    """(element ids, (F, 3, 2) apical triangles in x-y), mirrored copies appended when asked,
+    ordered by increasing height: a folded surface overlaps itself seen from above, and drawing
+    the lowest triangles first (painter's order) shows the surface a viewer above sees, the same
+    on both sides of the symmetry line."""
     ids = np.flatnonzero(mesh.element_has_exposed_apical_face)
-    tri = positions[mesh.elements[ids, 3:]][:, :, :2]
+    corners = positions[mesh.elements[ids, 3:]]
+    tri, height = corners[:, :, :2], corners[:, :, 2].mean(axis=1)
     if mirror:
         ids = np.concatenate([ids, ids])
         tri = np.concatenate([tri, tri * np.array([1.0, -1.0])])
-    return ids, tri
+        height = np.concatenate([height, height])
+    order = np.argsort(height, kind="stable")
+    return ids[order], tri[order]
 
 
 def _outline_segments(mesh: PrismMesh, positions: np.ndarray, mirror: bool) -> np.ndarray:
