@@ -5,7 +5,7 @@ import pytest
 
 from epifold.physics.elasticity import reference_geometry
 from epifold.physics.prism import (
-    GAUSS_POINTS, GAUSS_WEIGHTS, NODE_PARAMETRIC_COORDINATES, shape_function_gradients_np, shape_functions_np,
+    GAUSS_WEIGHTS, NODE_PARAMETRIC_COORDINATES, shape_function_gradients_np, shape_functions_np,
 )
 
 rng = np.random.default_rng(1)

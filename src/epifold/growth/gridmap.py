@@ -74,22 +74,22 @@ class GrowthMap:
         return cls(np.broadcast_to(np.asarray(rates_per_h, float), (gx, gy, 3)).copy(), np.full((gx, gy), float(angle_deg)))
 
 
-def _tokens(path: Path) -> list[tuple[str, int]]:
+def _tokens(path: str | os.PathLike[str]) -> tuple[str, list[tuple[str, int]]]:
+    """(file name for messages, [(token, line number)]); GrowthMapError if it cannot be read."""
+    name = str(path)
     out = []
-    with open(path, encoding="utf-8", errors="replace") as f:
-        for number, line in enumerate(f, start=1):
-            out.extend((tok, number) for tok in line.split())
-    return out
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            for number, line in enumerate(f, start=1):
+                out.extend((tok, number) for tok in line.split())
+    except OSError as exc:
+        raise GrowthMapError(name, None, f"cannot read: {exc.strerror or exc}") from None
+    return name, out
 
 
 def read_growth_map(path: str | os.PathLike[str]) -> GrowthMap:
     """Read a TissueFolding growth map; raises GrowthMapError ``FILE:LINE: what``."""
-    path = Path(path)
-    name = str(path)
-    try:
-        tokens = _tokens(path)
-    except OSError as exc:
-        raise GrowthMapError(name, None, f"cannot read: {exc.strerror or exc}") from None
+    name, tokens = _tokens(path)
     if not tokens:
         raise GrowthMapError(name, None, "empty file (expected 'gridX gridY' on line 1)")
     header = [t for t in tokens if t[1] == tokens[0][1]]
@@ -198,12 +198,7 @@ def interpolate_scalar_grid(values: np.ndarray, rel_xy: np.ndarray) -> np.ndarra
 def read_scalar_map(path: str | os.PathLike[str]) -> np.ndarray:
     """A scalar field on a grid (gx, gy): line 1 ``gridX gridY``, then gridX*gridY values in the
     growth-map ordering (largest y row first). Used for the cell volume maps of Fig. S5F."""
-    path = Path(path)
-    name = str(path)
-    try:
-        tokens = _tokens(path)
-    except OSError as exc:
-        raise GrowthMapError(name, None, f"cannot read: {exc.strerror or exc}") from None
+    name, tokens = _tokens(path)
     if len(tokens) < 2 or tokens[0][1] != tokens[1][1] or (len(tokens) > 2 and tokens[2][1] == tokens[0][1]):
         raise GrowthMapError(name, tokens[0][1] if tokens else None, "expected 'gridX gridY' (two integers) on the first line")
     try:

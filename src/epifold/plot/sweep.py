@@ -110,7 +110,7 @@ def plot_sweep(table: SweepTable, *, thumbnails: bool = True, thumbnail_limit: i
     ax = _add_axes(fig, left, bottom, cell_in * len(xs), cell_in * len(ys))
     cmap = LinearSegmentedColormap.from_list("score", ["#1a9850", "#fee08b", "#d73027"]).with_extremes(bad="#bdbdbd")
     norm = Normalize(0.0, MAX_SCORE_PERCENT)
-    image = ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, norm=norm, origin="lower",
+    ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, norm=norm, origin="lower",
                       extent=(-0.5, len(xs) - 0.5, -0.5, len(ys) - 0.5), aspect="auto",
                       alpha=0.55 if thumbnails else 1.0)
     ax.set_xticks(range(len(xs)), [f"{v:g}" if isinstance(v, float) else str(v) for v in xs])
