@@ -70,6 +70,9 @@ def test_failed_step_is_retried_with_half_the_step():
     state = TissueState.initial(mesh.positions_um, mesh.num_elements)
     new, report = advance(model, state, 3600.0, linear_solver=SuperLUSolver(), max_halvings=8)
     assert report.halvings >= 1 and report.substeps >= 2
+    # each halving says why its sub-step failed, with the sub-step it was
+    assert len(report.halving_reasons) == report.halvings
+    assert report.halving_reasons[0].endswith("(sub-step 3600 s)") and len(report.halving_reasons[0]) > 20
     assert new.time_s == 3600.0
     # growth over the nominal step is the same however it was split: det Fg = exp(r t)
     grown = mesh.element_centres_um()[:, 0] > 1.0

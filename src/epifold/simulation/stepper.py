@@ -37,6 +37,7 @@ class StepReport:
     wall_s: float
     timings_s: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)  # event counts of the last sub-step (contact: packing_pairs, ...)
+    halving_reasons: tuple[str, ...] = ()  # why each halved sub-step failed (Newton's reason), in order
 
 
 class StepFailedError(RuntimeError):
@@ -86,6 +87,7 @@ def advance(
     timings = {"assembly": 0.0, "factorization": 0.0, "solve": 0.0}
     last_residual = 0.0
     counts: dict = {}
+    halving_reasons: list[str] = []
     # relative slack so that round-off in t + dt never creates a sliver sub-step
     while t_end - current.time_s > 1e-9 * max(1.0, dt_s):
         dt = min(sub_dt, t_end - current.time_s)
@@ -110,6 +112,7 @@ def advance(
                 reason=result.reason + f" (after {halvings_in_row} halvings of the step)",
                 elements=result.bad_elements,
             )
+        halving_reasons.append(f"{result.reason} (sub-step {dt:.4g} s)")
         sub_dt = dt / 2.0
         halvings_in_row += 1
         total_halvings += 1
@@ -121,5 +124,6 @@ def advance(
         halvings=total_halvings, newton_iterations=int(sum(iterations)),
         newton_iterations_per_substep=tuple(iterations), final_residual=float(last_residual),
         wall_s=time.perf_counter() - t_wall, timings_s=timings, counts=dict(counts),
+        halving_reasons=tuple(halving_reasons),
     )
     return new_state, report
