@@ -219,3 +219,14 @@ def test_cli_refuses_workers_with_a_scheduler(folder):
     f = sweep_file(folder, '[sweep]\nbase = "base.toml"\n[grid]\n"drag.apical_pa_s_per_um" = [1.0]\n')
     res = CliRunner().invoke(app, ["sweep", str(f), "--out", str(folder / "o"), "--scheduler", "tcp://h:1", "--workers", "2"])
     assert res.exit_code == 2 and res.output.strip().startswith("error: --workers is for the local cluster")
+
+
+def test_the_ecm_sweep_example_resolves_its_half_life_in_seconds(data_dir):
+    """The Fig. S5-layout example: a swept ..._h key replaces the base's, and every case is the
+    Fig. 5G scenario with only the swept ECM keys changed."""
+    root = Path(__file__).resolve().parents[2]
+    spec = load_sweep(root / "examples" / "sweeps" / "ecm_stiffness_half_life.toml", data_dir=data_dir)
+    assert len(spec.cases) == 4 and all(c.error is None for c in spec.cases)
+    got = [(c.scenario.ecm.youngs_modulus_pa, c.scenario.ecm.remodelling_half_life_s) for c in spec.cases]
+    assert got == [(800.0, 4 * 3600.0), (800.0, 8 * 3600.0), (1600.0, 4 * 3600.0), (1600.0, 8 * 3600.0)]
+    assert all(c.scenario.contact.adhesion and len(c.scenario.growth) == 5 for c in spec.cases)
