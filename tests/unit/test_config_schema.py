@@ -238,4 +238,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "f6beaf64a8089f03f24ca55704c0343808174e75c45b0c9eaf3baffb2453c35a"
+EXPECTED_MINIMAL_HASH = "ef965f78d3db0b7500a7a3c79a5135cb8d62f3fa2cd464409b620c45be460fd3"

@@ -10,6 +10,7 @@ from epifold.contact.model import COLLAPSE_KEY, ContactSettings
 from epifold.simulation.model import TissueModel
 from epifold.simulation.state import TissueState
 from epifold.simulation.stepper import StepFailedError, advance
+from epifold.solver.newton import NewtonOptions
 from epifold.solver.constraints import DofConstraints
 from tests.slab import SuperLUSolver, slab_mesh
 
@@ -32,15 +33,15 @@ def _pushed_node_model(collapse: bool):
     return model, top, bottom
 
 
-def _run(collapse: bool):
+def _run(collapse: bool, options: NewtonOptions = NewtonOptions()):
     """Small steps until the lateral edge is below 10 % of its 1 µm length, then one 2 s step."""
     model, top, bottom = _pushed_node_model(collapse)
     state = TissueState.initial(model.mesh.positions_um, model.mesh.num_elements)
     solver = SuperLUSolver()
     while state.positions_um[top, 2] > 0.1:
-        state, _ = advance(model, state, 0.02, linear_solver=solver, max_halvings=2)
+        state, _ = advance(model, state, 0.02, linear_solver=solver, max_halvings=2, options=options)
     approach = state
-    state, report = advance(model, state, 2.0, linear_solver=solver, max_halvings=2)
+    state, report = advance(model, state, 2.0, linear_solver=solver, max_halvings=2, options=options)
     return model, top, bottom, approach, state, report
 
 
@@ -55,8 +56,14 @@ def test_collapse_candidates_are_edges_below_the_fraction_of_their_reference_len
 
 
 def test_collapse_prevents_an_element_from_inverting():
+    # without collapse, undamped Newton overshoots into det Fe <= 0 and the step fails ...
     with pytest.raises(StepFailedError, match=r"inverted element\(s\) \(det Fe <= 0\)"):
-        _run(collapse=False)
+        _run(collapse=False, options=NewtonOptions(inversion_backtracks=0))
+    # ... and damped Newton (the default) keeps det Fe > 0 at the Gauss points while the pushed
+    # apical node passes through its basal partner: the elements around it are inverted as a
+    # whole, which only the collapse prevents
+    _, top, bottom, _, through, _ = _run(collapse=False)
+    assert through.positions_um[top, 2] < through.positions_um[bottom, 2] - 0.5
     model, top, bottom, approach, state, report = _run(collapse=True)
     # the pushed node collapsed onto its (fixed) basal partner and stays there
     assert approach.positions_um[top, 2] < 0.1

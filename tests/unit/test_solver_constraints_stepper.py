@@ -14,6 +14,7 @@ from epifold.simulation.model import TissueModel, standard_constraints
 from epifold.simulation.state import TissueState
 from epifold.simulation.stepper import StepFailedError, advance
 from epifold.solver.constraints import ConstraintError, DofConstraints
+from epifold.solver.newton import NewtonOptions
 
 
 def test_binding_chains_resolve_to_one_master_and_fixed_groups_propagate():
@@ -68,7 +69,8 @@ def test_failed_step_is_retried_with_half_the_step():
     mesh = slab_mesh(4, 2, 2, lx=4.0, ly=2.0, lz=1.0)
     model = _violent_model(mesh, 3.0)
     state = TissueState.initial(mesh.positions_um, mesh.num_elements)
-    new, report = advance(model, state, 3600.0, linear_solver=SuperLUSolver(), max_halvings=8)
+    undamped = NewtonOptions(inversion_backtracks=0)  # the halving path itself
+    new, report = advance(model, state, 3600.0, linear_solver=SuperLUSolver(), max_halvings=8, options=undamped)
     assert report.halvings >= 1 and report.substeps >= 2
     # each halving says why its sub-step failed, with the sub-step it was
     assert len(report.halving_reasons) == report.halvings
@@ -79,12 +81,31 @@ def test_failed_step_is_retried_with_half_the_step():
     assert np.allclose(np.linalg.det(new.growth_gradients[grown]), np.exp(3.0), rtol=1e-12)
 
 
+def test_an_update_that_inverts_an_element_is_damped_instead_of_halving_the_step():
+    """The same violent step: with damped updates (the default) Newton converges in one sub-step
+    of the full hour, to an equilibrium (residual at tolerance) with every element upright, and
+    the converged iterate is a Newton fixed point: one more undamped iteration moves < 1e-8 µm."""
+    mesh = slab_mesh(4, 2, 2, lx=4.0, ly=2.0, lz=1.0)
+    model = _violent_model(mesh, 3.0)
+    state = TissueState.initial(mesh.positions_um, mesh.num_elements)
+    new, report = advance(model, state, 3600.0, linear_solver=SuperLUSolver(), max_halvings=8)
+    assert report.halvings == 0 and report.substeps == 1 and report.damped_updates >= 1
+    fg = new.growth_gradients
+    problem = model.step_problem(state.positions_um, fg, 3600.0)
+    ev = problem.evaluate(new.positions_um.reshape(-1), with_matrix=True)
+    assert np.all(ev.min_det_fe > 0)
+    assert np.max(np.abs(ev.residual)) < 1e-6
+    dx = SuperLUSolver().factorize(ev.matrix).solve(ev.residual)
+    assert np.max(np.abs(dx)) < 1e-8
+
+
 def test_step_that_cannot_succeed_names_time_step_and_elements_and_keeps_state():
     mesh = slab_mesh(4, 2, 2, lx=4.0, ly=2.0, lz=1.0)
     model = _violent_model(mesh, 40.0)
     state = TissueState.initial(mesh.positions_um, mesh.num_elements)
-    with pytest.raises(StepFailedError) as info:
-        advance(model, state, 3600.0, linear_solver=SuperLUSolver(), max_halvings=1)
+    with pytest.raises(StepFailedError) as info:  # undamped: the inversion itself ends the sub-steps
+        advance(model, state, 3600.0, linear_solver=SuperLUSolver(), max_halvings=1,
+                options=NewtonOptions(inversion_backtracks=0))
     err = info.value
     assert err.step_index == 1 and err.time_s == 0.0
     text = str(err)

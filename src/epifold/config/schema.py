@@ -960,6 +960,13 @@ class SolverSettings(_Model):
     max_step_halvings: int = Field(
         default=4, ge=0, le=30, description="Times a failed step is retried with half the step."
     )
+    inversion_backtracks: int = Field(
+        default=6, ge=0, le=30,
+        description=(
+            "Times a Newton update that would invert an element (det Fe ≤ 0) is halved before the "
+            "sub-step counts as failed and the time step is halved (0: never damp)."
+        ),
+    )
 
 
 class OutputSettings(_Model):

@@ -432,6 +432,7 @@ class _Run:
                 f"step {r.step_index}/{self.num_steps}: t = {r.time_s:.6g} s ({r.time_s / 3600:.4g} h), "
                 f"dt = {r.dt_s:g} s, {r.newton_iterations} Newton iterations in {r.substeps} sub-step(s), "
                 f"{r.halvings} halving(s), residual {r.final_residual:.3g} pN, {r.wall_s:.3f} s"
+                + (f", {r.damped_updates} damped update(s)" if r.damped_updates else "")
                 + (f"; halved because: {'; '.join(r.halving_reasons)}" if r.halving_reasons else "")
             )
         last_frame = self.series.last_time_s

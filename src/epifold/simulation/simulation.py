@@ -65,6 +65,7 @@ class Simulation:
             residual_rtol=s.residual_tolerance,
             max_iterations=s.max_newton_iterations,
             update_criterion=s.update_criterion,
+            inversion_backtracks=s.inversion_backtracks,
         )
         self.linear_solver = _make_linear_solver(s.linear_solver)
         self.reports: list[StepReport] = []

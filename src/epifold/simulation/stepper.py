@@ -38,6 +38,7 @@ class StepReport:
     timings_s: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)  # event counts of the last sub-step (contact: packing_pairs, ...)
     halving_reasons: tuple[str, ...] = ()  # why each halved sub-step failed (Newton's reason), in order
+    damped_updates: int = 0  # Newton updates halved because the full one inverted an element
 
 
 class StepFailedError(RuntimeError):
@@ -88,12 +89,14 @@ def advance(
     last_residual = 0.0
     counts: dict = {}
     halving_reasons: list[str] = []
+    damped = 0
     # relative slack so that round-off in t + dt never creates a sliver sub-step
     while t_end - current.time_s > 1e-9 * max(1.0, dt_s):
         dt = min(sub_dt, t_end - current.time_s)
         fg, result, counts = _substep(model, current, dt, linear_solver, options)
         for k, v in result.timings_s.items():
             timings[k] = timings.get(k, 0.0) + v
+        damped += result.damped_updates
         if result.converged:
             current = TissueState(
                 time_s=current.time_s + dt if t_end - (current.time_s + dt) > 1e-9 * dt_s else t_end,
@@ -124,6 +127,6 @@ def advance(
         halvings=total_halvings, newton_iterations=int(sum(iterations)),
         newton_iterations_per_substep=tuple(iterations), final_residual=float(last_residual),
         wall_s=time.perf_counter() - t_wall, timings_s=timings, counts=dict(counts),
-        halving_reasons=tuple(halving_reasons),
+        halving_reasons=tuple(halving_reasons), damped_updates=damped,
     )
     return new_state, report

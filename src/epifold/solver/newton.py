@@ -12,6 +12,14 @@ last update, estimated from the contraction theta = |dx_k| / |dx_k-1| as theta /
 (Deuflhard's a-posteriori estimate; an over-estimate once convergence is quadratic), is below
 the tolerance. Both guarantee the same accuracy; the estimate saves the last iteration of a
 quadratically converging step, whose update (~1e-14 µm) only confirms what was already known.
+
+``inversion_backtracks``: a Newton update that inverts an element (det Fe <= 0 somewhere: the
+linearisation overshoots, typically at a closing fold or a new contact) is halved, at most this
+many times, until every element keeps det Fe > 0, before the sub-step is given up (and the time
+step halved by the caller). The trial points are checked with residual-only evaluations; a
+damped iterate is never accepted as converged by the error estimate (its update is not a Newton
+step), so convergence is still decided on full Newton updates, and stays quadratic near the
+solution, where no update is damped.
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ class NewtonOptions:
     residual_atol: float = 1e-10  # Pa µm^2 (pN): forces below this are round-off
     max_iterations: int = 25
     update_criterion: str = "estimated_error"  # or "last_update" (spec's literal norm(dx) < tol)
+    inversion_backtracks: int = 6  # halvings of an update that inverts an element (0: none)
 
 
 @dataclass(frozen=True)
@@ -59,17 +68,19 @@ class NewtonResult:
     reason: str = ""
     bad_elements: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     timings_s: dict = field(default_factory=dict)  # assembly / factorization / solve
+    damped_updates: int = 0  # updates shortened because the full one inverted an element
 
 
 def _bad(ev: Evaluation) -> np.ndarray:
     return np.flatnonzero(~(ev.min_det_fe > 0))  # catches NaN too
 
 
-def _update_converged(update_norms: list[float], options: NewtonOptions) -> bool:
+def _update_converged(update_norms: list[float], options: NewtonOptions, last_damped: bool = False) -> bool:
     last = update_norms[-1]
-    if last < options.update_tolerance_um:
+    if last < options.update_tolerance_um and not last_damped:
         return True
-    if options.update_criterion != "estimated_error" or len(update_norms) < 2 or update_norms[-2] <= 0:
+    if (options.update_criterion != "estimated_error" or last_damped or len(update_norms) < 2
+            or update_norms[-2] <= 0):
         return False
     theta = last / update_norms[-2]
     return theta < 0.5 and theta / (1.0 - theta) * last < options.update_tolerance_um
@@ -84,10 +95,14 @@ def newton_solve(
     update_norms: list[float] = []
     timing = {"assembly": 0.0, "factorization": 0.0, "solve": 0.0}
     r0 = None
+    damped = 0
+    last_damped = False
+    previous_x = None
+    step = None
 
     def fail(reason, bad=None):
         return NewtonResult(False, len(update_norms), x, residual_norms, update_norms, reason,
-                            np.zeros(0, np.int64) if bad is None else bad, timing)
+                            np.zeros(0, np.int64) if bad is None else bad, timing, damped)
 
     for k in range(options.max_iterations + 1):
         need_matrix = k < options.max_iterations
@@ -95,8 +110,27 @@ def newton_solve(
         ev = problem.evaluate(x, with_matrix=need_matrix)
         timing["assembly"] += time.perf_counter() - t
         bad = _bad(ev)
+        if bad.size and previous_x is not None and options.inversion_backtracks > 0:
+            # the full update inverted an element: halve it until every element keeps det Fe > 0
+            # (residual-only trials), then evaluate the tangent there
+            alpha, t = 1.0, time.perf_counter()
+            for _ in range(options.inversion_backtracks):
+                alpha *= 0.5
+                trial = previous_x + alpha * step
+                if _bad(problem.evaluate(trial, with_matrix=False)).size == 0:
+                    x = trial
+                    ev = problem.evaluate(x, with_matrix=need_matrix)
+                    bad = _bad(ev)
+                    break
+            timing["assembly"] += time.perf_counter() - t
+            if bad.size == 0:
+                damped += 1
+                last_damped = True
+                update_norms[-1] *= alpha
         if bad.size:
-            return fail(f"inverted element(s) (det Fe <= 0) after {k} Newton iteration(s)", bad)
+            return fail(f"inverted element(s) (det Fe <= 0) after {k} Newton iteration(s)"
+                        + (f", the update halved {options.inversion_backtracks} times" if previous_x is not None
+                           and options.inversion_backtracks > 0 else ""), bad)
         rnorm = float(np.max(np.abs(ev.residual))) if ev.residual.size else 0.0
         if not np.isfinite(rnorm):
             return fail("non-finite residual (NaN/inf)")
@@ -105,9 +139,9 @@ def newton_solve(
             r0 = rnorm
         small_residual = rnorm <= max(options.residual_atol, options.residual_rtol * r0)
         if (k == 0 and rnorm <= options.residual_atol) or (
-            k > 0 and small_residual and _update_converged(update_norms, options)
+            k > 0 and small_residual and _update_converged(update_norms, options, last_damped)
         ):
-            return NewtonResult(True, len(update_norms), x, residual_norms, update_norms, "", _bad(ev), timing)
+            return NewtonResult(True, len(update_norms), x, residual_norms, update_norms, "", _bad(ev), timing, damped)
         if not need_matrix:
             break
         t = time.perf_counter()
@@ -121,7 +155,9 @@ def newton_solve(
         timing["solve"] += time.perf_counter() - t
         if not np.all(np.isfinite(delta)):
             return fail("non-finite Newton update")
-        x = x + red.expand_increment(delta)
+        previous_x, step = x, red.expand_increment(delta)
+        x = previous_x + step
+        last_damped = False
         update_norms.append(float(np.max(np.abs(delta))) if delta.size else 0.0)
     return fail(
         f"no convergence in {options.max_iterations} Newton iterations "
