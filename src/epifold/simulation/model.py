@@ -118,7 +118,7 @@ class StepProblem:
         else:
             g_e, min_je = m.elastic.residual(x, self.growth_gradients)
             K = None
-        return Evaluation(assembler.vector(g_e, nodal), K, min_je)
+        return Evaluation(assembler.vector(g_e, nodal), K, min_je, float(np.max(np.abs(g_e), initial=0.0)))
 
 
 class TissueModel:

@@ -2,8 +2,8 @@
 
 A nominal step [t, t + dt] is covered by one or more sub-steps. A sub-step that fails (no Newton
 convergence, an element with det Fe <= 0, NaN, a singular matrix) is retried from the last good
-state with half the sub-step, at most ``max_halvings`` times in a row; once one succeeds the rest
-of the nominal step continues with that sub-step length. If the limit is reached the step fails
+state with half the sub-step, at most ``max_halvings`` times in a row; after each success the
+sub-step doubles again, up to the nominal step. If the limit is reached the step fails
 with ``StepFailedError`` naming the time, the step and the elements; the caller keeps the last
 good state.
 """
@@ -108,6 +108,9 @@ def advance(
             iterations.append(result.iterations)
             last_residual = result.residual_norms[-1]
             halvings_in_row = 0
+            # grow the sub-step again after a success (at most back to the nominal step): without
+            # this, every fail-succeed cycle of a difficult stretch would leave it halved for good
+            sub_dt = min(2.0 * sub_dt, dt_s)
             continue
         if halvings_in_row >= max_halvings:
             raise StepFailedError(

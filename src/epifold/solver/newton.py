@@ -2,7 +2,10 @@
 
 Converged when the error of the iterate, measured by the Newton update, is below
 ``update_tolerance_um`` (spec: norm(dx) < 1e-8) *and* the reduced residual is small:
-|g| <= max(residual_atol, residual_rtol * |g_0|). The residual check after the last update uses
+|g| <= max(residual_atol, residual_rtol * max(|g_0|, F)), with F the size of the forces that
+balance (``Evaluation.force_scale``: the largest elastic nodal force of an element at the start).
+F matters for tiny sub-steps, whose |g_0| is so small that round-off in the balance of
+forces of size F could never get below residual_rtol * |g_0|. The residual check after the last update uses
 a residual-only evaluation, so a converged step costs one cheap extra kernel call, not one extra
 tangent. A failure is returned, never raised: the caller decides whether to retry.
 
@@ -50,6 +53,10 @@ class Evaluation:
     residual: np.ndarray  # (n_red,) reduced residual, pN
     matrix: object | None  # CSR reduced tangent, or None for residual-only evaluations
     min_det_fe: np.ndarray  # (E,) smallest det Fe per element
+    # size of the forces that balance in the residual (pN), e.g. the largest elastic nodal force
+    # of an element: the residual tolerance is relative to it as well as to |g_0|, because |g_0|
+    # shrinks with the step (a tiny sub-step starts almost balanced) while round-off does not
+    force_scale: float = 0.0
 
 
 class NonlinearProblem(Protocol):
@@ -136,7 +143,7 @@ def newton_solve(
             return fail("non-finite residual (NaN/inf)")
         residual_norms.append(rnorm)
         if r0 is None:
-            r0 = rnorm
+            r0 = max(rnorm, ev.force_scale)
         small_residual = rnorm <= max(options.residual_atol, options.residual_rtol * r0)
         if (k == 0 and rnorm <= options.residual_atol) or (
             k > 0 and small_residual and _update_converged(update_norms, options, last_damped)
