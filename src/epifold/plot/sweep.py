@@ -12,6 +12,8 @@ indentation map at its last frame, detected again here.
 
 from __future__ import annotations
 
+import textwrap
+
 import csv
 import json
 import math
@@ -105,6 +107,11 @@ def plot_sweep(table: SweepTable, *, thumbnails: bool = True, thumbnail_limit: i
             grid[i, j] = s
     left, right, bottom, top = 1.3, 1.4, 1.0, 0.7
     width = left + cell_in * len(xs) + right
+    # the title names both parameters (long dotted keys): wrap it to the figure's width
+    # (about 12 characters per inch at 11 pt) and make room for its lines
+    title = textwrap.fill(f"{table.path.name}: fold-position score over {px}" + (f" × {py}" if py else ""),
+                          width=max(30, int(12 * width)))
+    top += 0.2 * title.count("\n")
     height = bottom + cell_in * len(ys) + top
     fig = _new_figure(width, height)
     ax = _add_axes(fig, left, bottom, cell_in * len(xs), cell_in * len(ys))
@@ -138,8 +145,7 @@ def plot_sweep(table: SweepTable, *, thumbnails: bool = True, thumbnail_limit: i
 
     # an opaque bar even when the cells are drawn translucent under thumbnails
     fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), cax=cax, label="fold-position score (%)")
-    fig.suptitle(f"{table.path.name}: fold-position score over {px}" + (f" × {py}" if py else ""), fontsize=11,
-                 y=1.0 - 0.15 / height)
+    fig.suptitle(title, fontsize=11, y=1.0 - 0.15 / height, va="top")
     return fig
 
 
