@@ -71,3 +71,31 @@ def test_the_sub_step_grows_back_after_a_success(monkeypatch):
     new, report = stepper.advance(_Model(), state, 900.0, linear_solver=None, max_halvings=4)
     assert tried == [(0.0, 900.0), (0.0, 450.0), (0.0, 225.0), (225.0, 450.0), (675.0, 225.0)]
     assert report.substeps == 3 and report.halvings == 2 and new.time_s == 900.0
+
+
+class _StiffDragProblem:
+    """g = c (x - x*) + noise at the round-off of c |x| (a huge drag c/dt of a tiny sub-step):
+    the residual cannot fall below ~c eps |x| while the updates are at the round-off of x."""
+
+    def __init__(self, n, c):
+        self.reduced = DofConstraints(n).reduce()
+        self.target = np.linspace(100.0, 101.0, n)
+        self.c = c
+        self.rng = np.random.default_rng(1)
+
+    def evaluate(self, x, *, with_matrix):
+        floor = self.c * 1e-14 * np.abs(x)
+        g = self.c * (x - self.target) + floor * self.rng.choice([-1.0, 1.0], size=x.size)
+        K = (self.c * sp.identity(x.size, format="csr")) if with_matrix else None
+        return Evaluation(g, K, np.ones(1), 1.0)
+
+
+def test_a_residual_at_its_round_off_floor_with_vanishing_updates_is_converged():
+    x0 = np.linspace(100.0, 101.0, 8) + 1e-9
+    options = NewtonOptions(update_tolerance_um=1e-8, residual_rtol=1e-8, residual_atol=1e-10, max_iterations=10)
+    result = newton_solve(_StiffDragProblem(8, 1e10), x0, linear_solver=SuperLUSolver(), options=options)
+    # |g| ~ 1e10 * 1e-14 * 100 = 1e-2 pN can never reach 1e-8 * max(|g_0| = 10 pN, F = 1): accepted
+    # as converged once the updates (~1e-14 µm) are far below the tolerance and |g| stops falling
+    assert result.converged and result.iterations <= 4
+    assert result.residual_norms[-1] > 1e-8 * 10.0
+    np.testing.assert_allclose(result.positions_flat, np.linspace(100.0, 101.0, 8), rtol=0, atol=1e-11)

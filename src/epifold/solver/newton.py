@@ -145,6 +145,13 @@ def newton_solve(
         if r0 is None:
             r0 = max(rnorm, ev.force_scale)
         small_residual = rnorm <= max(options.residual_atol, options.residual_rtol * r0)
+        if not small_residual and k >= 2 and not last_damped:
+            # the residual's floor: the last update is a thousand times below the tolerance and
+            # the residual no longer falls, so the iterate is as converged as float64 allows
+            # (at tiny sub-steps the drag stiffness c/dt times the round-off of the positions
+            # exceeds residual_rtol * max(|g_0|, F); seen at 3e-5 s sub-steps of a folding disc)
+            small_residual = (update_norms[-1] <= 1e-3 * options.update_tolerance_um
+                              and rnorm > 0.5 * residual_norms[-2])
         if (k == 0 and rnorm <= options.residual_atol) or (
             k > 0 and small_residual and _update_converged(update_norms, options, last_damped)
         ):
