@@ -87,6 +87,19 @@ def _tokens(path: str | os.PathLike[str]) -> tuple[str, list[tuple[str, int]]]:
     return name, out
 
 
+def _finite_numbers(name: str, tokens: list[tuple[str, int]]) -> np.ndarray:
+    """The tokens as floats; GrowthMapError ``FILE:LINE`` at the first that is not a finite number."""
+    out = np.empty(len(tokens))
+    for k, (tok, line) in enumerate(tokens):
+        try:
+            out[k] = float(tok)
+        except ValueError:
+            raise GrowthMapError(name, line, f"not a number: '{tok}'") from None
+        if not np.isfinite(out[k]):
+            raise GrowthMapError(name, line, f"not a finite number: '{tok}'")
+    return out
+
+
 def read_growth_map(path: str | os.PathLike[str]) -> GrowthMap:
     """Read a TissueFolding growth map; raises GrowthMapError ``FILE:LINE: what``."""
     name, tokens = _tokens(path)
@@ -105,13 +118,7 @@ def read_growth_map(path: str | os.PathLike[str]) -> GrowthMap:
     n = gx * gy
     need = 4 * n
     values = np.empty(len(body))
-    for k, (tok, line) in enumerate(body[:need]):
-        try:
-            values[k] = float(tok)
-        except ValueError:
-            raise GrowthMapError(name, line, f"not a number: '{tok}'") from None
-        if not np.isfinite(values[k]):
-            raise GrowthMapError(name, line, f"not a finite number: '{tok}'")
+    values[: min(need, len(body))] = _finite_numbers(name, body[:need])
     if len(body) < need:
         part = "rates" if len(body) < 3 * n else "angles"
         last = body[-1][1] if body else header[0][1]
@@ -211,15 +218,7 @@ def read_scalar_map(path: str | os.PathLike[str]) -> np.ndarray:
     if len(body) != gx * gy:
         where = body[gx * gy][1] if len(body) > gx * gy else (body[-1][1] if body else tokens[0][1])
         raise GrowthMapError(name, where, f"a {gx} x {gy} map needs {gx * gy} values, got {len(body)}")
-    out = np.empty(gx * gy)
-    for k, (tok, line) in enumerate(body):
-        try:
-            out[k] = float(tok)
-        except ValueError:
-            raise GrowthMapError(name, line, f"not a number: '{tok}'") from None
-        if not np.isfinite(out[k]):
-            raise GrowthMapError(name, line, f"not a finite number: '{tok}'")
-    return out.reshape(gy, gx)[::-1].T.copy()
+    return _finite_numbers(name, body).reshape(gy, gx)[::-1].T.copy()
 
 
 def write_scalar_map(values: np.ndarray, path: str | os.PathLike[str]) -> Path:
