@@ -36,10 +36,10 @@ from bench_engine import LAYERS, SIDES_UM, _median_time  # noqa: E402
 
 
 def _squeezed_wing_disc(side_um: float, settings):
-    from epifold.growth import UniformGrowth
-    from epifold.mesh import build_outline_mesh
-    from epifold.mesh.prism_mesh import ElementPlacement, NodeSurface
-    from epifold.simulation.model import TissueModel
+    from morphofold.growth import UniformGrowth
+    from morphofold.mesh import build_outline_mesh
+    from morphofold.mesh.prism_mesh import ElementPlacement, NodeSurface
+    from morphofold.bespoke.model import TissueModel
 
     mesh = build_outline_mesh("ellipse", length_x_um=84.0, width_y_um=46.0, target_side_um=side_um,
                               layers=LAYERS, half_domain=True)
@@ -69,10 +69,10 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--backend", default="auto")
     args = ap.parse_args()
-    from epifold.contact.model import ContactSettings
-    from epifold.simulation.state import TissueState
-    from epifold.simulation.stepper import advance
-    from epifold.solver.linear import make_solver
+    from morphofold.contact.model import ContactSettings
+    from morphofold.state import TissueState
+    from morphofold.simulation.stepper import advance
+    from morphofold.bespoke.linear import make_solver
 
     packing_only = ContactSettings(packing=True, adhesion=False, collapse=False)
     mesh, model, x = _squeezed_wing_disc(SIDES_UM[1], packing_only)
@@ -89,7 +89,7 @@ def main():
     assert terms is not None and terms.num_pairs > 0, "the squeezed disc should have packing pairs"
 
     binder = ContactSettings(packing=False, adhesion=True, collapse=True)
-    from epifold.contact.model import ContactModel
+    from morphofold.contact.model import ContactModel
 
     bind_model = ContactModel(mesh, binder, model.reduced, model.elastic.geometry.shape_gradients_ref,
                               model.elastic.geometry.element_volumes_um3)

@@ -40,10 +40,10 @@ def _median_time(fn, repeats):
 
 
 def _wing_disc_model(side_um):
-    from epifold.growth import UniformGrowth
-    from epifold.mesh import build_outline_mesh
-    from epifold.mesh.prism_mesh import ElementPlacement
-    from epifold.simulation.model import TissueModel
+    from morphofold.growth import UniformGrowth
+    from morphofold.mesh import build_outline_mesh
+    from morphofold.mesh.prism_mesh import ElementPlacement
+    from morphofold.bespoke.model import TissueModel
 
     mesh = build_outline_mesh("ellipse", length_x_um=84.0, width_y_um=46.0, target_side_um=side_um,
                               layers=LAYERS, half_domain=True)
@@ -54,10 +54,10 @@ def _wing_disc_model(side_um):
 
 
 def _tf_model():
-    from epifold.growth import UniformGrowth
-    from epifold.mesh.prism_mesh import ElementPlacement
-    from epifold.mesh.tissuefolding import read_tissuefolding_mesh
-    from epifold.simulation.model import TissueModel
+    from morphofold.growth import UniformGrowth
+    from morphofold.mesh.prism_mesh import ElementPlacement
+    from morphofold.mesh.tissuefolding import read_tissuefolding_mesh
+    from morphofold.bespoke.model import TissueModel
 
     mesh = read_tissuefolding_mesh("tissuefolding/meshes/Exp48hr-noPeri_08.mesh", symmetric_y=True)
     # morphogenesis_36h.modelinput: E apical 100, basal 25, mid 25 Pa; nu 0.29;
@@ -70,9 +70,9 @@ def _tf_model():
 
 def run_case(kind: str, size: int, backends: list[str], repeats: int) -> dict:
     """One case in this process (called in a subprocess by main)."""
-    from epifold.simulation.state import TissueState
-    from epifold.simulation.stepper import advance
-    from epifold.solver.linear import make_solver
+    from morphofold.state import TissueState
+    from morphofold.simulation.stepper import advance
+    from morphofold.bespoke.linear import make_solver
 
     t0 = time.perf_counter()
     mesh, model = _tf_model() if kind == "tf" else _wing_disc_model(SIDES_UM[size])
@@ -103,7 +103,7 @@ def run_case(kind: str, size: int, backends: list[str], repeats: int) -> dict:
         # one full time step (Newton from x_{n-1}); the first step of the run
         step_s, (new, report) = _median_time(
             lambda: advance(model, state, 900.0, linear_solver=solver, options=__import__(
-                "epifold.solver.newton", fromlist=["NewtonOptions"]).NewtonOptions()), repeats)
+                "morphofold.bespoke.newton", fromlist=["NewtonOptions"]).NewtonOptions()), repeats)
         iters = report.newton_iterations
         out["backends"][name] = {
             "first_factorization_s": first_s, "factorization_s": refac_s, "solve_s": solve_s,
@@ -122,7 +122,7 @@ def main():
     ap.add_argument("--tf-only", action="store_true")
     ap.add_argument("--case", help=argparse.SUPPRESS)  # internal: run one case, print JSON
     args = ap.parse_args()
-    from epifold.solver.linear import available_solvers
+    from morphofold.bespoke.linear import available_solvers
 
     backends = [b for b in args.backends.split(",") if b] or available_solvers()
     if args.case:

@@ -1,4 +1,4 @@
-"""Benchmark epifold's sparse direct solver backends on prism-sheet FE tangents.
+"""Benchmark morphofold's sparse direct solver backends on prism-sheet FE tangents.
 
 For every matrix and backend configuration, in a fresh subprocess per case (so that the peak
 memory is that case's alone):
@@ -6,7 +6,7 @@ memory is that case's alone):
 * factor: first ``factorize`` of a new solver object (ordering + symbolic + numeric),
 * refactor: ``factorize`` of new values on the same pattern (numeric only where the backend
   can; cholespy cannot),
-* solve: one right-hand side, including epifold's residual check (one SpMV),
+* solve: one right-hand side, including morphofold's residual check (one SpMV),
 * peak RSS: the process's RSS high-water mark during the case (one factorisation held at a
   time; VmHWM, reset after loading; ``getrusage`` max RSS where that is impossible) minus the
   RSS after the matrix was loaded,
@@ -101,7 +101,7 @@ def _peak_rss_bytes(resettable: bool) -> int:
 
 
 def worker(matrix_file: str, config: str, repeats: int) -> dict:
-    from epifold.solver.linear import make_solver
+    from morphofold.bespoke.linear import make_solver
 
     name, options = _parse_config(config)
     a = sp.csr_array(sp.load_npz(matrix_file))
@@ -157,7 +157,7 @@ def worker(matrix_file: str, config: str, repeats: int) -> dict:
 
 
 def _shift_invert(matrix):
-    from epifold.solver.linear import make_solver
+    from morphofold.bespoke.linear import make_solver
 
     return make_solver("auto").factorize(matrix).solve
 
@@ -228,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(worker(args.worker, args.config, args.repeats)))
         return 0
 
-    from epifold.solver.linear import available_solvers
+    from morphofold.bespoke.linear import available_solvers
 
     installed = set(available_solvers())
     configs = args.configs.split(",") if args.configs else list(DEFAULT_CONFIGS)

@@ -1,8 +1,8 @@
 """Test matrices for the sparse direct solvers: real 3-D finite-element tangents of prism sheets.
 
-The matrices stand in for epifold's reduced Newton tangent ``K = K_el + D``: the stiffness of a
+The matrices stand in for morphofold's reduced Newton tangent ``K = K_el + D``: the stiffness of a
 thin epithelial sheet meshed with 6-node prisms (skfem's ``ElementWedge1``, 3 DOF per node,
-node-interleaved ``[x0, y0, z0, x1, ...]`` like epifold), plus a positive diagonal drag
+node-interleaved ``[x0, y0, z0, x1, ...]`` like morphofold), plus a positive diagonal drag
 ``D = eta * A_i / dt`` on the apical and basal surface nodes. The elastic part is linear
 elasticity, i.e. the compressible neo-Hookean Hessian at the undeformed state, which has the
 same sparsity and the same character (six rigid-body modes held only by the drag).
@@ -12,7 +12,7 @@ between two generalised eigenvalues, so exactly ``num_negative`` eigenvalues are
 none is near zero: the situation of a sheet past a buckling point.
 
 Used by ``bench/bench_linear_solvers.py`` and ``tests/unit/test_linear_solvers.py``; it needs
-scikit-fem (a test dependency), never epifold itself.
+scikit-fem (a test dependency), never morphofold itself.
 
 Usage as a script writes one matrix to ``.npz`` (``scipy.sparse.save_npz``)::
 
@@ -105,7 +105,7 @@ def _extruded_wedge_mesh(n: int, layers: int, rng: np.random.Generator | None):
         ]
     )  # (6, (layers - 1) * num_triangles): basal triangle, then apical above it
     if rng is not None:
-        # Unstructured meshes (epifold's come from `triangle`) are not banded: renumber nodes at
+        # Unstructured meshes (morphofold's come from `triangle`) are not banded: renumber nodes at
         # random so no backend profits from the tensor-grid numbering.
         perm = rng.permutation(p.shape[1])  # new -> old
         inv = np.empty_like(perm)
@@ -257,7 +257,7 @@ def sheet_matrix(
         )
         lam_k = np.sort(lam_k)
         sigma = 0.5 * (lam_k[num_negative - 1] + lam_k[num_negative])
-        # Same triplets, so the same pattern as the SPD variant (epifold assembles into a fixed
+        # Same triplets, so the same pattern as the SPD variant (morphofold assembles into a fixed
         # pattern too).
         matrix = _assemble(
             ndof,

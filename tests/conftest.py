@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from epifold.datadir import find_data_dir
+from morphofold.datadir import find_data_dir
 
 
 @pytest.fixture(scope="session")
@@ -12,7 +12,7 @@ def data_dir():
     """``.../shared/data`` (holding ``tissuefolding/``); tests needing it fail loudly if absent."""
     d = find_data_dir()
     assert d is not None and (d / "tissuefolding").is_dir(), (
-        "TissueFolding data directory not found: set EPIFOLD_DATA_DIR to the folder holding "
+        "TissueFolding data directory not found: set MORPHOFOLD_DATA_DIR to the folder holding "
         "tissuefolding/ (see docs/data.md)"
     )
     return d

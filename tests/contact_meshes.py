@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from epifold.mesh.prism_mesh import PrismMesh, element_placement_from_nodes
+from morphofold.mesh.prism_mesh import PrismMesh, element_placement_from_nodes
 from tests.slab import slab_mesh
 
 

@@ -104,15 +104,15 @@ def folded_sheet(n_folds: int, *, apical_inside: bool = True, half: bool = True,
 
 
 def write_fake_run(out, n_folds: int = 3, *, half: bool = True, stretch: float | None = None):
-    """An output folder like ``epifold run`` writes (series.pvd, frames, summary.json,
+    """An output folder like ``morphofold run`` writes (series.pvd, frames, summary.json,
     scenario.toml, log.txt) whose frames form the folds one after the other: frame k at
     t = k h has the first k folds. ``elastic_strain`` is the exact Green strain of the frame.
     Returns the mesh and the list of frame positions."""
     import json
     from pathlib import Path
 
-    from epifold.analysis.strain import element_elastic_strain
-    from epifold.io.series import SeriesWriter
+    from morphofold.analysis.strain import element_elastic_strain
+    from morphofold.io.series import SeriesWriter
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -125,7 +125,7 @@ def write_fake_run(out, n_folds: int = 3, *, half: bool = True, stretch: float |
             series.write_frame(3600.0 * k, pos, mesh.elements, point_data={"displacement": pos - mesh.positions_um},
                                cell_data={"elastic_strain": strain, "layer": mesh.element_layer.astype(np.int32),
                                           "placement": mesh.element_placement.astype(np.int32)})
-    (out / "summary.json").write_text(json.dumps({"format": "epifold-run-summary", "status": "running",
+    (out / "summary.json").write_text(json.dumps({"format": "morphofold-run-summary", "status": "running",
                                                   "steps": [], "totals": {}}))
     (out / "scenario.toml").write_text(f'[scenario]\nname = "folded sheet"\n[mesh]\nhalf_domain = {str(half).lower()}\n')
     (out / "log.txt").write_text("x INFO started\nx INFO    layers (cell data 'layer'): 0 = columnar; "

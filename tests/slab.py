@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from epifold.mesh.prism_mesh import NodeSurface, PrismMesh, element_placement_from_nodes
+from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh, element_placement_from_nodes
 
 
 def slab_mesh(

@@ -1,4 +1,4 @@
-"""A small deterministic stand-in for epifold.analysis.analyze_run, computed from a case's final
+"""A small deterministic stand-in for morphofold.analysis.analyze_run, computed from a case's final
 state, so that the sweep tests check real numbers in the analysis columns of cases.csv."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import numpy as np
 
 def apical_height_analysis(case_dir: Path, experimental_positions=None) -> dict:
     """The RunAnalysis.to_dict() shape: 'fold' = the highest node; score = its height (µm) × 10."""
-    from epifold.io.vtk import read_vtu
+    from morphofold.io.vtk import read_vtu
 
     positions, _, _, _ = read_vtu(Path(case_dir) / "final.vtu")  # (N, 3) µm
     z = positions[:, 2]
@@ -52,5 +52,5 @@ def xla_work_threads() -> tuple[int, list[int]]:
 
 
 def missing_analysis(case_dir: Path, experimental_positions=None) -> dict:
-    """What the default analysis does where epifold.analysis.analyze_run is not there."""
-    raise ImportError("cannot import name 'analyze_run' from 'epifold.analysis'")
+    """What the default analysis does where morphofold.analysis.analyze_run is not there."""
+    raise ImportError("cannot import name 'analyze_run' from 'morphofold.analysis'")

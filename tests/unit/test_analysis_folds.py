@@ -12,7 +12,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from folded_sheet import FOLD_DEPTH, H, R, RC, T, fold_centres_x, folded_sheet  # noqa: E402
 
-from epifold.analysis import (  # noqa: E402
+from morphofold.analysis import (  # noqa: E402
     detect_folds,
     element_columns,
     fold_position_score,
@@ -62,7 +62,7 @@ def test_fold_regions_span_the_fold_and_the_whole_thickness():
 
 
 def _pair_normals(mesh, pos, pairs):
-    from epifold.analysis import face_normals
+    from morphofold.analysis import face_normals
 
     tris = mesh.elements[pairs.ravel(), 3:]
     _, n = face_normals(pos, tris, "apical")
@@ -92,8 +92,8 @@ def test_facing_condition_rejects_the_two_flanks_of_a_tight_ridge():
     # A ridge of the apical surface: the flanks' normals are opposed (dot < 0) but point away
     # from each other. The sheet bent the other way has exactly that on its apical side.
     mesh, pos = folded_sheet(1, apical_inside=False)
-    from epifold.analysis.folds import _facing_pairs
-    from epifold.analysis import exposed_faces, face_normals
+    from morphofold.analysis.folds import _facing_pairs
+    from morphofold.analysis import exposed_faces, face_normals
     from scipy.spatial import cKDTree
 
     _, tris = exposed_faces(mesh, "apical")

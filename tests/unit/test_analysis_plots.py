@@ -15,10 +15,10 @@ from matplotlib.colors import to_hex
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from folded_sheet import folded_sheet, write_fake_run  # noqa: E402
 
-from epifold.analysis import detect_folds, element_elastic_strain, strain_maps  # noqa: E402
-from epifold.io.atomic import OutputDirError  # noqa: E402
-from epifold.plot.folds import fold_colour, plot_indentation_map, plot_kymograph, plot_strain_maps  # noqa: E402
-from epifold.plot.sweep import plot_sweep, plot_sweep_dir, read_sweep  # noqa: E402
+from morphofold.analysis import detect_folds, element_elastic_strain, strain_maps  # noqa: E402
+from morphofold.io.atomic import OutputDirError  # noqa: E402
+from morphofold.plot.folds import fold_colour, plot_indentation_map, plot_kymograph, plot_strain_maps  # noqa: E402
+from morphofold.plot.sweep import plot_sweep, plot_sweep_dir, read_sweep  # noqa: E402
 
 
 def fold_colours_drawn(ax) -> set[str]:
@@ -56,11 +56,11 @@ def test_strain_and_kymograph_figures_are_labelled(tmp_path):
     bar = fig.axes[-1]
     assert "strain" in bar.get_ylabel()
     # symmetric colour range around 0 covering the largest column-mean strain
-    from epifold.plot.folds import column_mean
+    from morphofold.plot.folds import column_mean
 
     art = fig.axes[0].collections[0]
     lo, hi = art.get_clim()
-    from epifold.plot.folds import STRAIN_PERCENTILE
+    from morphofold.plot.folds import STRAIN_PERCENTILE
 
     shown = mesh.element_has_exposed_apical_face
     values = np.abs(np.concatenate([column_mean(mesh, maps.dv)[shown], column_mean(mesh, maps.ap)[shown]]))
@@ -70,13 +70,13 @@ def test_strain_and_kymograph_figures_are_labelled(tmp_path):
     # the column mean of a two-row column is the mean of its two elements
     col = column_mean(mesh, maps.dv)
     e = int(np.argmax(np.abs(maps.dv)))
-    from epifold.analysis import element_columns
+    from morphofold.analysis import element_columns
 
     same = np.flatnonzero(element_columns(mesh.elements) == element_columns(mesh.elements)[e])
     assert same.size == 2 and col[e] == pytest.approx(maps.dv[same].mean())
     write_fake_run(tmp_path / "run", 2)
-    from epifold.analysis import kymograph, open_run
-    from epifold.analysis.run import analyze_time
+    from morphofold.analysis import kymograph, open_run
+    from morphofold.analysis.run import analyze_time
 
     run = open_run(tmp_path / "run")
     kymo = kymograph(run, analyze_time(run, 2, threshold_um=3.0, experimental=None))
@@ -90,7 +90,7 @@ def make_sweep(folder: Path, *, runs: bool = True) -> Path:
     """A 2 x 3 sweep folder as the sweep branch writes it; cases a0..a5."""
     folder.mkdir()
     (folder / "sweep.json").write_text(json.dumps({"parameters": ["drag.apical_pa_s_per_um", "materials.0.youngs_modulus_pa"],
-                                                   "base": "examples/default.toml"}))
+                                                   "base": "demos/default.toml"}))
     rows = []
     k = 0
     for e in (100.0, 400.0):

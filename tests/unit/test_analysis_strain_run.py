@@ -15,7 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from folded_sheet import H, fold_centres_x, folded_sheet, write_fake_run  # noqa: E402
 from slab import slab_mesh  # noqa: E402
 
-from epifold.analysis import (  # noqa: E402
+from morphofold.analysis import (  # noqa: E402
     analyze_run,
     element_elastic_strain,
     kymograph,
@@ -24,8 +24,8 @@ from epifold.analysis import (  # noqa: E402
     strain_maps_from_cell_data,
     write_analysis,
 )
-from epifold.analysis.run import analyze_time  # noqa: E402
-from epifold.io.atomic import OutputDirError  # noqa: E402
+from morphofold.analysis.run import analyze_time  # noqa: E402
+from morphofold.io.atomic import OutputDirError  # noqa: E402
 
 
 def test_strain_of_a_uniformly_stretched_slab_is_the_applied_green_strain():
@@ -49,7 +49,7 @@ def test_strain_of_a_uniformly_stretched_slab_is_the_applied_green_strain():
 
 
 def test_strain_agrees_with_the_elastic_model_field_written_to_frames():
-    from epifold.physics.elasticity import ElasticModel
+    from morphofold.bespoke.elasticity import ElasticModel
 
     mesh = slab_mesh(3, 2, 2, lx=6.0, ly=4.0, lz=2.0, jitter=0.25)
     rng = np.random.default_rng(1)
@@ -110,7 +110,7 @@ def test_write_analysis_folds_csv_and_summary(fake_run):
     last = [r for r in rows if r["time_h"] == "3"]
     np.testing.assert_allclose([float(r["x_um"]) for r in last], fold_centres_x(3), atol=H / 2)
     doc = json.loads(summary_path.read_text())
-    assert doc["format"] == "epifold-run-summary"  # the rest is kept
+    assert doc["format"] == "morphofold-run-summary"  # the rest is kept
     assert doc["analysis"]["final"]["fold_count"] == 3
     assert doc["analysis"]["times_h"] == [2.0, 3.0]
 
@@ -139,7 +139,7 @@ def test_open_run_rebuilds_the_mesh_tags(fake_run, tmp_path):
     assert run.mesh.layer_names == ("columnar",) and run.name == "folded sheet"
     with pytest.raises(OutputDirError, match="no such output folder"):
         open_run(tmp_path / "missing")
-    with pytest.raises(OutputDirError, match="not an epifold output folder"):
+    with pytest.raises(OutputDirError, match="not an morphofold output folder"):
         open_run(tmp_path)
 
 

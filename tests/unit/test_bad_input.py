@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from epifold.cli.main import app
+from morphofold.cli.main import app
 
 runner = CliRunner()
 
@@ -201,18 +201,18 @@ def test_existing_output_folder_is_left_untouched(tmp_path):
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
 
 
-def test_overwrite_refuses_a_folder_that_is_not_an_epifold_output(tmp_path):
+def test_overwrite_refuses_a_folder_that_is_not_an_morphofold_output(tmp_path):
     out = tmp_path / "photos"
     out.mkdir()
     (out / "holiday.jpg").write_bytes(b"jpg")
     line = fails_cleanly("run", str(write(tmp_path, BASE)), "--out", str(out), "--overwrite")
-    assert "does not look like an epifold output folder" in line
+    assert "does not look like an morphofold output folder" in line
     assert (out / "holiday.jpg").read_bytes() == b"jpg"
 
 
 def test_resume_of_a_folder_without_a_run(tmp_path):
     line = fails_cleanly("resume", str(tmp_path))
-    assert "not an epifold output folder" in line
+    assert "not an morphofold output folder" in line
 
 
 def test_resume_without_a_checkpoint(tmp_path):

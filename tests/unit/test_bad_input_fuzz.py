@@ -1,4 +1,4 @@
-"""Property test: mutated scenario TOML text and mutated .mesh files given to ``epifold validate``
+"""Property test: mutated scenario TOML text and mutated .mesh files given to ``morphofold validate``
 end cleanly: exit 0, or exit 2 with one error line; never a crash (exit 1 with a traceback).
 
 Runs the CLI in-process (typer's CliRunner) for speed. Values are drawn from a list of
@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from epifold.cli.main import app
+from morphofold.cli.main import app
 
 runner = CliRunner()
 

@@ -1,4 +1,4 @@
-"""The epifold command line: run, resume, validate, import-tissuefolding, data directory."""
+"""The morphofold command line: run, resume, validate, import-tissuefolding, data directory."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from epifold.cli.main import app
-from epifold.datadir import ENV_VAR
+from morphofold.cli.main import app
+from morphofold.datadir import ENV_VAR
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tiny_scenario import tiny_scenario_toml  # noqa: E402
@@ -44,16 +44,16 @@ def one_error_line(result) -> str:
 
 def test_help_lists_the_commands_and_loads_no_jax():
     code = (
-        "import sys; from epifold.cli.main import app; import epifold; "
+        "import sys; from morphofold.cli.main import app; import morphofold; "
         "assert 'jax' not in sys.modules and 'matplotlib' not in sys.modules, 'heavy import'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
     start = time.perf_counter()
-    out = subprocess.run([sys.executable, "-m", "epifold.cli.main", "--help"], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-m", "morphofold.cli.main", "--help"], capture_output=True, text=True, check=True)
     assert time.perf_counter() - start < 10
     for command in ("run", "resume", "validate", "import-tissuefolding", "sweep"):
         assert command in out.stdout
-    assert invoke("--version").stdout.startswith("epifold ")
+    assert invoke("--version").stdout.startswith("morphofold ")
 
 
 def test_run_prints_where_the_outputs_and_pictures_are(tmp_path):
@@ -90,7 +90,7 @@ def test_a_failed_step_exits_1_with_one_line(tmp_path):
 
 
 def test_interrupt_exits_130_and_resume_finishes(tmp_path, monkeypatch):
-    from epifold.simulation.simulation import Simulation
+    from morphofold.simulation.simulation import Simulation
 
     original = Simulation.step
 
@@ -104,7 +104,7 @@ def test_interrupt_exits_130_and_resume_finishes(tmp_path, monkeypatch):
     out = tmp_path / "out"
     result = invoke("run", str(tiny_file(tmp_path)), "--out", str(out), "--quiet")
     assert result.exit_code == 130
-    assert f"epifold resume {out}" in result.stderr and "t = 0.25 h" in result.stderr
+    assert f"morphofold resume {out}" in result.stderr and "t = 0.25 h" in result.stderr
     assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
     monkeypatch.setattr(Simulation, "step", original)
     result = invoke("resume", str(out))
@@ -119,7 +119,7 @@ def test_sigterm_stops_like_ctrl_c(tmp_path):
     file.write_text(text)
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "epifold.cli.main", "run", str(file), "--out", str(out), "--quiet"],
+        [sys.executable, "-m", "morphofold.cli.main", "run", str(file), "--out", str(out), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     deadline = time.monotonic() + 120
@@ -129,7 +129,7 @@ def test_sigterm_stops_like_ctrl_c(tmp_path):
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert "epifold resume" in err and len(err.strip().splitlines()) == 1
+    assert "morphofold resume" in err and len(err.strip().splitlines()) == 1
     doc = json.loads((out / "summary.json").read_text())
     assert doc["status"] == "interrupted" and doc["totals"]["steps"] >= 3
 
@@ -163,7 +163,7 @@ file = "tissuefolding/meshes/Exp48hr-noPeri_04.mesh"
 
 
 def test_data_dir_precedence(tmp_path, data_dir):
-    """The scenario key, overridden by EPIFOLD_DATA_DIR, overridden by --data-dir."""
+    """The scenario key, overridden by MORPHOFOLD_DATA_DIR, overridden by --data-dir."""
     empty = tmp_path / "empty_data"
     empty.mkdir()
     file = tmp_path / "tf.toml"
@@ -191,7 +191,7 @@ def test_debug_shows_the_traceback(tmp_path):
 
 @pytest.mark.skipif(os.name != "posix", reason="console script path")
 def test_console_script_is_installed():
-    script = Path(sys.executable).parent / "epifold"
+    script = Path(sys.executable).parent / "morphofold"
     assert script.is_file(), "reinstall: pip install -e ."
     out = subprocess.run([str(script), "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "validate" in out.stdout

@@ -8,15 +8,15 @@ from pathlib import Path
 
 from pydantic import BaseModel
 
-from epifold.config import Scenario, scenario_from_dict
-from epifold.config.docs import MINIMAL_EXAMPLE, render_markdown
+from morphofold.config import Scenario, scenario_from_dict
+from morphofold.config.docs import MINIMAL_EXAMPLE, render_markdown
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "scenario.md"
 
 
 def test_committed_reference_is_up_to_date():
     assert DOC.read_text(encoding="utf-8") == render_markdown(), (
-        "docs/scenario.md is stale: run `python -m epifold.config.docs > docs/scenario.md`"
+        "docs/scenario.md is stale: run `python -m morphofold.config.docs > docs/scenario.md`"
     )
 
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from epifold.config import ScenarioError, load_scenario, scenario_from_dict
-from epifold.config.loader import format_toml
+from morphofold.config import ScenarioError, load_scenario, scenario_from_dict
+from morphofold.config.loader import format_toml
 
 BASE = """\
 [scenario]

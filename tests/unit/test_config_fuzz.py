@@ -15,7 +15,7 @@ from typing import Any
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from epifold.config import Scenario, ScenarioError, dump_scenario_toml, scenario_from_dict
+from morphofold.config import Scenario, ScenarioError, dump_scenario_toml, scenario_from_dict
 
 SCENARIOS = Path(__file__).parent / "scenarios"
 

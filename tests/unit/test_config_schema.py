@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
-from epifold.config import (
+from morphofold.config import (
     FileMesh,
     Layer,
     OutlineMesh,
@@ -24,8 +24,8 @@ from epifold.config import (
     scenario_from_dict,
     scenario_hash,
 )
-from epifold.config.loader import data_path_keys, format_toml
-from epifold.config.schema import FILE_MESH_LAYER
+from morphofold.config.loader import data_path_keys, format_toml
+from morphofold.config.schema import FILE_MESH_LAYER
 
 SCENARIOS = Path(__file__).parent / "scenarios"
 FIXTURES = sorted(SCENARIOS.glob("*.toml"))

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from epifold.contact.model import ADHESION_KEY, ContactSettings
-from epifold.simulation.model import TissueModel
-from epifold.simulation.state import TissueState
-from epifold.simulation.stepper import advance
-from epifold.solver.assembly import element_dofs
-from epifold.solver.constraints import DofConstraints
+from morphofold.contact.model import ADHESION_KEY, ContactSettings
+from morphofold.bespoke.model import TissueModel
+from morphofold.state import TissueState
+from morphofold.simulation.stepper import advance
+from morphofold.bespoke.assembly import element_dofs
+from morphofold.constraints import DofConstraints
 from tests.contact_meshes import facing_slabs
 from tests.slab import SuperLUSolver
 

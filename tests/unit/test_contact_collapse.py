@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from epifold.contact.binding import collapse_candidates, element_edges, min_det_f
-from epifold.contact.model import COLLAPSE_KEY, ContactSettings
-from epifold.simulation.model import TissueModel
-from epifold.simulation.state import TissueState
-from epifold.simulation.stepper import StepFailedError, advance
-from epifold.solver.newton import NewtonOptions
-from epifold.solver.constraints import DofConstraints
+from morphofold.contact.binding import collapse_candidates, element_edges, min_det_f
+from morphofold.contact.model import COLLAPSE_KEY, ContactSettings
+from morphofold.bespoke.model import TissueModel
+from morphofold.state import TissueState
+from morphofold.simulation.stepper import StepFailedError, advance
+from morphofold.bespoke.newton import NewtonOptions
+from morphofold.constraints import DofConstraints
 from tests.slab import SuperLUSolver, slab_mesh
 
 PUSH_PN = 700.0

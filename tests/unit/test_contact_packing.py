@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from epifold.contact.model import ContactSettings
-from epifold.contact.packing import (
+from morphofold.contact.model import ContactSettings
+from morphofold.contact.packing import (
     element_sharing_keys,
     find_close_pairs,
     local_side_length_grid,
     packing_forces_and_blocks,
     packing_thresholds,
 )
-from epifold.simulation.model import TissueModel
-from epifold.solver.constraints import DofConstraints
+from morphofold.bespoke.model import TissueModel
+from morphofold.constraints import DofConstraints
 from tests.contact_meshes import facing_slabs
 from tests.slab import slab_mesh
 
@@ -121,8 +121,8 @@ def test_assembled_packing_tangent_is_the_derivative_of_the_residual():
 
 
 def test_pair_scatter_equals_a_dense_reduction_inside_and_outside_the_element_pattern():
-    from epifold.solver.assembly import PairScatter, ReducedAssembler
-    from epifold.simulation.model import standard_constraints
+    from morphofold.bespoke.assembly import PairScatter, ReducedAssembler
+    from morphofold.constraints import standard_constraints
 
     mesh = facing_slabs(2, 2, 1, lx=2.0, ly=2.0, lz=1.0, gap_um=0.5)
     red = standard_constraints(mesh, symmetry_y_fixed=False).fix([5], mesh.positions_um[1, 2]).reduce()
@@ -151,8 +151,8 @@ def test_pair_scatter_equals_a_dense_reduction_inside_and_outside_the_element_pa
 
 
 def test_coarsened_assembler_equals_a_fresh_one_with_the_bindings():
-    from epifold.solver.assembly import ReducedAssembler
-    from epifold.simulation.model import standard_constraints
+    from morphofold.bespoke.assembly import ReducedAssembler
+    from morphofold.constraints import standard_constraints
 
     mesh = facing_slabs(3, 2, 2, lx=3.0, ly=2.0, lz=1.0, gap_um=0.5)
     base = standard_constraints(mesh, symmetry_y_fixed=False).fix([2], mesh.positions_um[0, 2])

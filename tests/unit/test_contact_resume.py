@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from epifold.config import scenario_from_dict
-from epifold.contact.model import ADHESION_KEY
-from epifold.io.checkpoint import list_checkpoints, load_checkpoint
-from epifold.simulation.runner import EXTRA_PREFIX, resume_directory, run_to_directory
+from morphofold.config import scenario_from_dict
+from morphofold.contact.model import ADHESION_KEY
+from morphofold.io.checkpoint import list_checkpoints, load_checkpoint
+from morphofold.simulation.runner import EXTRA_PREFIX, resume_directory, run_to_directory
 from tests.contact_meshes import facing_slabs, write_tissuefolding_mesh
 
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from epifold.contact.model import ContactSettings
-from epifold.contact.packing import packing_thresholds
-from epifold.simulation.model import TissueModel
-from epifold.simulation.state import TissueState
-from epifold.simulation.stepper import advance
-from epifold.solver.constraints import DofConstraints
+from morphofold.contact.model import ContactSettings
+from morphofold.contact.packing import packing_thresholds
+from morphofold.bespoke.model import TissueModel
+from morphofold.state import TissueState
+from morphofold.simulation.stepper import advance
+from morphofold.constraints import DofConstraints
 from tests.contact_meshes import facing_slabs
 from tests.slab import SuperLUSolver
 

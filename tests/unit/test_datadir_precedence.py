@@ -1,8 +1,8 @@
-"""Data directory precedence (issue 3): --data-dir > EPIFOLD_DATA_DIR > scenario key > default."""
+"""Data directory precedence (issue 3): --data-dir > MORPHOFOLD_DATA_DIR > scenario key > default."""
 
 from pathlib import Path
 
-from epifold.config.loader import load_scenario
+from morphofold.config.loader import load_scenario
 
 SCENARIO = """
 [scenario]
@@ -28,8 +28,8 @@ def test_environment_overrides_scenario_key_and_explicit_overrides_both(tmp_path
     cli_dir = _fake_data_dir(tmp_path, "from_cli")
     path = tmp_path / "s.toml"
     path.write_text(SCENARIO.format(key=key_dir))
-    monkeypatch.delenv("EPIFOLD_DATA_DIR", raising=False)
+    monkeypatch.delenv("MORPHOFOLD_DATA_DIR", raising=False)
     assert Path(load_scenario(path).scenario.data_dir) == key_dir.resolve()
-    monkeypatch.setenv("EPIFOLD_DATA_DIR", str(env_dir))
+    monkeypatch.setenv("MORPHOFOLD_DATA_DIR", str(env_dir))
     assert Path(load_scenario(path).scenario.data_dir) == env_dir.resolve()
     assert Path(load_scenario(path, data_dir=cli_dir).scenario.data_dir) == cli_dir.resolve()

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from epifold.config import ScenarioError, scenario_from_dict
-from epifold.config.loader import dump_scenario_toml, scenario_hash
-from epifold.io.tissuefolding_modelinput import convert_modelinput
-from epifold.simulation.remodelling import ECMRemodelling, ForceRelaxation
-from epifold.simulation.setup import build_mesh, build_model
+from morphofold.config import ScenarioError, scenario_from_dict
+from morphofold.config.loader import dump_scenario_toml, scenario_hash
+from morphofold.io.tissuefolding_modelinput import convert_modelinput
+from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
+from morphofold.simulation.setup import build_mesh, build_model
 
 MESH_08 = "tissuefolding/meshes/Exp48hr-noPeri_08.mesh"
 
@@ -160,7 +160,7 @@ def test_pattern_without_materials_round_trips_through_the_dump(tmp_path):
     assert s.materials == ()  # the default rules would override the pattern
     f = tmp_path / "s.toml"
     f.write_text(dump_scenario_toml(s))
-    from epifold.config import load_scenario
+    from morphofold.config import load_scenario
 
     again = load_scenario(f)
     assert again.material_rules() == s.material_rules() and scenario_hash(again) == scenario_hash(s)

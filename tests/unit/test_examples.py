@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from epifold.config import load_scenario, scenario_from_dict
-from epifold.plot.tissue import fold_depth_um, midline_profile
-from epifold.simulation.simulation import Simulation
+from morphofold.config import load_scenario, scenario_from_dict
+from morphofold.plot.tissue import fold_depth_um, midline_profile
+from morphofold.simulation.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[2]
-EXAMPLES = ROOT / "examples"
+EXAMPLES = ROOT / "demos"
 NAMES = (
     "default", "wing_disc_fold", "uniform_disc", "bilayer_curl", "tissuefolding_48h",
     "wing_disc_uniform", "wing_disc_experimental", "wing_disc_clone", "wing_disc_ecm",
@@ -125,7 +125,7 @@ def test_wing_disc_uniform_grows_its_apical_surface(data_dir):
 
 def map_growth_exponent(sim, source_index: int, hours: float) -> np.ndarray:
     """(E,) tr(r) t of a grid source at the pinned positions: det Fg = exp of it."""
-    from epifold.growth.pinning import PINNED_REL_POSITIONS_KEY
+    from morphofold.growth.pinning import PINNED_REL_POSITIONS_KEY
 
     src = sim.model.growth_sources[source_index]
     src = getattr(src, "inner", src)
@@ -189,7 +189,7 @@ def test_readme_python_example_runs(tmp_path, capsys, monkeypatch):
     code = readme_python()
     assert len(code.strip().splitlines()) <= 12
     monkeypatch.chdir(tmp_path)
-    os.symlink(EXAMPLES, tmp_path / "examples")
+    os.symlink(EXAMPLES, tmp_path / "demos")
     exec(compile(code, "README.md", "exec"), {})
     out = capsys.readouterr().out
     assert "Newton iterations" in out

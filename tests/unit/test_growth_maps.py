@@ -1,6 +1,6 @@
 """Grid growth maps: reader (errors name file and line), writer (exact round trip), interpolation
 (bilinear reproduces linear fields, step picks the nearest corner, angle averaging skips nearly
-isotropic corners), the fill tool of Fig. S3D, and the ``epifold growth-map`` command."""
+isotropic corners), the fill tool of Fig. S3D, and the ``morphofold growth-map`` command."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from epifold.cli.main import app
-from epifold.growth.gridmap import (
+from morphofold.cli.main import app
+from morphofold.growth.gridmap import (
     GrowthMap, GrowthMapError, interpolate_growth_map, interpolate_scalar_grid, read_growth_map,
     read_scalar_map, write_growth_map, write_scalar_map,
 )
-from epifold.growth.mapbuild import build_growth_map, read_measurements
+from morphofold.growth.mapbuild import build_growth_map, read_measurements
 
 
 def linear_map(gx=5, gy=4):

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from epifold.config import scenario_from_dict
-from epifold.io.checkpoint import CheckpointStore
-from epifold.simulation.runner import resume_directory, run_to_directory
+from morphofold.config import scenario_from_dict
+from morphofold.io.checkpoint import CheckpointStore
+from morphofold.simulation.runner import resume_directory, run_to_directory
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tiny_scenario import tiny_scenario_toml  # noqa: E402
@@ -55,8 +55,8 @@ def test_pins_survive_an_interrupted_run(tmp_path, data_dir):
 
 def test_losing_the_pins_would_change_the_run(tmp_path, data_dir):
     """The check above can fail: pins retaken at the restart time give another growth."""
-    from epifold.growth.pinning import PINNED_AT_KEY, PINNED_REL_POSITIONS_KEY
-    from epifold.simulation.simulation import Simulation
+    from morphofold.growth.pinning import PINNED_AT_KEY, PINNED_REL_POSITIONS_KEY
+    from morphofold.simulation.simulation import Simulation
 
     sim = Simulation(pinned_scenario())
     sim.run()

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from epifold.config import ScenarioError, scenario_from_dict
-from epifold.growth import GridGrowth, GrowthMap, GrowthPinning, RingGrowth, ScaledGrowth, write_growth_map
-from epifold.growth.gridmap import write_scalar_map
-from epifold.simulation.setup import build_mesh, build_model
+from morphofold.config import ScenarioError, scenario_from_dict
+from morphofold.growth import GridGrowth, GrowthMap, GrowthPinning, RingGrowth, ScaledGrowth, write_growth_map
+from morphofold.growth.gridmap import write_scalar_map
+from morphofold.simulation.setup import build_mesh, build_model
 
 
 def base(growth, rows=4):

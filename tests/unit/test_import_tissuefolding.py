@@ -7,8 +7,8 @@ import tomllib
 
 import pytest
 
-from epifold.config import FileMesh, ScenarioError, load_scenario, scenario_from_dict
-from epifold.io.tissuefolding_modelinput import (
+from morphofold.config import FileMesh, ScenarioError, load_scenario, scenario_from_dict
+from morphofold.io.tissuefolding_modelinput import (
     UNIFORM_GROWTH_TYPE,
     ModelInputError,
     convert_modelinput,
@@ -21,7 +21,7 @@ NAMES = ["morphogenesis_36h", "paperversion_full_options", "pipette"]
 
 @pytest.fixture(scope="module")
 def modelinputs():
-    from epifold.datadir import find_data_dir
+    from morphofold.datadir import find_data_dir
 
     root = find_data_dir()
     assert root is not None
@@ -295,7 +295,7 @@ def test_growth_time_in_hours_and_rates_per_second(tmp_path):
     assert g["rates_per_h"] == pytest.approx([0.36, 0.72, 0.0])
     w = unmapped_warning(warnings)
     assert "mapped to growth[0] without these): ApplyToBasalECM(bool) = 1" in w
-    assert any("epifold's defaults used" in x and "bindCircumferenceXYToBasal absent" in x for x in warnings)
+    assert any("morphofold's defaults used" in x and "bindCircumferenceXYToBasal absent" in x for x in warnings)
     s = scenario_from_dict(d, check_files=False)
     assert s.boundary.symmetry_y_fixed is False and s.mesh.symmetric_y is False
 

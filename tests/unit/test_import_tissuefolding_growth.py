@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from epifold.config import scenario_from_dict
-from epifold.io.tissuefolding_modelinput import convert_modelinput
-from epifold.simulation.simulation import Simulation
+from morphofold.config import scenario_from_dict
+from morphofold.io.tissuefolding_modelinput import convert_modelinput
+from morphofold.simulation.simulation import Simulation
 
 HEAD = (
     "InputMeshParameters:\n  MeshInputMode(int-seeDocumentation): 4\n  MeshFile(full-path): a.mesh\n"
@@ -79,7 +79,7 @@ def test_grid_options_ring_and_clone(tmp_path, data_dir):
 
 
 @pytest.mark.parametrize(("clone", "listed"), [("0.6 0.2 5 1 0.05", True), ("1.6 0.2 5 0 2.0", True), ("0.6 0.2 5 0 2.0", False)])
-def test_clones_that_epifold_cannot_place_are_listed(tmp_path, clone, listed):
+def test_clones_that_morphofold_cannot_place_are_listed(tmp_path, clone, listed):
     f = tmp_path / "c.modelinput"
     f.write_text(HEAD + "MutationOptions:\n  numberOfClones(int): 1\n  cloneInformation(double-x): " + clone + "\n")
     d, warnings = convert_modelinput(f)

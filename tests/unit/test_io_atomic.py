@@ -7,7 +7,7 @@ import stat
 
 import pytest
 
-from epifold.io.atomic import (
+from morphofold.io.atomic import (
     OutputDirError,
     atomic_path,
     atomic_write_bytes,
@@ -86,7 +86,7 @@ def test_prepare_output_dir_refuses_non_empty_without_overwrite(tmp_path):
 
 
 @pytest.mark.parametrize("marker", ["summary.json", "scenario.toml", "checkpoints"])
-def test_prepare_output_dir_overwrite_clears_epifold_folder(tmp_path, marker):
+def test_prepare_output_dir_overwrite_clears_morphofold_folder(tmp_path, marker):
     out = tmp_path / "run"
     (out / "frames").mkdir(parents=True)
     (out / "frames" / "frame_000000.vtu").write_text("x")
@@ -108,7 +108,7 @@ def test_prepare_output_dir_overwrite_refuses_unrelated_folder(tmp_path):
     out = tmp_path / "thesis"
     out.mkdir()
     (out / "chapter1.tex").write_text("years of work")
-    with pytest.raises(OutputDirError, match="does not look like an epifold output folder"):
+    with pytest.raises(OutputDirError, match="does not look like an morphofold output folder"):
         prepare_output_dir(out, overwrite=True)
     assert (out / "chapter1.tex").read_text() == "years of work"
 

@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-from epifold.io.checkpoint import (
+from morphofold.io.checkpoint import (
     CheckpointError,
     CheckpointStore,
     CorruptCheckpointError,
@@ -71,7 +71,7 @@ def test_refuses_objects_bad_names_and_unserialisable_metadata(tmp_path):
     with pytest.raises(CheckpointError, match="not numeric"):
         save_checkpoint(p, arrays={"x": np.array([object()])}, metadata={})
     with pytest.raises(CheckpointError, match="array name"):
-        save_checkpoint(p, arrays={"__epifold_checkpoint__": np.zeros(1)}, metadata={})
+        save_checkpoint(p, arrays={"__morphofold_checkpoint__": np.zeros(1)}, metadata={})
     with pytest.raises(CheckpointError, match="JSON"):
         save_checkpoint(p, arrays={}, metadata={"time_s": float("nan")})
     assert not p.exists() and list(tmp_path.iterdir()) == []

@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from epifold.io.atomic import prepare_output_dir
-from epifold.io.checkpoint import CheckpointStore
-from epifold.io.series import SeriesWriter, export_xdmf, read_pvd
-from epifold.io.summary import RunLog, RunSummary
+from morphofold.io.atomic import prepare_output_dir
+from morphofold.io.checkpoint import CheckpointStore
+from morphofold.io.series import SeriesWriter, export_xdmf, read_pvd
+from morphofold.io.summary import RunLog, RunSummary
 
 _XY = np.array([[x, y] for x in (0.0, 10.0, 20.0) for y in (0.0, 9.0)])
 _TRIS = np.array([[0, 2, 3], [0, 3, 1], [2, 4, 5], [2, 5, 3]])

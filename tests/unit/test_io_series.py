@@ -10,11 +10,11 @@ import meshio.xdmf
 import numpy as np
 import pytest
 
-from epifold.io.series import SeriesWriter, export_xdmf, read_pvd
-from epifold.io.vtk import VTK_WEDGE_ORDER, read_vtu
-from epifold.mesh.prism_mesh import reference_jacobian_determinants
+from morphofold.io.series import SeriesWriter, export_xdmf, read_pvd
+from morphofold.io.vtk import VTK_WEDGE_ORDER, read_vtu
+from morphofold.mesh.prism_mesh import reference_jacobian_determinants
 
-# One prism column per triangle of a 2 x 2 grid, two layers, epifold order.
+# One prism column per triangle of a 2 x 2 grid, two layers, morphofold order.
 _XY = np.array([[x, y] for x in (0.0, 10.0, 20.0) for y in (0.0, 9.0, 18.0)])
 _TRIS = np.array(
     [[0, 3, 4], [0, 4, 1], [1, 4, 5], [1, 5, 2], [3, 6, 7], [3, 7, 4], [4, 7, 8], [4, 8, 5]]

@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from epifold.io.summary import RunLog, RunSummary, StepRecord, package_version, peak_memory_mib
+from morphofold.io.summary import RunLog, RunSummary, StepRecord, package_version, peak_memory_mib
 
 
 def run_steps(summary, times_s, *, wall_s=0.25):
@@ -83,7 +83,7 @@ def test_record_step_checks(tmp_path):
 
 def test_from_json_rejects_other_files(tmp_path):
     (tmp_path / "summary.json").write_text('{"hello": 1}')
-    with pytest.raises(ValueError, match="not an epifold run summary"):
+    with pytest.raises(ValueError, match="not an morphofold run summary"):
         RunSummary.from_json(tmp_path / "summary.json")
     (tmp_path / "summary.json").write_text('{"format": ')
     with pytest.raises(ValueError, match="not valid JSON"):

@@ -8,9 +8,9 @@ import meshio
 import numpy as np
 import pytest
 
-from epifold.io.vtk import VTK_WEDGE_ORDER, prism_mesh_to_meshio, read_vtu, write_vtu
-from epifold.mesh.prism_mesh import reference_jacobian_determinants
-from epifold.physics.prism import GAUSS_WEIGHTS
+from morphofold.io.vtk import VTK_WEDGE_ORDER, prism_mesh_to_meshio, read_vtu, write_vtu
+from morphofold.mesh.prism_mesh import reference_jacobian_determinants
+from morphofold.physics.prism import GAUSS_WEIGHTS
 
 # vtkWedge faces (Common/DataModel/vtkWedge.cxx), each listed so that its right-hand normal
 # points out of a valid VTK wedge, whose triangle (0, 1, 2) faces away from (3, 4, 5).
@@ -38,7 +38,7 @@ def vtk_wedge_volumes(points: np.ndarray, vtk_cells: np.ndarray) -> np.ndarray:
 
 
 def make_tissue(nx=3, ny=2, layers=2, *, straight=False, seed=0):
-    """A small layered prism mesh in epifold order (basal CCW seen from apical), jittered.
+    """A small layered prism mesh in morphofold order (basal CCW seen from apical), jittered.
 
     straight: apical nodes directly above basal ones (planar lateral faces), else tilted.
     """
@@ -67,7 +67,7 @@ def make_tissue(nx=3, ny=2, layers=2, *, straight=False, seed=0):
     return positions, elements
 
 
-def epifold_volumes(positions, elements):
+def morphofold_volumes(positions, elements):
     return reference_jacobian_determinants(positions, elements) @ GAUSS_WEIGHTS
 
 
@@ -98,7 +98,7 @@ def raw_vtu_cells(path):
     return points, conn, offsets, types
 
 
-def test_meshio_mesh_has_one_wedge_block_in_epifold_order():
+def test_meshio_mesh_has_one_wedge_block_in_morphofold_order():
     pos, el = make_tissue()
     pd, cd = sample_data(pos, el)
     mesh = prism_mesh_to_meshio(pos, el, pd, cd)
@@ -140,10 +140,10 @@ def test_vtu_stores_vtk_wedge_order_with_positive_volumes(tmp_path, straight):
     vtk_cells = conn.reshape(-1, 6)
     # What meshio writes is our order permuted [0, 2, 1, 3, 5, 4] ...
     np.testing.assert_array_equal(vtk_cells, el[:, VTK_WEDGE_ORDER])
-    # ... and VTK's volume formula gives positive volumes for it, equal to epifold's own
+    # ... and VTK's volume formula gives positive volumes for it, equal to morphofold's own
     # (exact when lateral faces are planar, i.e. straight extrusion).
     vol_vtk = vtk_wedge_volumes(points, vtk_cells)
-    vol_ours = epifold_volumes(pos, el)
+    vol_ours = morphofold_volumes(pos, el)
     assert np.all(vol_vtk > 0)
     rtol = 1e-9 if straight else 2e-2
     np.testing.assert_allclose(vol_vtk, vol_ours, rtol=rtol)

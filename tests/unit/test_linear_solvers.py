@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from epifold.solver.linear import (
+from morphofold.bespoke.linear import (
     PREFERENCE_ORDER,
     CheckedFactorization,
     LinearSolverError,
@@ -111,7 +111,7 @@ def test_solves_indefinite(name, indefinite, x_true):
 def test_cholespy_on_indefinite_falls_back_to_superlu(indefinite, x_true, caplog):
     _require("cholespy")
     b = indefinite @ x_true
-    with caplog.at_level(logging.WARNING, logger="epifold.solver.linear"):
+    with caplog.at_level(logging.WARNING, logger="morphofold.bespoke.linear"):
         f = make_solver("cholespy").factorize(indefinite)
     assert f.backend == "superlu"
     assert any("falling back to superlu" in r.message for r in caplog.records)
@@ -320,7 +320,7 @@ class _FailingNative:
     """A backend whose solve phase reports an error (e.g. a PARDISO error code)."""
 
     def solve(self, b):
-        from epifold.solver.linear import _BackendFailure
+        from morphofold.bespoke.linear import _BackendFailure
 
         raise _BackendFailure("phase 33 error -4")
 
@@ -338,7 +338,7 @@ def test_garbage_falls_back_with_a_warning(native, spd, x_true, caplog):
         fallback=lambda: solver.factorize(spd),
     )
     b = spd @ x_true
-    with caplog.at_level(logging.WARNING, logger="epifold.solver.linear"):
+    with caplog.at_level(logging.WARNING, logger="morphofold.bespoke.linear"):
         x = f.solve(b)
     assert _relres(spd, x, b) < TOL
     assert f.backend == "superlu"

@@ -7,8 +7,8 @@ import time
 import numpy as np
 import pytest
 
-from epifold.datadir import resolve_data_path
-from epifold.mesh import (
+from morphofold.datadir import resolve_data_path
+from morphofold.mesh import (
     WING_DISC_LAYERS,
     ElementPlacement,
     MeshInputError,
@@ -24,7 +24,7 @@ from epifold.mesh import (
     scale_outline,
     triangulate_outline,
 )
-from epifold.physics.prism import GAUSS_WEIGHTS
+from morphofold.physics.prism import GAUSS_WEIGHTS
 
 DISC = "tissuefolding/outlines/48hrDiscSymmetricOutline"  # relative to the data directory
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from epifold.mesh import (
+from morphofold.mesh import (
     CLOSURE_GAP_FACTOR,
     MeshInputError,
     Outline,
@@ -230,7 +230,7 @@ def test_degenerate_sizes_are_clean_errors_not_crashes():
     """Triangle segfaults on ~1e-300 µm outlines and overflows on huge sides: refuse first."""
     import pytest as _pytest
 
-    from epifold.mesh import MeshInputError, build_outline_mesh
+    from morphofold.mesh import MeshInputError, build_outline_mesh
 
     for kwargs, match in (
         (dict(length_x_um=1e-300, width_y_um=1e-300, target_side_um=1e-301), "extent"),

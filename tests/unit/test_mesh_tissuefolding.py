@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-from epifold.mesh import (
+from morphofold.mesh import (
     ElementPlacement,
     InvertedElementError,
     MeshInputError,
@@ -16,7 +16,7 @@ from epifold.mesh import (
     read_tissuefolding_mesh,
     reference_jacobian_determinants,
 )
-from epifold.physics.prism import GAUSS_WEIGHTS
+from morphofold.physics.prism import GAUSS_WEIGHTS
 
 
 def _mesh(tf_data, name, **kw):

@@ -17,10 +17,10 @@ import scipy.sparse as sp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from slab import SuperLUSolver  # noqa: E402
 
-import epifold.simulation.stepper as stepper
-from epifold.simulation.state import TissueState
-from epifold.solver.constraints import DofConstraints
-from epifold.solver.newton import Evaluation, NewtonOptions, NewtonResult, newton_solve
+import morphofold.simulation.stepper as stepper
+from morphofold.state import TissueState
+from morphofold.constraints import DofConstraints
+from morphofold.bespoke.newton import Evaluation, NewtonOptions, NewtonResult, newton_solve
 
 
 class _NoisyLinearProblem:

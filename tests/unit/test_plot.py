@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from epifold.mesh import build_outline_mesh
-from epifold.plot.tissue import (
+from morphofold.mesh import build_outline_mesh
+from morphofold.plot.tissue import (
     fold_depth_um,
     midline_profile,
     plot_timeline,

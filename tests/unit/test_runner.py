@@ -17,13 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from epifold.config import load_scenario, scenario_from_dict, scenario_hash
-from epifold.io.atomic import OutputDirError
-from epifold.io.checkpoint import CheckpointError, list_checkpoints, load_checkpoint
-from epifold.io.series import read_pvd
-from epifold.io.vtk import read_vtu
-from epifold.simulation.runner import check_scenario, resume_directory, run_to_directory
-from epifold.simulation.stepper import StepFailedError
+from morphofold.config import load_scenario, scenario_from_dict, scenario_hash
+from morphofold.io.atomic import OutputDirError
+from morphofold.io.checkpoint import CheckpointError, list_checkpoints, load_checkpoint
+from morphofold.io.series import read_pvd
+from morphofold.io.vtk import read_vtu
+from morphofold.simulation.runner import check_scenario, resume_directory, run_to_directory
+from morphofold.simulation.stepper import StepFailedError
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tiny_scenario import RATE_PER_H, tiny_scenario_toml  # noqa: E402
@@ -186,7 +186,7 @@ def test_resume_refuses_a_changed_scenario(tmp_path):
 
 
 def test_resume_of_a_folder_without_a_run(tmp_path):
-    with pytest.raises(OutputDirError, match="not an epifold output folder"):
+    with pytest.raises(OutputDirError, match="not an morphofold output folder"):
         resume_directory(tmp_path)
 
 
@@ -220,13 +220,13 @@ def test_kill_minus_nine_and_resume_reproduce_the_uninterrupted_run(tmp_path):
     long = tiny(time={"end_s": 100 * 900.0}, output={"interval_s": 18000.0, "checkpoint_interval_steps": 2})
     long["growth"][0]["rates_per_h"] = [0.01, 0.01, 0.0]
     file = tmp_path / "long.toml"
-    from epifold.config.loader import format_toml
+    from morphofold.config.loader import format_toml
 
     file.write_text(format_toml(long))
     killed = tmp_path / "killed"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "epifold.cli.main", "run", str(file), "--out", str(killed), "--quiet"],
+        [sys.executable, "-m", "morphofold.cli.main", "run", str(file), "--out", str(killed), "--quiet"],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
     )
     try:
@@ -267,7 +267,7 @@ class _StepCounter:
 
 
 def test_state_extras_survive_checkpoint_and_resume(tmp_path, monkeypatch):
-    import epifold.simulation.simulation as simulation_module
+    import morphofold.simulation.simulation as simulation_module
 
     real_build_model = simulation_module.build_model
 

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from epifold.config.loader import scenario_from_dict
-from epifold.mesh.prism_mesh import ElementPlacement
-from epifold.physics.drag import triangle_areas_um2
-from epifold.simulation.setup import build_mesh, build_model
+from morphofold.config.loader import scenario_from_dict
+from morphofold.mesh.prism_mesh import ElementPlacement
+from morphofold.physics.drag import triangle_areas_um2
+from morphofold.simulation.setup import build_mesh, build_model
 
 
 def _tf_scenario(data_dir, mesh_file):

@@ -9,12 +9,13 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from slab import SuperLUSolver, slab_mesh  # noqa: E402
 
-from epifold.growth import UniformGrowth
-from epifold.simulation.model import TissueModel, standard_constraints
-from epifold.simulation.state import TissueState
-from epifold.simulation.stepper import StepFailedError, advance
-from epifold.solver.constraints import ConstraintError, DofConstraints
-from epifold.solver.newton import NewtonOptions
+from morphofold.growth import UniformGrowth
+from morphofold.bespoke.model import TissueModel
+from morphofold.constraints import standard_constraints
+from morphofold.state import TissueState
+from morphofold.simulation.stepper import StepFailedError, advance
+from morphofold.constraints import ConstraintError, DofConstraints
+from morphofold.bespoke.newton import NewtonOptions
 
 
 def test_binding_chains_resolve_to_one_master_and_fixed_groups_propagate():

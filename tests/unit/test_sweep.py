@@ -22,12 +22,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from epifold.cli.main import app
-from epifold.config.loader import format_toml
-from epifold.io.vtk import read_vtu
-from epifold.simulation.runner import run_to_directory
-from epifold.sweep import THREAD_ENV, load_sweep, run_sweep, start_local_cluster
-from epifold.sweep.table import columns
+from morphofold.cli.main import app
+from morphofold.config.loader import format_toml
+from morphofold.io.vtk import read_vtu
+from morphofold.simulation.runner import run_to_directory
+from morphofold.sweep import THREAD_ENV, load_sweep, run_sweep, start_local_cluster
+from morphofold.sweep.table import columns
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import sweep_analysis  # noqa: E402
@@ -293,7 +293,7 @@ def test_ctrl_c_in_a_terminal_stops_the_cases_at_a_checkpoint(tmp_path):
     file = write_sweep(tmp_path, steps=400, grid={"drag.apical_pa_s_per_um": [8000.0, 16000.0]}, rate_per_h=0.002)
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "epifold.cli.main", "sweep", str(file), "--out", str(out), "--workers", "1", "--quiet"],
+        [sys.executable, "-m", "morphofold.cli.main", "sweep", str(file), "--out", str(out), "--workers", "1", "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
     )
     try:
@@ -339,9 +339,9 @@ def test_a_case_with_unreadable_checkpoints_starts_again_and_a_changed_base_fail
 
 
 def test_sweep_rows_carry_the_real_fold_analysis_and_plot_draws_the_score_map(client, tmp_path):
-    """With the default analyzer (epifold.analysis.analyze_run) the row holds what analyze_run
-    gives on the case folder, and `epifold plot` on the sweep folder draws the score map."""
-    from epifold.analysis import analyze_run
+    """With the default analyzer (morphofold.analysis.analyze_run) the row holds what analyze_run
+    gives on the case folder, and `morphofold plot` on the sweep folder draws the score map."""
+    from morphofold.analysis import analyze_run
 
     file = write_sweep(tmp_path, grid={"drag.apical_pa_s_per_um": [8000.0, 16000.0], "drag.basal_pa_s_per_um": [5.0, 10.0]},
                        sweep={"experimental_positions": [0.3, 0.7]})

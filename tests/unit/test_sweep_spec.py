@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from epifold.cli.main import app
-from epifold.sweep import SweepError, case_id, load_sweep, sweep_from_dict
-from epifold.sweep.spec import normalize_key
-from epifold.sweep.table import CaseRow, format_cell, read_cases_csv, write_tables
+from morphofold.cli.main import app
+from morphofold.sweep import SweepError, case_id, load_sweep, sweep_from_dict
+from morphofold.sweep.spec import normalize_key
+from morphofold.sweep.table import CaseRow, format_cell, read_cases_csv, write_tables
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tiny_scenario import tiny_scenario_toml  # noqa: E402
@@ -179,16 +179,16 @@ def test_tables_round_trip(tmp_path):
 
 def test_the_example_sweep_loads():
     root = Path(__file__).resolve().parents[2]
-    spec = load_sweep(root / "examples" / "sweeps" / "ecm_stiffness_drag.toml")
+    spec = load_sweep(root / "demos" / "sweeps" / "ecm_stiffness_drag.toml")
     assert len(spec.cases) == 8 and all(c.error is None for c in spec.cases)
     ecm = [c.scenario.materials[1] for c in spec.cases]
     assert all(m.layers == ("basal_ecm",) for m in ecm)
     assert [m.youngs_modulus_pa for m in ecm[::2]] == [400.0, 800.0, 1600.0, 3200.0]
-    assert spec.base == str((root / "examples" / "default.toml").resolve())
+    assert spec.base == str((root / "demos" / "default.toml").resolve())
 
 
 def test_worker_cpu_index_from_dask_worker_names():
-    from epifold.sweep.worker import worker_cpu_index
+    from morphofold.sweep.worker import worker_cpu_index
 
     assert worker_cpu_index(3) == 3
     assert worker_cpu_index("SLURMCluster-12-5") == 5 and worker_cpu_index("node7-0") == 0
@@ -197,8 +197,8 @@ def test_worker_cpu_index_from_dask_worker_names():
 
 
 def test_the_progress_bar_counts_cases_and_estimates_the_time_left(monkeypatch):
-    from epifold.sweep import SweepProgress
-    from epifold.sweep import cli as sweep_cli
+    from morphofold.sweep import SweepProgress
+    from morphofold.sweep import cli as sweep_cli
 
     clock = [100.0]
     monkeypatch.setattr(sweep_cli.time, "monotonic", lambda: clock[0])
@@ -225,7 +225,7 @@ def test_the_ecm_sweep_example_resolves_its_half_life_in_seconds(data_dir):
     """The Fig. S5-layout example: a swept ..._h key replaces the base's, and every case is the
     Fig. 5G scenario with only the swept ECM keys changed."""
     root = Path(__file__).resolve().parents[2]
-    spec = load_sweep(root / "examples" / "sweeps" / "ecm_stiffness_half_life.toml", data_dir=data_dir)
+    spec = load_sweep(root / "demos" / "sweeps" / "ecm_stiffness_half_life.toml", data_dir=data_dir)
     assert len(spec.cases) == 4 and all(c.error is None for c in spec.cases)
     got = [(c.scenario.ecm.youngs_modulus_pa, c.scenario.ecm.remodelling_half_life_s) for c in spec.cases]
     assert got == [(800.0, 4 * 3600.0), (800.0, 8 * 3600.0), (1600.0, 4 * 3600.0), (1600.0, 8 * 3600.0)]

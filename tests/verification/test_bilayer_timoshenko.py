@@ -43,11 +43,11 @@ import pytest
 
 from slab import SuperLUSolver, slab_mesh
 
-from epifold.growth import UniformGrowth
-from epifold.simulation.model import TissueModel
-from epifold.simulation.state import TissueState
-from epifold.simulation.stepper import advance
-from epifold.solver.constraints import DofConstraints
+from morphofold.growth import UniformGrowth
+from morphofold.bespoke.model import TissueModel
+from morphofold.state import TissueState
+from morphofold.simulation.stepper import advance
+from morphofold.constraints import DofConstraints
 
 # the configuration of the test (µm, Pa): top layer thinner and stiffer
 T_TOP, T_BOTTOM = 1.0 / 3.0, 2.0 / 3.0  # m = t1/t2 = 0.5, h = 1

@@ -1,8 +1,8 @@
-"""Verification 10: epifold against an independent FE code (scikit-fem) on identical discrete problems.
+"""Verification 10: morphofold against an independent FE code (scikit-fem) on identical discrete problems.
 
-Same mesh: scikit-fem's ``MeshWedge1`` gets epifold's node array and connectivity unchanged. Both
+Same mesh: scikit-fem's ``MeshWedge1`` gets morphofold's node array and connectivity unchanged. Both
 reference wedges list the nodes (0,0),(1,0),(0,1) of the bottom triangle, then the same three on
-the top, so the local node order maps 1:1; only the prism axis differs: epifold's zeta runs over
+the top, so the local node order maps 1:1; only the prism axis differs: morphofold's zeta runs over
 [-1, 1], scikit-fem's z over [0, 1] (z = (1 + zeta)/2). Both map isoparametrically with the same
 six trilinear-type shape functions.
 
@@ -12,13 +12,13 @@ y-coordinate, so ``Basis(MeshWedge1(), ElementWedge1())`` gives the unit cube vo
 int x^2 = 0.25 for every intorder), so we pass the paper's 6-point rule explicitly, written on
 scikit-fem's reference cell: triangle points
 (1/6,1/6), (2/3,1/6), (1/6,2/3) times z = (1 -+ 1/sqrt 3)/2, weights 1/12 (the cell has volume
-1/2, against 1 for epifold's, and det(dx/dxi) doubles: w det J is the same at every point). So the
+1/2, against 1 for morphofold's, and det(dx/dxi) doubles: w det J is the same at every point). So the
 discrete problems are identical, not just consistent, and must agree to round-off.
 
 Same law: W = mu/2 (tr Ce - 3) - mu ln Je + lambda/2 (ln Je)^2 on Fe = F Fg^-1 integrated over
 the grown volume (factor Jg). We write energy, residual (P = mu (Fe - Fe^-T) + lambda ln Je Fe^-T)
 and tangent (dP = mu dFe + (mu - lambda ln Je) Fe^-T dFe^T Fe^-T + lambda tr(Fe^-1 dFe) Fe^-T)
-as scikit-fem forms with skfem.helpers only (epifold's closed form is written through spatial
+as scikit-fem forms with skfem.helpers only (morphofold's closed form is written through spatial
 gradients n_a = Fe^-T D_a; this one is the material form, derived separately), and run our own
 Newton loop with skfem.condense.
 
@@ -27,7 +27,7 @@ random E and nu:
 A. Fg = I, one face clamped, the opposite face displaced by 25 % of the length plus shear;
 B. a prescribed, element-wise random, incompatible Fg (residual stresses) with 3-2-1 supports.
 
-DOF ordering: scikit-fem's ElementVector numbers the DOFs of node i as 3 i + c, as epifold does
+DOF ordering: scikit-fem's ElementVector numbers the DOFs of node i as 3 i + c, as morphofold does
 (asserted), so vectors and matrices are compared without permutation.
 """
 
@@ -48,13 +48,13 @@ from skfem.helpers import ddot, det, grad, inv, trace, transpose  # noqa: E402
 
 from slab import SuperLUSolver, slab_mesh  # noqa: E402
 
-from epifold.physics.neohookean import lame_parameters  # noqa: E402
-from epifold.physics.prism import GAUSS_POINTS, GAUSS_WEIGHTS, shape_functions_np  # noqa: E402
-from epifold.simulation.model import TissueModel  # noqa: E402
-from epifold.simulation.state import TissueState  # noqa: E402
-from epifold.simulation.stepper import advance  # noqa: E402
-from epifold.solver.constraints import DofConstraints  # noqa: E402
-from epifold.solver.newton import NewtonOptions  # noqa: E402
+from morphofold.bespoke.neohookean import lame_parameters  # noqa: E402
+from morphofold.physics.prism import GAUSS_POINTS, GAUSS_WEIGHTS, shape_functions_np  # noqa: E402
+from morphofold.bespoke.model import TissueModel  # noqa: E402
+from morphofold.state import TissueState  # noqa: E402
+from morphofold.simulation.stepper import advance  # noqa: E402
+from morphofold.constraints import DofConstraints  # noqa: E402
+from morphofold.bespoke.newton import NewtonOptions  # noqa: E402
 
 LX, LY, LZ = 4.0, 3.0, 1.5
 TIGHT = NewtonOptions(update_tolerance_um=1e-12, residual_rtol=1e-14, residual_atol=1e-11, max_iterations=40)
@@ -89,10 +89,10 @@ def _random_growth(num_elements, seed=5):
 def skfem_quadrature():
     """The paper's 6-point rule (Table 2) written on scikit-fem's reference wedge (z in [0, 1]):
     (1/6,1/6), (2/3,1/6), (1/6,2/3) x z = (1 -+ 1/sqrt 3)/2, weights 1/12. Written from the
-    spec, not copied from epifold (the test compares the two)."""
+    spec, not copied from morphofold (the test compares the two)."""
     tri = [(1 / 6, 1 / 6), (2 / 3, 1 / 6), (1 / 6, 2 / 3)]
     z = [(1 - 1 / np.sqrt(3)) / 2, (1 + 1 / np.sqrt(3)) / 2]
-    X = np.array([(a, b, c) for c in z for (a, b) in tri])  # basal points first, like epifold
+    X = np.array([(a, b, c) for c in z for (a, b) in tri])  # basal points first, like morphofold
     return X.T.copy(), np.full(6, 1.0 / 12.0)
 
 
@@ -171,15 +171,15 @@ class SkfemNeoHookean:
         raise AssertionError("scikit-fem Newton did not converge")
 
 
-# --- epifold side ---------------------------------------------------------------------------
+# --- morphofold side ---------------------------------------------------------------------------
 
 
-def _epifold_model(mesh, E, nu, constraints):
+def _morphofold_model(mesh, E, nu, constraints):
     return TissueModel(mesh, youngs_modulus_pa=E, poisson_ratio=nu, apical_viscosity_pa_s_per_um=0.0,
                        basal_viscosity_pa_s_per_um=0.0, constraints=constraints, growth_sources=[])
 
 
-def _epifold_global(model, x, Fg):
+def _morphofold_global(model, x, Fg):
     """Full (unreduced) residual vector and tangent matrix, DOF 3 node + component."""
     g_e, K_e, _ = model.elastic.residual_and_tangent(x, Fg)
     dofs = (3 * model.mesh.elements[:, :, None] + np.arange(3)).reshape(-1, 18)  # (E, 18)
@@ -197,7 +197,7 @@ def _rel(a, b):
 # --- tests ----------------------------------------------------------------------------------
 
 
-def test_skfem_dof_order_and_quadrature_match_epifold():
+def test_skfem_dof_order_and_quadrature_match_morphofold():
     mesh, _ = _distorted_mesh()
     E, nu = _materials(mesh.num_elements)
     mu, lam = lame_parameters(E, nu)
@@ -205,7 +205,7 @@ def test_skfem_dof_order_and_quadrature_match_epifold():
     nd = sk.basis.nodal_dofs  # (3, N)
     assert np.array_equal(nd, 3 * np.arange(mesh.num_nodes)[None, :] + np.arange(3)[:, None])
     assert np.array_equal(sk.basis.element_dofs.T, (3 * mesh.elements[:, :, None] + np.arange(3)).reshape(-1, 18))
-    # the rule: epifold's points/weights are the spec's, mapped zeta -> z = (1 + zeta)/2
+    # the rule: morphofold's points/weights are the spec's, mapped zeta -> z = (1 + zeta)/2
     Xq, Wq = skfem_quadrature()
     assert np.allclose(Xq[2], 0.5 * (1 + GAUSS_POINTS[:, 2]), atol=1e-15)
     assert np.allclose(Xq[:2], GAUSS_POINTS[:, :2].T, atol=1e-15)
@@ -215,7 +215,7 @@ def test_skfem_dof_order_and_quadrature_match_epifold():
     assert Functional(lambda w: 1.0 + 0.0 * w.x[0]).assemble(cube) == pytest.approx(1.0, rel=1e-14)
     assert Functional(lambda w: w.x[0] ** 2 + w.x[1] * w.x[2]).assemble(cube) == pytest.approx(1 / 3 + 1 / 4, rel=1e-14)
     # w_q det J per Gauss point: the same numbers in both codes
-    model = _epifold_model(mesh, E, nu, DofConstraints(mesh.num_dofs))
+    model = _morphofold_model(mesh, E, nu, DofConstraints(mesh.num_dofs))
     assert np.allclose(sk.basis.dx, model.elastic.geometry.quadrature_volumes_um3, rtol=1e-13, atol=0)
     # the global Gauss point locations coincide (same isoparametric map and the same points)
     xq_epi = np.einsum("qa,eai->ieq", shape_functions_np(GAUSS_POINTS), mesh.positions_um[mesh.elements])
@@ -223,7 +223,7 @@ def test_skfem_dof_order_and_quadrature_match_epifold():
 
 
 @pytest.mark.parametrize("load", ["clamped_stretch_shear", "incompatible_growth"])
-def test_epifold_matches_skfem(load):
+def test_morphofold_matches_skfem(load):
     mesh, X0 = _distorted_mesh()
     P = mesh.positions_um
     Ne = mesh.num_elements
@@ -245,8 +245,8 @@ def test_epifold_matches_skfem(load):
         u_fixed = np.zeros(fixed.size)
     x_fixed = P.reshape(-1)[fixed] + u_fixed
 
-    # epifold: one quasi-static step (no drag, no growth source: Fg is the state's)
-    model = _epifold_model(mesh, E, nu, DofConstraints(mesh.num_dofs).fix(fixed, x_fixed))
+    # morphofold: one quasi-static step (no drag, no growth source: Fg is the state's)
+    model = _morphofold_model(mesh, E, nu, DofConstraints(mesh.num_dofs).fix(fixed, x_fixed))
     state = dataclasses.replace(TissueState.initial(P, Ne), growth_gradients=Fg)
     new, report = advance(model, state, 1.0, linear_solver=SuperLUSolver(), options=TIGHT, max_halvings=0)
     u_epi = (new.positions_um - P).reshape(-1)
@@ -262,7 +262,7 @@ def test_epifold_matches_skfem(load):
     x_start[fixed] = x_fixed
     checks = {}
     for name, u in (("start", x_start - P.reshape(-1)), ("solution", u_sk)):
-        g_epi, K_epi = _epifold_global(model, (P.reshape(-1) + u).reshape(-1, 3), Fg)
+        g_epi, K_epi = _morphofold_global(model, (P.reshape(-1) + u).reshape(-1, 3), Fg)
         g_sk, K_sk = sk.residual(u), sk.tangent(u)
         checks[name] = (_rel(g_epi, g_sk) if name == "start" else None,
                         float(abs(K_epi - K_sk).max() / abs(K_sk).max()))
@@ -274,10 +274,10 @@ def test_epifold_matches_skfem(load):
     g_free[fixed] = 0.0
     diff = _rel(u_epi, u_sk)
     print(f"\n{load}: max|u| = {np.abs(u_sk).max():.4f} um, max|u_epi - u_sk|/max|u| = {diff:.2e}, "
-          f"Newton its epifold {report.newton_iterations} skfem {its}; residual start rel diff "
+          f"Newton its morphofold {report.newton_iterations} skfem {its}; residual start rel diff "
           f"{checks['start'][0]:.1e}; tangent rel diff start {checks['start'][1]:.1e}, solution "
           f"{checks['solution'][1]:.1e}; energy {e_epi:.10g} vs {e_sk:.10g}; skfem residual at "
-          f"epifold's solution {np.abs(g_free).max():.1e} pN")
+          f"morphofold's solution {np.abs(g_free).max():.1e} pN")
     assert np.abs(u_sk).max() > 0.1  # a real, nonlinear deformation
     assert diff < 1e-10  # required: 1e-6
     assert checks["start"][0] < 1e-12

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from epifold.physics.remodelling import in_plane_basis, intermediate_normals, remodelling_increment
-from epifold.simulation.model import TissueModel
-from epifold.simulation.remodelling import ECMRemodelling, ForceRelaxation
-from epifold.simulation.state import TissueState
-from epifold.simulation.stepper import advance
-from epifold.solver.constraints import DofConstraints
+from morphofold.physics.remodelling import in_plane_basis, intermediate_normals, remodelling_increment
+from morphofold.bespoke.model import TissueModel
+from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
+from morphofold.state import TissueState
+from morphofold.simulation.stepper import advance
+from morphofold.constraints import DofConstraints
 from slab import SuperLUSolver, slab_mesh
 
 HALF_LIFE_S = 8 * 3600.0
@@ -159,8 +159,8 @@ def test_force_relaxation_of_a_buckled_disc_through_the_scenario():
     # prisms (bending), which one Fg per element cannot absorb; only that part is left, so the
     # elastic energy drops to ~1 % of its value (measured 3.6 of 378 Pa µm³), and the element
     # mean stresses to ~0.2 %.
-    from epifold.config import scenario_from_dict
-    from epifold.simulation.simulation import Simulation
+    from morphofold.config import scenario_from_dict
+    from morphofold.simulation.simulation import Simulation
 
     d = {
         "scenario": {"name": "r"},

@@ -6,14 +6,14 @@ from scipy.optimize import brentq
 
 from slab import SuperLUSolver, slab_mesh
 
-from epifold.growth import UniformGrowth
-from epifold.physics.growth_kinematics import rotation_z
-from epifold.physics.neohookean import lame_parameters
-from epifold.simulation.model import TissueModel
-from epifold.simulation.state import TissueState
-from epifold.simulation.stepper import advance
-from epifold.solver.constraints import DofConstraints
-from epifold.solver.newton import NewtonOptions
+from morphofold.growth import UniformGrowth
+from morphofold.physics.growth_kinematics import rotation_z
+from morphofold.bespoke.neohookean import lame_parameters
+from morphofold.bespoke.model import TissueModel
+from morphofold.state import TissueState
+from morphofold.simulation.stepper import advance
+from morphofold.constraints import DofConstraints
+from morphofold.bespoke.newton import NewtonOptions
 
 TIGHT = NewtonOptions(update_tolerance_um=1e-11, residual_rtol=1e-12)
 E_PA, NU = 100.0, 0.3

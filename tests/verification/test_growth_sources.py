@@ -12,15 +12,15 @@ from scipy.spatial import ConvexHull
 from slab import SuperLUSolver, slab_mesh
 from test_growth_analytic import TIGHT, procrustes_residual, support_321
 
-from epifold.growth import GridGrowth, GrowthContext, GrowthMap, GrowthPinning, RingGrowth, ScaledGrowth, UniformGrowth, clone_mask
-from epifold.growth.grid import relative_z_mask
-from epifold.growth.pinning import PINNED_AT_KEY, PINNED_REL_POSITIONS_KEY
-from epifold.growth.ring import ring_profile
-from epifold.mesh.prism_mesh import PrismMesh
-from epifold.physics.growth_kinematics import rotation_z
-from epifold.simulation.model import TissueModel
-from epifold.simulation.state import TissueState
-from epifold.simulation.stepper import advance
+from morphofold.growth import GridGrowth, GrowthContext, GrowthMap, GrowthPinning, RingGrowth, ScaledGrowth, UniformGrowth, clone_mask
+from morphofold.growth.grid import relative_z_mask
+from morphofold.growth.pinning import PINNED_AT_KEY, PINNED_REL_POSITIONS_KEY
+from morphofold.growth.ring import ring_profile
+from morphofold.mesh.prism_mesh import PrismMesh
+from morphofold.physics.growth_kinematics import rotation_z
+from morphofold.bespoke.model import TissueModel
+from morphofold.state import TissueState
+from morphofold.simulation.stepper import advance
 
 E_PA, NU = 100.0, 0.3
 H = 3600.0
@@ -240,7 +240,7 @@ def test_volume_field_scales_rates_and_z_range_selects_elements():
 
 
 def test_shipped_z_only_map_grows_a_free_slab_in_z_only(tf_data):
-    from epifold.growth import read_growth_map
+    from morphofold.growth import read_growth_map
 
     gm = read_growth_map(tf_data / "growth_maps" / "Growth48-64hr-zOnly")
     mesh = slab_mesh(3, 3, 2, lx=6.0, ly=4.0, lz=2.0)

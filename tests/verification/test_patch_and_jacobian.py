@@ -7,12 +7,14 @@ import pytest
 
 from slab import SuperLUSolver, slab_mesh
 
-from epifold.growth import UniformGrowth
-from epifold.physics import elasticity
-from epifold.simulation.model import TissueModel, standard_constraints
-from epifold.solver.assembly import ReducedAssembler
-from epifold.solver.constraints import DofConstraints
-from epifold.solver.newton import NewtonOptions, newton_solve
+from morphofold.growth import UniformGrowth
+from morphofold.bespoke import elasticity
+from morphofold.bespoke.model import TissueModel
+from morphofold.constraints import standard_constraints
+from morphofold.bespoke.assembly import ReducedAssembler
+from morphofold.constraints import DofConstraints
+from morphofold.bespoke.newton import NewtonOptions, newton_solve
+from morphofold.bespoke._jax import enable_x64
 
 
 def _jittered_mesh():
@@ -81,7 +83,7 @@ def test_assembled_tangent_equals_central_finite_differences(seed):
 def test_closed_form_tangent_equals_autodiff_reference():
     mesh, model, Fg, x = _random_state(2)
     el = model.elastic
-    with jax.enable_x64(True):
+    with enable_x64(True):
         args = (jnp.asarray(x[mesh.elements]), el._dN_dX, el._vol_q, jnp.asarray(Fg), el._mu, el._lam)
         g_ref, K_ref, _ = elasticity._batched_residual_tangent_autodiff(*args)
     g, K, _ = el.residual_and_tangent(x, Fg)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from epifold.physics.elasticity import reference_geometry
-from epifold.physics.prism import (
+from morphofold.bespoke.elasticity import reference_geometry
+from morphofold.physics.prism import (
     GAUSS_WEIGHTS, NODE_PARAMETRIC_COORDINATES, shape_function_gradients_np, shape_functions_np,
 )
 

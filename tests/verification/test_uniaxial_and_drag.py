@@ -6,13 +6,13 @@ from scipy.optimize import brentq
 
 from slab import SuperLUSolver, slab_mesh
 
-from epifold.physics.drag import nodal_drag_coefficients
-from epifold.physics.neohookean import lame_parameters
-from epifold.simulation.model import TissueModel
-from epifold.simulation.state import TissueState
-from epifold.simulation.stepper import advance
-from epifold.solver.constraints import DofConstraints
-from epifold.solver.newton import NewtonOptions
+from morphofold.physics.drag import nodal_drag_coefficients
+from morphofold.bespoke.neohookean import lame_parameters
+from morphofold.bespoke.model import TissueModel
+from morphofold.state import TissueState
+from morphofold.simulation.stepper import advance
+from morphofold.constraints import DofConstraints
+from morphofold.bespoke.newton import NewtonOptions
 
 TIGHT = NewtonOptions(update_tolerance_um=1e-11, residual_rtol=1e-12)
 

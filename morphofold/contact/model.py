@@ -1,0 +1,206 @@
+"""Self-contact of the tissue surfaces (spec section 2.6): settings, per-step packing terms and
+the between-step binding updates, wired into a ``TissueModel`` of the
+bespoke engine (which imports this module; this module never imports the engine).
+
+Where each part happens (spec 2.8):
+
+- ``ContactModel.before_step`` (a ``StateUpdater``): update node adhesion, then elemental
+  collapse, at the start of every nominal step. New pairs move to their mid-points; all pairs are
+  kept in ``TissueState.extras`` (``contact.adhesion_pairs``, ``contact.collapse_pairs``: (k, 2)
+  int64 rows (master, slave)), so checkpoints keep them and a resumed run rebinds them.
+- ``ContactModel.packing_terms`` (from ``TissueModel.step_problem``, before the Newton loop):
+  detect the packing pairs at x_{n-1} and build their pattern extension; the forces and
+  Jacobian blocks of eq. (24)-(26) are then evaluated at every Newton iterate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from morphofold.contact.binding import NodeElements, bind_pairs, binding_groups, collapse_candidates, element_edges
+from morphofold.contact.packing import (
+    element_sharing_keys,
+    find_close_pairs,
+    nodal_side_lengths,
+    nodal_volumes_um3,
+    packing_forces_and_blocks,
+)
+from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
+from morphofold.bespoke.assembly import PairScatter, ReducedAssembler
+from morphofold.constraints import ReducedDofs
+
+from morphofold.state import TissueState
+
+__all__ = ["ContactSettings", "ContactModel", "PackingTerms", "ADHESION_KEY", "COLLAPSE_KEY"]
+
+ADHESION_KEY = "contact.adhesion_pairs"
+COLLAPSE_KEY = "contact.collapse_pairs"
+_NO_PAIRS = np.zeros((0, 2), np.int64)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ContactSettings:
+    """Switches and parameters of section 2.6 (defaults: the paper's values where it gives them).
+
+    packing_threshold_fraction: Δpack as a fraction of the local average side length (0.4).
+    saturation: s_sat of eq. (25) (5).
+    midpoint_fraction: d0 / Δpack, the sigmoid's mid-point (spec: "approximately 60 %").
+    force_per_volume_pa_per_um: amplitude <m> per µm³ of mean nodal volume, pN/µm³ (= Pa/µm).
+    adhesion_threshold_fraction: adhesion distance as a fraction of the local side length.
+    collapse_fraction: collapse when an element edge is shorter than this fraction of its
+        reference length (0.1).
+    """
+
+    packing: bool = True
+    packing_threshold_fraction: float = 0.4
+    saturation: float = 5.0
+    midpoint_fraction: float = 0.6
+    force_per_volume_pa_per_um: float = 1.0
+    adhesion: bool = False
+    adhesion_threshold_fraction: float = 0.4
+    collapse: bool = False
+    collapse_fraction: float = 0.1
+
+    @property
+    def any(self) -> bool:
+        return self.packing or self.adhesion or self.collapse
+
+
+class PackingTerms:
+    """The packing pairs of one step and their forces / Jacobian blocks at any iterate."""
+
+    def __init__(self, pairs: np.ndarray, amplitude_pn: np.ndarray, threshold_um: np.ndarray,
+                 settings: ContactSettings, assembler: ReducedAssembler):
+        self.pairs = pairs  # (P, 2)
+        self.amplitude_pn = amplitude_pn  # (P,) <m>
+        self.threshold_um = threshold_um  # (P,) Δpack
+        self.settings = settings
+        self.scatter = PairScatter(assembler, pairs)
+
+    @property
+    def num_pairs(self) -> int:
+        return int(self.pairs.shape[0])
+
+    def forces(self, positions_um: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        s = self.settings
+        return packing_forces_and_blocks(positions_um, self.pairs, self.amplitude_pn, self.threshold_um,
+                                         s.saturation, s.midpoint_fraction)
+
+    def nodal_forces(self, positions_um: np.ndarray, f_i: np.ndarray) -> np.ndarray:
+        """(N * 3,) packing force on every DOF (f_i on the first node, -f_i on the second), pN."""
+        out = np.zeros(positions_um.shape)
+        np.add.at(out, self.pairs[:, 0], f_i)
+        np.add.at(out, self.pairs[:, 1], -f_i)
+        return out.reshape(-1)
+
+    @staticmethod
+    def residual_blocks(B: np.ndarray) -> np.ndarray:
+        """(P, 6, 6) derivative of the residual terms -f_i, -f_j w.r.t. (x_i, x_j): [[-B, B], [B, -B]]."""
+        P = B.shape[0]
+        out = np.empty((P, 2, 3, 2, 3))
+        out[:, 0, :, 0, :] = -B
+        out[:, 0, :, 1, :] = B
+        out[:, 1, :, 0, :] = B
+        out[:, 1, :, 1, :] = -B
+        return out.reshape(P, 6, 6)
+
+
+class ContactModel:
+    """Packing, adhesion and node collapse of one mesh (built once per run)."""
+
+    def __init__(self, mesh: PrismMesh, settings: ContactSettings, base_reduced: ReducedDofs,
+                 shape_gradients_ref: np.ndarray, reference_element_volumes_um3: np.ndarray):
+        self.mesh = mesh
+        self.settings = settings
+        self._elements = mesh.elements.astype(np.int64)
+        self._shape_gradients_ref = shape_gradients_ref
+        self._ref_volumes = reference_element_volumes_um3
+        N = mesh.num_nodes
+        self._groups = [np.flatnonzero(mesh.node_surface == NodeSurface.APICAL),
+                        np.flatnonzero(mesh.node_surface == NodeSurface.BASAL)]
+        self._sharing_keys = element_sharing_keys(self._elements, N)
+        self._node_elements = NodeElements(self._elements, N)
+        self._edges = element_edges(self._elements)
+        d = mesh.positions_um[self._edges[:, 0]] - mesh.positions_um[self._edges[:, 1]]
+        self._edge_reference_squared = np.einsum("ki,ki->k", d, d)
+        # nodes with a constraint of the boundary conditions (fixed DOF, slave or master of a
+        # no-bending column): their partner moves onto them (see binding.py)
+        constrained = np.zeros(3 * N, dtype=bool)
+        constrained[base_reduced.fixed_dofs] = True
+        constrained[base_reduced.slave_dofs] = True
+        constrained[base_reduced.master_dofs] = True
+        self._constrained = constrained.reshape(N, 3).any(axis=1)
+        self._side_cache: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _side_lengths(self, positions_um: np.ndarray) -> np.ndarray:
+        """(N,) local side length per node, kept for the last positions seen: the adhesion search
+        (before_step) and the packing search of the same step share it unless adhesion moved
+        nodes (comparing the positions costs far less than the grid)."""
+        if self._side_cache is None or not np.array_equal(self._side_cache[0], positions_um):
+            self._side_cache = (np.array(positions_um, float), nodal_side_lengths(positions_um, self._elements))
+        return self._side_cache[1]
+
+    # --- bindings kept in the state ---------------------------------------------------------
+    @staticmethod
+    def pairs_in(extras: dict, key: str) -> np.ndarray:
+        return np.asarray(extras.get(key, _NO_PAIRS), np.int64).reshape(-1, 2)
+
+    def bindings(self, extras: dict) -> np.ndarray:
+        """(k, 2) all contact bindings (master, slave) recorded in the state's extras."""
+        return np.concatenate([self.pairs_in(extras, ADHESION_KEY), self.pairs_in(extras, COLLAPSE_KEY)])
+
+    def counts(self, extras: dict, packing: PackingTerms | None) -> dict:
+        return {
+            "packing_pairs": 0 if packing is None else packing.num_pairs,
+            "adhesions": int(self.pairs_in(extras, ADHESION_KEY).shape[0]),
+            "collapses": int(self.pairs_in(extras, COLLAPSE_KEY).shape[0]),
+        }
+
+    # --- StateUpdater: adhesion and collapse between steps (spec 2.8) -----------------------
+    def before_step(self, model: Any, state: "TissueState", dt_s: float) -> "TissueState":
+        s = self.settings
+        if not (s.adhesion or s.collapse):
+            return state
+        bound = self.bindings(state.extras)
+        eligible = np.ones(self.mesh.num_nodes, dtype=bool)
+        eligible[bound.ravel()] = False
+        x = state.positions_um
+        updates = {}
+        if s.adhesion:
+            thresholds = s.adhesion_threshold_fraction * self._side_lengths(x)
+            candidates, _ = find_close_pairs(x, self._groups, thresholds, self._sharing_keys)
+            x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
+                                self._constrained)
+            eligible[new.ravel()] = False
+            updates[ADHESION_KEY] = np.concatenate([self.pairs_in(state.extras, ADHESION_KEY), new])
+        if s.collapse:
+            candidates, _ = collapse_candidates(x, self.mesh.positions_um, self._edges, s.collapse_fraction,
+                                                self._edge_reference_squared)
+            x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
+                                self._constrained)
+            updates[COLLAPSE_KEY] = np.concatenate([self.pairs_in(state.extras, COLLAPSE_KEY), new])
+        moved = TissueState(state.time_s, state.step_index, x, state.growth_gradients, state.extras)
+        return moved.with_extras(**updates)
+
+    def after_step(self, model: Any, previous: "TissueState", state: "TissueState") -> "TissueState":
+        return state
+
+    # --- packing: once per step, before the Newton loop (spec 2.8) --------------------------
+    def packing_terms(self, positions_um: np.ndarray, growth_gradients: np.ndarray, bindings: np.ndarray,
+                      assembler: ReducedAssembler) -> PackingTerms | None:
+        s = self.settings
+        if not s.packing:
+            return None
+        N = self.mesh.num_nodes
+        thresholds = s.packing_threshold_fraction * self._side_lengths(positions_um)
+        groups = binding_groups(bindings, N) if bindings.size else None
+        pairs, d = find_close_pairs(positions_um, self._groups, thresholds, self._sharing_keys, groups)
+        if pairs.shape[0] == 0:
+            return None
+        vol = nodal_volumes_um3(self._ref_volumes, growth_gradients, self._elements, N)
+        amplitude = s.force_per_volume_pa_per_um * 0.5 * (vol[pairs[:, 0]] + vol[pairs[:, 1]])
+        threshold = 0.5 * (thresholds[pairs[:, 0]] + thresholds[pairs[:, 1]])
+        return PackingTerms(pairs, amplitude, threshold, s, assembler)

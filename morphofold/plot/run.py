@@ -1,0 +1,147 @@
+"""The pictures of one run's output folder: what ``morphofold plot DIR`` draws for a run.
+
+For each chosen time (default: the first, middle and last frames):
+
+* ``tissue_at_<t>h.png``: apical surface from above coloured by height z, and the midline
+  cross-section (``morphofold.plot.tissue.plot_tissue``);
+* ``indentation_at_<t>h.png``: the apical indentation map (Fig. 3Aii);
+* ``strain_at_<t>h.png``: elastic strain along DV and AP (Fig. S6B), when the frames have
+  ``elastic_strain``;
+
+and once: ``kymograph.png`` (the folds of the last chosen time, Fig. S4E) and ``summary.png``
+(three times side by side: top view, cross-section, indentation map; the fold count and the
+score in the titles).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from morphofold.analysis.folds import DEFAULT_THRESHOLD_UM
+from morphofold.analysis.run import RunFolder, TimeAnalysis, analyze_time, kymograph, open_run
+from morphofold.analysis.strain import strain_maps_from_cell_data
+from morphofold.plot.folds import draw_indentation_map, plot_indentation_map, plot_kymograph, plot_strain_maps
+from morphofold.plot.tissue import (
+    _add_axes,
+    _draw_section,
+    _is_half,
+    _limits,
+    _new_figure,
+    _section_points,
+    _top_view,
+    midline_profile,
+    plot_tissue,
+    save_figure,
+)
+
+__all__ = ["default_frames", "plot_run", "plot_summary_sheet"]
+
+
+def default_frames(run: RunFolder, times_h: Sequence[float] | None) -> list[int]:
+    """Frame numbers of ``times_h`` (nearest frames), default the first, middle and last."""
+    if times_h:
+        return sorted({run.frame_for(float(t)) for t in times_h})
+    n = len(run.frames)
+    return sorted({0, (n - 1) // 2, n - 1})
+
+
+def _score_text(t: TimeAnalysis) -> str:
+    text = f"{len(t.folds)} fold(s) at the midline"
+    if t.score is not None:
+        text += f", score {t.score.score_percent:.0f} %"
+    return text
+
+
+def plot_summary_sheet(run: RunFolder, analyses: Sequence[TimeAnalysis], *, width_in: float = 13.0):
+    """Top view (height), midline section and indentation map at (up to) three times."""
+    analyses = list(analyses)[-3:] if len(analyses) > 3 else list(analyses)
+    mesh = run.mesh
+    mirror = _is_half(mesh)
+    pos = [run.read(t.frame)[0] for t in analyses]
+    xy = np.concatenate([p[:, :2] for p in pos])
+    if mirror:
+        xy = np.concatenate([xy, xy * [1, -1]])
+    tx0, tx1, ty0, ty1 = _limits(xy)
+    profiles = [midline_profile(mesh, p) for p in pos]
+    sec = _limits(np.concatenate([_section_points(pr) for pr in profiles]))
+    ncol = len(analyses)
+    left, gap_x, right = 0.8, 1.25, 0.9
+    col_w = (width_in - left - right - (ncol - 1) * gap_x) / ncol
+    h_top = float(np.clip(col_w * (ty1 - ty0) / (tx1 - tx0), 0.8, 1.5 * col_w))
+    h_sec = float(np.clip(col_w * (sec[3] - sec[2]) / (sec[1] - sec[0]), 0.6, col_w))
+    bottom, gap_y, top = 0.55, 0.75, 0.95
+    height = bottom + 2 * h_top + h_sec + 2 * gap_y + top
+    fig = _new_figure(width_in, height)
+    for c, (t, p, pr) in enumerate(zip(analyses, pos, profiles)):
+        x_left = left + c * (col_w + gap_x)
+        ax_top = _add_axes(fig, x_left, bottom + h_top + h_sec + 2 * gap_y, col_w, h_top)
+        cax = _add_axes(fig, x_left + col_w + 0.05, bottom + h_top + h_sec + 2 * gap_y, 0.1, h_top)
+        _top_view(fig, ax_top, cax, mesh, p, mirror=mirror, cell_values=None, cell_label=None)
+        cax.tick_params(labelsize=7)
+        cax.yaxis.label.set_fontsize(7)
+        ax_top.set_title(f"t = {t.time_h:.2f} h: from above", fontsize=9)
+        ax_sec = _add_axes(fig, x_left, bottom + h_top + gap_y, col_w, h_sec)
+        _draw_section(ax_sec, mesh, pr, sec)
+        for f in t.folds:
+            ax_sec.axvline(f.x_um, color="black", lw=0.5, ls=":")
+        ax_sec.set_xlabel("x, DV axis (µm)", fontsize=8)
+        ax_sec.set_title("midline cross-section", fontsize=9)
+        ax_map = _add_axes(fig, x_left, bottom, col_w, h_top)
+        draw_indentation_map(ax_map, mesh, p, t.detection, mirror=mirror, legend=False)
+        ax_map.set_title(f"indentation map: {_score_text(t)}", fontsize=9)
+        for ax in (ax_top, ax_sec, ax_map):
+            ax.tick_params(labelsize=7)
+            ax.xaxis.label.set_fontsize(8)
+            ax.yaxis.label.set_fontsize(8)
+    final = analyses[-1]
+    score = "no experimental positions given" if final.score is None else (
+        f"fold-position score {final.score.score_percent:.1f} % at {final.time_h:.2f} h "
+        f"({final.score.missing_count} missing, {len(final.score.extra)} extra)")
+    fig.suptitle(f"{run.name}: {score}", fontsize=12, y=1.0 - 0.15 / height)
+    return fig
+
+
+def _stamp(time_h: float) -> str:
+    return f"{time_h:.2f}h"
+
+
+def plot_run(
+    run_dir: str | os.PathLike[str],
+    *,
+    times_h: Sequence[float] | None = None,
+    out_dir: str | os.PathLike[str] | None = None,
+    experimental_positions: Sequence[float] | None = None,
+    threshold_um: float = DEFAULT_THRESHOLD_UM,
+    dpi: int = 150,
+) -> list[Path]:
+    """Draw the pictures of a run folder (module docstring) into ``out_dir`` (default
+    ``run_dir/pictures``); returns the files written."""
+    from morphofold.analysis.run import _check_experimental
+
+    run = open_run(run_dir)
+    experimental = _check_experimental(experimental_positions)
+    out = Path(out_dir) if out_dir is not None else run.path / "pictures"
+    frames = default_frames(run, times_h)
+    analyses = [analyze_time(run, k, threshold_um=threshold_um, experimental=experimental) for k in frames]
+    written: list[Path] = []
+    for t in analyses:
+        positions, cell = run.read(t.frame)
+        stamp = _stamp(t.time_h)
+        fig = plot_tissue(run.mesh, positions, time_s=t.time_h * 3600.0, name=run.name)
+        written.append(save_figure(fig, out / f"tissue_at_{stamp}.png", dpi=dpi))
+        fig = plot_indentation_map(run.mesh, positions, t.detection)
+        fig.suptitle(f"{run.name} — t = {t.time_h:.2f} h: {_score_text(t)}", fontsize=11)
+        written.append(save_figure(fig, out / f"indentation_at_{stamp}.png", dpi=dpi))
+        maps = strain_maps_from_cell_data(cell)
+        if maps is not None:
+            fig = plot_strain_maps(run.mesh, positions, maps, title=f"{run.name} — t = {t.time_h:.2f} h: "
+                                                                    "accumulated elastic strain")
+            written.append(save_figure(fig, out / f"strain_at_{stamp}.png", dpi=dpi))
+    kymo = kymograph(run, analyses[-1])
+    written.append(save_figure(plot_kymograph(kymo), out / "kymograph.png", dpi=dpi))
+    written.append(save_figure(plot_summary_sheet(run, analyses), out / "summary.png", dpi=dpi))
+    return written

@@ -1,0 +1,52 @@
+"""The DOLFINx 0.5 compatibility layer: a morphofold prism mesh becomes a DOLFINx mesh whose
+UFL-integrated volume, node positions and input indices match the bespoke mesh exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+dolfinx = pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+
+import ufl  # noqa: E402
+
+from morphofold.fenicsx import dolfinx_compat as compat  # noqa: E402
+from morphofold.mesh import build_outline_mesh  # noqa: E402
+from morphofold.mesh.prism_mesh import reference_jacobian_determinants  # noqa: E402
+from morphofold.physics.prism import GAUSS_WEIGHTS  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def disc():
+    return build_outline_mesh("ellipse", length_x_um=20.0, width_y_um=12.0, target_side_um=3.0,
+                              layers=[("columnar", 4.0, 2)], half_domain=True)
+
+
+def test_version_is_the_one_the_calls_are_written_for():
+    compat.check_version()
+    assert compat.DOLFINX_VERSION.startswith("0.5.")
+
+
+def test_prism_mesh_volume_and_positions_match(disc):
+    mesh = compat.create_prism_mesh(disc.positions_um, disc.elements)
+    assert mesh.topology.cell_type == dolfinx.mesh.CellType.prism
+    num_cells = mesh.topology.index_map(3).size_local
+    assert num_cells == disc.num_elements  # serial: every cell local
+    # geometry nodes keep their positions; input indices say which input node each one is
+    ids = compat.input_node_indices(mesh)
+    assert sorted(ids.tolist()) == list(range(disc.num_nodes))
+    np.testing.assert_array_equal(mesh.geometry.x[:, :3], disc.positions_um[ids])
+    cells = compat.original_cell_indices(mesh)
+    assert sorted(cells[:num_cells].tolist()) == list(range(disc.num_elements))
+    # the UFL volume (degree 4: exact for the prisms' det J) equals the 6-point rule's volume
+    volume = dolfinx.fem.assemble_scalar(dolfinx.fem.form(1.0 * ufl.dx(domain=mesh, metadata={"quadrature_degree": 4})))
+    det = reference_jacobian_determinants(disc.positions_um, disc.elements)  # (E, 6) at the Gauss points
+    expected = float(np.sum(det * GAUSS_WEIGHTS))
+    assert volume == pytest.approx(expected, rel=1e-12)
+    assert volume > 0
+
+
+def test_vector_p1_space_has_three_dofs_per_node(disc):
+    mesh = compat.create_prism_mesh(disc.positions_um, disc.elements)
+    V = compat.vector_p1_space(mesh)
+    assert V.dofmap.index_map.size_local * V.dofmap.index_map_bs == disc.num_dofs
