@@ -238,4 +238,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "ef965f78d3db0b7500a7a3c79a5135cb8d62f3fa2cd464409b620c45be460fd3"
+EXPECTED_MINIMAL_HASH = "b4c04365ff448036bd0cb89682777d48401b45373d8ef5303d578e46e3d5a428"

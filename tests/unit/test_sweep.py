@@ -116,10 +116,18 @@ def test_grid_sweep_matches_direct_runs(client, tmp_path):
         ref = run_to_directory(case.scenario, direct)
         case_dir = out / case.folder
         swept, _, _, _ = read_vtu(case_dir / "final.vtu")
-        np.testing.assert_array_equal(swept, read_vtu(direct / "final.vtu")[0])  # bit-identical
-        np.testing.assert_array_equal(swept, ref.positions_um)
+        # The same run in a process with the workers' one-thread settings is bit-identical; this
+        # process may use a multithreaded BLAS (Debian's OpenBLAS), whose other summation order
+        # changes the last bits only (measured 2e-15 µm).
+        cli = subprocess.run([sys.executable, "-m", "morphofold.cli.main", "run", str(case_dir / "scenario.toml"),
+                              "--out", str(tmp_path / "cli" / case.id), "--quiet"],
+                             env={**os.environ, **THREAD_ENV}, capture_output=True, text=True)
+        assert cli.returncode == 0, cli.stderr
+        np.testing.assert_array_equal(swept, read_vtu(tmp_path / "cli" / case.id / "final.vtu")[0])  # bit-identical
+        np.testing.assert_allclose(swept, read_vtu(direct / "final.vtu")[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(swept, ref.positions_um, rtol=0, atol=1e-12)
         summary = json.loads((direct / "summary.json").read_text())["totals"]
-        analysis = apical_height_analysis(direct, [0.5])["final"]
+        analysis = apical_height_analysis(tmp_path / "cli" / case.id, [0.5])["final"]  # the bit-identical run's
         assert row["status"] == "done" and row["message"] == ""
         assert int(row["steps"]) == summary["steps"] == 4
         assert float(row["newton_iterations_mean"]) == summary["newton_iterations"] / 4
