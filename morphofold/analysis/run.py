@@ -74,7 +74,7 @@ def _names(text: str) -> tuple[str, ...]:
 
 @dataclass
 class RunFolder:
-    """An morphofold output folder opened for analysis.
+    """A morphofold output folder opened for analysis.
 
     Attributes
     ----------
@@ -138,7 +138,7 @@ def open_run(run_dir: str | os.PathLike[str]) -> RunFolder:
         raise OutputDirError(f"{path}: no such output folder")
     pvd = path / PVD_NAME
     if not pvd.is_file():
-        raise OutputDirError(f"{path}: not an morphofold output folder (no {PVD_NAME})")
+        raise OutputDirError(f"{path}: not a morphofold output folder (no {PVD_NAME})")
     frames = read_pvd(pvd)
     if not frames:
         raise OutputDirError(f"{pvd}: lists no frames yet; nothing to analyse")
@@ -378,7 +378,7 @@ def write_analysis(analysis: RunAnalysis) -> tuple[Path, Path | None]:
     except json.JSONDecodeError as err:
         raise OutputDirError(f"{summary_path}: not valid JSON: {err}") from None
     if not isinstance(doc, dict):
-        raise OutputDirError(f"{summary_path}: not an morphofold run summary")
+        raise OutputDirError(f"{summary_path}: not a morphofold run summary")
     doc["analysis"] = analysis.to_dict()
     atomic_write_text(summary_path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
     return csv_path, summary_path

@@ -391,7 +391,7 @@ def import_tissuefolding(
     data_dir: DataDirOption = None,
     debug: DebugOption = False,
 ) -> None:
-    """Convert a TissueFolding .modelinput into an morphofold scenario (prints what is not mapped)."""
+    """Convert a TissueFolding .modelinput into a morphofold scenario (prints what is not mapped)."""
     from morphofold.io.tissuefolding_modelinput import convert_modelinput, write_scenario_toml
 
     data = _resolve_data_dir(data_dir)

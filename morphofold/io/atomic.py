@@ -26,7 +26,7 @@ __all__ = [
     "OUTPUT_DIR_MARKERS",
 ]
 
-#: Entries whose presence marks a folder as an morphofold output folder, which
+#: Entries whose presence marks a folder as a morphofold output folder, which
 #: ``prepare_output_dir(..., overwrite=True)`` may clear. (summary.json and checkpoints/ are
 #: written by morphofold.io, scenario.toml by the run command.)
 OUTPUT_DIR_MARKERS: tuple[str, ...] = ("summary.json", "scenario.toml", "checkpoints")
@@ -141,7 +141,7 @@ def prepare_output_dir(path: str | os.PathLike[str], *, overwrite: bool) -> Path
 
     A missing folder is created (with its parents); an existing empty folder is used as is.
     An existing non-empty folder is refused unless ``overwrite``; with ``overwrite`` it is
-    cleared, but only if it looks like an morphofold output folder (it holds ``summary.json``,
+    cleared, but only if it looks like a morphofold output folder (it holds ``summary.json``,
     ``scenario.toml`` or a ``checkpoints/`` folder), so that a mistyped ``--out`` can never wipe
     an unrelated folder. The folder itself is kept (only its contents are removed); symbolic
     links inside it are removed, never followed.
@@ -162,7 +162,7 @@ def prepare_output_dir(path: str | os.PathLike[str], *, overwrite: bool) -> Path
     ------
     OutputDirError
         ``path`` is a file; or it is not empty and ``overwrite`` is false; or ``overwrite`` is
-        true but the folder does not look like an morphofold output folder, is a version-control
+        true but the folder does not look like a morphofold output folder, is a version-control
         checkout, or is (or contains) the current working folder or the home folder.
     """
     path = Path(path).expanduser().absolute()
@@ -180,7 +180,7 @@ def prepare_output_dir(path: str | os.PathLike[str], *, overwrite: bool) -> Path
         )
     if not _looks_like_output_dir(path):
         raise OutputDirError(
-            f"refusing to overwrite {path}: it is not empty and does not look like an morphofold "
+            f"refusing to overwrite {path}: it is not empty and does not look like a morphofold "
             f"output folder (no {', '.join(OUTPUT_DIR_MARKERS)}); remove it yourself or choose "
             f"another --out"
         )

@@ -61,7 +61,7 @@ class CheckpointError(ValueError):
 
 
 class CorruptCheckpointError(CheckpointError):
-    """A checkpoint file exists but is truncated, damaged or not an morphofold checkpoint."""
+    """A checkpoint file exists but is truncated, damaged or not a morphofold checkpoint."""
 
 
 class CorruptCheckpointWarning(UserWarning):
@@ -159,7 +159,7 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, np.ndarray]
     FileNotFoundError
         No such file.
     CorruptCheckpointError
-        The file is truncated, damaged or not an morphofold checkpoint; the message names it.
+        The file is truncated, damaged or not a morphofold checkpoint; the message names it.
     """
     path = Path(path)
     if not path.is_file():
@@ -190,13 +190,13 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, np.ndarray]
 
     raw_header = members.pop(_META_KEY, None)
     if raw_header is None:
-        raise corrupt(f"no {_META_KEY} member: not an morphofold checkpoint")
+        raise corrupt(f"no {_META_KEY} member: not a morphofold checkpoint")
     try:
         header = json.loads(raw_header.tobytes().decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise corrupt(f"metadata unreadable: {err}") from None
     if not isinstance(header, dict) or header.get("format") != _FORMAT:
-        raise corrupt("metadata is not an morphofold checkpoint header")
+        raise corrupt("metadata is not a morphofold checkpoint header")
     if header.get("version") != _VERSION:
         raise CheckpointError(
             f"checkpoint {path} has format version {header.get('version')!r}; this morphofold "

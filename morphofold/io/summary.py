@@ -281,7 +281,7 @@ class RunSummary:
         Raises
         ------
         ValueError
-            Not an morphofold summary, or the scenario hash differs.
+            Not a morphofold summary, or the scenario hash differs.
         """
         path = Path(path)
         try:
@@ -289,7 +289,7 @@ class RunSummary:
         except json.JSONDecodeError as err:
             raise ValueError(f"{path}: not valid JSON: {err}") from None
         if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
-            raise ValueError(f"{path}: not an morphofold run summary")
+            raise ValueError(f"{path}: not a morphofold run summary")
         if scenario_hash is not None and doc["scenario_hash"] != scenario_hash:
             raise ValueError(
                 f"{path}: written for scenario hash {doc['scenario_hash']}, but this run's "

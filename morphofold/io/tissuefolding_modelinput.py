@@ -724,7 +724,7 @@ class _Converter:
             self.scenario.pop("growth", None)
 
     def take_if_range(self, entry: ModelInputEntry) -> None:
-        # zRange 0 1 covers the whole thickness, which is what an morphofold growth source does.
+        # zRange 0 1 covers the whole thickness, which is what a morphofold growth source does.
         try:
             low, high = entry.floats(2)
         except ModelInputError:
@@ -846,7 +846,7 @@ def convert_modelinput(
     mesh_file: str | os.PathLike[str] | None = None,
     data_dir: str | os.PathLike[str] | None = None,
 ) -> tuple[dict[str, Any], list[str]]:
-    """Map a TissueFolding ``.modelinput`` onto an morphofold scenario dict.
+    """Map a TissueFolding ``.modelinput`` onto a morphofold scenario dict.
 
     Parameters
     ----------

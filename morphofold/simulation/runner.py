@@ -562,7 +562,7 @@ def run_to_directory(
         A validated scenario, or the path of a scenario file.
     out_dir:
         Output folder: created if missing; an existing non-empty one is refused unless
-        ``overwrite`` (then cleared, only if it is an morphofold output folder) or ``resume``.
+        ``overwrite`` (then cleared, only if it is a morphofold output folder) or ``resume``.
         Nothing in it is touched before the scenario has been built.
     resume:
         If ``out_dir`` already holds a run of this scenario, continue it
@@ -638,7 +638,7 @@ def resume_directory(
     Raises
     ------
     OutputDirError
-        ``out_dir`` is not an morphofold output folder.
+        ``out_dir`` is not a morphofold output folder.
     CheckpointError
         No readable checkpoint, or one of another scenario or mesh.
     """
@@ -649,7 +649,7 @@ def resume_directory(
     if not out.is_dir():
         raise OutputDirError(f"{out}: no such output folder to resume")
     if not (out / SCENARIO_NAME).is_file() or not (out / SUMMARY_NAME).is_file():
-        raise OutputDirError(f"{out}: not an morphofold output folder (no {SCENARIO_NAME} or {SUMMARY_NAME}); nothing to resume")
+        raise OutputDirError(f"{out}: not a morphofold output folder (no {SCENARIO_NAME} or {SUMMARY_NAME}); nothing to resume")
     scenario = load_scenario(out / SCENARIO_NAME, data_dir=data_dir)
     digest = scenario_hash(scenario)
     store = CheckpointStore(out / CHECKPOINTS_DIR, keep=CHECKPOINTS_KEPT)

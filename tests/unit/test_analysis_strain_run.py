@@ -139,7 +139,7 @@ def test_open_run_rebuilds_the_mesh_tags(fake_run, tmp_path):
     assert run.mesh.layer_names == ("columnar",) and run.name == "folded sheet"
     with pytest.raises(OutputDirError, match="no such output folder"):
         open_run(tmp_path / "missing")
-    with pytest.raises(OutputDirError, match="not an morphofold output folder"):
+    with pytest.raises(OutputDirError, match="not a morphofold output folder"):
         open_run(tmp_path)
 
 

@@ -206,13 +206,13 @@ def test_overwrite_refuses_a_folder_that_is_not_an_morphofold_output(tmp_path):
     out.mkdir()
     (out / "holiday.jpg").write_bytes(b"jpg")
     line = fails_cleanly("run", str(write(tmp_path, BASE)), "--out", str(out), "--overwrite")
-    assert "does not look like an morphofold output folder" in line
+    assert "does not look like a morphofold output folder" in line
     assert (out / "holiday.jpg").read_bytes() == b"jpg"
 
 
 def test_resume_of_a_folder_without_a_run(tmp_path):
     line = fails_cleanly("resume", str(tmp_path))
-    assert "not an morphofold output folder" in line
+    assert "not a morphofold output folder" in line
 
 
 def test_resume_without_a_checkpoint(tmp_path):

@@ -92,12 +92,12 @@ def test_plot_a_sweep_folder(tmp_path):
 
 def test_bad_input_exits_2_with_one_line(tiny_run, tmp_path):
     assert "no such output folder" in one_error_line(invoke("analyze", str(tmp_path / "nope")))
-    assert "not an morphofold output folder" in one_error_line(invoke("analyze", str(tmp_path)))
+    assert "not a morphofold output folder" in one_error_line(invoke("analyze", str(tmp_path)))
     assert "'x' is not a number" in one_error_line(invoke("analyze", str(tiny_run), "--experimental", "0.3,x"))
     assert "[0, 1]" in one_error_line(invoke("analyze", str(tiny_run), "--experimental", "0.3,1.5"))
     assert "no frame at t = 9 h" in one_error_line(invoke("analyze", str(tiny_run), "--times", "9"))
     assert "positive distance" in one_error_line(invoke("analyze", str(tiny_run), "--threshold-um", "-1"))
-    assert "not an morphofold output folder" in one_error_line(invoke("plot", str(tmp_path)))
+    assert "not a morphofold output folder" in one_error_line(invoke("plot", str(tmp_path)))
     (tmp_path / "sweep.json").write_text("{")
     assert "sweep.json: not valid JSON" in one_error_line(invoke("plot", str(tmp_path)))
 

@@ -108,7 +108,7 @@ def test_prepare_output_dir_overwrite_refuses_unrelated_folder(tmp_path):
     out = tmp_path / "thesis"
     out.mkdir()
     (out / "chapter1.tex").write_text("years of work")
-    with pytest.raises(OutputDirError, match="does not look like an morphofold output folder"):
+    with pytest.raises(OutputDirError, match="does not look like a morphofold output folder"):
         prepare_output_dir(out, overwrite=True)
     assert (out / "chapter1.tex").read_text() == "years of work"
 

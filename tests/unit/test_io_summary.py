@@ -83,7 +83,7 @@ def test_record_step_checks(tmp_path):
 
 def test_from_json_rejects_other_files(tmp_path):
     (tmp_path / "summary.json").write_text('{"hello": 1}')
-    with pytest.raises(ValueError, match="not an morphofold run summary"):
+    with pytest.raises(ValueError, match="not a morphofold run summary"):
         RunSummary.from_json(tmp_path / "summary.json")
     (tmp_path / "summary.json").write_text('{"format": ')
     with pytest.raises(ValueError, match="not valid JSON"):

@@ -186,7 +186,7 @@ def test_resume_refuses_a_changed_scenario(tmp_path):
 
 
 def test_resume_of_a_folder_without_a_run(tmp_path):
-    with pytest.raises(OutputDirError, match="not an morphofold output folder"):
+    with pytest.raises(OutputDirError, match="not a morphofold output folder"):
         resume_directory(tmp_path)
 
 
