@@ -1,0 +1,166 @@
+"""How a run proceeds: ``[time]``, ``[solver]``, ``[output]`` and ``[analysis]``."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, ClassVar, Literal
+
+from pydantic import BeforeValidator, Field, model_validator
+
+from morphofold.config.schema.base import (
+    SECONDS_PER_HOUR,
+    _as_tuple,
+    _check_window,
+    _Model,
+    scenario_error,
+)
+
+OUTPUT_FIELDS = (
+    "displacement",
+    "growth_det",
+    "elastic_strain",
+    "cauchy_stress",
+    "von_mises",
+    "layer",
+    "compartment",
+)
+LINEAR_SOLVERS = ("auto", "superlu", "qdldl", "cholespy", "pardiso")
+
+OutputField = Literal[
+    "displacement",
+    "growth_det",
+    "elastic_strain",
+    "cauchy_stress",
+    "von_mises",
+    "layer",
+    "compartment",
+]
+
+
+# ---------------------------------------------------------------------------------------------
+# [time]
+
+
+class TimeSettings(_Model):
+    """``[time]``: simulated time span and step (each in seconds ``_s`` or hours ``_h``)."""
+
+    time_keys: ClassVar[tuple[str, ...]] = ("start", "end", "step")
+
+    start_s: float = Field(default=0.0, description="Simulation start time (s); or start_h (h).")
+    end_s: float = Field(
+        default=36000.0,
+        description="Simulation end time (s); or end_h (h).",
+        json_schema_extra={"rule": "> start"},
+    )
+    step_s: float = Field(
+        default=900.0,
+        gt=0,
+        description="Time step Δt (s); or step_h (h).",
+        json_schema_extra={"rule": "<= end - start"},
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _check_span_raw(cls, data: Any) -> Any:
+        _check_window(data, "start", "end", start_default=0.0)
+        return data
+
+    @model_validator(mode="after")
+    def _check_step(self) -> TimeSettings:
+        if self.step_s > self.end_s - self.start_s:
+            raise scenario_error(
+                "step_s",
+                f"must be <= end - start = {self.end_s - self.start_s:g} s (got {self.step_s!r})",
+            )
+        return self
+
+    @property
+    def start_h(self) -> float:
+        return self.start_s / SECONDS_PER_HOUR
+
+    @property
+    def end_h(self) -> float:
+        return self.end_s / SECONDS_PER_HOUR
+
+    @property
+    def step_h(self) -> float:
+        return self.step_s / SECONDS_PER_HOUR
+
+    @property
+    def num_steps(self) -> int:
+        """Number of steps to reach end_s (the last one may be shorter)."""
+        return math.ceil((self.end_s - self.start_s) / self.step_s - 1e-9)
+
+
+# ---------------------------------------------------------------------------------------------
+# [solver], [output], [analysis]
+
+
+class SolverSettings(_Model):
+    """``[solver]``: Newton-Raphson and linear solver."""
+
+    linear_solver: Literal["auto", "superlu", "qdldl", "cholespy", "pardiso"] = Field(
+        default="auto", description="Sparse direct solver; 'auto' picks the fastest one installed."
+    )
+    update_tolerance_um: float = Field(
+        default=1e-8, gt=0, description="Converged when the Newton update norm ‖δx‖ < this (µm)."
+    )
+    residual_tolerance: float = Field(
+        default=1e-8,
+        gt=0,
+        description="Also converged when ‖g‖ / ‖g₀‖ < this (relative residual, dimensionless).",
+    )
+    max_newton_iterations: int = Field(default=25, ge=1, le=1000, description="Newton iterations per step before the step fails.")
+    update_criterion: Literal["estimated_error", "last_update"] = Field(
+        default="estimated_error",
+        description=(
+            "How the Newton update is compared with update_tolerance_um: 'last_update' is the "
+            "spec's norm(δx) < tol; 'estimated_error' also stops when the error left after the "
+            "last update, θ/(1-θ)·‖δx‖ with θ the contraction of the last two updates, is below it "
+            "(same accuracy, one iteration fewer once convergence is quadratic)."
+        ),
+    )
+    max_step_halvings: int = Field(
+        default=4, ge=0, le=30, description="Times a failed step is retried with half the step."
+    )
+    inversion_backtracks: int = Field(
+        default=6, ge=0, le=30,
+        description=(
+            "Times a Newton update that would invert an element (det Fe ≤ 0) is halved before the "
+            "sub-step counts as failed and the time step is halved (0: never damp)."
+        ),
+    )
+
+
+class OutputSettings(_Model):
+    """``[output]``: what is written and how often."""
+
+    time_keys: ClassVar[tuple[str, ...]] = ("interval",)
+
+    interval_s: float = Field(default=1800.0, gt=0, description="Time between outputs (s); or interval_h (h).")
+    fields: Annotated[tuple[OutputField, ...], BeforeValidator(_as_tuple)] = Field(
+        default=OUTPUT_FIELDS, description="Fields written at each output (any of the listed names)."
+    )
+    checkpoint_interval_steps: int = Field(
+        default=20, ge=0, description="Write a restart checkpoint every this many steps (0: never)."
+    )
+    pictures: bool = Field(default=True, description="Render pictures of the tissue at each output.")
+
+    @model_validator(mode="after")
+    def _check_fields(self) -> OutputSettings:
+        seen: set[str] = set()
+        for i, f in enumerate(self.fields):
+            if f in seen:
+                raise scenario_error(f"fields[{i}]", f"repeated field '{f}'")
+            seen.add(f)
+        return self
+
+
+class AnalysisSettings(_Model):
+    """``[analysis]``: fold detection on the results (specification section 3.1)."""
+
+    fold_distance_um: float = Field(
+        default=3.0,
+        gt=0,
+        description="Distance within which facing apical normals mark a fold (µm); the paper uses 6 for uniform growth.",
+    )
