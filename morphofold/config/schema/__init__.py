@@ -40,6 +40,7 @@ from morphofold.config.schema.boundary import (
     Boundary,
     Drag,
     DragOverride,
+    FixedNodeRegion,
     FixedNodes,
 )
 from morphofold.config.schema.contact import ContactSection
@@ -60,6 +61,7 @@ from morphofold.config.schema.materials import (
     ECMSettings,
     ForceRelaxation,
     MaterialRule,
+    StiffnessPattern,
     StiffnessSettings,
 )
 from morphofold.config.schema.mesh import (
@@ -77,6 +79,7 @@ from morphofold.config.schema.run import (
     LINEAR_SOLVERS,
     OUTPUT_FIELDS,
     AnalysisSettings,
+    LinearSolverName,
     OutputField,
     OutputSettings,
     SolverSettings,

@@ -4,15 +4,15 @@ conversion, one-line validation errors, data-path and name annotations, element 
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal, get_args
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
 SECONDS_PER_HOUR = 3600.0
-PLACEMENTS = ("apical", "basal", "middle")
 
 Placement = Literal["apical", "basal", "middle"]
+PLACEMENTS: tuple[str, ...] = get_args(Placement)
 
 
 def scenario_error(key: str | None, message: str) -> PydanticCustomError:

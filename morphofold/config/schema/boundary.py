@@ -3,20 +3,16 @@ boundary conditions."""
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import BeforeValidator, Field, model_validator
 
 from morphofold.config.schema.base import Name, _as_tuple, _Model, format_value, scenario_error
 
-FIXED_NODE_REGIONS = (
-    "apical",
-    "basal",
-    "circumference",
-    "apical_circumference",
-    "basal_circumference",
-    "symmetry_line",
-)
+FixedNodeRegion = Literal[
+    "apical", "basal", "circumference", "apical_circumference", "basal_circumference", "symmetry_line"
+]
+FIXED_NODE_REGIONS: tuple[str, ...] = get_args(FixedNodeRegion)
 
 Axis = Literal["x", "y", "z"]
 
@@ -82,9 +78,9 @@ class Drag(_Model):
 class FixedNodes(_Model):
     """``[[boundary.fixed_nodes]]``: fix some coordinates of a set of nodes (advanced)."""
 
-    region: Literal[
-        "apical", "basal", "circumference", "apical_circumference", "basal_circumference", "symmetry_line"
-    ] = Field(description="Which nodes: a surface, the circumference (or its apical/basal ring), the symmetry line.")
+    region: FixedNodeRegion = Field(
+        description="Which nodes: a surface, the circumference (or its apical/basal ring), the symmetry line."
+    )
     axes: Annotated[tuple[Axis, ...], BeforeValidator(_as_tuple)] = Field(
         min_length=1, description="Coordinates to fix: any of 'x', 'y', 'z'."
     )

@@ -3,7 +3,7 @@ and ``[[force_relaxation]]``."""
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from typing import ClassVar, Literal, get_args
 
 from pydantic import Field, model_validator
 
@@ -49,7 +49,8 @@ _DEFAULT_MATERIALS = (
 
 # Layer names of the explicit layers (contract between branches; see morphofold.mesh.explicit_layers).
 BASAL_ECM_LAYER, LATERAL_ECM_LAYER, APICAL_ACTIN_LAYER = "basal_ecm", "lateral_ecm", "apical_actin"
-STIFFNESS_PATTERNS = ("uniform", "apical", "midline", "apical_basal")
+StiffnessPattern = Literal["uniform", "apical", "midline", "apical_basal"]
+STIFFNESS_PATTERNS: tuple[str, ...] = get_args(StiffnessPattern)
 
 
 class ECMSettings(_Model):
@@ -116,7 +117,7 @@ class StiffnessSettings(_Model):
     seed gives the same moduli).
     """
 
-    pattern: Literal["uniform", "apical", "midline", "apical_basal"] | None = Field(
+    pattern: StiffnessPattern | None = Field(
         default=None, description="Heterogeneity pattern; omitted: the [[materials]] rules alone."
     )
     youngs_modulus_pa: float | None = Field(

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal, get_args
 
 from pydantic import BeforeValidator, Field, model_validator
 
@@ -15,17 +15,6 @@ from morphofold.config.schema.base import (
     scenario_error,
 )
 
-OUTPUT_FIELDS = (
-    "displacement",
-    "growth_det",
-    "elastic_strain",
-    "cauchy_stress",
-    "von_mises",
-    "layer",
-    "compartment",
-)
-LINEAR_SOLVERS = ("auto", "superlu", "qdldl", "cholespy", "pardiso")
-
 OutputField = Literal[
     "displacement",
     "growth_det",
@@ -35,6 +24,9 @@ OutputField = Literal[
     "layer",
     "compartment",
 ]
+OUTPUT_FIELDS: tuple[str, ...] = get_args(OutputField)
+LinearSolverName = Literal["auto", "superlu", "qdldl", "cholespy", "pardiso"]
+LINEAR_SOLVERS: tuple[str, ...] = get_args(LinearSolverName)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -99,7 +91,7 @@ class TimeSettings(_Model):
 class SolverSettings(_Model):
     """``[solver]``: Newton-Raphson and linear solver."""
 
-    linear_solver: Literal["auto", "superlu", "qdldl", "cholespy", "pardiso"] = Field(
+    linear_solver: LinearSolverName = Field(
         default="auto", description="Sparse direct solver; 'auto' picks the fastest one installed."
     )
     update_tolerance_um: float = Field(
