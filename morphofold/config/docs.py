@@ -16,8 +16,8 @@ from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticUndefined
 
-from morphofold.config.loader import _toml_value
 from morphofold.config.schema import DataPathMarker, Scenario
+from morphofold.config.toml_io import toml_value
 
 __all__ = ["MINIMAL_EXAMPLE", "render_markdown", "main"]
 
@@ -148,7 +148,7 @@ def _default_text(model: type[BaseModel], name: str, info: FieldInfo) -> str:
         return "unset"
     if isinstance(default, tuple) and default and isinstance(default[0], BaseModel):
         return "see below"
-    return f"`{_toml_value(_jsonable(default))}`"
+    return f"`{toml_value(_jsonable(default))}`"
 
 
 def _constraints(info: FieldInfo, annotation: Any) -> str:
@@ -240,7 +240,7 @@ def _default_block(path: str, items: tuple[BaseModel, ...]) -> list[str]:
             lines.append("")
         lines.append(f"[[{path}]]")
         for key, value in item.model_dump(mode="json", exclude_none=True).items():
-            lines.append(f"{key} = {_toml_value(value)}")
+            lines.append(f"{key} = {toml_value(value)}")
     lines += ["```", ""]
     return lines
 

@@ -43,8 +43,9 @@ from pathlib import Path
 from typing import Any
 
 from morphofold.config.errors import ScenarioError
-from morphofold.config.loader import _toml_error_message, read_toml_file, scenario_from_dict
+from morphofold.config.loader import scenario_from_dict
 from morphofold.config.schema import Scenario, format_value
+from morphofold.config.toml_io import read_toml_file, toml_error_message
 
 __all__ = ["SweepError", "SweepCase", "SweepSpec", "load_sweep", "sweep_from_dict", "case_id", "normalize_key"]
 
@@ -267,7 +268,7 @@ def _base(raw: dict[str, Any], table: dict[str, Any], source: str, base_dir: Pat
     try:
         base_raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise SweepError(source, f"base scenario {path}: {_toml_error_message(exc)}", key="sweep.base") from None
+        raise SweepError(source, f"base scenario {path}: {toml_error_message(exc)}", key="sweep.base") from None
     return str(path.resolve()), base_raw, str(path), path.parent
 
 
