@@ -32,7 +32,15 @@ from morphofold.mesh.outline import (
 from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh, element_placement_from_nodes
 from morphofold.mesh.triangulate import PlanarMesh, triangulate_outline
 
-__all__ = ["Layer", "WING_DISC_LAYERS", "normalize_layers", "extrude", "build_outline_mesh"]
+__all__ = [
+    "Layer",
+    "WING_DISC_LAYERS",
+    "MESH_GENERATORS",
+    "normalize_layers",
+    "extrude",
+    "prepare_outline",
+    "build_outline_mesh",
+]
 
 
 @dataclass(frozen=True)
@@ -172,6 +180,33 @@ def extrude(
 
 _GENERATED = {"ellipse": ellipse_outline, "circle": circle_outline, "rectangle": rectangle_outline}
 
+#: Mesh generators of :func:`build_outline_mesh`: Shewchuk's Triangle plus the extrusion above,
+#: or gmsh (:mod:`morphofold.mesh.gmsh_mesh`), which triangulates and extrudes itself.
+MESH_GENERATORS = ("triangle", "gmsh")
+
+
+def prepare_outline(
+    outline: Outline | str | os.PathLike,
+    *,
+    length_x_um: float,
+    width_y_um: float,
+    half_domain: bool = False,
+    data_dir: str | os.PathLike | None = None,
+) -> Outline:
+    """Outline (object, generated shape name or data-relative file) -> scaled -> (half), in µm."""
+    if isinstance(outline, Outline):
+        shape = outline
+    elif isinstance(outline, str) and outline in _GENERATED:
+        shape = _GENERATED[outline]()
+    elif isinstance(outline, (str, os.PathLike)):
+        shape = read_outline(resolve_data_path(Path(outline), data_dir))
+    else:
+        raise MeshInputError(
+            f"outline: expected an Outline, a shape name or a file path, got {outline!r}"
+        )
+    scaled = scale_outline(shape, length_x_um=length_x_um, width_y_um=width_y_um)
+    return half_outline(scaled) if half_domain else scaled
+
 
 def build_outline_mesh(
     outline: Outline | str | os.PathLike,
@@ -184,6 +219,7 @@ def build_outline_mesh(
     compartments: CompartmentRule | Sequence[tuple[str, float]] | None = None,
     min_angle_deg: float = 30.0,
     data_dir: str | os.PathLike | None = None,
+    generator: str = "triangle",
 ) -> PrismMesh:
     """Outline -> scaled -> (half) -> triangulated -> extruded, checked prism mesh.
 
@@ -205,22 +241,23 @@ def build_outline_mesh(
     compartments:
         Rule of ``(name, x_rel_upper_bound)`` pairs; default one compartment "tissue".
     min_angle_deg:
-        Minimum triangle angle for Triangle.
+        Minimum triangle angle for Triangle (the "triangle" generator only).
     data_dir:
         Explicit data directory for a relative outline path.
+    generator:
+        "triangle" (Triangle + :func:`extrude`) or "gmsh" (:mod:`morphofold.mesh.gmsh_mesh`);
+        both give the same layout and tags.
     """
-    if isinstance(outline, Outline):
-        shape = outline
-    elif isinstance(outline, str) and outline in _GENERATED:
-        shape = _GENERATED[outline]()
-    elif isinstance(outline, (str, os.PathLike)):
-        shape = read_outline(resolve_data_path(Path(outline), data_dir))
-    else:
+    if generator not in MESH_GENERATORS:
         raise MeshInputError(
-            f"outline: expected an Outline, a shape name or a file path, got {outline!r}"
+            f"mesh.generator: expected one of {', '.join(MESH_GENERATORS)}, got {generator!r}"
         )
-    scaled = scale_outline(shape, length_x_um=length_x_um, width_y_um=width_y_um)
-    if half_domain:
-        scaled = half_outline(scaled)
-    planar = triangulate_outline(scaled, target_side_um=target_side_um, min_angle_deg=min_angle_deg)
+    shape = prepare_outline(
+        outline, length_x_um=length_x_um, width_y_um=width_y_um, half_domain=half_domain, data_dir=data_dir
+    )
+    if generator == "gmsh":
+        from morphofold.mesh.gmsh_mesh import build_gmsh_prism_mesh  # loads libgmsh only when asked
+
+        return build_gmsh_prism_mesh(shape, target_side_um=target_side_um, layers=layers, compartments=compartments)
+    planar = triangulate_outline(shape, target_side_um=target_side_um, min_angle_deg=min_angle_deg)
     return extrude(planar, layers, compartments=compartments, source=planar.source)

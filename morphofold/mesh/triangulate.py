@@ -18,7 +18,7 @@ import triangle
 from morphofold.mesh.errors import MeshInputError
 from morphofold.mesh.outline import Outline, resample_outline
 
-__all__ = ["PlanarMesh", "triangulate_outline", "CIRCUMFERENCE_MARKER", "SYMMETRY_MARKER"]
+__all__ = ["PlanarMesh", "triangulate_outline", "check_target_side", "CIRCUMFERENCE_MARKER", "SYMMETRY_MARKER"]
 
 CIRCUMFERENCE_MARKER = 1
 SYMMETRY_MARKER = 2
@@ -80,7 +80,9 @@ MIN_EXTENT_UM = 1e-6
 MAX_TRIANGLES = 20_000_000
 
 
-def _check_size(outline: Outline, target_side_um: float) -> None:
+def check_target_side(outline: Outline, target_side_um: float) -> None:
+    """MeshInputError unless ``target_side_um`` is positive, shorter than the outline and gives
+    a mesh of at most :data:`MAX_TRIANGLES` triangles (shared by both mesh generators)."""
     lo, hi = outline.bounding_box()
     extent = float(np.max(hi - lo))
     if not (np.isfinite(target_side_um) and target_side_um > 0):
@@ -117,7 +119,7 @@ def triangulate_outline(
     """
     if not (np.isfinite(min_angle_deg) and 0.0 < min_angle_deg <= 34.0):
         raise MeshInputError(f"min_angle_deg must be in (0, 34] degrees, got {min_angle_deg!r}")
-    _check_size(outline, target_side_um)
+    check_target_side(outline, target_side_um)
     boundary = resample_outline(outline, target_side_um)
     n = boundary.num_points
     segments = np.stack([np.arange(n), (np.arange(n) + 1) % n], axis=1)  # (n, 2)

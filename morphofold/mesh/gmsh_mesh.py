@@ -1,0 +1,284 @@
+"""Prism meshes built by gmsh: a planar triangulation of the outline, extruded layer by layer.
+
+The outline (µm, counter-clockwise) is resampled to the target side exactly as the Triangle
+path does (:func:`morphofold.mesh.outline.resample_outline`); its points become gmsh points of
+mesh size ``target_side_um`` and its edges gmsh lines with one mesh edge each, so the boundary
+nodes are the resampled points. gmsh meshes the plane surface (2-D algorithm
+:data:`DEFAULT_ALGORITHM`) and every layer, basal to apical, is a structured extrusion
+(``geo.extrude(..., numElements=[rows], recombine=True)``) of the previous top surface, which
+makes 6-node prisms (gmsh element type 6).
+
+Physical groups carry the tags and the tags are read back from them, not from coordinates:
+
+========================  ===  ==============================================================
+group                     dim  becomes
+========================  ===  ==============================================================
+one per layer (its name)  3    ``element_layer``
+``basal``                 2    ``node_surface`` BASAL (the base plane surface)
+``apical``                2    ``node_surface`` APICAL (top surface of the last layer)
+``symmetry_line``         2    ``node_on_symmetry_line`` (lateral faces over y = 0 edges)
+``circumference``         2    ``node_on_circumference`` (lateral faces over the other edges)
+========================  ===  ==============================================================
+
+Node columns come from the prisms themselves (node k + 3 lies above node k in every gmsh
+extruded prism), so they are topological. Nodes are then renumbered as the Triangle path numbers
+them (level by level: node ``p + level * P`` above basal node ``p``) and elements ordered row by
+row, so both builders give meshes of the same layout and tag semantics (module
+:mod:`morphofold.mesh.extrude`). Compartments use the same element-centre rule
+(:mod:`morphofold.mesh.compartments`).
+
+Orientation, measured on gmsh 4.8: an extruded prism's nodes are the basal triangle 0-2
+(counter-clockwise seen from +z when the outline is) and the apical triangle 3-5, node k + 3
+above node k: DOLFINx's and morphofold's order, with det J > 0 at all six Gauss points.
+:func:`build_gmsh_prism_mesh` checks both on every mesh (``PrismMesh.check``).
+
+gmsh runs single-threaded with its terminal output off and is always finalized; the same input
+gives the same mesh, node for node.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import gmsh
+import numpy as np
+
+from morphofold.mesh.compartments import CompartmentRule, assign_compartments, compartment_rule
+from morphofold.mesh.errors import MeshInputError
+from morphofold.mesh.extrude import normalize_layers  # extrude imports this module lazily
+from morphofold.mesh.outline import Outline, find_self_intersections, resample_outline
+from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh, element_placement_from_nodes
+from morphofold.mesh.triangulate import check_target_side
+
+__all__ = ["ALGORITHMS", "DEFAULT_ALGORITHM", "GMSH_PRISM", "build_gmsh_prism_mesh"]
+
+#: gmsh element type of the 6-node prism.
+GMSH_PRISM = 6
+#: gmsh 2-D algorithms (Mesh.Algorithm) offered: 1 MeshAdapt, 5 Delaunay, 6 Frontal-Delaunay.
+#: (8, Frontal-Delaunay for quads, crashed gmsh 4.8 with a segmentation fault here.)
+ALGORITHMS = {1: "MeshAdapt", 5: "Delaunay", 6: "Frontal-Delaunay"}
+#: Frontal-Delaunay: on the 48 h half disc at 2, 1 and 0.5 µm it gave the largest minimum angle
+#: (33.7, 36.2, 33.0 degrees against 33.7, 32.7, 32.7 for Delaunay and 31.4, 22.4, 26.2 for
+#: MeshAdapt) and the smallest mean radius ratio (about 1.01).
+DEFAULT_ALGORITHM = 6
+
+_BASAL, _APICAL, _SYMMETRY, _CIRCUMFERENCE = "basal", "apical", "symmetry_line", "circumference"
+
+
+def _checked_outline(outline: Outline) -> Outline:
+    """The outline counter-clockwise; MeshInputError for one gmsh cannot mesh."""
+    if find_self_intersections(outline.points, max_pairs=1).size:
+        raise MeshInputError(f"{outline.source}: mesh.outline is self-intersecting; gmsh cannot mesh it")
+    area = outline.area()
+    if not (np.isfinite(area) and area != 0.0):
+        raise MeshInputError(f"{outline.source}: mesh.outline encloses zero area; gmsh cannot mesh it")
+    if area > 0:
+        return outline
+    # Clockwise: reverse. Edge j of the reversed polygon is edge n - 2 - j of the original.
+    n = outline.num_points
+    return Outline(
+        points=outline.points[::-1].copy(),
+        source=outline.source,
+        corners=(n - 1 - outline.corners) % n,
+        symmetry_edges=np.roll(outline.symmetry_edges[::-1], -1),
+    )
+
+
+def build_gmsh_prism_mesh(
+    outline: Outline,
+    *,
+    target_side_um: float,
+    layers: Sequence,
+    compartments: CompartmentRule | Sequence[tuple[str, float]] | None = None,
+    algorithm: int = DEFAULT_ALGORITHM,
+    source: str | None = None,
+) -> PrismMesh:
+    """Mesh ``outline`` (µm, scaled, possibly cut to a half domain) with gmsh into prism layers.
+
+    Parameters
+    ----------
+    outline:
+        Closed simple outline in µm; its ``symmetry_edges`` become the symmetry line.
+    target_side_um:
+        Target triangle side, µm (boundary spacing and gmsh's mesh size).
+    layers:
+        ``(name, thickness_um, rows)`` or :class:`morphofold.mesh.extrude.Layer`, basal to apical.
+    compartments:
+        ``(name, x_rel_upper_bound)`` rule; default one compartment "tissue".
+    algorithm:
+        gmsh 2-D algorithm number (``Mesh.Algorithm``), one of :data:`ALGORITHMS`.
+
+    Raises
+    ------
+    MeshInputError
+        A contour gmsh cannot mesh (self-intersecting, zero area, too coarse a target side), a
+        layer of zero thickness or no rows, a bad compartment rule.
+    """
+    if algorithm not in ALGORITHMS:
+        raise MeshInputError(
+            f"mesh.gmsh_algorithm: expected one of {sorted(ALGORITHMS)} ({', '.join(ALGORITHMS.values())}), "
+            f"got {algorithm!r}"
+        )
+    layer_list = normalize_layers(layers)
+    rule = compartment_rule(compartments)
+    shape = _checked_outline(outline)
+    check_target_side(shape, target_side_um)
+    boundary = resample_outline(shape, target_side_um)
+    description = source or f"{outline.source}, h = {target_side_um:g} µm, gmsh"
+
+    gmsh.initialize(readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.option.setNumber("General.NumThreads", 1)  # one thread: the same mesh every run
+        gmsh.option.setNumber("Mesh.Algorithm", int(algorithm))
+        gmsh.model.add("morphofold")
+        try:
+            raw = _mesh_with_gmsh(boundary, layer_list, float(target_side_um))
+        except Exception as exc:  # gmsh reports failures as plain Exceptions with its log text
+            raise MeshInputError(f"{description}: gmsh could not mesh mesh.outline: {exc}") from None
+    finally:
+        gmsh.finalize()
+
+    return _to_prism_mesh(raw, layer_list, rule, description)
+
+
+def _mesh_with_gmsh(boundary: Outline, layer_list, h: float) -> dict:
+    """Build and mesh the gmsh model; return the raw gmsh arrays (tags as int64)."""
+    geo = gmsh.model.geo
+    n = boundary.num_points
+    points = [geo.addPoint(float(x), float(y), 0.0, h) for x, y in boundary.points]
+    lines = [geo.addLine(points[i], points[(i + 1) % n]) for i in range(n)]
+    base = geo.addPlaneSurface([geo.addCurveLoop(lines)])
+    on_symmetry = boundary.symmetry_edges  # (n,) edge i is line i
+
+    volumes: list[int] = []
+    lateral_symmetry: list[int] = []
+    lateral_circumference: list[int] = []
+    top = base
+    for layer in layer_list:
+        out = geo.extrude([(2, top)], 0.0, 0.0, layer.thickness_um, numElements=[layer.rows], recombine=True)
+        # geo.extrude returns [top surface, volume, one lateral surface per boundary line in
+        # the order of the curve loop]
+        if len(out) != 2 + n or out[1][0] != 3:
+            raise RuntimeError(f"unexpected gmsh extrusion result ({len(out)} entities for {n} lines)")
+        top, volume = out[0][1], out[1][1]
+        volumes.append(volume)
+        lateral = np.array([tag for _, tag in out[2:]])
+        lateral_symmetry += lateral[on_symmetry].tolist()
+        lateral_circumference += lateral[~on_symmetry].tolist()
+    geo.synchronize()
+    for line in lines:
+        gmsh.model.mesh.setTransfiniteCurve(line, 2)  # one mesh edge per resampled edge
+
+    model = gmsh.model
+    layer_groups = []
+    for volume, layer in zip(volumes, layer_list):
+        group = model.addPhysicalGroup(3, [volume])
+        model.setPhysicalName(3, group, layer.name)
+        layer_groups.append(group)
+    surface_groups = {}
+    for name, tags in (
+        (_BASAL, [base]),
+        (_APICAL, [top]),
+        (_SYMMETRY, lateral_symmetry),
+        (_CIRCUMFERENCE, lateral_circumference),
+    ):
+        if tags:
+            group = model.addPhysicalGroup(2, tags)
+            model.setPhysicalName(2, group, name)
+            surface_groups[name] = group
+
+    model.mesh.generate(3)
+
+    node_tags, xyz, _ = model.mesh.getNodes()
+    raw = {
+        "node_tags": np.asarray(node_tags, dtype=np.int64),
+        "xyz": np.asarray(xyz, dtype=np.float64).reshape(-1, 3),
+        "layer_prisms": [],
+        "surface_nodes": {},
+    }
+    for group in layer_groups:
+        blocks = []
+        for volume in model.getEntitiesForPhysicalGroup(3, group):
+            types, _, _ = model.mesh.getElements(3, volume)
+            if list(types) != [GMSH_PRISM]:
+                raise RuntimeError(f"gmsh made element types {list(types)} in a layer, expected prisms only")
+            _, nodes = model.mesh.getElementsByType(GMSH_PRISM, volume)
+            blocks.append(np.asarray(nodes, dtype=np.int64).reshape(-1, 6))
+        raw["layer_prisms"].append(np.concatenate(blocks))
+    for name, group in surface_groups.items():
+        tags, _ = model.mesh.getNodesForPhysicalGroup(2, group)
+        raw["surface_nodes"][name] = np.asarray(tags, dtype=np.int64)
+    return raw
+
+
+def _to_prism_mesh(raw: dict, layer_list, rule: CompartmentRule, source: str) -> PrismMesh:
+    """Renumber gmsh's nodes level by level, order prisms row by row and attach the tags."""
+    tags = raw["node_tags"]
+    index_of_tag = np.full(int(tags.max()) + 1, -1, dtype=np.int64)
+    index_of_tag[tags] = np.arange(tags.size)
+    xyz = raw["xyz"]  # (N, 3) in gmsh node order
+    prisms = [index_of_tag[p] for p in raw["layer_prisms"]]  # per layer (E_l, 6), gmsh order
+    all_prisms = np.concatenate(prisms)
+    element_layer = np.concatenate([np.full(p.shape[0], k, dtype=np.int64) for k, p in enumerate(prisms)])
+
+    # Columns from the prisms: node k + 3 is above node k.
+    n = tags.size
+    above = np.full(n, -1, dtype=np.int64)
+    above[all_prisms[:, :3].ravel()] = all_prisms[:, 3:].ravel()
+    basal = np.zeros(n, dtype=bool)
+    basal[index_of_tag[raw["surface_nodes"][_BASAL]]] = True
+    n_levels = sum(layer.rows for layer in layer_list) + 1
+    column = [np.flatnonzero(basal)]  # basal nodes in gmsh tag order
+    for _ in range(n_levels - 1):
+        column.append(above[column[-1]])
+    columns_gmsh = np.stack(column, axis=1)  # (P, levels) gmsh indices
+    n_planar = columns_gmsh.shape[0]
+    if np.any(columns_gmsh < 0) or np.unique(columns_gmsh).size != n or n_levels * n_planar != n:
+        raise RuntimeError(f"{source}: gmsh's extrusion is not a structured stack of {n_levels} levels")
+
+    # New index: level * P + column (the Triangle path's numbering).
+    new_index = np.empty(n, dtype=np.int64)
+    new_index[columns_gmsh] = np.arange(n_planar)[:, None] + (np.arange(n_levels) * n_planar)[None, :]
+    positions = np.empty((n, 3), dtype=np.float64)
+    positions[new_index] = xyz
+    elements = new_index[all_prisms]  # (E, 6)
+    if np.any(elements[:, 3:] - elements[:, :3] != n_planar):
+        raise RuntimeError(f"{source}: a gmsh prism's nodes 3-5 are not above its nodes 0-2")
+
+    # Row by row, each row in the order of its planar triangles.
+    row = elements[:, 0] // n_planar
+    planar_triangle = elements[:, :3] % n_planar  # (E, 3) column indices
+    _, triangle_id = np.unique(np.sort(planar_triangle, axis=1), axis=0, return_inverse=True)
+    order = np.lexsort((triangle_id.ravel(), row))
+    elements, element_layer = elements[order], element_layer[order]
+
+    def flags(name: str) -> np.ndarray:
+        out = np.zeros(n, dtype=bool)
+        if name in raw["surface_nodes"]:
+            out[new_index[index_of_tag[raw["surface_nodes"][name]]]] = True
+        return out
+
+    node_surface = np.full(n, NodeSurface.MID, dtype=np.int8)
+    node_surface[flags(_BASAL)] = NodeSurface.BASAL
+    node_surface[flags(_APICAL)] = NodeSurface.APICAL
+
+    xy = positions[:, :2]
+    centres = xy[elements[:, :3]].mean(axis=1)  # (E, 2): a prism's centre lies over its triangle's
+    element_compartment = assign_compartments(centres, rule, (float(xy[:, 0].min()), float(xy[:, 0].max())))
+
+    mesh = PrismMesh(
+        positions_um=positions,
+        elements=elements,
+        node_surface=node_surface,
+        node_on_circumference=flags(_CIRCUMFERENCE),
+        node_on_symmetry_line=flags(_SYMMETRY),
+        element_layer=element_layer,
+        layer_names=tuple(layer.name for layer in layer_list),
+        element_compartment=element_compartment,
+        compartment_names=rule.names,
+        element_placement=element_placement_from_nodes(elements, node_surface),
+        node_columns=np.arange(n_planar, dtype=np.int64)[:, None] + (np.arange(n_levels) * n_planar)[None, :],
+        source=source,
+    )
+    return mesh.check()  # the orientation check: det J > 0 at every Gauss point of every prism

@@ -1,0 +1,304 @@
+"""gmsh prism meshes: geometry converges, counts and tags match the Triangle + extrusion builder's
+semantics, node order and orientation, determinism, bad input, and quality against Triangle."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from morphofold.mesh import (
+    ElementPlacement,
+    MeshInputError,
+    NodeSurface,
+    Outline,
+    build_outline_mesh,
+    ellipse_outline,
+    footprint_quality,
+    half_outline,
+    prepare_outline,
+    rectangle_outline,
+    reference_jacobian_determinants,
+    resample_outline,
+)
+from morphofold.mesh import gmsh_mesh
+from morphofold.mesh.gmsh_mesh import build_gmsh_prism_mesh
+from morphofold.physics.prism import GAUSS_WEIGHTS
+
+DISC = "tissuefolding/outlines/48hrDiscSymmetricOutline"  # relative to the data directory
+LAYERS = [("basal_ecm", 0.5, 1), ("columnar", 12.5, 2), ("apical_actin", 0.5, 1)]
+
+
+def _basal_area_um2(mesh) -> float:
+    """Area of the basal surface from its triangles (nodes 0-2 of the basal-row prisms)."""
+    tri = mesh.positions_um[mesh.elements[mesh.element_has_exposed_basal_face, :3], :2]  # (T, 3, 2)
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    return float(0.5 * np.sum(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]))
+
+
+def _volumes_um3(mesh) -> np.ndarray:
+    """(E,) prism volumes from the 6-point rule (exact for straight prisms)."""
+    return reference_jacobian_determinants(mesh.positions_um, mesh.elements) @ GAUSS_WEIGHTS
+
+
+def _gmsh(outline, h, layers=LAYERS, **kw):
+    return build_gmsh_prism_mesh(outline, target_side_um=h, layers=layers, **kw)
+
+
+# --- geometry ------------------------------------------------------------------------------
+def test_ellipse_area_converges_at_second_order():
+    a, b = 10.0, 5.0
+    exact = np.pi * a * b
+    hs = np.array([2.0, 1.0, 0.5, 0.25])
+    errors = [abs(_basal_area_um2(_gmsh(ellipse_outline(a, b), h, [("t", 1.0, 1)])) - exact) / exact for h in hs]
+    order = np.polyfit(np.log(hs), np.log(errors), 1)[0]
+    assert 1.9 < order < 2.1  # polygonal boundary of side h: error ~ h^2
+    assert errors[-1] < 2.5e-4  # measured 2.1e-4
+
+
+def test_volume_is_area_times_thickness_layer_by_layer():
+    mesh = _gmsh(ellipse_outline(6.0, 4.0), 0.8)
+    volumes = _volumes_um3(mesh)
+    area = _basal_area_um2(mesh)
+    assert volumes.sum() == pytest.approx(area * 13.5, rel=1e-12)
+    for k, (_, thickness, _) in enumerate(LAYERS):
+        assert volumes[mesh.element_layer == k].sum() == pytest.approx(area * thickness, rel=1e-12)
+
+
+def test_rectangle_area_exact_and_boundary_tags():
+    mesh = _gmsh(rectangle_outline(7.0, 3.0), 0.37, [("t", 2.0, 1)])
+    assert _basal_area_um2(mesh) == pytest.approx(21.0, rel=1e-13)
+    assert _volumes_um3(mesh).sum() == pytest.approx(42.0, rel=1e-13)
+    x, y = mesh.positions_um[:, :2].T
+    on_edge = np.isclose(np.abs(x), 3.5, atol=1e-12) | np.isclose(np.abs(y), 1.5, atol=1e-12)
+    np.testing.assert_array_equal(mesh.node_on_circumference, on_edge)
+    assert not mesh.node_on_symmetry_line.any()
+
+
+# --- counts, order, orientation ------------------------------------------------------------
+def test_counts_node_order_and_orientation():
+    mesh = _gmsh(ellipse_outline(6.0, 4.0), 0.8)
+    basal = mesh.element_has_exposed_basal_face
+    t = int(basal.sum())
+    p = int((mesh.node_surface == NodeSurface.BASAL).sum())
+    # prisms per layer = triangles x rows; nodes = planar nodes x levels
+    np.testing.assert_array_equal(np.bincount(mesh.element_layer), [t, 2 * t, t])
+    assert mesh.num_nodes == 5 * p
+    # gmsh's extruded prism: basal triangle 0-2, apical 3-5 with node k + 3 above node k ...
+    np.testing.assert_array_equal(mesh.elements[:, 3:] - mesh.elements[:, :3], p)
+    X = mesh.positions_um
+    np.testing.assert_array_equal(X[mesh.elements[:, 3:], :2], X[mesh.elements[:, :3], :2])
+    assert np.all(X[mesh.elements[:, 3:], 2] > X[mesh.elements[:, :3], 2])
+    # ... the basal triangle counter-clockwise seen from apical, det J > 0 at all Gauss points
+    xy = X[mesh.elements[:, :3], :2]
+    e1, e2 = xy[:, 1] - xy[:, 0], xy[:, 2] - xy[:, 0]
+    assert np.all(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] > 0)
+    det = reference_jacobian_determinants(X, mesh.elements)
+    assert det.shape == (mesh.num_elements, 6) and det.min() > 0
+    # levels at the layer boundaries and mid-rows, basal at z = 0
+    np.testing.assert_allclose(np.unique(X[:, 2]), [0.0, 0.5, 6.75, 13.0, 13.5], rtol=0, atol=1e-12)
+    assert np.all(X[mesh.node_surface == NodeSurface.BASAL, 2] == 0.0)
+    np.testing.assert_allclose(X[mesh.node_surface == NodeSurface.APICAL, 2], 13.5, atol=1e-12)
+    # rows ordered basal to apical, each row the same planar triangles
+    rows = mesh.elements[:, 0] // p
+    assert np.all(np.diff(rows) >= 0)
+    np.testing.assert_array_equal(mesh.elements[rows == 1, :3], mesh.elements[rows == 0, :3] + p)
+
+
+def test_surface_placement_and_column_tags():
+    mesh = _gmsh(ellipse_outline(6.0, 4.0), 0.8)
+    t = int(mesh.element_has_exposed_basal_face.sum())
+    surf = mesh.node_surface
+    p = int((surf == NodeSurface.BASAL).sum())
+    assert (surf == NodeSurface.APICAL).sum() == p and (surf == NodeSurface.MID).sum() == 3 * p
+    assert mesh.element_has_exposed_apical_face.sum() == t
+    pl = mesh.element_placement
+    assert (pl == ElementPlacement.BASAL).sum() == t == (pl == ElementPlacement.APICAL).sum()
+    assert np.all(pl[mesh.element_layer == 0] == ElementPlacement.BASAL)
+    assert np.all(pl[mesh.element_layer == 2] == ElementPlacement.APICAL)
+    cols = mesh.node_columns
+    assert cols.shape == (p, 5)
+    X = mesh.positions_um
+    np.testing.assert_array_equal(X[cols, :2], np.repeat(X[cols[:, :1], :2], 5, axis=1))
+    assert np.all(np.diff(X[cols, 2], axis=1) > 0)
+    # circumference: whole columns, exactly the nodes on the ellipse
+    circ = mesh.node_on_circumference
+    assert np.all(circ[cols] == circ[cols[:, :1]])
+    r = np.hypot(X[:, 0] / 6.0, X[:, 1] / 4.0)
+    assert np.all(r[circ] > 1 - 1e-6) and np.all(r[~circ] < 1 - 1e-3)
+
+
+def test_half_domain_tags_match_the_triangle_builder():
+    a, b, h = 10.0, 6.0, 0.5
+    kw = dict(length_x_um=2 * a, width_y_um=2 * b, target_side_um=h, half_domain=True, layers=[("t", 2.0, 1)])
+    g = build_outline_mesh("ellipse", generator="gmsh", **kw)
+    t = build_outline_mesh("ellipse", generator="triangle", **kw)
+    y = g.positions_um[:, 1]
+    sym, circ = g.node_on_symmetry_line, g.node_on_circumference
+    np.testing.assert_array_equal(sym, y == 0.0)  # symmetry nodes at y = 0, and only those
+    assert sym.sum() == 2 * 41 == t.node_on_symmetry_line.sum()  # 2 a / h = 40 pieces, 2 levels
+    # both builders put the same nodes on the circumference (the resampled boundary)
+    assert circ.sum() == t.node_on_circumference.sum()
+    np.testing.assert_array_equal(
+        np.unique(g.positions_um[circ], axis=0), np.unique(t.positions_um[t.node_on_circumference], axis=0)
+    )
+    # number of circumference columns ~ (half perimeter) / h, + 1 for the two cut ends
+    boundary = resample_outline(half_outline(ellipse_outline(a, b)), h)
+    curved = boundary.perimeter() - 2 * a
+    assert abs(circ.sum() / 2 - (curved / h + 1)) <= 3
+    # the ends of the cut are on both; the rest of the circumference is on the ellipse
+    both = sym & circ
+    np.testing.assert_array_equal(np.sort(np.abs(g.positions_um[both, 0])), [a] * 4)
+    r = np.hypot(g.positions_um[:, 0] / a, y / b)
+    assert np.all(r[circ] > 1 - 1e-6) and np.all(r[~circ] < 1 - 1e-3)
+    # same boundary polygon: same area to round-off
+    assert _volumes_um3(g).sum() == pytest.approx(_volumes_um3(t).sum(), rel=1e-12)
+
+
+def test_compartments_follow_the_element_centre_rule():
+    rule = [("notum", 0.3), ("hinge", 0.5), ("pouch", 1.0)]
+    mesh = _gmsh(rectangle_outline(10.0, 4.0), 0.25, [("t", 1.0, 2)], compartments=rule)
+    assert mesh.compartment_names == ("notum", "hinge", "pouch")
+    vol = _volumes_um3(mesh)
+    fractions = [vol[mesh.compartment_mask(n)].sum() / vol.sum() for n in mesh.compartment_names]
+    np.testing.assert_allclose(fractions, [0.3, 0.2, 0.5], atol=0.25 / 10.0)
+    x_rel = (mesh.element_centres_um()[:, 0] + 5.0) / 10.0
+    hinge = mesh.compartment_mask("hinge")
+    assert np.all(x_rel[mesh.compartment_mask("notum")] < 0.3)
+    assert np.all((x_rel[hinge] >= 0.3) & (x_rel[hinge] < 0.5))
+    assert np.all(x_rel[mesh.compartment_mask("pouch")] >= 0.5)
+
+
+def test_clockwise_outline_gives_the_same_mesh():
+    ccw = half_outline(ellipse_outline(5.0, 3.0))
+    n = ccw.num_points
+    cw = Outline(
+        points=ccw.points[::-1].copy(),
+        source=ccw.source,
+        corners=(n - 1 - ccw.corners) % n,
+        symmetry_edges=np.roll(ccw.symmetry_edges[::-1], -1),
+    )
+    assert cw.area() < 0
+    m1, m2 = _gmsh(ccw, 0.7, [("t", 1.0, 1)]), _gmsh(cw, 0.7, [("t", 1.0, 1)])
+    assert m1.node_on_symmetry_line.sum() == m2.node_on_symmetry_line.sum() == 2 * 15
+    assert _volumes_um3(m2).sum() == pytest.approx(_volumes_um3(m1).sum(), rel=1e-12)
+
+
+# --- determinism, gmsh hygiene ------------------------------------------------------------
+def test_same_input_same_mesh(capfd, monkeypatch):
+    calls = {"initialize": 0, "finalize": 0}
+    for name in calls:
+        original = getattr(gmsh_mesh.gmsh, name)
+
+        def counted(*args, _original=original, _name=name, **kwargs):
+            calls[_name] += 1
+            return _original(*args, **kwargs)
+
+        monkeypatch.setattr(gmsh_mesh.gmsh, name, counted)
+    outline = half_outline(ellipse_outline(8.0, 5.0))
+    m1, m2 = _gmsh(outline, 0.6), _gmsh(outline, 0.6)
+    for field in ("positions_um", "elements", "node_surface", "node_on_circumference",
+                  "node_on_symmetry_line", "element_layer", "element_compartment", "node_columns"):
+        np.testing.assert_array_equal(getattr(m1, field), getattr(m2, field))
+    with pytest.raises(MeshInputError):
+        _gmsh(outline, 0.6, [("t", 0.0, 1)])  # fails before gmsh starts
+    assert calls == {"initialize": 2, "finalize": 2}
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""  # General.Terminal = 0: gmsh prints nothing
+
+
+def test_gmsh_failure_is_an_input_error_and_gmsh_is_finalized(monkeypatch):
+    finalized = []
+    original = gmsh_mesh.gmsh.finalize
+    monkeypatch.setattr(gmsh_mesh.gmsh, "finalize", lambda: (finalized.append(True), original()))
+
+    def failing_generate(dim):
+        raise Exception("simulated meshing failure")
+
+    monkeypatch.setattr(gmsh_mesh.gmsh.model.mesh, "generate", failing_generate)
+    with pytest.raises(MeshInputError, match=r"gmsh could not mesh mesh\.outline: simulated meshing failure"):
+        _gmsh(ellipse_outline(3.0, 2.0), 0.5)
+    assert finalized == [True]
+
+
+# --- bad input -----------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("outline", "layers", "h", "message"),
+    [
+        (Outline(points=[[0, 0], [2, 2], [2, 0], [0, 2]], source="bowtie"), [("t", 1.0, 1)], 0.5,
+         r"^bowtie: mesh\.outline is self-intersecting"),
+        (Outline(points=[[0, 0], [1, 0], [2, 0]], source="line"), [("t", 1.0, 1)], 0.5,
+         r"^line: mesh\.outline is self-intersecting"),
+        (rectangle_outline(2.0, 1.0), [("a", 1.0, 1), ("b", 0.0, 1)], 0.25,
+         r"^layers\[1\] \('b'\): thickness_um must be a positive number"),
+        (rectangle_outline(2.0, 1.0), [("a", 1.0, 0)], 0.25, r"rows must be an integer >= 1"),
+        (rectangle_outline(2.0, 1.0), [("a", 1.0, 1)], 5.0, r"target_side_um = 5 µm is longer than the outline"),
+        (rectangle_outline(2.0, 1.0), [("a", 1.0, 1)], 0.0, r"target_side_um must be a positive number"),
+    ],
+)
+def test_bad_input_one_line_error_naming_the_key(outline, layers, h, message):
+    with pytest.raises(MeshInputError, match=message) as info:
+        _gmsh(outline, h, layers)
+    assert "\n" not in str(info.value)
+
+
+def test_too_few_points_and_bad_generator_or_algorithm():
+    with pytest.raises(MeshInputError, match=r"outline points must be \(N >= 3, 2\)"):
+        Outline(points=[[0, 0], [1, 0]], source="two points")
+    with pytest.raises(MeshInputError, match=r"^mesh\.generator: expected one of triangle, gmsh, got 'tetgen'"):
+        build_outline_mesh("circle", length_x_um=2.0, width_y_um=2.0, target_side_um=0.5, generator="tetgen")
+    with pytest.raises(MeshInputError, match=r"^mesh\.gmsh_algorithm: expected one of \[1, 5, 6\]"):
+        _gmsh(rectangle_outline(), 0.5, algorithm=8)
+
+
+# --- the 48 h half wing disc and quality against Triangle ----------------------------------
+def _disc(generator: str, h: float, data_dir=None):
+    return build_outline_mesh(
+        DISC, length_x_um=84.0, width_y_um=46.0, target_side_um=h, half_domain=True,
+        layers=LAYERS, compartments=[("notum", 0.3), ("hinge", 0.5), ("pouch", 1.0)],
+        generator=generator, data_dir=data_dir,
+    )
+
+
+@pytest.mark.data
+def test_half_wing_disc_through_the_data_dir(data_dir):
+    mesh = _disc("gmsh", 2.0, data_dir=data_dir)
+    lo, hi = mesh.positions_um.min(axis=0), mesh.positions_um.max(axis=0)
+    assert tuple(lo[:2]) == (-42.0, 0.0) and tuple(hi[:2]) == (42.0, 23.0)
+    assert hi[2] == pytest.approx(13.5, abs=1e-12)
+    np.testing.assert_array_equal(mesh.node_on_symmetry_line, mesh.positions_um[:, 1] == 0.0)
+    # the cut is 84 µm long: 42 pieces at 2 µm, 43 nodes per level, 5 levels
+    assert mesh.node_on_symmetry_line.sum() == 5 * 43
+    assert set(np.unique(mesh.element_compartment)) == {0, 1, 2}
+    triangle = _disc("triangle", 2.0, data_dir=data_dir)
+    # the same boundary polygon: the same volume; the same boundary nodes
+    assert _volumes_um3(mesh).sum() == pytest.approx(_volumes_um3(triangle).sum(), rel=1e-12)
+    assert mesh.node_on_circumference.sum() == triangle.node_on_circumference.sum()
+    for name in ("notum", "hinge", "pouch"):  # compartment volumes agree to about a triangle row
+        fg = _volumes_um3(mesh)[mesh.compartment_mask(name)].sum() / _volumes_um3(mesh).sum()
+        ft = _volumes_um3(triangle)[triangle.compartment_mask(name)].sum() / _volumes_um3(triangle).sum()
+        assert fg == pytest.approx(ft, abs=2.0 / 84.0)
+
+
+@pytest.mark.data
+@pytest.mark.parametrize("h", [2.0, 1.0])
+def test_gmsh_quality_at_least_that_of_triangle_on_the_half_disc(data_dir, h):
+    g = footprint_quality(_disc("gmsh", h, data_dir=data_dir))
+    t = footprint_quality(_disc("triangle", h, data_dir=data_dir))
+    # measured: h = 2: min angle 33.7 vs 30.1 deg, max R/2r 1.71 vs 2.14; h = 1: 36.2 vs 30.0,
+    # 1.30 vs 2.14; gmsh makes 27 % fewer triangles (sides nearer h: Triangle's area bound
+    # makes them smaller)
+    assert g.min_angle_deg >= t.min_angle_deg >= 30.0
+    assert g.max_radius_ratio <= t.max_radius_ratio
+    assert g.mean_radius_ratio <= t.mean_radius_ratio
+    assert g.num_triangles < t.num_triangles
+    assert 0.85 * h < g.mean_side_um < h
+
+
+@pytest.mark.parametrize("h", [1.0, 0.5])
+def test_gmsh_quality_at_least_that_of_triangle_on_an_ellipse(h):
+    kw = dict(length_x_um=30.0, width_y_um=16.0, target_side_um=h, layers=[("t", 1.0, 1)])
+    g = footprint_quality(build_outline_mesh("ellipse", generator="gmsh", **kw))
+    t = footprint_quality(build_outline_mesh("ellipse", generator="triangle", **kw))
+    assert g.min_angle_deg >= t.min_angle_deg >= 30.0
+    assert g.max_radius_ratio <= t.max_radius_ratio
+    assert g.mean_radius_ratio <= t.mean_radius_ratio
