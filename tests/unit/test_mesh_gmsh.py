@@ -305,34 +305,33 @@ def test_gmsh_quality_at_least_that_of_triangle_on_an_ellipse(h):
 
 
 # --- the pipeline accepts gmsh meshes ------------------------------------------------------
-def test_gmsh_mesh_runs_the_tiny_scenario_like_the_triangle_mesh(tmp_path, monkeypatch):
-    """The tiny scenario (20 µm disc, uniform planar growth 0.05/h for 2 h) run end to end on a
-    gmsh mesh: it completes and its footprint grows as on the Triangle mesh (measured area
-    ratios 1.1784 gmsh, 1.1801 Triangle)."""
+def test_gmsh_mesh_runs_the_tiny_scenario_like_the_triangle_mesh(tmp_path):
+    """The tiny scenario (20 µm disc, uniform planar growth 0.05/h for 2 h) run end to end with
+    ``[mesh] generator = "gmsh"``: it completes and its footprint grows as on the Triangle mesh
+    (measured area ratios 1.1784 gmsh, 1.1801 Triangle)."""
     import dataclasses
-    import functools
     import sys
     import tomllib
     from pathlib import Path
 
-    import morphofold.simulation.setup as setup
     from morphofold.config import scenario_from_dict
     from morphofold.simulation.runner import run_to_directory
+    from morphofold.simulation.setup import build_mesh
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from tiny_scenario import tiny_scenario_toml
 
-    scenario = scenario_from_dict(
-        tomllib.loads(tiny_scenario_toml(end_s=7200.0, interval_s=7200.0, checkpoint_every=100)), "tiny.toml"
-    )
-    ratios = {}
+    ratios, counts = {}, {}
     for generator in ("gmsh", "triangle"):
-        monkeypatch.setattr(setup, "build_outline_mesh", functools.partial(build_outline_mesh, generator=generator))
-        mesh = setup.build_mesh(scenario)
+        data = tomllib.loads(tiny_scenario_toml(end_s=7200.0, interval_s=7200.0, checkpoint_every=100))
+        data["mesh"]["generator"] = generator
+        scenario = scenario_from_dict(data, "tiny.toml")
+        mesh = build_mesh(scenario)
         result = run_to_directory(scenario, tmp_path / generator)
         assert result.status == "completed" and result.step_index == 8
         final = dataclasses.replace(mesh, positions_um=np.asarray(result.positions_um))
         ratios[generator] = _basal_area_um2(final) / _basal_area_um2(mesh)
+        counts[generator] = mesh.num_elements
+    assert counts["gmsh"] != counts["triangle"]  # the key reached the mesh builder
     assert 1.15 < ratios["gmsh"] < np.exp(0.2)
     assert ratios["gmsh"] == pytest.approx(ratios["triangle"], rel=5e-3)
-

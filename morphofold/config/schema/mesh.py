@@ -137,6 +137,14 @@ class OutlineMesh(_MeshBase):
     target_side_um: float = Field(
         default=4.0, gt=0, description="Target side length of the planar triangles (µm)."
     )
+    generator: Literal["triangle", "gmsh"] = Field(
+        default="triangle",
+        description=(
+            "Mesh generator: 'gmsh' (Frontal-Delaunay triangles extruded layer by layer into prisms, "
+            "tags from gmsh's physical groups) or 'triangle' (Triangle with a 30° minimum angle and "
+            "morphofold's own extrusion)."
+        ),
+    )
     half_domain: bool = Field(
         default=True, description="Keep only the half y >= 0 (AP symmetry, as in the paper)."
     )
