@@ -481,9 +481,14 @@ def plot(
                                                 show_default=False)] = None,
     experimental: ExperimentalOption = None,
     threshold_um: ThresholdOption = None,
+    field: Annotated[str, typer.Option("--field", help="What the 3D apical and basal views are coloured by: height, "
+                                       "von_mises, growth_det, strain_dv or strain_ap.")] = "height",
+    animation: Annotated[Optional[Path], typer.Option("--animation", help="Also write a GIF of the apical surface "
+                                                      "over every frame to this file (.gif).",
+                                                      show_default=False)] = None,
     debug: DebugOption = False,
 ) -> None:
-    """Pictures of a run (top view, section, indentation map, strain, kymograph, summary) or a sweep's score map."""
+    """Pictures of a run (3D views, indentation map, strain, kymograph, summary) or a sweep's score map."""
     exp = _floats(experimental, "--experimental")
     at = _floats(times, "--times")
     if (directory / "sweep.json").is_file():
@@ -495,7 +500,7 @@ def plot(
 
         threshold = _guard(lambda: _threshold(directory, threshold_um), debug=debug)
         written = _guard(lambda: plot_run(directory, times_h=at, out_dir=out, experimental_positions=exp,
-                                          threshold_um=threshold), debug=debug)
+                                          threshold_um=threshold, field=field, animation=animation), debug=debug)
     for path in written:
         typer.echo(str(path))
 

@@ -2,15 +2,19 @@
 
 For each chosen time (default: the first, middle and last frames):
 
-* ``tissue_at_<t>h.png``: apical surface from above coloured by height z, and the midline
-  cross-section (``morphofold.plot.tissue.plot_tissue``);
+* ``tissue_at_<t>h.png``: the 3D views of ``morphofold.plot.views3d`` (pyvista), two per row:
+  the apical surface coloured by ``field`` (default height z), the cut along the midline with
+  its layers, the basal surface from below, and the fold regions; one camera, colour map and
+  scalar range for all the times (computed from every frame of the run), so the pictures of
+  one run compare frame to frame;
 * ``indentation_at_<t>h.png``: the apical indentation map (Fig. 3Aii);
 * ``strain_at_<t>h.png``: elastic strain along DV and AP (Fig. S6B), when the frames have
   ``elastic_strain``;
 
 and once: ``kymograph.png`` (the folds of the last chosen time, Fig. S4E) and ``summary.png``
 (three times side by side: top view, cross-section, indentation map; the fold count and the
-score in the titles).
+score in the titles); on request (``animation``) a GIF of the apical surface over every frame.
+The indentation and strain maps, the kymograph and the summary sheet stay matplotlib charts.
 """
 
 from __future__ import annotations
@@ -34,11 +38,10 @@ from morphofold.plot.tissue import (
     _section_points,
     _top_view,
     midline_profile,
-    plot_tissue,
     save_figure,
 )
 
-__all__ = ["default_frames", "plot_run", "plot_summary_sheet"]
+__all__ = ["default_frames", "plot_run", "plot_summary_sheet", "run_view_spec", "save_run_animation"]
 
 
 def default_frames(run: RunFolder, times_h: Sequence[float] | None) -> list[int]:
@@ -105,6 +108,25 @@ def plot_summary_sheet(run: RunFolder, analyses: Sequence[TimeAnalysis], *, widt
     return fig
 
 
+def run_view_spec(run: RunFolder, *, field: str = "height", window_size: tuple[int, int] | None = None):
+    """The :class:`~morphofold.plot.views3d.ViewSpec` of every frame of ``run``: one camera and
+    one scalar range for all its 3D pictures."""
+    from morphofold.plot.views3d import DEFAULT_WINDOW, ViewSpec
+
+    states = (run.read(k) for k in range(len(run.frames)))
+    return ViewSpec.from_states(run.mesh, states, field=field, window_size=window_size or DEFAULT_WINDOW)
+
+
+def save_run_animation(run_dir: str | os.PathLike[str], path: str | os.PathLike[str], *, field: str = "height",
+                       frame_duration_s: float = 0.4) -> Path:
+    """An animated GIF of the apical surface over every frame of the run at ``run_dir``."""
+    from morphofold.plot.views3d import save_animation
+
+    run = open_run(run_dir)
+    states = [(f.time_s, *run.read(k)) for k, f in enumerate(run.frames)]
+    return save_animation(path, run.mesh, states, name=run.name, field=field, frame_duration_s=frame_duration_s)
+
+
 def _stamp(time_h: float) -> str:
     return f"{time_h:.2f}h"
 
@@ -117,22 +139,35 @@ def plot_run(
     experimental_positions: Sequence[float] | None = None,
     threshold_um: float = DEFAULT_THRESHOLD_UM,
     dpi: int = 150,
+    field: str = "height",
+    animation: str | os.PathLike[str] | None = None,
 ) -> list[Path]:
     """Draw the pictures of a run folder (module docstring) into ``out_dir`` (default
-    ``run_dir/pictures``); returns the files written."""
+    ``run_dir/pictures``); returns the files written. ``field``: what the 3D apical and basal
+    views are coloured by (``morphofold.plot.views3d.FIELDS``); ``animation``: also write a GIF
+    of the apical surface over all frames at this path."""
+    from morphofold.plot.views3d import FIELDS, TissueRenderer, save_png
+
     from morphofold.analysis.run import _check_experimental
 
     run = open_run(run_dir)
     experimental = _check_experimental(experimental_positions)
     out = Path(out_dir) if out_dir is not None else run.path / "pictures"
+    if field not in FIELDS:
+        raise ValueError(f"unknown picture field {field!r}; choose one of {', '.join(FIELDS)}")
+    if animation is not None and Path(animation).suffix.lower() != ".gif":
+        raise ValueError(f"--animation {animation}: animations are written as GIF (the name must end in .gif)")
     frames = default_frames(run, times_h)
     analyses = [analyze_time(run, k, threshold_um=threshold_um, experimental=experimental) for k in frames]
+    spec = run_view_spec(run, field=field)  # reads every frame: fails early on a missing field
     written: list[Path] = []
+    renderer = TissueRenderer(run.mesh, spec)
     for t in analyses:
         positions, cell = run.read(t.frame)
         stamp = _stamp(t.time_h)
-        fig = plot_tissue(run.mesh, positions, time_s=t.time_h * 3600.0, name=run.name)
-        written.append(save_figure(fig, out / f"tissue_at_{stamp}.png", dpi=dpi))
+        image = renderer.sheet(positions, cell, time_s=t.time_h * 3600.0, name=run.name,
+                               element_fold=t.detection.element_fold)
+        written.append(save_png(image, out / f"tissue_at_{stamp}.png"))
         fig = plot_indentation_map(run.mesh, positions, t.detection)
         fig.suptitle(f"{run.name} — t = {t.time_h:.2f} h: {_score_text(t)}", fontsize=11)
         written.append(save_figure(fig, out / f"indentation_at_{stamp}.png", dpi=dpi))
@@ -144,4 +179,7 @@ def plot_run(
     kymo = kymograph(run, analyses[-1])
     written.append(save_figure(plot_kymograph(kymo), out / "kymograph.png", dpi=dpi))
     written.append(save_figure(plot_summary_sheet(run, analyses), out / "summary.png", dpi=dpi))
+    renderer.close()
+    if animation is not None:
+        written.append(save_run_animation(run.path, animation, field=field))
     return written

@@ -12,7 +12,8 @@
     summary.json         version, scenario hash, every step, totals, peak memory, status
     final.vtu            the last state (written when the run ends, completed or failed)
     series.xdmf + .h5    the series in one file (written when the run ends)
-    pictures/            tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame
+    pictures/            tissue_final.png (3D views, pyvista), tissue_timeline.png (midline sections,
+                         matplotlib), tissue_NNNNNN.png per frame (the apical surface, pyvista)
 
 Stops. Ctrl-C (KeyboardInterrupt; the CLI maps SIGTERM onto it too) stops after a checkpoint of
 the last completed step and a summary with status "interrupted", then re-raises. A step that
@@ -80,7 +81,14 @@ MIN_LENGTH_UM = 1e-6
 # Snapshots in the timeline picture; resolution of the final pictures and of those per frame.
 _TIMELINE_SNAPSHOTS = 5
 _FINAL_DPI = 120
-_FRAME_DPI = 90
+_FINAL_VIEW_PIXELS = (960, 600)  # one view of tissue_final.png (three views, two per row)
+_FRAME_VIEW_PIXELS = (800, 500)  # tissue_NNNNNN.png
+# The frames' pictures are drawn while the run goes, before the later states are known: their
+# camera frames the first state's box widened by this fraction of its largest side, and their
+# height colours span the first state's range widened by this fraction of the tissue's
+# thickness on either side; a state outside widens them (a line in the log).
+_FRAME_BOX_MARGIN = 0.1
+_FRAME_HEIGHT_MARGIN = 0.5
 
 ProgressCallback = Callable[["RunProgress"], None]
 
@@ -306,6 +314,9 @@ class _Run:
         self.t_wall0 = time.perf_counter()
         self.t_sim0 = sim.state.time_s
         self.pictures: list[Path] = []
+        self._renderer = None  # one pyvista plotter for all the run's 3D pictures
+        self._frame_spec = None  # camera and colour range of the frames' pictures
+        self._states_spec = None  # the box and ranges of every state pictured so far
         self.warnings: list[str] = []
         self.last_checkpoint_step: int | None = None
         self.num_steps = self.scenario.time.num_steps
@@ -348,19 +359,20 @@ class _Run:
         point, cell = self.frame_data()
         frame = self.series.write_frame(state.time_s, state.positions_um, self.sim.mesh.elements, point, cell)
         if self.scenario.output.pictures:
-            self.picture(Path(PICTURES_DIR) / f"tissue_{frame.index:06d}.png", dpi=_FRAME_DPI)
+            self.picture(Path(PICTURES_DIR) / f"tissue_{frame.index:06d}.png", kind="frame")
 
-    def picture(self, relative: Path, *, timeline: bool = False, dpi: int = _FINAL_DPI) -> None:
-        from morphofold.plot.tissue import plot_timeline, save_figure, save_tissue_picture
-
+    def picture(self, relative: Path, *, kind: str) -> None:
+        """Draw one picture: ``kind`` "frame" (the apical surface, 3D), "final" (the 3D views of
+        the last state, framed and coloured over every state pictured) or "timeline"."""
         path = self.out / relative
         try:
-            if timeline:
+            if kind == "timeline":
+                from morphofold.plot.tissue import plot_timeline, save_figure
+
                 fig = plot_timeline(self.sim.mesh, self._snapshots(), name=self.scenario.scenario.name)
-                save_figure(fig, path, dpi=dpi)
+                save_figure(fig, path, dpi=_FINAL_DPI)
             else:
-                save_tissue_picture(path, self.sim.mesh, self.sim.state.positions_um, dpi=dpi,
-                                    time_s=self.sim.state.time_s, name=self.scenario.scenario.name)
+                self._picture_3d(path, final=kind == "final")
         except Exception as exc:  # a picture never costs the run
             message = f"picture {relative} not made: {type(exc).__name__}: {exc}"
             self.warnings.append(message)
@@ -368,6 +380,44 @@ class _Run:
             return
         if path not in self.pictures:
             self.pictures.append(path)
+
+    def _picture_3d(self, path: Path, *, final: bool) -> None:
+        from dataclasses import replace
+
+        from morphofold.plot.views3d import TissueRenderer, ViewSpec, save_png
+
+        mesh, state, name = self.sim.mesh, self.sim.state, self.scenario.scenario.name
+        this = ViewSpec.from_states(mesh, [(state.positions_um, None)])
+        self._states_spec = this if self._states_spec is None else self._states_spec.union(this)
+        if final:
+            spec = replace(self._states_spec, window_size=_FINAL_VIEW_PIXELS)
+        else:
+            if self._frame_spec is None or not self._frame_spec.covers(mesh, state.positions_um):
+                if self._frame_spec is not None:
+                    self.log.write(f"t = {state.time_s:.6g} s: the tissue left the frame pictures' box or colour "
+                                   "range; widened from this frame on")
+                wide = ViewSpec.from_states(mesh, [(state.positions_um, None)], margin=_FRAME_BOX_MARGIN,
+                                            window_size=_FRAME_VIEW_PIXELS)
+                pad = _FRAME_HEIGHT_MARGIN * (this.bounds[5] - this.bounds[4])  # of the thickness
+                wide = replace(wide, clim=(wide.clim[0] - pad, wide.clim[1] + pad),
+                               basal_clim=(wide.basal_clim[0] - pad, wide.basal_clim[1] + pad))
+                self._frame_spec = wide if self._frame_spec is None else self._frame_spec.union(wide)
+            spec = self._frame_spec
+        if self._renderer is None:
+            self._renderer = TissueRenderer(mesh, spec)
+        self._renderer.spec = spec
+        if final:
+            image = self._renderer.sheet(state.positions_um, time_s=state.time_s, name=name,
+                                         views=("apical", "section", "basal"))
+        else:
+            image = self._renderer.image("apical", state.positions_um, time_s=state.time_s, name=name)
+        save_png(image, path)
+
+    def close_pictures(self) -> None:
+        """Free the plotter (its OpenGL context) of the 3D pictures."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
     def _snapshots(self) -> list[tuple[float, np.ndarray]]:
         frames = self.series.frames
@@ -500,8 +550,9 @@ class _Run:
         write_vtu(self.out / FINAL_NAME, state.positions_um, self.sim.mesh.elements, point, cell)
         export_xdmf(self.out)
         if self.scenario.output.pictures:
-            self.picture(Path(PICTURES_DIR) / "tissue_final.png")
-            self.picture(Path(PICTURES_DIR) / "tissue_timeline.png", timeline=True)
+            self.picture(Path(PICTURES_DIR) / "tissue_final.png", kind="final")
+            self.picture(Path(PICTURES_DIR) / "tissue_timeline.png", kind="timeline")
+            self.close_pictures()
 
     def finish(self) -> None:
         self._final_frame()
