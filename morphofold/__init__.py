@@ -40,7 +40,7 @@ _LAZY = {
     "RunProgress": "morphofold.simulation.runner",
     "plot_tissue": "morphofold.plot.tissue",
     "plot_timeline": "morphofold.plot.tissue",
-    "save_tissue_picture": "morphofold.plot.tissue",
+    "save_tissue_picture": "morphofold.plot.views3d",
     "midline_profile": "morphofold.plot.tissue",
     "fold_depth_um": "morphofold.plot.tissue",
 }
@@ -65,7 +65,8 @@ if TYPE_CHECKING:  # for type checkers and IDEs; never executed
     from morphofold.config.errors import ScenarioError
     from morphofold.config.loader import dump_scenario_toml, load_scenario, scenario_from_dict, scenario_hash
     from morphofold.config.schema import Scenario
-    from morphofold.plot.tissue import fold_depth_um, midline_profile, plot_timeline, plot_tissue, save_tissue_picture
+    from morphofold.plot.tissue import fold_depth_um, midline_profile, plot_timeline, plot_tissue
+    from morphofold.plot.views3d import save_tissue_picture
     from morphofold.simulation.runner import (
         RunProgress,
         RunResult,

@@ -47,7 +47,7 @@ app = typer.Typer(
 
 # Modules whose ValueErrors describe bad input (as opposed to a bug elsewhere).
 _INPUT_MODULES = ("morphofold.config", "morphofold.mesh", "morphofold.datadir", "morphofold.io", "morphofold.simulation.setup",
-                  "morphofold.analysis")
+                  "morphofold.analysis", "morphofold.plot.run")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -16,6 +16,12 @@ Formats that meshio does *not* permute (XDMF: ParaView's XDMF reader copies wedg
 verbatim into VTK_WEDGE) must be given ``elements[:, VTK_WEDGE_ORDER]``: see
 ``morphofold.io.series.export_xdmf``.
 
+VTK itself changed: VTK 9.7 (and the ParaView built on it) numbers its linear wedge like gmsh
+and morphofold (its ``vtkWedge`` face 0 is (0, 2, 1), outward for a triangle (0, 1, 2) that
+turns towards (3, 4, 5); Kitware's VTK merge request 12988, 2026). In memory, pyvista grids
+for the pictures therefore take the order the *installed* VTK wants,
+:func:`installed_vtk_wedge_order`, found by asking VTK; VTU files keep meshio's permutation.
+
 All lengths are in micrometres (µm).
 """
 
@@ -31,6 +37,7 @@ from morphofold.io.atomic import atomic_path
 
 __all__ = [
     "VTK_WEDGE_ORDER",
+    "installed_vtk_wedge_order",
     "prism_mesh_to_meshio",
     "write_vtu",
     "read_vtu",
@@ -38,6 +45,21 @@ __all__ = [
 
 #: Permutation from morphofold / meshio / gmsh wedge order to VTK_WEDGE order (its own inverse).
 VTK_WEDGE_ORDER = np.array([0, 2, 1, 3, 5, 4], dtype=np.intp)
+_SAME_ORDER = np.arange(6, dtype=np.intp)
+
+
+def installed_vtk_wedge_order() -> np.ndarray:
+    """The permutation from morphofold's prism order to the linear-wedge order of the VTK that
+    is installed: the identity for VTK >= 9.7's wedge (face 0 listed as (0, 2, 1)),
+    :data:`VTK_WEDGE_ORDER` for the older one (face 0 listed as (0, 1, 2)). Needs ``vtk``."""
+    from vtkmodules.vtkCommonDataModel import vtkWedge
+
+    wedge = vtkWedge()
+    for i in range(6):
+        wedge.GetPointIds().SetId(i, i)
+    face = wedge.GetFace(0)
+    base = [face.GetPointId(k) for k in range(face.GetNumberOfPoints())]
+    return _SAME_ORDER.copy() if base == [0, 2, 1] else VTK_WEDGE_ORDER.copy()
 
 
 def _as_vtk_array(name: str, data: np.ndarray, rows: int, what: str) -> np.ndarray:

@@ -1,4 +1,12 @@
-"""Pictures of a tissue (matplotlib, Agg renderer: no GUI needed)."""
+"""Pictures of a tissue.
+
+3D views (pyvista, off screen): :mod:`morphofold.plot.views3d`, whose
+:func:`~morphofold.plot.views3d.save_tissue_picture` is ``morphofold.save_tissue_picture``.
+Charts and 2D figures (matplotlib, Agg renderer: no GUI needed): :mod:`morphofold.plot.tissue`
+(midline sections, the timeline, the 2D top view + section figure ``plot_tissue``, saved with
+``morphofold.plot.tissue.save_tissue_picture``), :mod:`morphofold.plot.folds` (indentation and
+strain maps, kymograph), :mod:`morphofold.plot.run`, :mod:`morphofold.plot.sweep`.
+"""
 
 from morphofold.plot.tissue import (
     MidlineProfile,
@@ -7,8 +15,8 @@ from morphofold.plot.tissue import (
     plot_timeline,
     plot_tissue,
     save_figure,
-    save_tissue_picture,
 )
+from morphofold.plot.views3d import save_tissue_picture
 
 __all__ = [
     "MidlineProfile",

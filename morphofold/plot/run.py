@@ -159,7 +159,10 @@ def plot_run(
         raise ValueError(f"--animation {animation}: animations are written as GIF (the name must end in .gif)")
     frames = default_frames(run, times_h)
     analyses = [analyze_time(run, k, threshold_um=threshold_um, experimental=experimental) for k in frames]
-    spec = run_view_spec(run, field=field)  # reads every frame: fails early on a missing field
+    try:  # reads every frame: fails here, before any picture, on a field the frames lack
+        spec = run_view_spec(run, field=field)
+    except ValueError as exc:
+        raise ValueError(f"{run.path}: {exc}") from None
     written: list[Path] = []
     renderer = TissueRenderer(run.mesh, spec)
     for t in analyses:

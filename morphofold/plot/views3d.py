@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from morphofold.io.vtk import VTK_WEDGE_ORDER
+from morphofold.io.vtk import installed_vtk_wedge_order
 from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
 
 __all__ = [
@@ -49,7 +49,9 @@ __all__ = [
     "ViewSpec",
     "TissueRenderer",
     "prism_grid",
+    "midline_cut",
     "field_values",
+    "tile",
     "save_png",
     "save_tissue_picture",
     "save_animation",
@@ -106,14 +108,15 @@ def prism_grid(mesh: PrismMesh, positions_um: np.ndarray | None = None,
                cell_data: Mapping[str, np.ndarray] | None = None):
     """A ``pyvista.UnstructuredGrid`` of VTK wedges for ``mesh`` at ``positions_um``.
 
-    The connectivity is permuted with :data:`morphofold.io.vtk.VTK_WEDGE_ORDER` (the one place
-    that knows VTK's wedge order), so VTK's cell volumes are positive for positive prisms. The
-    grid carries cell data ``layer``, ``compartment`` and any ``cell_data`` arrays given.
+    The connectivity is permuted with :func:`morphofold.io.vtk.installed_vtk_wedge_order` (the
+    one place that knows VTK's wedge orders: VTK 9.7 changed it), so VTK's cell volumes are
+    positive for positive prisms. The grid carries cell data ``layer``, ``compartment`` and any
+    ``cell_data`` arrays given.
     """
     import pyvista as pv
 
     positions = mesh.positions_um if positions_um is None else np.asarray(positions_um, dtype=float)
-    cells = mesh.elements[:, VTK_WEDGE_ORDER]  # (E, 6) VTK node order
+    cells = mesh.elements[:, installed_vtk_wedge_order()]  # (E, 6) VTK node order
     grid = pv.UnstructuredGrid({pv.CellType.WEDGE: cells.astype(np.int64)}, np.asarray(positions, float))
     grid.cell_data["layer"] = mesh.element_layer.astype(np.int32)
     grid.cell_data["compartment"] = mesh.element_compartment.astype(np.int32)
@@ -174,6 +177,38 @@ def _mirrored(points: np.ndarray, blocks: list[np.ndarray]) -> tuple[np.ndarray,
     n = points.shape[0]
     pts = np.concatenate([points, points * np.array([1.0, -1.0, 1.0])])
     return pts, [np.concatenate([b, b[:, ::-1] + n]) for b in blocks]
+
+
+def midline_cut(mesh: PrismMesh, positions_um: np.ndarray | None = None, *, faces: _Faces | None = None):
+    """The tissue on the kept side of the AP midline, cut open there: ``(surface, on_cut, layer)``.
+
+    ``surface`` is a ``pyvista.PolyData`` of the boundary of the tissue with reference
+    y >= the cut (y = 0 for a half mesh, the middle of the reference y range otherwise) at
+    ``positions_um``; ``on_cut`` (F,) marks its faces on the cut, ``layer`` (F,) the layer of
+    the element each face belongs to. The cut is a *material* section, as in
+    :func:`morphofold.plot.tissue.midline_profile`: the reference grid is clipped, the current
+    positions travel along as point data (interpolated linearly on the cut edges) and the
+    pieces are moved there.
+    """
+    positions = mesh.positions_um if positions_um is None else np.asarray(positions_um, dtype=float)
+    if _is_half(mesh):
+        f = faces or _boundary_faces(mesh)
+        blocks = [(f.cut, f.cut_element, True), (f.apical, f.apical_element, False),
+                  (f.basal, f.basal_element, False), (f.lateral, f.lateral_element, False)]
+        blocks = [b for b in blocks if len(b[0])]
+        poly = _polydata(positions, [b[0] for b in blocks])  # faces kept in this order
+        owner = np.concatenate([b[1] for b in blocks])
+        on_cut = np.concatenate([np.full(len(b[0]), b[2]) for b in blocks])
+        return poly, on_cut, mesh.element_layer[owner]
+    y_cut = _cut_y(mesh)
+    grid = prism_grid(mesh)
+    grid.point_data["current"] = positions
+    piece = grid.clip(normal=(0.0, -1.0, 0.0), origin=(0.0, y_cut, 0.0), invert=True)
+    poly = piece.extract_surface(algorithm=None)
+    span = float(np.ptp(mesh.positions_um[:, 1])) + 1.0
+    on_cut = np.abs(np.asarray(poly.cell_centers().points)[:, 1] - y_cut) < 1e-9 * span
+    poly.points = np.asarray(poly.point_data["current"])
+    return poly, on_cut, np.asarray(poly.cell_data["layer"])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -547,36 +582,16 @@ class TissueRenderer:
     def _section_view(self, positions: np.ndarray):
         from morphofold.plot.tissue import _layer_colours
 
-        mesh, f = self.mesh, self._faces
+        mesh = self.mesh
         p = self._fresh_plotter()
         palette = np.array([_hex_rgb(c) for c in _layer_colours(mesh)])
-        if _is_half(mesh):
-            blocks = [(f.cut, f.cut_element, True), (f.apical, f.apical_element, False),
-                      (f.basal, f.basal_element, False), (f.lateral, f.lateral_element, False)]
-            blocks = [b for b in blocks if len(b[0])]
-            poly = _polydata(positions, [b[0] for b in blocks])  # faces kept in this order
-            owner = np.concatenate([b[1] for b in blocks])
-            on_cut = np.concatenate([np.full(len(b[0]), b[2]) for b in blocks])
-            layer = mesh.element_layer[owner]
-        else:
-            # material cut: clip the *reference* grid at the midline, carry the current positions
-            # as point data (interpolated linearly on the cut edges), then move the pieces there
-            y_cut = _cut_y(mesh)
-            grid = prism_grid(mesh)
-            grid.point_data["current"] = positions
-            piece = grid.clip(normal=(0.0, -1.0, 0.0), origin=(0.0, y_cut, 0.0), invert=True)
-            poly = piece.extract_surface(algorithm=None)
-            span = float(np.ptp(mesh.positions_um[:, 1])) + 1.0
-            on_cut = np.abs(np.asarray(poly.cell_centers().points)[:, 1] - y_cut) < 1e-9 * span
-            poly.points = np.asarray(poly.point_data["current"])
-            layer = np.asarray(poly.cell_data["layer"])
+        poly, on_cut, layer = midline_cut(mesh, positions, faces=self._faces)
         # the cut in the layers' colours, the tissue behind it paler
         rgb = np.where(on_cut[:, None], palette[layer], 0.45 * palette[layer] + 0.55)
         poly.cell_data["rgb"] = (255 * rgb).astype(np.uint8)
         p.add_mesh(poly, scalars="rgb", rgb=True, **_MATERIAL)
         shown = np.unique(mesh.element_layer)
-        labels = [[mesh.layer_names[k], _layer_colours(mesh)[k]] for k in shown[::-1]]
-        self._legend(p, labels)
+        self._legend(p, [[mesh.layer_names[k], _layer_colours(mesh)[k]] for k in shown[::-1]])
         return p
 
     def _legend(self, p, labels: list[list[str]]) -> None:
@@ -584,10 +599,11 @@ class TissueRenderer:
         sized its text past the window's edge)."""
         w, h = self.spec.window_size
         k = h / 600
+        font = self._font(12)
         longest = max(len(t) for t, _ in labels)
-        x = w - int((24 + 11 * longest) * k)
+        x = w - int(1.1 * font * longest) - 10  # VTK's Arial: about 1.05 font sizes per character
         for i, (text, colour) in enumerate(labels):
-            p.add_text(text, position=(x, h - int((62 + 24 * i) * k)), font_size=self._font(12),
+            p.add_text(text, position=(x, h - int(62 * k) - int(2.0 * font * i)), font_size=font,
                        color=_darker(colour))
 
     def _view_bounds(self, view: str) -> tuple[float, ...]:

@@ -69,6 +69,22 @@ def test_plot_a_real_tiny_run(tiny_run, tmp_path):
     assert len(result.stdout.strip().splitlines()) == len(names)
 
 
+def test_plot_3d_pictures_field_and_animation(tiny_run, tmp_path):
+    from PIL import Image
+
+    gif = tmp_path / "apical.gif"
+    result = invoke("plot", str(tiny_run), "--out", str(tmp_path / "pics"), "--times", "0.5", "--field", "von_mises",
+                    "--animation", str(gif))
+    assert result.exit_code == 0, result.stderr
+    assert str(gif) in result.stdout.splitlines()
+    with Image.open(tmp_path / "pics" / "tissue_at_0.50h.png") as img:
+        assert img.size == (2 * 960, 2 * 600)  # apical, section, basal, folds: two per row
+    with Image.open(gif) as img:
+        assert img.n_frames == 3  # every frame of the run: 0, 0.25, 0.5 h
+    assert "unknown picture field 'speed'" in one_error_line(invoke("plot", str(tiny_run), "--field", "speed"))
+    assert "GIF" in one_error_line(invoke("plot", str(tiny_run), "--animation", str(tmp_path / "a.mp4")))
+
+
 def test_analyze_and_plot_a_folding_run_still_running(tmp_path):
     out = tmp_path / "run"
     write_fake_run(out, 3)  # summary.json says "running"

@@ -206,6 +206,18 @@ def test_pictures_are_written_when_asked(tmp_path):
     assert names == ["tissue_000000.png", "tissue_000001.png", "tissue_final.png", "tissue_timeline.png"]
     assert all((out / "pictures" / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
     assert set(result.pictures) == {out / "pictures" / n for n in names}
+    from PIL import Image
+
+    sizes = {}
+    for n in names:
+        with Image.open(out / "pictures" / n) as img:
+            sizes[n] = img.size
+            pixels = np.asarray(img.convert("RGB"))
+        assert pixels.std() > 15.0, n  # not blank
+    # pyvista: one apical view per frame (800 x 500), three views two per row at the end
+    assert sizes["tissue_000000.png"] == sizes["tissue_000001.png"] == (800, 500)
+    assert sizes["tissue_final.png"] == (2 * 960, 2 * 600)
+    assert not any("picture" in w for w in result.warnings)
 
 
 def test_check_scenario_reports_the_sizes():
