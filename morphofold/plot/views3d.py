@@ -321,6 +321,17 @@ class ViewSpec:
         inside = np.all(o[0::2] >= b[0::2] - 1e-9) and np.all(o[1::2] <= b[1::2] + 1e-9)
         return bool(inside and _within(other.clim, self.clim) and _within(other.basal_clim, self.basal_clim))
 
+    def widened_to(self, other: ViewSpec) -> ViewSpec:
+        """This spec with its box replaced by the union with ``other``'s where ``other``'s box
+        sticks out of it, and likewise each colour range; the parts ``other`` fits in are kept
+        (a run's frame pictures widen only what a new state needs)."""
+        b, o = np.asarray(self.bounds), np.asarray(other.bounds)
+        inside = np.all(o[0::2] >= b[0::2]) and np.all(o[1::2] <= b[1::2])
+        joined = self.union(other)
+        return replace(self, bounds=self.bounds if inside else joined.bounds,
+                       clim=self.clim if _within(other.clim, self.clim) else joined.clim,
+                       basal_clim=self.basal_clim if _within(other.basal_clim, self.basal_clim) else joined.basal_clim)
+
     def union(self, other: ViewSpec) -> ViewSpec:
         """The smallest spec that covers both (same field and window)."""
         b, o = np.asarray(self.bounds), np.asarray(other.bounds)
@@ -499,6 +510,10 @@ class TissueRenderer:
         ``positions_um``; ``cell_data`` holds the per-element fields, ``element_fold`` the
         (E,) fold region of every element (-1 outside folds) for the ``"folds"`` view."""
         positions = np.asarray(positions_um, float)
+        if self._plotter is not None:
+            # pyvista renders after every added actor once a plotter has rendered: five renders
+            # per picture on a reused plotter instead of one
+            self._plotter.suppress_rendering = True
         if view == "apical" or view == "basal":
             p = self._surface_view(view, positions, cell_data)
         elif view == "section":
@@ -520,6 +535,7 @@ class TissueRenderer:
         self._set_camera(p, view, bounds)
         # pyvista renders by itself only for the first screenshot of a plotter; later ones
         # would grab the previous picture without this render
+        p.suppress_rendering = False
         p.render()
         return np.asarray(p.screenshot(return_img=True))[:, :, :3].copy()
 

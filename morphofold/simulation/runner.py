@@ -84,10 +84,11 @@ _FINAL_DPI = 120
 _FINAL_VIEW_PIXELS = (960, 600)  # one view of tissue_final.png (three views, two per row)
 _FRAME_VIEW_PIXELS = (800, 500)  # tissue_NNNNNN.png
 # The frames' pictures are drawn while the run goes, before the later states are known: their
-# camera frames the first state's box widened by this fraction of its largest side, and their
-# height colours span the first state's range widened by this fraction of the tissue's
-# thickness on either side; a state outside widens them (a line in the log).
-_FRAME_BOX_MARGIN = 0.1
+# camera frames the first state's box widened by this fraction of its largest side (room for
+# growth), and their height colours span the first state's range widened by this fraction of
+# the tissue's thickness on either side; a state outside widens the part it leaves (a line in
+# the log), so frames before and after that line differ in framing or colour scale.
+_FRAME_BOX_MARGIN = 0.2
 _FRAME_HEIGHT_MARGIN = 0.5
 
 ProgressCallback = Callable[["RunProgress"], None]
@@ -393,15 +394,17 @@ class _Run:
             spec = replace(self._states_spec, window_size=_FINAL_VIEW_PIXELS)
         else:
             if self._frame_spec is None or not self._frame_spec.covers(mesh, state.positions_um):
-                if self._frame_spec is not None:
-                    self.log.write(f"t = {state.time_s:.6g} s: the tissue left the frame pictures' box or colour "
-                                   "range; widened from this frame on")
                 wide = ViewSpec.from_states(mesh, [(state.positions_um, None)], margin=_FRAME_BOX_MARGIN,
                                             window_size=_FRAME_VIEW_PIXELS)
-                pad = _FRAME_HEIGHT_MARGIN * (this.bounds[5] - this.bounds[4])  # of the thickness
-                wide = replace(wide, clim=(wide.clim[0] - pad, wide.clim[1] + pad),
-                               basal_clim=(wide.basal_clim[0] - pad, wide.basal_clim[1] + pad))
-                self._frame_spec = wide if self._frame_spec is None else self._frame_spec.union(wide)
+                pad = _FRAME_HEIGHT_MARGIN * float(np.ptp(mesh.positions_um[:, 2]))  # of the thickness
+                wide = replace(wide, clim=(this.clim[0] - pad, this.clim[1] + pad),
+                               basal_clim=(this.basal_clim[0] - pad, this.basal_clim[1] + pad))
+                if self._frame_spec is None:
+                    self._frame_spec = wide
+                else:
+                    self._frame_spec = self._frame_spec.widened_to(wide)
+                    self.log.write(f"t = {state.time_s:.6g} s: the tissue left the frame pictures' box or "
+                                   "colour range; widened from this frame on")
             spec = self._frame_spec
         if self._renderer is None:
             self._renderer = TissueRenderer(mesh, spec)

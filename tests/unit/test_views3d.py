@@ -179,6 +179,18 @@ def test_covers_and_union(mesh):
     assert both.bounds == ViewSpec.from_states(mesh, [(mesh.positions_um, None), (dent(mesh, 3.0), None)]).bounds
 
 
+def test_widened_to_changes_only_what_a_state_leaves(mesh):
+    flat = ViewSpec.from_states(mesh, [(mesh.positions_um, None)])
+    lifted = ViewSpec.from_states(mesh, [(mesh.positions_um + [0.0, 0.0, 0.1], None)])  # 0.1 µm higher
+    grown = ViewSpec.from_states(mesh, [(mesh.positions_um * [1.5, 1.0, 1.0], None)])  # longer, same heights
+    wide = flat.widened_to(grown)
+    assert wide.clim == flat.clim and wide.basal_clim == flat.basal_clim  # heights fit: kept
+    assert wide.bounds[0] == pytest.approx(-1.5 * LENGTH / 2) and wide.bounds[1] == pytest.approx(1.5 * LENGTH / 2)
+    assert wide.widened_to(flat) == wide  # a state inside changes nothing
+    higher = flat.widened_to(lifted)
+    assert higher.clim == pytest.approx((3.75, 4.35)) and higher.bounds[5] == pytest.approx(THICK + 0.1)
+
+
 def test_tissue_picture_and_animation_files(mesh, tmp_path):
     from PIL import Image
 
