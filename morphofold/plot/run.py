@@ -169,7 +169,7 @@ def plot_run(
         positions, cell = run.read(t.frame)
         stamp = _stamp(t.time_h)
         image = renderer.sheet(positions, cell, time_s=t.time_h * 3600.0, name=run.name,
-                               element_fold=t.detection.element_fold)
+                               element_fold=t.detection.element_fold, fold_threshold_um=threshold_um)
         written.append(save_png(image, out / f"tissue_at_{stamp}.png"))
         fig = plot_indentation_map(run.mesh, positions, t.detection)
         fig.suptitle(f"{run.name} — t = {t.time_h:.2f} h: {_score_text(t)}", fontsize=11)

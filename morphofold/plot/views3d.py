@@ -504,11 +504,12 @@ class TissueRenderer:
 
     # --- the views -----------------------------------------------------------------------------
     def image(self, view: str, positions_um: np.ndarray, cell_data: Mapping[str, np.ndarray] | None = None, *,
-              time_s: float | None = None, name: str | None = None, element_fold: np.ndarray | None = None
-              ) -> np.ndarray:
+              time_s: float | None = None, name: str | None = None, element_fold: np.ndarray | None = None,
+              fold_threshold_um: float | None = None) -> np.ndarray:
         """(height, width, 3) uint8 RGB picture of ``view`` (:data:`VIEWS`) of the tissue at
         ``positions_um``; ``cell_data`` holds the per-element fields, ``element_fold`` the
-        (E,) fold region of every element (-1 outside folds) for the ``"folds"`` view."""
+        (E,) fold region of every element (-1 outside folds) for the ``"folds"`` view, found
+        with ``fold_threshold_um`` (shown in its title)."""
         positions = np.asarray(positions_um, float)
         if self._plotter is not None:
             # pyvista renders after every added actor once a plotter has rendered: five renders
@@ -528,7 +529,8 @@ class TissueRenderer:
             "apical": "apical surface from above" + (" (half mesh and its mirror image)" if self.spec.mirror else ""),
             "basal": "basal surface from below" + (" (half mesh and its mirror image)" if self.spec.mirror else ""),
             "section": self._section_title(),
-            "folds": "fold regions on the apical surface",
+            "folds": "fold regions on the apical surface" + (
+                "" if fold_threshold_um is None else f" (facing apical faces within {fold_threshold_um:g} µm)"),
         }
         self._text(p, titles[view], name, time_s)
         bounds = self._view_bounds(view)
@@ -569,6 +571,8 @@ class TissueRenderer:
         clim = spec.clim if view == "apical" else spec.basal_clim
         p.add_mesh(poly, scalars="values", cmap=spec.info.cmap, clim=clim, **_MATERIAL,
                    scalar_bar_args=self._scalar_bar(label))
+        for bar in p.scalar_bars.values():  # room between the title and the top label
+            bar.SetVerticalTitleSeparation(int(10 * spec.window_size[1] / 600))
         pts, other = self._blocks(positions, [b for b in rest if len(b)])
         if other:
             p.add_mesh(_polydata(pts, other), color=_TISSUE_GREY, **_MATERIAL)
@@ -631,12 +635,13 @@ class TissueRenderer:
 
     def sheet(self, positions_um: np.ndarray, cell_data: Mapping[str, np.ndarray] | None = None, *,
               time_s: float | None = None, name: str | None = None, element_fold: np.ndarray | None = None,
+              fold_threshold_um: float | None = None,
               views: Sequence[str] = ("apical", "section", "basal", "folds")) -> np.ndarray:
         """Several views tiled two per row (one image); ``"folds"`` is left out without
         ``element_fold``."""
         views = [v for v in views if v != "folds" or element_fold is not None]
-        images = [self.image(v, positions_um, cell_data, time_s=time_s, name=name, element_fold=element_fold)
-                  for v in views]
+        images = [self.image(v, positions_um, cell_data, time_s=time_s, name=name, element_fold=element_fold,
+                             fold_threshold_um=fold_threshold_um) for v in views]
         return tile(images, columns=2 if len(images) > 1 else 1)
 
 

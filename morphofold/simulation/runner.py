@@ -12,7 +12,7 @@
     summary.json         version, scenario hash, every step, totals, peak memory, status
     final.vtu            the last state (written when the run ends, completed or failed)
     series.xdmf + .h5    the series in one file (written when the run ends)
-    pictures/            tissue_final.png (3D views, pyvista), tissue_timeline.png (midline sections,
+    pictures/            tissue_final.png (3D views, fold regions; pyvista), tissue_timeline.png (midline sections,
                          matplotlib), tissue_NNNNNN.png per frame (the apical surface, pyvista)
 
 Stops. Ctrl-C (KeyboardInterrupt; the CLI maps SIGTERM onto it too) stops after a checkpoint of
@@ -81,7 +81,7 @@ MIN_LENGTH_UM = 1e-6
 # Snapshots in the timeline picture; resolution of the final pictures and of those per frame.
 _TIMELINE_SNAPSHOTS = 5
 _FINAL_DPI = 120
-_FINAL_VIEW_PIXELS = (960, 600)  # one view of tissue_final.png (three views, two per row)
+_FINAL_VIEW_PIXELS = (960, 600)  # one view of tissue_final.png (four views, two per row)
 _FRAME_VIEW_PIXELS = (800, 500)  # tissue_NNNNNN.png
 # The frames' pictures are drawn while the run goes, before the later states are known: their
 # camera frames the first state's box widened by this fraction of its largest side (room for
@@ -363,8 +363,9 @@ class _Run:
             self.picture(Path(PICTURES_DIR) / f"tissue_{frame.index:06d}.png", kind="frame")
 
     def picture(self, relative: Path, *, kind: str) -> None:
-        """Draw one picture: ``kind`` "frame" (the apical surface, 3D), "final" (the 3D views of
-        the last state, framed and coloured over every state pictured) or "timeline"."""
+        """Draw one picture: ``kind`` "frame" (the apical surface, 3D), "final" (the 3D views and
+        the fold regions (``analysis.fold_distance_um``) of the last state, framed and coloured
+        over every state pictured) or "timeline"."""
         path = self.out / relative
         try:
             if kind == "timeline":
@@ -410,8 +411,12 @@ class _Run:
             self._renderer = TissueRenderer(mesh, spec)
         self._renderer.spec = spec
         if final:
+            from morphofold.analysis.folds import detect_folds
+
+            threshold = self.scenario.analysis.fold_distance_um
+            folds = detect_folds(mesh, state.positions_um, threshold_um=threshold)
             image = self._renderer.sheet(state.positions_um, time_s=state.time_s, name=name,
-                                         views=("apical", "section", "basal"))
+                                         element_fold=folds.element_fold, fold_threshold_um=threshold)
         else:
             image = self._renderer.image("apical", state.positions_um, time_s=state.time_s, name=name)
         save_png(image, path)
