@@ -38,9 +38,9 @@ SMALL = (320, 200)  # pixels of one view in these tests
 REFERENCE_DIR = Path(__file__).resolve().parents[1] / "reference_images"
 # Mean absolute difference (0-255 per channel) a picture of the same state may show against the
 # reference. Measured here (Mesa llvmpipe 22.3, VTK 9.7): the same state 0.0; the same state
-# with VTK's FXAA edge smoothing over the whole picture (a stand-in for a renderer that draws
-# edges differently) 1.54; the fold at 90 % of its depth 0.96, at 80 % 1.73, at half its
-# depth 4.4, the flat start 14.6.
+# with VTK's anti-aliasing on (SSAA, supersampling the whole picture: a stand-in for a renderer
+# that draws edges differently) 1.55; the fold at 90 % of its depth 0.96, at 80 % 1.74, at half
+# its depth 4.4, the flat start 14.6.
 REFERENCE_TOLERANCE = 2.0
 
 
