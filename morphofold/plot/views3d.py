@@ -34,13 +34,13 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field as dataclass_field, replace
 from pathlib import Path
 
 import numpy as np
 
 from morphofold.io.vtk import installed_vtk_wedge_order
-from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
+from morphofold.mesh.prism_mesh import PrismMesh
 
 __all__ = [
     "FIELDS",
@@ -439,8 +439,8 @@ class TissueRenderer:
 
     mesh: PrismMesh
     spec: ViewSpec
-    _faces: _Faces = field(init=False, repr=False)
-    _plotter: object = field(default=None, init=False, repr=False)
+    _faces: _Faces = dataclass_field(init=False, repr=False)
+    _plotter: object = dataclass_field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._faces = _boundary_faces(self.mesh)
@@ -470,7 +470,6 @@ class TissueRenderer:
             self._plotter = p
         else:
             p.clear()  # also removes the lights
-            p.remove_legend()
         # one headlight, the same for a new and a reused plotter: faces turned to the viewer
         # keep the colours of the colour bar, faces turned away get darker
         p.add_light(pv.Light(light_type="headlight"))

@@ -18,6 +18,7 @@ import pytest
 
 from morphofold.io.vtk import VTK_WEDGE_ORDER, installed_vtk_wedge_order
 from morphofold.mesh import build_outline_mesh
+from morphofold.mesh.prism_mesh import NodeSurface
 from morphofold.plot.views3d import (
     FIELDS,
     VIEWS,
@@ -149,7 +150,7 @@ def test_a_time_series_has_one_camera_and_one_scalar_range(mesh):
     depths = (0.0, 1.0, 3.0)
     states = [(dent(mesh, d), None) for d in depths]
     spec = ViewSpec.from_states(mesh, states, window_size=SMALL)
-    apical = mesh.node_surface == 1  # NodeSurface.APICAL
+    apical = mesh.node_surface == NodeSurface.APICAL
     z_all = np.concatenate([x[apical, 2] for x, _ in states])
     assert spec.clim == (pytest.approx(z_all.min()), pytest.approx(z_all.max()))
     # each frame alone would have had another range: the flat one 0.5 µm around 4 µm
@@ -194,6 +195,9 @@ def test_widened_to_changes_only_what_a_state_leaves(mesh):
 def test_tissue_picture_and_animation_files(mesh, tmp_path):
     from PIL import Image
 
+    import morphofold
+
+    assert morphofold.save_tissue_picture is save_tissue_picture  # the public name draws in 3D
     path = save_tissue_picture(tmp_path / "pics" / "t.png", mesh, dent(mesh, 1.0), time_s=0.0,
                                window_size=SMALL)
     with Image.open(path) as img:
