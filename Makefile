@@ -8,10 +8,10 @@ SYSTEM_PYTHON ?= /usr/bin/python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --quiet -c install/constraints.txt
-DEMO   ?= demos/default.toml
-OUT    ?= outputs/default
+DEMO   ?= default
+OUT    ?= outputs/$(DEMO)
 
-.PHONY: run test bench docs clean venv system check-stack
+.PHONY: run test bench bench-demos docs clean venv system check-stack
 
 system:
 	@bash install/install-system-packages.sh
@@ -36,7 +36,7 @@ check-stack: system
 
 run: system $(VENV)/.run-installed
 	@$(BIN)/python install/check_stack.py
-	$(BIN)/morphofold run $(DEMO) --out $(OUT) --overwrite
+	$(BIN)/morphofold demo $(DEMO) --out $(OUT)
 	@echo "Open $(OUT)/series.pvd (or series.xdmf, final.vtu) in ParaView; pictures: $(OUT)/pictures/"
 
 test: system $(VENV)/.test-installed
@@ -49,6 +49,10 @@ bench: system $(VENV)/.test-installed
 	$(BIN)/python bench/bench_linear_solvers.py
 	$(BIN)/python bench/bilayer_convergence.py
 	$(BIN)/python bench/bench_contact.py
+
+# Every demo at its full setting, with its wall time (bench/results/demos.md); minutes.
+bench-demos: system $(VENV)/.run-installed
+	$(BIN)/python bench/run_demos.py
 
 docs: $(VENV)/.run-installed
 	$(BIN)/python -m morphofold.config.docs > docs/scenario.md

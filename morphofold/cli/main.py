@@ -1,5 +1,5 @@
 """The ``morphofold`` command line: run, resume, validate, import-tissuefolding, analyze, plot, sweep,
-growth-map.
+growth-map, demo.
 
 Exit codes: 0 success; 2 bad input (scenario, mesh, outline, data file, output folder,
 checkpoint), reported as ONE line on stderr naming the file and the key or line, no traceback
@@ -503,6 +503,10 @@ def plot(
 from morphofold.cli.growth import app as _growth_map_app  # noqa: E402 (light: typer only)
 
 app.add_typer(_growth_map_app, name="growth-map")
+
+from morphofold.cli.demo import demo as _demo_command  # noqa: E402 (light: typer only)
+
+app.command("demo")(_demo_command)
 
 
 @app.command()
