@@ -3,8 +3,12 @@
 #
 #   docker build -t morphofold .
 #   docker run --rm -v "$PWD/outputs:/outputs" morphofold                      # the default demo
-#   docker run --rm -v "$PWD/outputs:/outputs" morphofold demo wing_disc_ecm   # any demo by name
+#   docker run --rm -v "$PWD/outputs:/outputs" morphofold demo uniform_disc    # any demo by name
+#   docker run --rm -v "$PWD/outputs:/outputs" morphofold morphofold demo --list
 #   docker run --rm -v "$PWD/outputs:/outputs" morphofold morphofold --help    # any command
+# Demos that read TissueFolding's data (wing_disc_*, tissuefolding_*) need it mounted at /data:
+#   docker run --rm -v "$PWD/outputs:/outputs" -v /path/to/shared/data:/data:ro morphofold demo wing_disc_ecm
+# Outputs land in /outputs/NAME; `demo NAME --small` runs the quick setting of the tests.
 FROM debian:bookworm
 
 ENV DEBIAN_FRONTEND=noninteractive \

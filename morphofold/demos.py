@@ -35,16 +35,24 @@ __all__ = [
     "DemoNotFoundError",
     "DemoOptions",
     "DemoResult",
+    "RunEnds",
     "apical_area_um2",
+    "area_numbers",
     "demo_options",
     "demos_dir",
     "draw_figure_pictures",
+    "fold_numbers",
     "list_demos",
     "load_demo",
+    "midline_fold",
+    "midline_fold_count",
     "print_result",
     "run_demo_scene",
-    "scene_dict",
+    "run_ends",
     "scenario_with_overrides",
+    "scene_demo_main",
+    "scene_dict",
+    "with_overrides",
 ]
 
 #: Environment variable naming the demos folder (default: ``demos/`` next to the package).
@@ -190,13 +198,13 @@ def draw_figure_pictures(out_dir: Path, times_h: Sequence[float] | None) -> list
     return plot_run(out_dir, times_h=times_h)
 
 
-def run_demo_scene(opts: DemoOptions, *, scene: str | None = None, small: Mapping[str, Any] | None = None,
+def run_demo_scene(opts: DemoOptions, *, small: Mapping[str, Any] | None = None,
                    figure_times_h: Sequence[float] | None = None, raw: dict[str, Any] | None = None,
                    source: str | None = None) -> DemoResult:
     """Run a scene into ``opts.out`` (replacing an earlier run there) and draw its pictures.
 
-    ``scene``: the demos/ TOML to run (default the demo's name), or ``raw``, an already parsed
-    scenario (then ``source`` names it). ``small``: overrides of the small setting.
+    The scene is ``demos/<opts.name>.toml``, or ``raw``, an already parsed scenario (then
+    ``source`` names it). ``small``: overrides of the small setting.
     ``figure_times_h``: the figure's times (h) for the full setting; the small setting draws
     its first, middle and last frames.
     """
@@ -204,7 +212,7 @@ def run_demo_scene(opts: DemoOptions, *, scene: str | None = None, small: Mappin
 
     started = time.perf_counter()
     if raw is None:
-        raw, path = scene_dict(scene or opts.name)
+        raw, path = scene_dict(opts.name)
         source, base_dir = str(path), path.parent
     else:
         source, base_dir = source or opts.name, Path.cwd()

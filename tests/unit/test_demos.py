@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import os
 import re
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -184,6 +186,21 @@ def test_cli_demo_with_a_data_dir_lacking_the_mesh_is_exit_2(tmp_path, monkeypat
     result = runner.invoke(app, ["demo", "tissuefolding_48h", "--small", "--out", str(tmp_path / "o")])
     assert result.exit_code == 2
     assert "Exp48hr-noPeri_04.mesh" in result.output and "Traceback" not in result.output
+
+
+def test_container_entry_point_runs_a_demo_into_the_output_root(tmp_path):
+    """install/docker-entrypoint.sh `demo NAME ARGS` = morphofold demo NAME --out $MORPHOFOLD_OUTPUT_ROOT/NAME ARGS."""
+    shim = tmp_path / "bin" / "morphofold"
+    shim.parent.mkdir()
+    shim.write_text(f"#!/bin/sh\nexec {sys.executable} -m morphofold.cli.main \"$@\"\n")
+    shim.chmod(0o755)
+    env = {**os.environ, "PATH": f"{shim.parent}{os.pathsep}{os.environ['PATH']}",
+           "MORPHOFOLD_OUTPUT_ROOT": str(tmp_path / "outputs"),
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+    proc = subprocess.run(["bash", str(ROOT / "install" / "docker-entrypoint.sh"), "demo", "uniform_disc", "--small"],
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "outputs" / "uniform_disc" / "pictures" / "tissue_final.png").is_file()
 
 
 def test_load_demo_refuses_names_outside_the_demos_folder():
