@@ -6,7 +6,7 @@ morphogenesis_36h example, 3.5 %/h in-plane growth for 10 h. The stiff apical dr
 holds the apical surface back: it grows less than F_g and the disc bends into a bowl about 4 µm
 deep. Numbers: apical_area_ratio (< growth_area_ratio = exp((r_x + r_y) t)) and bowl_depth_um.
 
-Run time here (2-core machine): full RUNTIME_FULL, --small (4 h) RUNTIME_SMALL.
+Run time here (bench/run_demos.py, shared 2-core machine): full 12 s, --small (4 h) 10 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{0,5,10}.00h.png, indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.
 """

@@ -8,7 +8,7 @@ midline by 64-72 h. Numbers: ecm_prisms (basal + lateral ECM elements of the out
 data), lateral_ecm_growth_det_max (> 1: the lateral ECM grows in z by the z-only maps) and
 midline_folds at 64, 72 h and at the end.
 
-Run time here (2-core machine): full RUNTIME_FULL, --small (48 -> 48.5 h) RUNTIME_SMALL.
+Run time here (bench/run_demos.py, shared 2-core machine): full 331 s (5.5 min), --small (48 -> 48.5 h) 10 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{64,72,84}.00h.png, indentation_at_*.png (each fold region in its colour),
 strain_at_*.png, kymograph.png, summary.png (the README's picture).

@@ -3,11 +3,13 @@
 Scene demos/wing_disc_experimental.toml: the symmetric 48 h outline (610 prisms, half domain),
 no ECM; the maps Growth48-64hr, Growth64-80hr and Growth80-96hr (read from the data directory)
 read bilinearly at positions pinned on the tissue at 48 h and re-pinned at 64 and 80 h, as in
-TissueFolding's morphogenesis_36h. The growth is not uniform and the disc folds along DV.
-Numbers: growth_det_max_over_min (how uneven the maps' growth is, det F_g at the end) and
-midline_folds (folds at the midline at the end).
+TissueFolding's morphogenesis_36h. The growth is uneven (at 84 h the largest det F_g is 4.4
+times the smallest) and the disc sinks into a bowl, 52 µm deep at the midline, deeper than
+under uniform growth (wing_disc_uniform: 44 µm); without the ECM no fold closes (no apical faces
+within the 3 µm detection distance at the midline by 84 h). Numbers: growth_det_max_over_min,
+bowl_depth_um, midline_folds.
 
-Run time here (2-core machine): full RUNTIME_FULL, --small (48 -> 49 h) RUNTIME_SMALL.
+Run time here (bench/run_demos.py, shared 2-core machine): full 20 s, --small (48 -> 49 h) 7 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{64,72,84}.00h.png, indentation_at_*.png, strain_at_*.png (Fig. S6B), kymograph.png,
 summary.png.
@@ -15,12 +17,13 @@ summary.png.
 
 import sys
 
-from morphofold.demos import midline_fold_count, scene_demo_main
+from morphofold.demos import midline_fold, midline_fold_count, scene_demo_main
 
 
 def uneven_growth(ends):
     det = ends.last_cells["growth_det"]
-    return {"growth_det_max_over_min": float(det.max() / det.min()), "midline_folds": midline_fold_count(ends.out_dir)}
+    return {"growth_det_max_over_min": float(det.max() / det.min()),
+            "bowl_depth_um": midline_fold(ends.mesh, ends.last_um)[0], "midline_folds": midline_fold_count(ends.out_dir)}
 
 
 def main(argv=None):

@@ -4,11 +4,13 @@ Scene demos/wing_disc_uniform.toml: TissueFolding's symmetric 48 h outline (read
 directory) scaled to 84 x 46 µm, 12.5 µm columnar layer (610 prisms, half domain), 3.5 %/h along
 DV and AP (about the mean rate of the 48-64 h map), the morphogenesis_36h materials and drag.
 Uniform growth gives every element the same F_g, det F_g = exp((r_x + r_y) t), while the
-apical drag and the fixed circumference make the disc buckle. Numbers:
-growth_det_max_rel_error (of the columnar elements' det F_g against exp((r_x + r_y) t)),
-apical_area_ratio, growth_area_ratio, midline_folds (folds at the midline at the end).
+apical drag and the circumference held from bending make the disc sink into a bowl (44 µm deep
+at the midline at 84 h) without a fold. Numbers: growth_det_max_rel_error (of the columnar
+elements' det F_g against exp((r_x + r_y) t)), apical_area_ratio (9.2 at 84 h, under the
+growth_area_ratio 12.4: the drag holds the apical surface back), bowl_depth_um, midline_folds
+(folds detected at the midline at the end: 0).
 
-Run time here (2-core machine): full RUNTIME_FULL, --small (48 -> 49 h) RUNTIME_SMALL.
+Run time here (bench/run_demos.py, shared 2-core machine): full 28 s, --small (48 -> 49 h) 9 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{48,66,84}.00h.png, indentation_at_*.png (the Fig. 3A indentation maps),
 strain_at_*.png, kymograph.png, summary.png.
@@ -18,14 +20,15 @@ import sys
 
 import numpy as np
 
-from morphofold.demos import area_numbers, midline_fold_count, scene_demo_main
+from morphofold.demos import area_numbers, midline_fold, midline_fold_count, scene_demo_main
 
 
 def uniform_growth(ends):
     rx, ry, _ = ends.scenario["growth"][0]["rates_per_h"]
     det = ends.last_cells["growth_det"]
     error = float(np.abs(det / np.exp((rx + ry) * ends.hours) - 1.0).max())
-    return {**area_numbers(ends), "growth_det_max_rel_error": error, "midline_folds": midline_fold_count(ends.out_dir)}
+    return {**area_numbers(ends), "growth_det_max_rel_error": error,
+            "bowl_depth_um": midline_fold(ends.mesh, ends.last_um)[0], "midline_folds": midline_fold_count(ends.out_dir)}
 
 
 def main(argv=None):
