@@ -4,7 +4,8 @@ Scene demos/tissuefolding_48h.toml: Exp48hr-noPeri_04.mesh (204 prisms, read in 
 DATA/tissuefolding/meshes, never copied) with the materials and drag of TissueFolding's
 morphogenesis_36h example, 3.5 %/h in-plane growth for 10 h. The stiff apical drag (16000 Pa·s/µm)
 holds the apical surface back: it grows less than F_g and the disc bends into a bowl about 4 µm
-deep. Numbers: apical_area_ratio (< growth_area_ratio = exp((r_x + r_y) t)) and bowl_depth_um.
+deep. Numbers: apical_area_ratio (< growth_area_ratio = exp((r_x + r_y) t)), bowl_depth_um and
+midline_folds (0).
 
 Run time here (bench/run_demos.py, shared 2-core machine): full 12 s, --small (4 h) 10 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
@@ -13,11 +14,11 @@ tissue_at_{0,5,10}.00h.png, indentation_at_*.png, strain_at_*.png, kymograph.png
 
 import sys
 
-from morphofold.demos import area_numbers, midline_fold, scene_demo_main
+from morphofold.demos import area_numbers, bowl_numbers, scene_demo_main
 
 
 def bowl(ends):
-    return {**area_numbers(ends), "bowl_depth_um": midline_fold(ends.mesh, ends.last_um)[0]}
+    return {**area_numbers(ends), **bowl_numbers(ends)}
 
 
 def main(argv=None):

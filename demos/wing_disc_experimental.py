@@ -17,13 +17,12 @@ summary.png.
 
 import sys
 
-from morphofold.demos import midline_fold, midline_fold_count, scene_demo_main
+from morphofold.demos import bowl_numbers, scene_demo_main
 
 
 def uneven_growth(ends):
     det = ends.last_cells["growth_det"]
-    return {"growth_det_max_over_min": float(det.max() / det.min()),
-            "bowl_depth_um": midline_fold(ends.mesh, ends.last_um)[0], "midline_folds": midline_fold_count(ends.out_dir)}
+    return {"growth_det_max_over_min": float(det.max() / det.min()), **bowl_numbers(ends)}
 
 
 def main(argv=None):

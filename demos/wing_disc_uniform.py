@@ -20,15 +20,14 @@ import sys
 
 import numpy as np
 
-from morphofold.demos import area_numbers, midline_fold, midline_fold_count, scene_demo_main
+from morphofold.demos import area_numbers, bowl_numbers, scene_demo_main
 
 
 def uniform_growth(ends):
     rx, ry, _ = ends.scenario["growth"][0]["rates_per_h"]
     det = ends.last_cells["growth_det"]
     error = float(np.abs(det / np.exp((rx + ry) * ends.hours) - 1.0).max())
-    return {**area_numbers(ends), "growth_det_max_rel_error": error,
-            "bowl_depth_um": midline_fold(ends.mesh, ends.last_um)[0], "midline_folds": midline_fold_count(ends.out_dir)}
+    return {**area_numbers(ends), "growth_det_max_rel_error": error, **bowl_numbers(ends)}
 
 
 def main(argv=None):

@@ -38,6 +38,7 @@ __all__ = [
     "RunEnds",
     "apical_area_um2",
     "area_numbers",
+    "bowl_numbers",
     "demo_options",
     "demos_dir",
     "draw_figure_pictures",
@@ -329,3 +330,10 @@ def area_numbers(ends: RunEnds) -> dict[str, float]:
     rx, ry, _ = ends.scenario["growth"][0]["rates_per_h"]
     return {"apical_area_ratio": apical_area_um2(ends.mesh, ends.last_um) / apical_area_um2(ends.mesh, ends.first_um),
             "growth_area_ratio": math.exp((rx + ry) * ends.hours)}
+
+
+def bowl_numbers(ends: RunEnds) -> dict[str, float]:
+    """A growing disc's shape at the end: the depth (µm) of the apical midline's deepest dip
+    (a bowl or a fold) and the number of folds detected at the midline."""
+    return {"bowl_depth_um": midline_fold(ends.mesh, ends.last_um)[0],
+            "midline_folds": float(midline_fold_count(ends.out_dir))}
