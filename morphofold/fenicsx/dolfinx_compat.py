@@ -17,6 +17,8 @@ later releases is wrapped here, with what was measured on this version:
   ``topology.connectivity(d, 0)`` (an AdjacencyList_int32; prism facets have 3 or 4 vertices),
   ``dolfinx.mesh.exterior_facet_indices(topology)`` and
   ``dolfinx.mesh.meshtags(mesh, dim, indices, values)`` with sorted int32 indices.
+- ``import dolfinx`` sets the interpreter's dlopen flags to RTLD_GLOBAL for good, which broke
+  pyvista/VTK in the same process (see below): import DOLFINx through this module first.
 - ``FunctionSpace(mesh, element)`` (0.6+ renamed to ``functionspace``) and
   ``mesh.geometry.input_global_indices`` / ``mesh.topology.original_cell_index`` for the
   input node and cell indices.
@@ -24,14 +26,35 @@ later releases is wrapped here, with what was measured on this version:
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
-import dolfinx
-import dolfinx.cpp
-import dolfinx.fem
-import dolfinx.mesh
-import ufl
-from mpi4py import MPI
+# DOLFINx 0.5's __init__ sets the interpreter's dlopen flags to RTLD_NOW | RTLD_GLOBAL for good
+# (its restoring line is commented out), so its C++ libraries (and every extension loaded after
+# it) export their symbols to all others. VTK's wheels (pyvista) are built with the old C++
+# string ABI; their std::regex template instances then bound to DOLFINx's new-ABI ones and the
+# first scalar bar rendered after a DOLFINx import aborted with std::bad_alloc. Restoring the
+# flags afterwards is not enough (DOLFINx's own libraries are already global), so DOLFINx is
+# imported with that call made a no-op: its libraries load RTLD_LOCAL. The flag was there for
+# OpenMPI's plugins, which need libmpi's symbols global: mpi4py, imported first, loads libmpi
+# that way itself. Measured: assembly, MUMPS and pyvista rendering in one process, serial and
+# on 2 ranks (tests/fenicsx/test_dolfinx_compat.py).
+from mpi4py import MPI  # first: it opens libmpi with RTLD_GLOBAL for OpenMPI's plugins
+
+_dlopen_flags = sys.getdlopenflags()
+_set_dlopen_flags = sys.setdlopenflags
+sys.setdlopenflags = lambda flags: None  # keep DOLFINx's __init__ from making its libraries global
+try:
+    import dolfinx
+    import dolfinx.cpp
+    import dolfinx.fem
+    import dolfinx.fem.petsc
+    import dolfinx.mesh
+    import ufl
+finally:
+    sys.setdlopenflags = _set_dlopen_flags
+    sys.setdlopenflags(_dlopen_flags)
 
 __all__ = [
     "DOLFINX_VERSION",

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-dolfinx = pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+from morphofold.fenicsx import dolfinx_compat as compat  # first: it keeps the interpreter's dlopen flags
+import dolfinx  # noqa: E402
 
 import ufl  # noqa: E402
 
@@ -50,3 +51,27 @@ def test_vector_p1_space_has_three_dofs_per_node(disc):
     mesh = compat.create_prism_mesh(disc.positions_um, disc.elements)
     V = compat.vector_p1_space(mesh)
     assert V.dofmap.index_map.size_local * V.dofmap.index_map_bs == disc.num_dofs
+
+
+def test_importing_dolfinx_through_compat_keeps_dlopen_flags_and_pyvista_renders():
+    """DOLFINx 0.5 leaves RTLD_GLOBAL set; without the compat module's restore, VTK's first
+    scalar bar after a DOLFINx import aborted the process (std::bad_alloc in std::regex). In a
+    subprocess, since the failure is an abort."""
+    import subprocess
+    import sys
+
+    code = """
+import sys
+before = sys.getdlopenflags()
+from morphofold.fenicsx import dolfinx_compat
+assert sys.getdlopenflags() == before, (before, sys.getdlopenflags())
+from morphofold.plot.views3d import TissueRenderer  # noqa: F401  (sets up off-screen VTK)
+import pyvista as pv
+p = pv.Plotter(off_screen=True, window_size=(120, 90))
+p.add_mesh(pv.Sphere(), scalars=pv.Sphere().points[:, 2], show_scalar_bar=True)
+img = p.screenshot(return_img=True)
+print("rendered", img.shape[0], img.shape[1], float(img.std()) > 1.0)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "rendered 90 120 True"

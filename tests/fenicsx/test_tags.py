@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-dolfinx = pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+from morphofold.fenicsx import dolfinx_compat as compat  # first: it keeps the interpreter's dlopen flags
+import dolfinx  # noqa: E402
 
 from morphofold.fenicsx import dolfinx_compat as compat  # noqa: E402
 from morphofold.fenicsx.tags import FacetMarker, tagged_prism_mesh  # noqa: E402
