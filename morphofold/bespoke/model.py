@@ -15,14 +15,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from morphofold.growth.base import GrowthContext, GrowthSource
-from morphofold.growth.pinning import PINNED_REL_POSITIONS_KEY
+from morphofold.growth.base import GrowthSource
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
 from morphofold.bespoke.elasticity import ElasticModel, ElementFields
-from morphofold.physics.growth_kinematics import growth_increment, rigid_rotation_angle_z
 from morphofold.bespoke.neohookean import lame_parameters
-from morphofold.physics.prism import shape_function_gradients_np
+from morphofold.physics.tissue_growth import TissueGrowth
 from morphofold.bespoke.assembly import ReducedAssembler
 from morphofold.constraints import DofConstraints, ReducedDofs, standard_constraints
 from morphofold.bespoke.newton import Evaluation, NewtonOptions, NewtonResult, newton_solve
@@ -128,7 +126,9 @@ class TissueModel:
         self.constraints = constraints if constraints is not None else standard_constraints(mesh)
         self.reduced = self.constraints.reduce()
         self.assembler = ReducedAssembler(mesh.elements, self.reduced)
-        self.growth_sources: tuple[GrowthSource, ...] = tuple(growth_sources)
+        # growth (eq. 15-19) and the centre kinematics it needs: shared with the FEniCSx engine
+        self.growth = TissueGrowth(mesh, growth_sources)
+        self.growth_sources: tuple[GrowthSource, ...] = self.growth.growth_sources
         self.state_updaters: tuple[StateUpdater, ...] = tuple(state_updaters)
         self.contact = None
         self._reduced_cache: tuple[bytes, ReducedDofs, ReducedAssembler] | None = None
@@ -138,47 +138,19 @@ class TissueModel:
             if contact.adhesion or contact.collapse:
                 self.state_updaters = self.state_updaters + (self.contact,)
         self.applied_forces_pn = None if applied_forces_pn is None else np.asarray(applied_forces_pn, float)
-        # shape-function gradients at the element centre (xi = eta = 1/3, zeta = 0), for the
-        # element's rigid rotation (eq. 16-19)
-        centre = shape_function_gradients_np(np.array([[1 / 3, 1 / 3, 0.0]]))[0]  # (6, 3)
-        X = mesh.positions_um[mesh.elements]  # (E, 6, 3)
-        J = np.einsum("ai,eaj->eji", centre, X)
-        self._centre_grad = np.einsum("ai,eij->eaj", centre, np.linalg.inv(J))  # (E, 6, 3)
-
     # --- per-step pieces ---------------------------------------------------------------------
     def deformation_gradient_at_centres(self, positions_um: np.ndarray) -> np.ndarray:
         """Total F = dx/dX at each element centre, (E, 3, 3)."""
-        return np.einsum("eai,eaj->eij", positions_um[self.mesh.elements], self._centre_grad)
+        return self.growth.deformation_gradient_at_centres(positions_um)
 
     def element_centres_relative(self, positions_um: np.ndarray) -> np.ndarray:
         """(E, 2) element centres relative to the current xy bounding box of the tissue."""
-        lo = positions_um[:, :2].min(axis=0)
-        span = np.maximum(positions_um[:, :2].max(axis=0) - lo, 1e-300)
-        centres = positions_um[self.mesh.elements].mean(axis=1)[:, :2]
-        return (centres - lo) / span
+        return self.growth.element_centres_relative(positions_um)
 
     def grown(self, positions_um: np.ndarray, growth_gradients: np.ndarray, t0_s: float, t1_s: float,
               extras=None) -> np.ndarray:
-        """Fg after growing over [t0, t1] from the configuration at t0 (eq. 15-19).
-
-        ``extras`` (TissueState.extras) supplies pinned relative positions to grid maps."""
-        if not self.growth_sources:
-            return growth_gradients
-        pinned = None if extras is None else extras.get(PINNED_REL_POSITIONS_KEY)
-        ctx = GrowthContext(t0_s, t1_s, self.mesh.num_elements, self.element_centres_relative(positions_um),
-                            element_centres_um=positions_um[self.mesh.elements].mean(axis=1),
-                            pinned_centres_rel=pinned)
-        theta_z = None
-        fg = growth_gradients
-        for source in self.growth_sources:
-            planar = source.growth(ctx)
-            if planar is None:
-                continue
-            if theta_z is None:
-                theta_z = rigid_rotation_angle_z(self.deformation_gradient_at_centres(positions_um))
-            inc = growth_increment(planar.rates_per_s, planar.orientation_rad, planar.duration_s, theta_z)
-            fg = inc @ fg
-        return fg
+        """Fg after growing over [t0, t1] from the configuration at t0 (eq. 15-19; ``TissueGrowth``)."""
+        return self.growth.grown(positions_um, growth_gradients, t0_s, t1_s, extras)
 
     def drag_coefficients(self, positions_um: np.ndarray) -> np.ndarray:
         """Nodal drag coefficients c_i (Pa s µm) at the given (previous-step) positions."""
