@@ -13,6 +13,11 @@ later releases is wrapped here, with what was measured on this version:
 - ``dolfinx.io.gmshio.model_to_mesh`` does not know gmsh's element type 6 (prism); gmsh nodes
   and cells are read by the caller and passed here as arrays (gmsh's extruded prisms already
   have DOLFINx's vertex order: basal triangle 0-2, apical triangle 3-5).
+- FFCx 0.5 takes a custom cell quadrature rule through the integral metadata
+  (``quadrature_rule="custom"`` with ``quadrature_points``/``quadrature_weights`` in the
+  reference prism's coordinates, z in [0, 1]); it refuses exterior-facet integrals on prisms
+  ("Cell type prism not supported for integral type exterior_facet").
+- ``dolfinx.fem.Expression(expr, points).eval(cells)`` returns (cells, points * value size).
 - ``FunctionSpace(mesh, element)`` (0.6+ renamed to ``functionspace``) and
   ``mesh.geometry.input_global_indices`` / ``mesh.topology.original_cell_index`` for the
   input node and cell indices.
@@ -25,9 +30,11 @@ import numpy as np
 import dolfinx
 import dolfinx.cpp
 import dolfinx.fem
+import dolfinx.fem.petsc
 import dolfinx.mesh
 import ufl
 from mpi4py import MPI
+from petsc4py import PETSc
 
 __all__ = [
     "DOLFINX_VERSION",
@@ -37,6 +44,20 @@ __all__ = [
     "input_node_indices",
     "original_cell_indices",
     "check_version",
+    "cell_dg0_space",
+    "cell_dofs",
+    "geometry_cell_nodes",
+    "owned_size",
+    "global_block_indices",
+    "reference_positions",
+    "quadrature_measure",
+    "compile_form",
+    "compile_expression",
+    "create_matrix",
+    "create_vector",
+    "assemble_matrix_into",
+    "assemble_vector_into",
+    "scatter_forward",
 ]
 
 DOLFINX_VERSION = dolfinx.__version__
@@ -91,3 +112,93 @@ def input_node_indices(mesh: dolfinx.mesh.Mesh) -> np.ndarray:
 def original_cell_indices(mesh: dolfinx.mesh.Mesh) -> np.ndarray:
     """(local cells,) int64: each local cell's index in the input cell array."""
     return np.asarray(mesh.topology.original_cell_index, dtype=np.int64)
+
+
+def cell_dg0_space(mesh: dolfinx.mesh.Mesh, shape: tuple[int, ...] = ()) -> dolfinx.fem.FunctionSpace:
+    """One value (scalar, or a tensor of ``shape``, row-major components) per cell."""
+    if shape:
+        element = ufl.TensorElement("DG", mesh.ufl_cell(), 0, shape=shape)
+    else:
+        element = ufl.FiniteElement("DG", mesh.ufl_cell(), 0)
+    return dolfinx.fem.FunctionSpace(mesh, element)
+
+
+def cell_dofs(space: dolfinx.fem.FunctionSpace) -> np.ndarray:
+    """(local cells, dofs per cell) int64 block-DOF indices of every local cell."""
+    dofmap = space.dofmap.list
+    num_cells = space.mesh.topology.index_map(space.mesh.topology.dim).size_local
+    return np.asarray(dofmap.array, dtype=np.int64).reshape(-1, dofmap.links(0).size)[:num_cells]
+
+
+def geometry_cell_nodes(mesh: dolfinx.mesh.Mesh) -> np.ndarray:
+    """(local cells, 6) int64 local geometry node indices of every local cell."""
+    dofmap = mesh.geometry.dofmap
+    num_cells = mesh.topology.index_map(mesh.topology.dim).size_local
+    return np.asarray(dofmap.array, dtype=np.int64).reshape(-1, dofmap.links(0).size)[:num_cells]
+
+
+def reference_positions(mesh: dolfinx.mesh.Mesh) -> np.ndarray:
+    """(local geometry nodes, 3) reference node positions (µm)."""
+    return np.asarray(mesh.geometry.x[:, :3])
+
+
+def owned_size(space: dolfinx.fem.FunctionSpace) -> int:
+    """Number of blocks (nodes, for P1) this rank owns."""
+    return int(space.dofmap.index_map.size_local)
+
+
+def global_block_indices(space: dolfinx.fem.FunctionSpace) -> np.ndarray:
+    """(owned + ghost blocks,) int64 global block index of every local block."""
+    im = space.dofmap.index_map
+    return np.asarray(im.local_to_global(np.arange(im.size_local + im.num_ghosts, dtype=np.int32)), dtype=np.int64)
+
+
+def quadrature_measure(mesh: dolfinx.mesh.Mesh, points: np.ndarray, weights: np.ndarray) -> ufl.Measure:
+    """The cell measure with a given quadrature rule (points in DOLFINx's reference prism,
+    (x, y) in the unit triangle, z in [0, 1]; weights summing to its volume 1/2)."""
+    import logging
+
+    # UFL hashes metadata with str(); for the arrays of a custom rule it warns that this may
+    # not be safe (it is: the rule's arrays only need to tell rules apart). Silence that one.
+    logging.getLogger("UFL").setLevel(logging.ERROR)
+    metadata = {"quadrature_rule": "custom", "quadrature_points": np.asarray(points, float),
+                "quadrature_weights": np.asarray(weights, float), "quadrature_degree": 2}
+    return ufl.dx(domain=mesh, metadata=metadata)
+
+
+def compile_form(form):
+    """A compiled (JIT) DOLFINx form of a UFL form."""
+    return dolfinx.fem.form(form)
+
+
+def compile_expression(expr, points: np.ndarray):
+    """A compiled expression evaluated at reference points; call ``.eval(cells)``."""
+    return dolfinx.fem.Expression(expr, np.asarray(points, float))
+
+
+def create_matrix(form) -> PETSc.Mat:
+    return dolfinx.fem.petsc.create_matrix(form)
+
+
+def create_vector(form) -> PETSc.Vec:
+    return dolfinx.fem.petsc.create_vector(form)
+
+
+def assemble_matrix_into(A: PETSc.Mat, form) -> None:
+    """A = the assembled bilinear form (no boundary conditions), finalised."""
+    A.zeroEntries()
+    dolfinx.fem.petsc.assemble_matrix(A, form)
+    A.assemble()
+
+
+def assemble_vector_into(b: PETSc.Vec, form) -> None:
+    """b = the assembled linear form, ghost contributions summed onto their owners."""
+    with b.localForm() as local:
+        local.set(0.0)
+    dolfinx.fem.petsc.assemble_vector(b, form)
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+
+def scatter_forward(function: dolfinx.fem.Function) -> None:
+    """Copy owned values of a Function to the ghost copies on other ranks."""
+    function.x.scatter_forward()

@@ -1,0 +1,376 @@
+"""The FEniCSx engine: a drop-in for ``morphofold.bespoke.model.TissueModel`` in the time loop.
+
+One backward-Euler sub-step (spec sections 2.1-2.3) solves, in the reduced unknowns x_r of the
+constraints (x = P x_r + x_fixed, eq. 27-30),
+
+    g_r(x_r) = Pᵀ [ g_elast(x; Fg) + c/dt (x - x_{n-1}) - f_applied ] = 0,
+    K_r      = Pᵀ [ K_elast + c/dt I ] P                                   (MatPtAP)
+
+with g_elast, K_elast from the UFL forms of ``morphofold.fenicsx.forms`` (eq. 4, 7-13) and the
+nodal drag coefficients c of eq. (14) from the apical/basal triangles at x_{n-1}
+(``morphofold.physics.drag``, the bespoke engine's code). PETSc SNES (newtonls, basic line
+search, MUMPS LU by default) solves it; the convergence test and the damping of an update that
+inverts an element are those of ``morphofold.bespoke.newton`` (same NewtonOptions, same
+max-norms of the reduced residual and update), so both engines stop at the same iterate.
+Growth, the state updaters and all state arrays are NumPy in the input mesh's order
+(``morphofold.physics.tissue_growth``), identical on every rank.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import dolfinx.fem
+
+from morphofold.bespoke.neohookean import lame_parameters
+from morphofold.bespoke.newton import NewtonOptions, _update_converged
+from morphofold.constraints import DofConstraints, ReducedDofs, standard_constraints
+from morphofold.fenicsx import dolfinx_compat as compat
+from morphofold.fenicsx.dofs import DofLayout, ReducedLayout
+from morphofold.fenicsx.forms import QUADRATURE_POINTS, QUADRATURE_WEIGHTS, grown_neo_hookean_forms
+from morphofold.mesh.prism_mesh import PrismMesh
+from morphofold.physics.drag import nodal_drag_coefficients
+from morphofold.physics.prism import shape_function_gradients_np
+from morphofold.physics.tissue_growth import TissueGrowth
+from morphofold.state import StateUpdater
+
+__all__ = ["FenicsxEngine", "SnesResult", "DEFAULT_PETSC_OPTIONS"]
+
+#: what SNES and its linear solver do unless the scenario's [solver] petsc_options say otherwise
+DEFAULT_PETSC_OPTIONS = {
+    "snes_type": "newtonls",
+    "snes_linesearch_type": "basic",
+    "ksp_type": "preonly",
+    "pc_type": "lu",
+    "pc_factor_mat_solver_type": "mumps",
+}
+
+_prefix_counter = itertools.count()
+
+
+@dataclass(frozen=True)
+class SnesResult:
+    """The outcome of one sub-step (``morphofold.engine.SubstepResult``)."""
+
+    converged: bool
+    iterations: int  # linear solves performed
+    positions_flat: np.ndarray  # (3 N,) µm, input order: the solution when converged, else the last iterate
+    residual_norms: list[float]  # max-norm of the reduced residual (pN) before each solve and at the end
+    update_norms: list[float]  # max-norm of each update, µm
+    reason: str = ""
+    bad_elements: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    timings_s: dict = field(default_factory=dict)  # assembly / factorization+solve ("solve")
+    damped_updates: int = 0
+    snes_reason: int = 0  # PETSc's SNESConvergedReason
+
+
+class FenicsxEngine:
+    """Everything constant during a run, on a DOLFINx mesh (``morphofold.engine.Engine``).
+
+    Parameters (as ``TissueModel``)
+    ----------
+    mesh: the prism mesh (input order is kept for every state array).
+    youngs_modulus_pa, poisson_ratio: (E,) or scalars.
+    apical_viscosity_pa_s_per_um, basal_viscosity_pa_s_per_um: (E,) or scalars (eq. 14).
+    constraints: DofConstraints (default ``standard_constraints(mesh)``).
+    growth_sources, state_updaters: as ``TissueModel``.
+    applied_forces_pn: optional constant nodal forces (N, 3) in pN.
+    petsc_options: PETSc options (without prefix) over ``DEFAULT_PETSC_OPTIONS``.
+    comm: the MPI communicator to distribute the mesh over.
+    """
+
+    def __init__(self, mesh: PrismMesh, *, youngs_modulus_pa, poisson_ratio, apical_viscosity_pa_s_per_um=0.0,
+                 basal_viscosity_pa_s_per_um=0.0, constraints: DofConstraints | None = None, growth_sources=(),
+                 applied_forces_pn: np.ndarray | None = None, state_updaters=(), petsc_options: dict | None = None,
+                 comm: MPI.Comm = MPI.COMM_WORLD):
+        E = mesh.num_elements
+        self.mesh = mesh
+        self.youngs_modulus_pa = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (E,)).copy()
+        self.poisson_ratio = np.broadcast_to(np.asarray(poisson_ratio, float), (E,)).copy()
+        if np.any(self.youngs_modulus_pa <= 0):
+            raise ValueError("Young's modulus must be > 0 Pa for every element")
+        if np.any((self.poisson_ratio <= -1) | (self.poisson_ratio >= 0.5)):
+            raise ValueError("Poisson ratio must be in (-1, 0.5) for every element")
+        self.apical_viscosity = np.broadcast_to(np.asarray(apical_viscosity_pa_s_per_um, float), (E,)).copy()
+        self.basal_viscosity = np.broadcast_to(np.asarray(basal_viscosity_pa_s_per_um, float), (E,)).copy()
+        self.growth = TissueGrowth(mesh, growth_sources)
+        self.growth_sources = self.growth.growth_sources
+        self.state_updaters: tuple[StateUpdater, ...] = tuple(state_updaters)
+        self.contact = None  # packing, adhesion and collapse are not on this engine yet
+        self.applied_forces_pn = None if applied_forces_pn is None else np.asarray(applied_forces_pn, float)
+        self.constraints = constraints if constraints is not None else standard_constraints(mesh)
+        self.reduced: ReducedDofs = self.constraints.reduce()
+        self._elastic_fields = None
+
+        # --- DOLFINx mesh, spaces, per-cell data --------------------------------------------
+        self.comm = comm
+        self.dolfinx_mesh = compat.create_prism_mesh(mesh.positions_um, mesh.elements, comm)
+        V = compat.vector_p1_space(self.dolfinx_mesh)
+        self.u = dolfinx.fem.Function(V)  # displacement x - X, µm
+        self._growth_fn = dolfinx.fem.Function(compat.cell_dg0_space(self.dolfinx_mesh, (3, 3)))
+        mu_fn = dolfinx.fem.Function(compat.cell_dg0_space(self.dolfinx_mesh))
+        lam_fn = dolfinx.fem.Function(compat.cell_dg0_space(self.dolfinx_mesh))
+        #: (local cells,) input element of each local DOLFINx cell
+        self.local_cells = compat.original_cell_indices(self.dolfinx_mesh)[: compat.cell_dofs(mu_fn.function_space).shape[0]]
+        self._tensor_dofs = compat.cell_dofs(self._growth_fn.function_space)[:, 0]  # (cells,) DG0 block
+        scalar_dofs = compat.cell_dofs(mu_fn.function_space)[:, 0]
+        mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)
+        mu_fn.x.array[scalar_dofs] = mu[self.local_cells]
+        lam_fn.x.array[scalar_dofs] = lam[self.local_cells]
+        self.forms = grown_neo_hookean_forms(self.u, self._growth_fn, mu_fn, lam_fn)
+        self._cells_i32 = np.arange(self.local_cells.size, dtype=np.int32)
+        self._vol_q, self._dN_dX = _reference_quadrature(compat.reference_positions(self.dolfinx_mesh)[
+            compat.geometry_cell_nodes(self.dolfinx_mesh)])
+
+        # --- DOF maps, prolongation, PETSc objects --------------------------------------------
+        self.layout = DofLayout(V, mesh.num_nodes)
+        self._reduced_layout = ReducedLayout.build(self.layout, self.reduced, mesh.positions_um)
+        self._g_full = compat.create_vector(self.forms.residual)
+        self._K_full = compat.create_matrix(self.forms.jacobian)
+        self._diag = self._K_full.createVecLeft()
+        self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **{k: str(v) for k, v in (petsc_options or {}).items()}}
+        self._prefix = f"morphofold_fenicsx_{next(_prefix_counter)}_"
+        opts = PETSc.Options()
+        for k, v in self.petsc_options.items():
+            opts[self._prefix + k] = v
+        self._snes_for: tuple[ReducedLayout, PETSc.SNES, PETSc.Mat, PETSc.Vec] | None = None
+
+    # --- engine-neutral pieces (NumPy, input order) -------------------------------------------
+    def deformation_gradient_at_centres(self, positions_um: np.ndarray) -> np.ndarray:
+        return self.growth.deformation_gradient_at_centres(positions_um)
+
+    def element_centres_relative(self, positions_um: np.ndarray) -> np.ndarray:
+        return self.growth.element_centres_relative(positions_um)
+
+    def grown(self, positions_um, growth_gradients, t0_s: float, t1_s: float, extras=None) -> np.ndarray:
+        """Fg after growing over [t0, t1] (eq. 15-19): the same code as the bespoke engine."""
+        return self.growth.grown(positions_um, growth_gradients, t0_s, t1_s, extras)
+
+    def drag_coefficients(self, positions_um: np.ndarray) -> np.ndarray:
+        """Nodal drag coefficients c_i (Pa s µm) at the given (previous-step) positions (eq. 14)."""
+        return nodal_drag_coefficients(positions_um, self.mesh.elements, self.mesh.element_has_exposed_apical_face,
+                                       self.mesh.element_has_exposed_basal_face, self.apical_viscosity,
+                                       self.basal_viscosity)
+
+    def fields(self, positions_um, growth_gradients):
+        """Per-element stress and strain (the bespoke kernels on the same 6-point rule)."""
+        if self._elastic_fields is None:
+            from morphofold.bespoke.elasticity import ElasticModel
+
+            self._elastic_fields = ElasticModel(self.mesh.positions_um, self.mesh.elements,
+                                                *lame_parameters(self.youngs_modulus_pa, self.poisson_ratio))
+        return self._elastic_fields.fields(positions_um, growth_gradients)
+
+    # --- one sub-step ----------------------------------------------------------------------------
+    def set_growth_gradients(self, growth_gradients: np.ndarray) -> None:
+        self._growth_fn.x.array.reshape(-1, 9)[self._tensor_dofs] = np.asarray(growth_gradients)[self.local_cells].reshape(-1, 9)
+        compat.scatter_forward(self._growth_fn)
+
+    def _solver(self, reduced_layout: ReducedLayout):
+        if self._snes_for is None or self._snes_for[0] is not reduced_layout:
+            compat.assemble_matrix_into(self._K_full, self.forms.jacobian)
+            K_r = self._K_full.PtAP(reduced_layout.prolongation)
+            g_r = reduced_layout.create_reduced_vector()
+            snes = PETSc.SNES().create(self.comm)
+            snes.setOptionsPrefix(self._prefix)
+            snes.setFromOptions()
+            self._snes_for = (reduced_layout, snes, K_r, g_r)
+        return self._snes_for
+
+    def solve_substep(self, previous_positions_um, growth_gradients, dt_s: float, extras: dict | None, *,
+                      linear_solver=None, options: NewtonOptions = NewtonOptions()) -> tuple[SnesResult, dict]:
+        """One backward-Euler sub-step solved by SNES from x_{n-1} (``morphofold.engine.Engine``).
+        ``linear_solver`` is ignored: the linear solver is PETSc's (``petsc_options``)."""
+        x_prev = np.asarray(previous_positions_um, float).reshape(-1)
+        self.set_growth_gradients(growth_gradients)
+        rl = self._reduced_layout
+        step = _SubstepSolve(self, rl, x_prev, float(dt_s), options)
+        return step.run(), {}
+
+    def evaluate_full(self, positions_flat: np.ndarray) -> np.ndarray:
+        """(3 N,) elastic nodal forces g_elast(x) in input order (pN), for checks."""
+        self._set_positions_owned(self.layout.owned(positions_flat) - self.layout.owned(self.mesh.positions_um))
+        compat.assemble_vector_into(self._g_full, self.forms.residual)
+        return self.layout.gather_full(self._g_full.array[: self.layout.owned_input_dofs.size].copy())
+
+    def _set_positions_owned(self, u_owned: np.ndarray) -> None:
+        n = u_owned.size
+        self.u.x.array[:n] = u_owned
+        compat.scatter_forward(self.u)
+
+    def min_det_fe_local(self) -> np.ndarray:
+        """(local cells,) smallest det Fe over the 6 quadrature points at the current u."""
+        return self.forms.det_fe.eval(self._cells_i32).reshape(self._cells_i32.size, -1).min(axis=1)
+
+    def element_force_scale(self) -> float:
+        """The largest elastic nodal force of any element (pN) at the current u, as the
+        bespoke engine's ``Evaluation.force_scale``: sum_q V_q dPsi/dF grad_X N_a."""
+        P = self.forms.reference_stress.eval(self._cells_i32).reshape(self._cells_i32.size, 6, 3, 3)
+        g = np.einsum("eq,eqiK,eqaK->eai", self._vol_q, P, self._dN_dX)  # (cells, 6, 3)
+        return float(self.comm.allreduce(float(np.max(np.abs(g), initial=0.0)), op=MPI.MAX))
+
+
+def _reference_quadrature(X_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-cell quadrature volumes (cells, 6) µm³ and dN_a/dX (cells, 6, 6, 3) of the 6-point rule
+    for cells with vertex positions (cells, 6, 3) (morphofold.physics.prism, DOLFINx's vertex order)."""
+    from morphofold.physics.prism import GAUSS_POINTS, GAUSS_WEIGHTS
+
+    dN = shape_function_gradients_np(GAUSS_POINTS)  # (Q, 6, 3) d/d(xi, eta, zeta)
+    J = np.einsum("qai,eaj->eqji", dN, X_cells)  # (cells, Q, 3, 3)
+    dN_dX = np.einsum("qai,eqij->eqaj", dN, np.linalg.inv(J))  # (cells, Q, 6, 3)
+    return np.linalg.det(J) * GAUSS_WEIGHTS, dN_dX
+
+
+class _SubstepSolve:
+    """SNES callbacks of one sub-step: residual, Jacobian, damping pre-check, convergence test."""
+
+    def __init__(self, engine: FenicsxEngine, rl: ReducedLayout, x_prev_flat: np.ndarray, dt_s: float,
+                 options: NewtonOptions):
+        self.engine, self.rl, self.options = engine, rl, options
+        layout = engine.layout
+        c = engine.drag_coefficients(x_prev_flat.reshape(-1, 3))  # (N,) Pa s µm at x_{n-1}
+        self.drag_owned = np.repeat(c, 3)[layout.owned_input_dofs] / dt_s  # (owned DOFs,) Pa µm
+        X_owned = layout.owned(engine.mesh.positions_um)
+        self.u_prev_owned = layout.owned(x_prev_flat) - X_owned
+        self.f_owned = None if engine.applied_forces_pn is None else layout.owned(engine.applied_forces_pn)
+        self.x_prev_flat = x_prev_flat
+        self.timing = {"assembly": 0.0, "solve": 0.0}
+        self.residual_norms: list[float] = []
+        self.update_norms: list[float] = []
+        self.r0 = None
+        self.damped = 0
+        self.last_damped = False
+        self.failure = ""
+        self.bad_local = np.zeros(0, np.int64)
+        self.last_x: np.ndarray | None = None
+        self.u_full = rl.prolongation.createVecLeft()
+
+    # positions: u = P x_r + (x_fixed - X)
+    def _set_u(self, x_r: PETSc.Vec) -> None:
+        self.rl.prolongation.mult(x_r, self.u_full)
+        self.engine._set_positions_owned(self.u_full.array + self.rl.fixed_offset_um)
+
+    def _bad_cells(self) -> np.ndarray:
+        return np.flatnonzero(~(self.engine.min_det_fe_local() > 0))  # catches NaN too
+
+    def residual(self, snes, x_r, g_r):
+        t = time.perf_counter()
+        e = self.engine
+        self._set_u(x_r)
+        compat.assemble_vector_into(e._g_full, e.forms.residual)
+        n = self.u_full.getLocalSize()
+        g = e._g_full.array[:n]
+        g += self.drag_owned * (e.u.x.array[:n] - self.u_prev_owned)  # eq. 14, backward Euler
+        if self.f_owned is not None:
+            g -= self.f_owned
+        self.rl.prolongation.multTranspose(e._g_full, g_r)  # g_r = Pᵀ g
+        self.bad_local = self._bad_cells()
+        if self.r0 is None:
+            self.force_scale = e.element_force_scale()
+        self.timing["assembly"] += time.perf_counter() - t
+
+    def jacobian(self, snes, x_r, K_r, _pc):
+        t = time.perf_counter()
+        e = self.engine
+        self._set_u(x_r)
+        compat.assemble_matrix_into(e._K_full, e.forms.jacobian)
+        n = self.u_full.getLocalSize()
+        e._diag.array[:n] = self.drag_owned
+        e._K_full.setDiagonal(e._diag, addv=PETSc.InsertMode.ADD_VALUES)  # c/dt I of eq. 14
+        e._K_full.PtAP(self.rl.prolongation, result=K_r)  # K_r = Pᵀ K P
+        self.timing["assembly"] += time.perf_counter() - t
+
+    def precheck(self, x_r, y, *args):
+        """Halve an update that inverts an element (det Fe <= 0), as ``bespoke.newton``; SNES
+        steps x <- x - y."""
+        trial = x_r.duplicate()
+        self.last_damped = False
+        if self.options.inversion_backtracks <= 0:
+            return
+        trial.waxpy(-1.0, y, x_r)
+        self._set_u(trial)
+        if not self._any_bad():
+            return
+        for _ in range(self.options.inversion_backtracks):
+            y.scale(0.5)
+            trial.waxpy(-1.0, y, x_r)
+            self._set_u(trial)
+            if not self._any_bad():
+                self.damped += 1
+                self.last_damped = True
+                return
+        self.failure = (f"inverted element(s) (det Fe <= 0) after {len(self.update_norms) + 1} Newton iteration(s), "
+                        f"the update halved {self.options.inversion_backtracks} times")
+
+    def _any_bad(self) -> bool:
+        return bool(self.engine.comm.allreduce(self._bad_cells().size, op=MPI.SUM))
+
+    def converged(self, snes, it, norms):
+        R = PETSc.SNES.ConvergedReason
+        o = self.options
+        x = snes.getSolution()
+        if it > 0 and self.last_x is not None:
+            local = float(np.max(np.abs(x.array - self.last_x), initial=0.0))
+            self.update_norms.append(self.engine.comm.allreduce(local, op=MPI.MAX))
+        self.last_x = x.array.copy()
+        bad = self.engine.comm.allreduce(self.bad_local.size, op=MPI.SUM)
+        if self.failure or bad:
+            if not self.failure:
+                self.failure = f"inverted element(s) (det Fe <= 0) after {it} Newton iteration(s)"
+            return R.DIVERGED_FUNCTION_DOMAIN
+        rnorm = snes.getFunction()[0].norm(PETSc.NormType.NORM_INFINITY)
+        if not np.isfinite(rnorm):
+            self.failure = "non-finite residual (NaN/inf)"
+            return R.DIVERGED_FNORM_NAN
+        self.residual_norms.append(float(rnorm))
+        if self.r0 is None:
+            self.r0 = max(rnorm, self.force_scale)
+        small = rnorm <= max(o.residual_atol, o.residual_rtol * self.r0)
+        if not small and it >= 2 and not self.last_damped:  # the residual's round-off floor (bespoke.newton)
+            small = self.update_norms[-1] <= 1e-3 * o.update_tolerance_um and rnorm > 0.5 * self.residual_norms[-2]
+        if (it == 0 and rnorm <= o.residual_atol) or (
+                it > 0 and small and _update_converged(self.update_norms, o, self.last_damped)):
+            return R.CONVERGED_FNORM_ABS
+        if it >= o.max_iterations:
+            self.failure = (f"no convergence in {o.max_iterations} Newton iterations "
+                            f"(last |dx| = {self.update_norms[-1]:.3g} µm, |g| = {rnorm:.3g} pN)")
+            return R.DIVERGED_MAX_IT
+        return R.ITERATING
+
+    def run(self) -> SnesResult:
+        e, rl = self.engine, self.rl
+        _, snes, K_r, g_r = e._solver(rl)
+        snes.setFunction(self.residual, g_r)
+        snes.setJacobian(self.jacobian, K_r)
+        snes.setConvergenceTest(self.converged)
+        snes.setLineSearchPreCheck(self.precheck)
+        snes.setTolerances(max_it=self.options.max_iterations + 1)
+        x_r = rl.create_reduced_vector()
+        rl.set_reduced_from_positions(x_r, self.x_prev_flat)  # x0 = x_{n-1} with the constraints enforced
+        t = time.perf_counter()
+        error = ""
+        try:
+            snes.solve(None, x_r)
+        except PETSc.Error as exc:  # e.g. a singular factorization: a failed step
+            error = f"PETSc failed: {exc}"
+        total = time.perf_counter() - t
+        self.timing["solve"] = max(total - self.timing["assembly"], 0.0)
+        reason = snes.getConvergedReason()
+        converged = reason > 0 and not error and not self.failure
+        bad = np.zeros(0, np.int64)
+        if not converged:
+            bad = np.unique(np.concatenate(e.comm.allgather(e.local_cells[self.bad_local]))).astype(np.int64)
+            if not (self.failure or error):
+                self.failure = f"SNES diverged (reason {reason})"
+        positions = rl.positions_from_reduced(x_r)
+        if not converged and not np.all(np.isfinite(positions)):
+            positions = rl.reduced.enforce(self.x_prev_flat)  # never hand back NaN
+        return SnesResult(bool(converged), int(snes.getIterationNumber()), positions, self.residual_norms,
+                          self.update_norms, "" if converged else (self.failure or error), bad, dict(self.timing),
+                          self.damped, int(reason))
