@@ -967,6 +967,20 @@ class SolverSettings(_Model):
             "sub-step counts as failed and the time step is halved (0: never damp)."
         ),
     )
+    engine: Literal["bespoke", "fenicsx"] = Field(
+        default="bespoke",
+        description=(
+            "Which engine solves each step: 'bespoke' (JAX kernels, SciPy solvers) or 'fenicsx' "
+            "(UFL forms, PETSc SNES; no contact yet)."
+        ),
+    )
+    petsc_options: dict[str, Union[str, int, float, bool]] = Field(
+        default_factory=dict,
+        description=(
+            "PETSc options for engine = 'fenicsx' without the leading '-', e.g. "
+            "{ksp_type = \"preonly\", pc_type = \"cholesky\"} (default: newtonls, basic line search, MUMPS LU)."
+        ),
+    )
 
 
 class OutputSettings(_Model):

@@ -23,6 +23,7 @@ from morphofold.mesh.explicit_layers import ECM_LAYERS, assign_explicit_layers
 from morphofold.mesh.tissuefolding import read_tissuefolding_mesh
 from morphofold.bespoke.model import TissueModel
 from morphofold.constraints import standard_constraints
+from morphofold.engine import Engine
 from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
 
 __all__ = [
@@ -161,8 +162,9 @@ _REGIONS = {
 }
 
 
-def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -> TissueModel:
-    """The tissue model of a scenario on its mesh; ``source`` names the scenario in errors."""
+def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -> Engine:
+    """The tissue model of a scenario on its mesh, on the engine of ``[solver] engine``
+    (``TissueModel`` or ``morphofold.fenicsx.engine.FenicsxEngine``); ``source`` names the scenario in errors."""
     E, nu = element_materials(scenario, mesh, source)
     apical, basal = element_drag(scenario, mesh, source)
     b = scenario.boundary
@@ -176,8 +178,7 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
         for axis in fixed.axes:
             k = "xyz".index(axis)
             constraints = constraints.fix(3 * nodes + k, mesh.positions_um[nodes, k])
-    return TissueModel(
-        mesh,
+    common = dict(
         youngs_modulus_pa=E,
         poisson_ratio=nu,
         apical_viscosity_pa_s_per_um=apical,
@@ -185,8 +186,17 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
         constraints=constraints,
         growth_sources=growth_sources(scenario, mesh, source),
         state_updaters=state_updaters(scenario, mesh),
-        contact=contact_settings(scenario),
     )
+    contact = contact_settings(scenario)
+    if scenario.solver.engine == "fenicsx":
+        if contact.any:
+            raise ScenarioError(source, "contact (packing, adhesion, collapse) is not yet supported on the "
+                                "FEniCSx engine; use engine = \"bespoke\", or set packing, adhesion and collapse to false "
+                                "in [contact] (packing is on by default)", key="solver.engine")
+        from morphofold.fenicsx.engine import FenicsxEngine  # DOLFINx, PETSc and MPI load here only
+
+        return FenicsxEngine(mesh, **common, petsc_options=dict(scenario.solver.petsc_options))
+    return TissueModel(mesh, **common, contact=contact)
 
 
 def contact_settings(scenario: Scenario):
