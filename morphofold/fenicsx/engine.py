@@ -40,7 +40,7 @@ from morphofold.physics.prism import shape_function_gradients_np
 from morphofold.physics.tissue_growth import TissueGrowth
 from morphofold.state import StateUpdater
 
-__all__ = ["FenicsxEngine", "SnesResult", "DEFAULT_PETSC_OPTIONS"]
+__all__ = ["FenicsxEngine", "SnesResult", "SubstepSystem", "DEFAULT_PETSC_OPTIONS"]
 
 #: what SNES and its linear solver do unless the scenario's [solver] petsc_options say otherwise
 DEFAULT_PETSC_OPTIONS = {
@@ -190,8 +190,15 @@ class FenicsxEngine:
         x_prev = np.asarray(previous_positions_um, float).reshape(-1)
         self.set_growth_gradients(growth_gradients)
         rl = self._reduced_layout
-        step = _SubstepSolve(self, rl, x_prev, float(dt_s), options)
+        step = SubstepSystem(self, rl, x_prev, float(dt_s), options)
         return step.run(), {}
+
+    def substep_system(self, previous_positions_um, growth_gradients, dt_s: float,
+                       options: NewtonOptions = NewtonOptions()) -> "SubstepSystem":
+        """The reduced residual and Jacobian of one sub-step, for checks (``SubstepSystem``)."""
+        self.set_growth_gradients(growth_gradients)
+        return SubstepSystem(self, self._reduced_layout, np.asarray(previous_positions_um, float).reshape(-1),
+                             float(dt_s), options)
 
     def evaluate_full(self, positions_flat: np.ndarray) -> np.ndarray:
         """(3 N,) elastic nodal forces g_elast(x) in input order (pN), for checks."""
@@ -227,8 +234,9 @@ def _reference_quadrature(X_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.linalg.det(J) * GAUSS_WEIGHTS, dN_dX
 
 
-class _SubstepSolve:
-    """SNES callbacks of one sub-step: residual, Jacobian, damping pre-check, convergence test."""
+class SubstepSystem:
+    """One sub-step's reduced system and its SNES callbacks: residual, Jacobian, damping
+    pre-check, convergence test (``run`` solves it)."""
 
     def __init__(self, engine: FenicsxEngine, rl: ReducedLayout, x_prev_flat: np.ndarray, dt_s: float,
                  options: NewtonOptions):
@@ -250,6 +258,25 @@ class _SubstepSolve:
         self.bad_local = np.zeros(0, np.int64)
         self.last_x: np.ndarray | None = None
         self.u_full = rl.prolongation.createVecLeft()
+
+    def reduced_residual(self, positions_flat: np.ndarray) -> np.ndarray:
+        """g_r (pN) at (3 N,) positions (serial)."""
+        _, _, _, g_r = self.engine._solver(self.rl)
+        x_r = self.rl.create_reduced_vector()
+        self.rl.set_reduced_from_positions(x_r, positions_flat)
+        self.residual(None, x_r, g_r)
+        return g_r.array.copy()
+
+    def reduced_jacobian(self, positions_flat: np.ndarray):
+        """K_r (Pa µm) at (3 N,) positions as a SciPy CSR matrix (serial)."""
+        import scipy.sparse
+
+        _, _, K_r, _ = self.engine._solver(self.rl)
+        x_r = self.rl.create_reduced_vector()
+        self.rl.set_reduced_from_positions(x_r, positions_flat)
+        self.jacobian(None, x_r, K_r, None)
+        indptr, indices, data = K_r.getValuesCSR()
+        return scipy.sparse.csr_matrix((data, indices, indptr), shape=K_r.getSize())
 
     # positions: u = P x_r + (x_fixed - X)
     def _set_u(self, x_r: PETSc.Vec) -> None:
