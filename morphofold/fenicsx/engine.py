@@ -316,6 +316,13 @@ class SubstepSystem:
     def precheck(self, x_r, y, *args):
         """Halve an update that inverts an element (det Fe <= 0), as ``bespoke.newton``; SNES
         steps x <- x - y."""
+        t = time.perf_counter()
+        try:
+            self._damp(x_r, y)
+        finally:
+            self.timing["assembly"] += time.perf_counter() - t  # det Fe checks count as assembly
+
+    def _damp(self, x_r, y):
         trial = x_r.duplicate()
         self.last_damped = False
         if self.options.inversion_backtracks <= 0:

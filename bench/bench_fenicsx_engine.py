@@ -1,0 +1,99 @@
+"""FEniCSx engine vs bespoke engine: one 900 s step on TissueFolding's Exp48hr-noPeri_08.mesh
+(3576 nodes, 5440 prisms) with demos/wing_disc_ecm.toml's materials, drag, explicit ECM/actin,
+growth maps and boundary conditions, without contact (not on the FEniCSx engine yet), both
+engines built from the same scenario in the same run.
+
+    PYTHONPATH=$PWD python bench/bench_fenicsx_engine.py [--repeats 3] [--data-dir /work/shared/data]
+        [--petsc KEY=VALUE ...]
+
+Each engine's step is timed ``--repeats`` times from the same start (median reported; the
+machine is shared and noisy); per Newton iteration it splits assembly (elastic residual +
+Jacobian, drag, PtAP for FEniCSx) from the linear solve (factorization + solve). The FEniCSx
+engine's first JIT compile (or cache load) is the build time of the first engine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE = ROOT / "demos" / "wing_disc_ecm.toml"
+
+
+def _scenario(data_dir, engine: str, petsc: dict):
+    from morphofold.config.loader import load_scenario
+
+    sc = load_scenario(SCENE, data_dir=data_dir)
+    solver = sc.solver.model_copy(update={"engine": engine, "petsc_options": petsc})
+    contact = sc.contact.model_copy(update={"packing": False, "adhesion": False, "collapse": False})
+    return sc.model_copy(update={"solver": solver, "contact": contact})
+
+
+def _bench(engine_name: str, data_dir, repeats: int, petsc: dict):
+    from morphofold.bespoke.linear import make_solver
+    from morphofold.bespoke.newton import NewtonOptions
+    from morphofold.simulation.setup import build_mesh, build_model
+    from morphofold.simulation.stepper import advance
+    from morphofold.state import TissueState
+
+    sc = _scenario(data_dir, engine_name, petsc)
+    mesh = build_mesh(sc, data_dir=data_dir)
+    t = time.perf_counter()
+    model = build_model(sc, mesh)
+    build_s = time.perf_counter() - t
+    s = sc.solver
+    options = NewtonOptions(update_tolerance_um=s.update_tolerance_um, residual_rtol=s.residual_tolerance,
+                            max_iterations=s.max_newton_iterations, update_criterion=s.update_criterion,
+                            inversion_backtracks=s.inversion_backtracks)
+    linear = make_solver(s.linear_solver)
+    start = TissueState.initial(mesh.positions_um, mesh.num_elements, sc.time.start_s)
+    for updater in model.state_updaters:  # pin the growth maps as the run would
+        start = updater.before_step(model, start, sc.time.step_s)
+    runs = []
+    for k in range(repeats + 1):  # the first run warms up (JAX compile, MUMPS first analysis)
+        t = time.perf_counter()
+        state, report = advance(model, start, sc.time.step_s, linear_solver=linear, options=options)
+        wall = time.perf_counter() - t
+        if k:
+            runs.append((wall, report))
+    wall = statistics.median(w for w, _ in runs)
+    report = min(runs, key=lambda r: abs(r[0] - wall))[1]
+    it = max(report.newton_iterations, 1)
+    tm = report.timings_s
+    linear_s = tm.get("factorization", 0.0) + tm.get("solve", 0.0)
+    return dict(engine=engine_name, build_s=build_s, step_s=wall, iterations=report.newton_iterations,
+                substeps=report.substeps, assembly_per_it=tm.get("assembly", 0.0) / it, linear_per_it=linear_s / it,
+                dofs=mesh.num_dofs, free=int(model.reduced.num_reduced), positions=state.positions_um,
+                fg=state.growth_gradients, reference=mesh.positions_um)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--data-dir", default="/work/shared/data")
+    ap.add_argument("--petsc", nargs="*", default=[], help="PETSc options KEY=VALUE for the FEniCSx engine")
+    args = ap.parse_args()
+    petsc = dict(kv.split("=", 1) for kv in args.petsc)
+    results = [_bench("fenicsx", args.data_dir, args.repeats, petsc), _bench("bespoke", args.data_dir, args.repeats, {})]
+    fx, bs = results
+    print(f"Exp48hr-noPeri_08, one 900 s step, {fx['dofs']} DOFs ({fx['free']} free), median of {args.repeats}")
+    print(f"PETSc options: {petsc or 'defaults (newtonls, basic, MUMPS LU)'}")
+    print("| engine | build s | step s | Newton it. | sub-steps | assembly s/it | linear solve s/it | iteration / linear solve |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in results:
+        per_it = r["step_s"] / max(r["iterations"], 1)
+        print(f"| {r['engine']} | {r['build_s']:.2f} | {r['step_s']:.3f} | {r['iterations']} | {r['substeps']} | "
+              f"{r['assembly_per_it']:.4f} | {r['linear_per_it']:.4f} | {per_it / max(r['linear_per_it'], 1e-12):.2f} |")
+    disp = np.abs(bs["positions"] - bs["reference"]).max()
+    print(f"FEniCSx / bespoke step time: {fx['step_s'] / bs['step_s']:.2f}")
+    print(f"agreement: max |x_fx - x_bespoke| = {np.abs(fx['positions'] - bs['positions']).max():.3g} µm "
+          f"(displacement {disp:.3g} µm), max |Fg_fx - Fg_bespoke| = {np.abs(fx['fg'] - bs['fg']).max():.3g}")
+
+
+if __name__ == "__main__":
+    main()

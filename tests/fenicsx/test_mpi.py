@@ -1,0 +1,34 @@
+"""Two MPI ranks give the same final positions as one (relative 1e-10 of the displacement)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+
+from mpi_scene import run_scene  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+
+
+@pytest.mark.skipif(shutil.which("mpirun") is None, reason="needs mpirun (Debian's openmpi-bin)")
+def test_two_ranks_give_the_serial_positions(tmp_path):
+    out = tmp_path / "positions.npz"
+    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+           "PYTHONPATH": os.pathsep.join([str(HERE.parents[1]), os.environ.get("PYTHONPATH", "")])}
+    subprocess.run(["mpirun", "-n", "2", "--oversubscribe", sys.executable, str(HERE / "mpi_scene.py"), str(out)],
+                   check=True, env=env, timeout=300, capture_output=True)
+    saved = np.load(out)
+    parallel = saved["positions_um"]
+    assert len(saved["owned_nodes"]) == 2 and min(saved["owned_nodes"]) > 0  # the mesh is split
+    serial, reference, _ = run_scene()
+    displacement = np.abs(serial - reference).max()
+    assert displacement > 1e-2
+    assert np.abs(parallel - serial).max() <= 1e-10 * displacement
