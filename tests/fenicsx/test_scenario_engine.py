@@ -1,0 +1,62 @@
+"""`[solver] engine = "fenicsx"` through the scenario, the Simulation API and the CLI."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+
+from typer.testing import CliRunner  # noqa: E402
+
+from tiny_scenario import tiny_scenario_toml  # noqa: E402
+
+from morphofold.cli.main import app  # noqa: E402
+from morphofold.config.loader import load_scenario  # noqa: E402
+from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
+from morphofold.simulation.simulation import Simulation  # noqa: E402
+
+NO_CONTACT = "\n[contact]\npacking = false\nadhesion = false\ncollapse = false\n"
+
+
+def _scene(tmp_path, engine: str, contact: str = NO_CONTACT, petsc: str = "") -> str:
+    path = tmp_path / f"tiny_{engine}.toml"
+    path.write_text(tiny_scenario_toml(end_s=1800.0, interval_s=1800.0, checkpoint_every=0)
+                    + f'\n[solver]\nengine = "{engine}"\n{petsc}' + contact)
+    return str(path)
+
+
+def test_both_engines_run_the_same_scenario_to_the_same_state(tmp_path):
+    petsc = 'petsc_options = {pc_type = "cholesky"}\n'
+    fx = Simulation(load_scenario(_scene(tmp_path, "fenicsx", petsc=petsc)))
+    bs = Simulation(load_scenario(_scene(tmp_path, "bespoke")))
+    assert isinstance(fx.model, FenicsxEngine) and fx.model.petsc_options["pc_type"] == "cholesky"
+    fx.run()
+    bs.run()
+    displacement = np.abs(bs.positions_um - bs.mesh.positions_um).max()
+    assert displacement > 1e-2
+    # same forms, same quadrature, same convergence test: the same Newton iterates (measured 1e-14)
+    assert [r.newton_iterations for r in fx.reports] == [r.newton_iterations for r in bs.reports]
+    assert np.abs(fx.positions_um - bs.positions_um).max() <= 1e-10 * displacement
+    assert np.allclose(fx.cauchy_stress_pa, bs.cauchy_stress_pa, rtol=1e-9, atol=1e-9)
+
+
+def test_contact_on_the_fenicsx_engine_is_a_one_line_error_with_exit_2(tmp_path):
+    result = CliRunner().invoke(app, ["run", _scene(tmp_path, "fenicsx", contact=""), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "solver.engine" in lines[0] and "not yet supported on the FEniCSx engine" in lines[0]
+
+
+def test_morphofold_run_works_on_the_fenicsx_engine(tmp_path):
+    result = CliRunner().invoke(app, ["run", _scene(tmp_path, "fenicsx"), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.stderr
+    assert (tmp_path / "out" / "final.vtu").exists()
+
+
+def test_the_engine_does_not_change_the_scenario_hash(tmp_path):
+    """Both engines simulate the same thing: a checkpoint of one resumes on the other."""
+    from morphofold.config.loader import scenario_hash
+
+    assert scenario_hash(load_scenario(_scene(tmp_path, "fenicsx", petsc='petsc_options = {pc_type = "cholesky"}\n'))) \
+        == scenario_hash(load_scenario(_scene(tmp_path, "bespoke")))
