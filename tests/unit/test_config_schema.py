@@ -238,4 +238,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "ef965f78d3db0b7500a7a3c79a5135cb8d62f3fa2cd464409b620c45be460fd3"
+EXPECTED_MINIMAL_HASH = "566b0a305de6c03d6e6d5888e9788ac89188674513b179ef70112ca107d9b865"
