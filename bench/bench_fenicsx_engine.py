@@ -10,6 +10,21 @@ Each engine's step is timed ``--repeats`` times from the same start (median repo
 machine is shared and noisy); per Newton iteration it splits assembly (elastic residual +
 Jacobian, drag, PtAP for FEniCSx) from the linear solve (factorization + solve). The FEniCSx
 engine's first JIT compile (or cache load) is the build time of the first engine.
+
+Measured 2026-12-15 on the shared 2-core development machine (load average 4-5 from other
+runs, so +-50 % between runs; both engines timed in the same run, 3 Newton iterations each, the
+positions agree to 1e-14 µm, Fg exactly):
+
+| PETSc options | FEniCSx step s | bespoke step s | ratio | FEniCSx assembly s/it | FEniCSx linear s/it | iteration / linear solve |
+|---|---|---|---|---|---|---|
+| defaults (MUMPS LU) | 1.12 | 0.70 | 1.61 | 0.072 | 0.29 | 1.28 |
+| defaults (MUMPS LU) | 2.36 | 1.35 | 1.76 | 0.152 | 0.62 | 1.28 |
+| pc_type=cholesky (MUMPS) | 1.36-1.56 | 0.70-1.20 | 1.30-1.95 | 0.11 | 0.33-0.39 | 1.35-1.37 |
+
+The linear solve (MUMPS factorization of the 9878-unknown reduced matrix, ~0.3 s) is what the
+FEniCSx step spends more than the bespoke one (CHOLMOD/PARDISO-class solvers, ~0.14 s);
+assembly (UFL residual + Jacobian + drag + MatPtAP) is no slower than the JAX kernels.
+JIT: the first compile of the forms and expressions takes ~6 s, a cached start ~1 s.
 """
 
 from __future__ import annotations
