@@ -223,6 +223,13 @@ class FenicsxEngine:
         return float(self.comm.allreduce(float(np.max(np.abs(g), initial=0.0)), op=MPI.MAX))
 
 
+def _reason_name(reason: int) -> str:
+    """PETSc's name of a SNESConvergedReason code, e.g. DIVERGED_LINEAR_SOLVE."""
+    names = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if k.isupper()}
+    name = names.get(reason, str(reason))
+    return {"DIVERGED_FNORM_NAN": "non-finite residual (NaN/inf)"}.get(name, name)
+
+
 def _reference_quadrature(X_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-cell quadrature volumes (cells, 6) µm³ and dN_a/dX (cells, 6, 6, 3) of the 6-point rule
     for cells with vertex positions (cells, 6, 3) (morphofold.physics.prism, DOLFINx's vertex order)."""
@@ -401,7 +408,7 @@ class SubstepSystem:
         if not converged:
             bad = np.unique(np.concatenate(e.comm.allgather(e.local_cells[self.bad_local]))).astype(np.int64)
             if not (self.failure or error):
-                self.failure = f"SNES diverged (reason {reason})"
+                self.failure = f"SNES diverged ({_reason_name(reason)})"
         positions = rl.positions_from_reduced(x_r)
         if not converged and not np.all(np.isfinite(positions)):
             positions = rl.reduced.enforce(self.x_prev_flat)  # never hand back NaN
