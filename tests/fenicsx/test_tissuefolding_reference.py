@@ -1,0 +1,44 @@
+"""TissueFolding's own outputs (reference cases A and B of data/tissuefolding/reference/README.md)
+reproduced by the FEniCSx engine, from the cases' modelinputs, to <= 1 % of the shape change."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+
+from morphofold.config import scenario_from_dict  # noqa: E402
+from morphofold.io.tissuefolding_modelinput import convert_modelinput  # noqa: E402
+from morphofold.simulation.simulation import Simulation  # noqa: E402
+
+STEPS = 5  # TissueFolding steps while t <= SimulationLength: 7200 s at 1800 s is five steps
+
+
+def _rigid_residual(x, y):
+    """max |x - (R y + c)| after the best rigid alignment (TissueFolding rotates the tissue)."""
+    xc, yc = x - x.mean(0), y - y.mean(0)
+    U, _, Vt = np.linalg.svd(xc.T @ yc)
+    R = U @ np.diag([1, 1, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    return np.abs(xc - yc @ R.T).max()
+
+
+@pytest.mark.parametrize("case, measured", [("caseA_prism_uniform", 1.3e-8), ("caseB_wing04_uniform", 1.0e-3)])
+def test_reference_case_on_the_fenicsx_engine(tf_data, data_dir, case, measured):
+    folder = tf_data / "reference" / case
+    mesh_file = next(folder.glob("*.mesh"))
+    scenario, _ = convert_modelinput(folder / "modelinput", mesh_file=mesh_file, data_dir=data_dir)
+    scenario["solver"] = {**scenario.get("solver", {}), "engine": "fenicsx"}
+    scenario["contact"] = {"packing": False, "adhesion": False, "collapse": False}  # none in A, B
+    scenario["time"] = {"start_s": 0.0, "end_s": STEPS * 1800.0, "step_s": 1800.0}
+    sim = Simulation(scenario_from_dict(scenario), data_dir=data_dir)
+    sim.run()
+    ref = np.loadtxt(folder / "positions.csv", delimiter=",", skiprows=1)  # step,time_s,node_id,x,y,z
+    assert int(ref[:, 0].max()) == STEPS == len(sim.reports)
+    start, end = (ref[ref[:, 0] == k] for k in (0, STEPS))
+    assert np.array_equal(end[:, 2], np.arange(sim.mesh.num_nodes))  # file node order = ours
+    shape_change = _rigid_residual(end[:, 3:], start[:, 3:])
+    error = _rigid_residual(sim.positions_um, end[:, 3:])
+    assert shape_change > 1.0
+    assert error <= 0.01 * shape_change  # the issue's target
+    assert error <= 2 * measured * shape_change  # and what was measured (both engines alike)
