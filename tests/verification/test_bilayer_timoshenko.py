@@ -110,6 +110,7 @@ def solve_bilayer(
     eps: float = EPS,
     width: float | None = None,
     free_end_exclusion: float = 3.0,
+    engine_class=TissueModel,
 ) -> BilayerResult:
     """Grow the top layer by eps along x in one quasi-static step; measure the curvature.
 
@@ -136,7 +137,7 @@ def solve_bilayer(
         DofConstraints(mesh.num_dofs).fix(3 * on_x0, 0.0).fix(3 * on_y0 + 1, 0.0).fix(3 * origin + 2, 0.0)
     )
     growth = UniformGrowth((np.log1p(eps), 0.0, 0.0), 0.0, 0.0, 3600.0, top)  # exp(r_x * 1 h) - 1 = eps
-    model = TissueModel(
+    model = engine_class(
         mesh, youngs_modulus_pa=np.where(top, e_top, e_bottom), poisson_ratio=0.0,
         apical_viscosity_pa_s_per_um=0.0, basal_viscosity_pa_s_per_um=0.0,
         constraints=constraints, growth_sources=[growth],
@@ -187,8 +188,8 @@ ROWS_PER_H = (3, 6, 9)  # one, two, three rows in the top layer; dx = dz = h / r
 
 
 @pytest.fixture(scope="module")
-def convergence():
-    return [solve_bilayer(r) for r in ROWS_PER_H]
+def convergence(engine_class):
+    return [solve_bilayer(r, engine_class=engine_class) for r in ROWS_PER_H]
 
 
 def test_bilayer_curvature_converges_to_timoshenko(convergence):

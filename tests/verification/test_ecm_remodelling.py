@@ -17,7 +17,7 @@ HALF_LIFE_S = 8 * 3600.0
 STRETCH = 1.2  # held x stretch of the membrane
 
 
-def _stretched_membrane(dt_s: float):
+def _stretched_membrane(dt_s: float, engine_class=TissueModel):
     """A 10 x 5 x 0.5 µm one-row membrane (1600 Pa) held at x = 1.2 X on every node; y is fixed
     on y = 0 and z on the basal surface only, so it contracts freely in y and z (uniaxial)."""
     mesh = slab_mesh(4, 2, 1, lx=10.0, ly=5.0, lz=0.5)
@@ -30,7 +30,7 @@ def _stretched_membrane(dt_s: float):
     basal = np.flatnonzero(X[:, 2] == 0.0)
     c = c.fix(3 * on_y0 + 1, np.zeros(on_y0.size)).fix(3 * basal + 2, np.zeros(basal.size))
     updater = ECMRemodelling(np.ones(mesh.num_elements, bool), HALF_LIFE_S)
-    model = TissueModel(
+    model = engine_class(
         mesh, youngs_modulus_pa=1600.0, poisson_ratio=0.29, constraints=c, state_updaters=(updater,)
     )
     state = TissueState(0.0, 0, x0, np.tile(np.eye(3), (mesh.num_elements, 1, 1)))
@@ -49,13 +49,13 @@ def _thickness(state) -> float:
 
 
 @pytest.mark.parametrize("dt_s", [900.0, 2880.0])
-def test_remodelling_halves_the_elastic_stretch_each_half_life_and_keeps_the_thickness(dt_s):
+def test_remodelling_halves_the_elastic_stretch_each_half_life_and_keeps_the_thickness(dt_s, engine_class):
     # Held at x = 1.2 X, the x stretch of Fe relaxes as (Fe_xx - 1) = 0.2 (1/2)^(n dt / t½) after
     # n steps: for a held stretch eq. 21 is the exact exponential decay sampled at the step times,
     # so the step length adds no error (32 steps of 900 s and 10 of 2880 s per t½ must agree);
     # the tolerance is that of the Newton solve (1e-8 µm on 12 µm, ~1e-9 relative) plus
     # round-off: 1e-7 on the ratio.
-    model, state = _stretched_membrane(dt_s)
+    model, state = _stretched_membrane(dt_s, engine_class=engine_class)
     steps_per_half_life = round(HALF_LIFE_S / dt_s)
     thickness = [_thickness(state)]
     ratios = {}

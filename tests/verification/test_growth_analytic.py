@@ -14,6 +14,8 @@ from morphofold.state import TissueState
 from morphofold.simulation.stepper import advance
 from morphofold.constraints import DofConstraints
 from morphofold.bespoke.newton import NewtonOptions
+from morphofold.mesh.prism_mesh import reference_jacobian_determinants
+from morphofold.physics.prism import GAUSS_WEIGHTS
 
 TIGHT = NewtonOptions(update_tolerance_um=1e-11, residual_rtol=1e-12)
 E_PA, NU = 100.0, 0.3
@@ -47,11 +49,11 @@ def run(model, state, steps, dt):
     [((0.1, 0.1, 0.1), 0.0), ((0.25, 0.05, 0.1), 35.0)],
     ids=["isotropic", "anisotropic-35deg"],
 )
-def test_free_growth_is_stress_free_and_equals_Fg_X(rates_per_h, angle_deg):
+def test_free_growth_is_stress_free_and_equals_Fg_X(rates_per_h, angle_deg, engine_class):
     mesh = slab_mesh(3, 3, 2, lx=6.0, ly=4.0, lz=2.0, jitter=0.2)
     nx1 = 3  # node (lx, 0, 0); node (0, ly, 0) = 3 * 4
     growth = UniformGrowth(rates_per_h, angle_deg, 0.0, 4 * 3600.0, np.ones(mesh.num_elements, bool))
-    model = TissueModel(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU,
+    model = engine_class(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU,
                         constraints=support_321(mesh, (0, nx1, 12)), growth_sources=[growth])
     state = run(model, TissueState.initial(mesh.positions_um, mesh.num_elements), 4, 3600.0)
     fields = model.fields(state.positions_um, state.growth_gradients)
@@ -61,14 +63,14 @@ def test_free_growth_is_stress_free_and_equals_Fg_X(rates_per_h, angle_deg):
     assert procrustes_residual(state.positions_um, mesh.positions_um @ Fg.T) < 1e-8 * 6.0
 
 
-def test_free_anisotropic_growth_in_one_step_gives_the_analytic_growth_tensor():
+def test_free_anisotropic_growth_in_one_step_gives_the_analytic_growth_tensor(engine_class):
     """Over one step the element starts unrotated (theta_z = 0), so Fg = R_g diag(exp(r t)) R_g^T
     exactly, the support being isostatic. (Over several steps an isostatic support that pins a
     rotation makes the tissue turn, and R_er then rightly re-aims the later increments.)"""
     mesh = slab_mesh(3, 3, 2, lx=6.0, ly=4.0, lz=2.0, jitter=0.2)
     angle_deg, rates = 35.0, np.array([0.25, 0.05, 0.1])
     growth = UniformGrowth(tuple(rates), angle_deg, 0.0, 1e9, np.ones(mesh.num_elements, bool))
-    model = TissueModel(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU,
+    model = engine_class(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU,
                         constraints=support_321(mesh, (0, 3, 12)), growth_sources=[growth])
     state, report = advance(model, TissueState.initial(mesh.positions_um, mesh.num_elements), 3600.0,
                             linear_solver=SuperLUSolver(), options=TIGHT)
@@ -81,15 +83,15 @@ def test_free_anisotropic_growth_in_one_step_gives_the_analytic_growth_tensor():
     assert np.abs(sig).max() < 1e-8 * E_PA
 
 
-def test_growth_volume_follows_the_summed_rates_whatever_the_rotations():
+def test_growth_volume_follows_the_summed_rates_whatever_the_rotations(engine_class):
     mesh = slab_mesh(3, 3, 2, lx=6.0, ly=4.0, lz=2.0, jitter=0.2)
     rates = (0.25, 0.05, 0.1)
     growth = UniformGrowth(rates, 35.0, 0.0, 1e9, np.ones(mesh.num_elements, bool))
-    model = TissueModel(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU,
+    model = engine_class(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU,
                         constraints=support_321(mesh, (0, 3, 12)), growth_sources=[growth])
     state = run(model, TissueState.initial(mesh.positions_um, mesh.num_elements), 4, 3600.0)
     assert np.allclose(np.linalg.det(state.growth_gradients), np.exp(sum(rates) * 4.0), rtol=1e-12)
-    volume = model.elastic.geometry.element_volumes_um3.sum()
+    volume = float(np.sum(reference_jacobian_determinants(mesh.positions_um, mesh.elements) * GAUSS_WEIGHTS))
     F = model.deformation_gradient_at_centres(state.positions_um)
     assert np.allclose(np.linalg.det(F), np.exp(sum(rates) * 4.0), rtol=1e-8)
     assert volume == pytest.approx(24.0 * 2.0, rel=1e-12)
@@ -122,7 +124,7 @@ def test_element_rotated_90_degrees_about_z_keeps_growing_along_world_x():
     assert np.ptp(naive, axis=0)[1] == pytest.approx(2.0 * g)
 
 
-def test_full_step_of_rotated_element_grows_along_world_axis():
+def test_full_step_of_rotated_element_grows_along_world_axis(engine_class):
     mesh = slab_mesh(2, 2, 1, lx=2.0, ly=2.0, lz=1.0)
     R = rotation_z(np.pi / 2)
     X_rot = mesh.positions_um @ R.T
@@ -130,7 +132,7 @@ def test_full_step_of_rotated_element_grows_along_world_axis():
     # support in the rotated placement (isostatic: does not resist growth)
     c = (DofConstraints(mesh.num_dofs).fix([0, 1, 2], X_rot[0]).fix([3 * 2 + 2], X_rot[2, 2])
          .fix([3 * 2 + 0], X_rot[2, 0]).fix([3 * 6 + 2], X_rot[6, 2]))
-    model = TissueModel(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU, constraints=c, growth_sources=[growth])
+    model = engine_class(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU, constraints=c, growth_sources=[growth])
     state = TissueState(0.0, 0, X_rot, np.tile(np.eye(3), (mesh.num_elements, 1, 1)))
     state = run(model, state, 3, 3600.0)
     extent = np.ptp(state.positions_um, axis=0)
@@ -163,7 +165,7 @@ def confined_closed_form(g, E, nu):
     return lz, sxx
 
 
-def test_laterally_confined_slab_under_in_plane_growth_matches_closed_form():
+def test_laterally_confined_slab_under_in_plane_growth_matches_closed_form(engine_class):
     mesh = slab_mesh(3, 2, 3, lx=3.0, ly=2.0, lz=1.5, jitter=0.25)
     X = mesh.positions_um
     nodes = np.arange(mesh.num_nodes)
@@ -171,7 +173,7 @@ def test_laterally_confined_slab_under_in_plane_growth_matches_closed_form():
     c = (DofConstraints(mesh.num_dofs).fix(3 * nodes, X[:, 0]).fix(3 * nodes + 1, X[:, 1])
          .fix(3 * nodes[basal] + 2, X[basal, 2]))
     growth = UniformGrowth((0.1, 0.1, 0.0), 0.0, 0.0, 1e9, np.ones(mesh.num_elements, bool))
-    model = TissueModel(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU, constraints=c, growth_sources=[growth])
+    model = engine_class(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU, constraints=c, growth_sources=[growth])
     state = run(model, TissueState.initial(X, mesh.num_elements), 3, 3600.0)
     g = np.exp(0.3)
     lz, sxx = confined_closed_form(g, E_PA, NU)
