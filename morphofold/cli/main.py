@@ -327,10 +327,40 @@ def run(
 
     data = _resolve_data_dir(data_dir)
     scenario = _guard(lambda: load_scenario(file, data_dir=data), debug=debug)
-    _execute(
-        lambda bar: run_to_directory(scenario, out, overwrite=overwrite, progress=bar, data_dir=data, source=str(file)),
-        out=out, quiet=quiet, debug=debug, context=str(file), label=scenario.scenario.name,
-    )
+    with _rank_output(out) as rank_out:
+        _execute(
+            lambda bar: run_to_directory(scenario, rank_out, overwrite=overwrite or rank_out != out, progress=bar,
+                                         data_dir=data, source=str(file)),
+            out=rank_out, quiet=quiet or rank_out != out, debug=debug, context=str(file), label=scenario.scenario.name,
+        )
+
+
+def _mpi_rank() -> int:
+    """This process's rank under mpirun (0 without MPI), read from the launcher's environment so
+    that a serial run never loads MPI."""
+    for var in ("OMPI_COMM_WORLD_RANK", "PMI_RANK", "PMIX_RANK"):
+        if var in os.environ:
+            return int(os.environ[var])
+    return 0
+
+
+@contextlib.contextmanager
+def _rank_output(out: Path) -> Iterator[Path]:
+    """Under ``mpirun -n N morphofold run`` every rank runs the same time loop (the FEniCSx engine
+    distributes the solve and keeps the whole state, in input order, on every rank): rank 0 writes
+    --out and prints; the other ranks write into a scratch folder that is removed afterwards."""
+    rank = _mpi_rank()
+    if rank == 0:
+        yield out
+        return
+    import shutil
+    import tempfile
+
+    scratch = Path(tempfile.mkdtemp(prefix=f"morphofold-rank{rank}-"))
+    try:
+        yield scratch / "out"
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 @app.command()
