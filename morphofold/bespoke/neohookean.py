@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from morphofold.bespoke._jax import det3, inv3
+from morphofold.physics.elastic_constants import lame_parameters  # re-exported
 
 __all__ = [
     "lame_parameters",
@@ -21,15 +22,6 @@ __all__ = [
     "cauchy_stress",
     "von_mises",
 ]
-
-
-def lame_parameters(youngs_modulus_pa, poisson_ratio):
-    """(mu, lambda) in Pa from Young's modulus E (Pa) and Poisson ratio nu in (-1, 0.5)."""
-    E = np.asarray(youngs_modulus_pa, dtype=float)
-    nu = np.asarray(poisson_ratio, dtype=float)
-    mu = E / (2.0 * (1.0 + nu))
-    lam = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
-    return mu, lam
 
 
 def strain_energy_density(Fe, mu, lam):

@@ -57,6 +57,8 @@ __all__ = [
     "quadrature_measure",
     "compile_form",
     "compile_expression",
+    "evaluate_expression",
+    "function",
     "create_matrix",
     "create_vector",
     "assemble_matrix_into",
@@ -182,8 +184,19 @@ def compile_form(form):
 
 
 def compile_expression(expr, points: np.ndarray):
-    """A compiled expression evaluated at reference points; call ``.eval(cells)``."""
+    """A compiled expression evaluated at reference points (``evaluate_expression``)."""
     return dolfinx.fem.Expression(expr, np.asarray(points, float))
+
+
+def evaluate_expression(expression, cells: np.ndarray) -> np.ndarray:
+    """(cells, points * value size) values of a compiled expression on local cells (0.5's
+    ``Expression.eval(cells)``; 0.7+ takes the mesh first)."""
+    return expression.eval(np.asarray(cells, dtype=np.int32))
+
+
+def function(space: dolfinx.fem.FunctionSpace) -> dolfinx.fem.Function:
+    """A zero Function on a space."""
+    return dolfinx.fem.Function(space)
 
 
 def create_matrix(form) -> PETSc.Mat:

@@ -26,16 +26,14 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-import dolfinx.fem
-
-from morphofold.bespoke.neohookean import lame_parameters
 from morphofold.bespoke.newton import NewtonOptions, _update_converged
 from morphofold.constraints import DofConstraints, ReducedDofs, standard_constraints
 from morphofold.fenicsx import dolfinx_compat as compat
 from morphofold.fenicsx.dofs import DofLayout, ReducedLayout
-from morphofold.fenicsx.forms import QUADRATURE_POINTS, QUADRATURE_WEIGHTS, grown_neo_hookean_forms
+from morphofold.fenicsx.forms import grown_neo_hookean_forms
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
+from morphofold.physics.elastic_constants import lame_parameters
 from morphofold.physics.prism import shape_function_gradients_np
 from morphofold.physics.tissue_growth import TissueGrowth
 from morphofold.state import StateUpdater
@@ -112,10 +110,10 @@ class FenicsxEngine:
         self.comm = comm
         self.dolfinx_mesh = compat.create_prism_mesh(mesh.positions_um, mesh.elements, comm)
         V = compat.vector_p1_space(self.dolfinx_mesh)
-        self.u = dolfinx.fem.Function(V)  # displacement x - X, µm
-        self._growth_fn = dolfinx.fem.Function(compat.cell_dg0_space(self.dolfinx_mesh, (3, 3)))
-        mu_fn = dolfinx.fem.Function(compat.cell_dg0_space(self.dolfinx_mesh))
-        lam_fn = dolfinx.fem.Function(compat.cell_dg0_space(self.dolfinx_mesh))
+        self.u = compat.function(V)  # displacement x - X, µm
+        self._growth_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh, (3, 3)))
+        mu_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
+        lam_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
         #: (local cells,) input element of each local DOLFINx cell
         self.local_cells = compat.original_cell_indices(self.dolfinx_mesh)[: compat.cell_dofs(mu_fn.function_space).shape[0]]
         self._tensor_dofs = compat.cell_dofs(self._growth_fn.function_space)[:, 0]  # (cells,) DG0 block
@@ -213,12 +211,12 @@ class FenicsxEngine:
 
     def min_det_fe_local(self) -> np.ndarray:
         """(local cells,) smallest det Fe over the 6 quadrature points at the current u."""
-        return self.forms.det_fe.eval(self._cells_i32).reshape(self._cells_i32.size, -1).min(axis=1)
+        return compat.evaluate_expression(self.forms.det_fe, self._cells_i32).reshape(self._cells_i32.size, -1).min(axis=1)
 
     def element_force_scale(self) -> float:
         """The largest elastic nodal force of any element (pN) at the current u, as the
         bespoke engine's ``Evaluation.force_scale``: sum_q V_q dPsi/dF grad_X N_a."""
-        P = self.forms.reference_stress.eval(self._cells_i32).reshape(self._cells_i32.size, 6, 3, 3)
+        P = compat.evaluate_expression(self.forms.reference_stress, self._cells_i32).reshape(self._cells_i32.size, 6, 3, 3)
         g = np.einsum("eq,eqiK,eqaK->eai", self._vol_q, P, self._dN_dX)  # (cells, 6, 3)
         return float(self.comm.allreduce(float(np.max(np.abs(g), initial=0.0)), op=MPI.MAX))
 
