@@ -19,6 +19,7 @@ positions agree to 1e-14 µm, Fg exactly):
 |---|---|---|---|---|---|---|
 | defaults (MUMPS LU) | 1.12 | 0.70 | 1.61 | 0.072 | 0.29 | 1.28 |
 | defaults (MUMPS LU) | 2.36 | 1.35 | 1.76 | 0.152 | 0.62 | 1.28 |
+| defaults (MUMPS LU), load 2.5 | 1.11 | 0.86 | 1.29 | 0.073 | 0.29 | 1.29 |
 | pc_type=cholesky (MUMPS) | 1.36-1.56 | 0.70-1.20 | 1.30-1.95 | 0.11 | 0.33-0.39 | 1.35-1.37 |
 
 The linear solve (MUMPS factorization of the 9878-unknown reduced matrix, ~0.3 s) is what the
