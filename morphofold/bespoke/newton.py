@@ -35,7 +35,7 @@ import numpy as np
 
 from morphofold.constraints import ReducedDofs
 
-__all__ = ["NewtonOptions", "NewtonResult", "Evaluation", "NonlinearProblem", "newton_solve"]
+__all__ = ["NewtonOptions", "NewtonResult", "Evaluation", "NonlinearProblem", "newton_solve", "update_converged"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -82,7 +82,12 @@ def _bad(ev: Evaluation) -> np.ndarray:
     return np.flatnonzero(~(ev.min_det_fe > 0))  # catches NaN too
 
 
-def _update_converged(update_norms: list[float], options: NewtonOptions, last_damped: bool = False) -> bool:
+def update_converged(update_norms: list[float], options: NewtonOptions, last_damped: bool = False) -> bool:
+    """Whether the Newton updates (max-norms, µm, one per iteration) say the iterate has converged:
+    the last update is below ``options.update_tolerance_um`` (spec: norm(dx) < tol), or, with
+    ``update_criterion = "estimated_error"``, the contraction theta = |dx_k| / |dx_k-1| < 1/2
+    bounds the remaining error theta / (1 - theta) |dx_k| below the tolerance. A damped (halved)
+    update never counts. Both engines stop on this test, so they stop at the same iterate."""
     last = update_norms[-1]
     if last < options.update_tolerance_um and not last_damped:
         return True
@@ -153,7 +158,7 @@ def newton_solve(
             small_residual = (update_norms[-1] <= 1e-3 * options.update_tolerance_um
                               and rnorm > 0.5 * residual_norms[-2])
         if (k == 0 and rnorm <= options.residual_atol) or (
-            k > 0 and small_residual and _update_converged(update_norms, options, last_damped)
+            k > 0 and small_residual and update_converged(update_norms, options, last_damped)
         ):
             return NewtonResult(True, len(update_norms), x, residual_norms, update_norms, "", _bad(ev), timing, damped)
         if not need_matrix:

@@ -26,7 +26,7 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from morphofold.bespoke.newton import NewtonOptions, _update_converged
+from morphofold.bespoke.newton import NewtonOptions, update_converged
 from morphofold.constraints import DofConstraints, ReducedDofs, standard_constraints
 from morphofold.fenicsx import dolfinx_compat as compat
 from morphofold.fenicsx.dofs import DofLayout, ReducedLayout
@@ -374,7 +374,7 @@ class SubstepSystem:
         if not small and it >= 2 and not self.last_damped:  # the residual's round-off floor (bespoke.newton)
             small = self.update_norms[-1] <= 1e-3 * o.update_tolerance_um and rnorm > 0.5 * self.residual_norms[-2]
         if (it == 0 and rnorm <= o.residual_atol) or (
-                it > 0 and small and _update_converged(self.update_norms, o, self.last_damped)):
+                it > 0 and small and update_converged(self.update_norms, o, self.last_damped)):
             return R.CONVERGED_FNORM_ABS
         if it >= o.max_iterations:
             self.failure = (f"no convergence in {o.max_iterations} Newton iterations "
