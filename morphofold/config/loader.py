@@ -132,11 +132,12 @@ def scenario_hash(scenario: Scenario) -> str:
     Stable across runs, machines and key order; equal for scenarios that simulate the same
     thing however they were written (hours or seconds, defaults given or not). The data
     directory is left out: it says where the inputs are, not what is simulated; so are the
-    engine and its PETSc options (``[solver] engine``, ``petsc_options``): both engines solve the
+    engine, its PETSc options and linear solver (``[solver] engine``, ``petsc_options``,
+    ``fenicsx_linear_solver``): both engines solve the
     same equations with the same quadrature and convergence test (tests/fenicsx), so a checkpoint
     of one resumes on the other.
     """
-    data = scenario.model_dump(mode="json", exclude={"scenario": {"data_dir"}, "solver": {"engine", "petsc_options"}})
+    data = scenario.model_dump(mode="json", exclude={"scenario": {"data_dir"}, "solver": {"engine", "petsc_options", "fenicsx_linear_solver"}})
     text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
     return hashlib.sha256(f"{_HASH_VERSION}\n{text}".encode()).hexdigest()
 

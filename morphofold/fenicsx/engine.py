@@ -9,7 +9,8 @@ constraints (x = P x_r + x_fixed, eq. 27-30),
 with g_elast, K_elast from the UFL forms of ``morphofold.fenicsx.forms`` (eq. 4, 7-13) and the
 nodal drag coefficients c of eq. (14) from the apical/basal triangles at x_{n-1}
 (``morphofold.physics.drag``, the bespoke engine's code). PETSc SNES (newtonls, basic line
-search, MUMPS LU by default) solves it; the convergence test and the damping of an update that
+search) solves it with the linear solver of ``morphofold.fenicsx.linear_solvers`` (by default
+MUMPS Cholesky/LDLᵀ below 150k reduced unknowns, CG + GAMG above); the convergence test and the damping of an update that
 inverts an element are those of ``morphofold.bespoke.newton`` (same NewtonOptions, same
 max-norms of the reduced residual and update), so both engines stop at the same iterate.
 Growth, the state updaters and all state arrays are NumPy in the input mesh's order
@@ -31,6 +32,7 @@ from morphofold.constraints import DofConstraints, ReducedDofs, standard_constra
 from morphofold.fenicsx import dolfinx_compat as compat
 from morphofold.fenicsx.dofs import DofLayout, ReducedLayout
 from morphofold.fenicsx.forms import grown_neo_hookean_forms
+from morphofold.fenicsx.linear_solvers import linear_solver_options, rigid_body_modes, set_near_nullspace
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
 from morphofold.physics.elastic_constants import lame_parameters
@@ -40,13 +42,11 @@ from morphofold.state import StateUpdater
 
 __all__ = ["FenicsxEngine", "SnesResult", "SubstepSystem", "DEFAULT_PETSC_OPTIONS"]
 
-#: what SNES and its linear solver do unless the scenario's [solver] petsc_options say otherwise
+#: what SNES does unless the scenario's [solver] petsc_options say otherwise (the KSP/PC options
+#: come from the linear solver, ``morphofold.fenicsx.linear_solvers``)
 DEFAULT_PETSC_OPTIONS = {
     "snes_type": "newtonls",
     "snes_linesearch_type": "basic",
-    "ksp_type": "preonly",
-    "pc_type": "lu",
-    "pc_factor_mat_solver_type": "mumps",
 }
 
 _prefix_counter = itertools.count()
@@ -63,7 +63,7 @@ class SnesResult:
     update_norms: list[float]  # max-norm of each update, µm
     reason: str = ""
     bad_elements: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    timings_s: dict = field(default_factory=dict)  # assembly / factorization+solve ("solve")
+    timings_s: dict = field(default_factory=dict)  # assembly / factorization (PCSetUp) / solve, s; linear_iterations
     damped_updates: int = 0
     snes_reason: int = 0  # PETSc's SNESConvergedReason
 
@@ -79,14 +79,17 @@ class FenicsxEngine:
     constraints: DofConstraints (default ``standard_constraints(mesh)``).
     growth_sources, state_updaters: as ``TissueModel``.
     applied_forces_pn: optional constant nodal forces (N, 3) in pN.
-    petsc_options: PETSc options (without prefix) over ``DEFAULT_PETSC_OPTIONS``.
+    linear_solver: a name of ``morphofold.fenicsx.linear_solvers.LINEAR_SOLVER_OPTIONS`` or "auto"
+        (direct or iterative by the number of reduced unknowns).
+    petsc_options: PETSc options (without prefix) over ``DEFAULT_PETSC_OPTIONS`` and the linear
+        solver's.
     comm: the MPI communicator to distribute the mesh over.
     """
 
     def __init__(self, mesh: PrismMesh, *, youngs_modulus_pa, poisson_ratio, apical_viscosity_pa_s_per_um=0.0,
                  basal_viscosity_pa_s_per_um=0.0, constraints: DofConstraints | None = None, growth_sources=(),
                  applied_forces_pn: np.ndarray | None = None, state_updaters=(), petsc_options: dict | None = None,
-                 comm: MPI.Comm = MPI.COMM_WORLD):
+                 linear_solver: str = "auto", comm: MPI.Comm = MPI.COMM_WORLD):
         E = mesh.num_elements
         self.mesh = mesh
         self.youngs_modulus_pa = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (E,)).copy()
@@ -132,7 +135,10 @@ class FenicsxEngine:
         self._g_full = compat.create_vector(self.forms.residual)
         self._K_full = compat.create_matrix(self.forms.jacobian)
         self._diag = self._K_full.createVecLeft()
-        self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **{k: str(v) for k, v in (petsc_options or {}).items()}}
+        #: the linear solver's resolved name ("mumps", "cg_gamg", ...; "auto" picks by size)
+        self.linear_solver_name, solver_options = linear_solver_options(linear_solver, self.reduced.num_reduced)
+        self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **solver_options,
+                              **{k: str(v) for k, v in (petsc_options or {}).items()}}
         self._prefix = f"morphofold_fenicsx_{next(_prefix_counter)}_"
         opts = PETSc.Options()
         for k, v in self.petsc_options.items():
@@ -178,6 +184,8 @@ class FenicsxEngine:
             snes = PETSc.SNES().create(self.comm)
             snes.setOptionsPrefix(self._prefix)
             snes.setFromOptions()
+            if self.petsc_options.get("pc_type") == "gamg":  # elasticity's near-nullspace for AMG
+                set_near_nullspace(K_r, rigid_body_modes(reduced_layout, self.mesh.positions_um))
             self._snes_for = (reduced_layout, snes, K_r, g_r)
         return self._snes_for
 
@@ -253,7 +261,7 @@ class SubstepSystem:
         self.u_prev_owned = layout.owned(x_prev_flat) - X_owned
         self.f_owned = None if engine.applied_forces_pn is None else layout.owned(engine.applied_forces_pn)
         self.x_prev_flat = x_prev_flat
-        self.timing = {"assembly": 0.0, "solve": 0.0}
+        self.timing = {"assembly": 0.0, "factorization": 0.0, "solve": 0.0}
         self.residual_norms: list[float] = []
         self.update_norms: list[float] = []
         self.r0 = None
@@ -317,6 +325,12 @@ class SubstepSystem:
         e._K_full.setDiagonal(e._diag, addv=PETSc.InsertMode.ADD_VALUES)  # c/dt I of eq. 14
         e._K_full.PtAP(self.rl.prolongation, result=K_r)  # K_r = Pᵀ K P
         self.timing["assembly"] += time.perf_counter() - t
+        if snes is not None:  # factorize (or set up the AMG) here, so that it is timed apart from the solve
+            t = time.perf_counter()
+            ksp = snes.getKSP()
+            ksp.setOperators(K_r)
+            ksp.getPC().setUp()  # numeric only while the Mat's nonzero pattern is unchanged
+            self.timing["factorization"] += time.perf_counter() - t
 
     def precheck(self, x_r, y, *args):
         """Halve an update that inverts an element (det Fe <= 0), as ``bespoke.newton``; SNES
@@ -399,7 +413,8 @@ class SubstepSystem:
         except PETSc.Error as exc:  # e.g. a singular factorization: a failed step
             error = f"PETSc failed: {exc}"
         total = time.perf_counter() - t
-        self.timing["solve"] = max(total - self.timing["assembly"], 0.0)
+        self.timing["solve"] = max(total - self.timing["assembly"] - self.timing["factorization"], 0.0)
+        self.timing["linear_iterations"] = int(snes.getLinearSolveIterations())
         reason = snes.getConvergedReason()
         converged = reason > 0 and not error and not self.failure
         bad = np.zeros(0, np.int64)

@@ -196,7 +196,8 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
                                 "in [contact] (packing is on by default)", key="solver.engine")
         from morphofold.fenicsx.engine import FenicsxEngine  # DOLFINx, PETSc and MPI load here only
 
-        return FenicsxEngine(mesh, **common, petsc_options=dict(scenario.solver.petsc_options))
+        return FenicsxEngine(mesh, **common, petsc_options=dict(scenario.solver.petsc_options),
+                             linear_solver=scenario.solver.fenicsx_linear_solver)
     return TissueModel(mesh, **common, contact=contact)
 
 

@@ -129,11 +129,20 @@ class SolverSettings(_Model):
             "(UFL forms, PETSc SNES; no contact yet)."
         ),
     )
+    fenicsx_linear_solver: Literal["auto", "mumps", "mumps_lu", "cholmod", "cg_gamg"] = Field(
+        default="auto",
+        description=(
+            "Linear solver of engine = 'fenicsx' (PETSc): 'mumps' (Cholesky/LDLᵀ), 'mumps_lu', "
+            "'cholmod' (SPD only), 'cg_gamg' (CG + algebraic multigrid, for large meshes); 'auto' "
+            "takes 'mumps' up to 150k reduced unknowns and 'cg_gamg' above (measured, "
+            "docs/performance.md). petsc_options override its options."
+        ),
+    )
     petsc_options: dict[str, str | int | float | bool] = Field(
         default_factory=dict,
         description=(
             "PETSc options for engine = 'fenicsx' without the leading '-', e.g. "
-            "{ksp_type = \"preonly\", pc_type = \"cholesky\"} (default: newtonls, basic line search, MUMPS LU)."
+            "{ksp_type = \"preonly\", pc_type = \"cholesky\"} (default: newtonls, basic line search; the KSP/PC options of fenicsx_linear_solver)."
         ),
     )
 
