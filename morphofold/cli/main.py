@@ -363,6 +363,33 @@ def _rank_output(out: Path) -> Iterator[Path]:
         shutil.rmtree(scratch, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def _rank_resume_dir(directory: Path) -> Iterator[Path]:
+    """Under ``mpirun -n N morphofold resume DIR``: rank 0 continues DIR; every other rank
+    continues a scratch copy of it (removed afterwards), so that DIR is written once. The
+    checkpoints hold the whole state in input order, so they resume on any number of ranks."""
+    rank = _mpi_rank()
+    if not any(var in os.environ for var in ("OMPI_COMM_WORLD_RANK", "PMI_RANK", "PMIX_RANK")):
+        yield directory  # not under mpirun: no MPI loaded
+        return
+    import shutil
+    import tempfile
+
+    from mpi4py import MPI
+
+    scratch = None
+    try:
+        if rank != 0 and directory.is_dir():
+            scratch = Path(tempfile.mkdtemp(prefix=f"morphofold-rank{rank}-"))
+            # pictures and the XDMF export are rewritten at the end; the rest is what resume reads
+            shutil.copytree(directory, scratch / "out", ignore=shutil.ignore_patterns("*.png", "*.h5", "*.xdmf"))
+        MPI.COMM_WORLD.barrier()  # every copy is taken before rank 0 touches DIR
+        yield directory if scratch is None else scratch / "out"
+    finally:
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+
+
 @app.command()
 def resume(
     directory: Annotated[Path, typer.Argument(metavar="DIR", help="Output folder of a stopped run.", show_default=False)],
@@ -374,10 +401,11 @@ def resume(
     from morphofold.simulation.runner import resume_directory
 
     data = _resolve_data_dir(data_dir)
-    _execute(
-        lambda bar: resume_directory(directory, progress=bar, data_dir=data),
-        out=directory, quiet=quiet, debug=debug, context=None, label=f"resume {directory}",
-    )
+    with _rank_resume_dir(directory) as rank_dir:
+        _execute(
+            lambda bar: resume_directory(rank_dir, progress=bar, data_dir=data),
+            out=rank_dir, quiet=quiet or rank_dir != directory, debug=debug, context=None, label=f"resume {directory}",
+        )
 
 
 @app.command()

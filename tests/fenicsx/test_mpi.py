@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -54,3 +55,56 @@ def test_mpirun_morphofold_run_writes_the_serial_outputs_once(tmp_path):
     parallel, serial = (read_vtu(tmp_path / name / "final.vtu")[0] for name in ("mpi", "serial"))
     assert np.abs(np.asarray(parallel) - np.asarray(serial)).max() <= 1e-12
     assert sorted(p.name for p in (tmp_path / "mpi").iterdir()) == sorted(p.name for p in (tmp_path / "serial").iterdir())
+
+
+def _tiny_fenicsx_scene(tmp_path: Path, steps: int) -> Path:
+    from tiny_scenario import tiny_scenario_toml
+
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(tiny_scenario_toml(end_s=steps * 900.0, interval_s=900.0, checkpoint_every=1)
+                     + '\n[solver]\nengine = "fenicsx"\n\n[contact]\npacking = false\nadhesion = false\ncollapse = false\n')
+    return scene
+
+
+@pytest.mark.skipif(shutil.which("mpirun") is None, reason="needs mpirun (Debian's openmpi-bin)")
+def test_checkpoints_resume_on_another_rank_count(tmp_path):
+    """Interrupted after step 2 on 2 ranks, resumed on 1 (and the other way round): the final
+    positions equal an uninterrupted serial run's (relative 1e-10 of the displacement), and the
+    resumed folder holds the same files as the uninterrupted one."""
+    from morphofold.io.vtk import read_vtu
+
+    scene = _tiny_fenicsx_scene(tmp_path, steps=4)
+    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+           "PYTHONPATH": os.pathsep.join([str(HERE.parents[1]), os.environ.get("PYTHONPATH", "")])}
+    mpi = ["mpirun", "-n", "2", "--oversubscribe"]
+    cli = [sys.executable, "-c", "from morphofold.cli.main import app; app()"]
+    interrupt = [sys.executable, str(HERE / "interrupted_run.py"), str(scene)]
+
+    def sh(cmd):
+        proc = subprocess.run(cmd, env=env, timeout=300, capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        return proc
+
+    sh([*cli, "run", str(scene), "-q", "--out", str(tmp_path / "serial")])
+    sh([*mpi, *interrupt, str(tmp_path / "two_then_one"), "2"])
+    sh([*interrupt, str(tmp_path / "one_then_two"), "2"])
+    for name in ("two_then_one", "one_then_two"):
+        summary = json.loads((tmp_path / name / "summary.json").read_text())
+        assert summary["status"] == "interrupted" and summary["totals"]["steps"] == 2
+    sh([*cli, "resume", str(tmp_path / "two_then_one"), "-q"])
+    proc = sh([*mpi, *cli, "resume", str(tmp_path / "one_then_two")])
+    assert proc.stdout.count("Completed 4 steps") == 1  # the report from rank 0 only (the others are quiet)
+
+    reference = read_vtu(tmp_path / "serial" / "final.vtu")[0]
+    from morphofold.config.loader import load_scenario
+    from morphofold.simulation.setup import build_mesh
+
+    mesh = build_mesh(load_scenario(scene))
+    displacement = np.abs(np.asarray(reference) - mesh.positions_um).max()
+    assert displacement > 1e-2
+    serial_files = sorted(p.name for p in (tmp_path / "serial").iterdir())
+    for name in ("two_then_one", "one_then_two"):
+        final = read_vtu(tmp_path / name / "final.vtu")[0]
+        assert np.abs(np.asarray(final) - np.asarray(reference)).max() <= 1e-10 * displacement
+        assert json.loads((tmp_path / name / "summary.json").read_text())["status"] == "completed"
+        assert sorted(p.name for p in (tmp_path / name).iterdir()) == serial_files
