@@ -4,12 +4,16 @@ growth maps and boundary conditions, without contact (not on the FEniCSx engine 
 engines built from the same scenario in the same run.
 
     PYTHONPATH=$PWD python bench/bench_fenicsx_engine.py [--repeats 3] [--data-dir /work/shared/data]
-        [--petsc KEY=VALUE ...]
+        [--linear-solver auto|mumps|mumps_lu|cholmod|cg_gamg] [--petsc KEY=VALUE ...] [--jit]
 
 Each engine's step is timed ``--repeats`` times from the same start (median reported; the
 machine is shared and noisy); per Newton iteration it splits assembly (elastic residual +
-Jacobian, drag, PtAP for FEniCSx) from the linear solve (factorization + solve). The FEniCSx
-engine's first JIT compile (or cache load) is the build time of the first engine.
+Jacobian, drag, PtAP for FEniCSx) from the linear solve: factorization (PETSc's PCSetUp, numeric
+only after the first) and solve. The FEniCSx engine's build time includes its JIT compile or
+cache load; ``--jit`` also builds it in two fresh processes with an empty DOLFINx cache
+(XDG_CACHE_HOME): the first JIT compile, then a cached start. The BLAS that PETSc's solvers
+call is printed (Debian's default is the reference netlib BLAS; OpenBLAS makes MUMPS's and
+CHOLMOD's dense kernels 2-3x faster: see docs/performance.md).
 
 Measured 2026-12-15 on the shared 2-core development machine (load average 4-5 from other
 runs, so +-50 % between runs; both engines timed in the same run, 3 Newton iterations each, the
@@ -41,23 +45,24 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "demos" / "wing_disc_ecm.toml"
 
 
-def _scenario(data_dir, engine: str, petsc: dict):
+def _scenario(data_dir, engine: str, petsc: dict, linear_solver: str = "auto"):
     from morphofold.config.loader import load_scenario
 
     sc = load_scenario(SCENE, data_dir=data_dir)
-    solver = sc.solver.model_copy(update={"engine": engine, "petsc_options": petsc})
+    solver = sc.solver.model_copy(update={"engine": engine, "petsc_options": petsc,
+                                          "fenicsx_linear_solver": linear_solver})
     contact = sc.contact.model_copy(update={"packing": False, "adhesion": False, "collapse": False})
     return sc.model_copy(update={"solver": solver, "contact": contact})
 
 
-def _bench(engine_name: str, data_dir, repeats: int, petsc: dict):
+def _bench(engine_name: str, data_dir, repeats: int, petsc: dict, linear_solver: str = "auto"):
     from morphofold.bespoke.linear import make_solver
     from morphofold.bespoke.newton import NewtonOptions
     from morphofold.simulation.setup import build_mesh, build_model
     from morphofold.simulation.stepper import advance
     from morphofold.state import TissueState
 
-    sc = _scenario(data_dir, engine_name, petsc)
+    sc = _scenario(data_dir, engine_name, petsc, linear_solver)
     mesh = build_mesh(sc, data_dir=data_dir)
     t = time.perf_counter()
     model = build_model(sc, mesh)
@@ -82,10 +87,47 @@ def _bench(engine_name: str, data_dir, repeats: int, petsc: dict):
     it = max(report.newton_iterations, 1)
     tm = report.timings_s
     linear_s = tm.get("factorization", 0.0) + tm.get("solve", 0.0)
-    return dict(engine=engine_name, build_s=build_s, step_s=wall, iterations=report.newton_iterations,
+    name = getattr(model, "linear_solver_name", s.linear_solver)
+    return dict(engine=f"{engine_name} ({name})", build_s=build_s, step_s=wall, iterations=report.newton_iterations,
                 substeps=report.substeps, assembly_per_it=tm.get("assembly", 0.0) / it, linear_per_it=linear_s / it,
+                factorization_per_it=tm.get("factorization", 0.0) / it, solve_per_it=tm.get("solve", 0.0) / it,
+                steps=[w for w, _ in runs],
                 dofs=mesh.num_dofs, free=int(model.reduced.num_reduced), positions=state.positions_um,
                 fg=state.growth_gradients, reference=mesh.positions_um)
+
+
+def petsc_blas() -> str:
+    """The BLAS library mapped into this process (what PETSc, MUMPS and CHOLMOD call)."""
+    import re
+
+    libs = set()
+    for line in Path("/proc/self/maps").read_text().splitlines():
+        m = re.search(r"(/\S*(?:blas|blis|mkl)\S*\.so\S*)", line)
+        if m:
+            libs.add(Path(m.group(1)).resolve().name)
+    return ", ".join(sorted(libs)) or "unknown"
+
+
+def _jit_build_times(data_dir) -> tuple[float, float]:
+    """Build time of the FEniCSx engine in a fresh process with an empty JIT cache, then again
+    (cached), seconds."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    code = (f"import time, sys; sys.argv = ['x']; import bench_fenicsx_engine as b; "
+            f"from morphofold.simulation.setup import build_mesh, build_model; "
+            f"sc = b._scenario({str(data_dir)!r}, 'fenicsx', {{}}); mesh = build_mesh(sc, data_dir={str(data_dir)!r}); "
+            f"t = time.perf_counter(); build_model(sc, mesh); print('BUILD', time.perf_counter() - t)")
+    times = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "XDG_CACHE_HOME": cache,
+               "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "bench"), os.environ.get("PYTHONPATH", "")])}
+        for _ in range(2):
+            out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+            times.append(float(out.stdout.split("BUILD")[-1]))
+    return times[0], times[1]
 
 
 def main() -> None:
@@ -93,22 +135,31 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--data-dir", default="/work/shared/data")
     ap.add_argument("--petsc", nargs="*", default=[], help="PETSc options KEY=VALUE for the FEniCSx engine")
+    ap.add_argument("--linear-solver", default="auto", help="[solver] fenicsx_linear_solver")
+    ap.add_argument("--jit", action="store_true", help="also time the first JIT compile and a cached start")
     args = ap.parse_args()
     petsc = dict(kv.split("=", 1) for kv in args.petsc)
-    results = [_bench("fenicsx", args.data_dir, args.repeats, petsc), _bench("bespoke", args.data_dir, args.repeats, {})]
+    results = [_bench("fenicsx", args.data_dir, args.repeats, petsc, args.linear_solver),
+               _bench("bespoke", args.data_dir, args.repeats, {})]
     fx, bs = results
     print(f"Exp48hr-noPeri_08, one 900 s step, {fx['dofs']} DOFs ({fx['free']} free), median of {args.repeats}")
-    print(f"PETSc options: {petsc or 'defaults (newtonls, basic, MUMPS LU)'}")
-    print("| engine | build s | step s | Newton it. | sub-steps | assembly s/it | linear solve s/it | iteration / linear solve |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(f"PETSc options: {petsc or 'defaults'}; BLAS: {petsc_blas()}")
+    print("| engine | build s | step s (each) | Newton it. | sub-steps | assembly s/it | factorization s/it | "
+          "solve s/it | iteration / linear solve |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in results:
         per_it = r["step_s"] / max(r["iterations"], 1)
-        print(f"| {r['engine']} | {r['build_s']:.2f} | {r['step_s']:.3f} | {r['iterations']} | {r['substeps']} | "
-              f"{r['assembly_per_it']:.4f} | {r['linear_per_it']:.4f} | {per_it / max(r['linear_per_it'], 1e-12):.2f} |")
+        each = ", ".join(f"{w:.2f}" for w in r["steps"])
+        print(f"| {r['engine']} | {r['build_s']:.2f} | {r['step_s']:.3f} ({each}) | {r['iterations']} | {r['substeps']} | "
+              f"{r['assembly_per_it']:.4f} | {r['factorization_per_it']:.4f} | {r['solve_per_it']:.4f} | "
+              f"{per_it / max(r['linear_per_it'], 1e-12):.2f} |")
     disp = np.abs(bs["positions"] - bs["reference"]).max()
     print(f"FEniCSx / bespoke step time: {fx['step_s'] / bs['step_s']:.2f}")
     print(f"agreement: max |x_fx - x_bespoke| = {np.abs(fx['positions'] - bs['positions']).max():.3g} µm "
           f"(displacement {disp:.3g} µm), max |Fg_fx - Fg_bespoke| = {np.abs(fx['fg'] - bs['fg']).max():.3g}")
+    if args.jit:
+        cold, cached = _jit_build_times(args.data_dir)
+        print(f"FEniCSx engine build: first JIT compile {cold:.2f} s, cached start {cached:.2f} s")
 
 
 if __name__ == "__main__":

@@ -4,9 +4,9 @@
     PYTHONPATH=$PWD python bench/bench_fenicsx_linear_solvers.py --cases disc16 --configs cg_gamg --step
 
 Cases: ``tf`` = TissueFolding's Exp48hr-noPeri_08.mesh (3576 nodes, 5440 prisms, 10.7k DOF);
-``discN`` = the gmsh 48 h half wing disc (84 x 46 µm half ellipse; basal ECM 0.5 µm x 1 row,
-columnar 12.5 µm x 2, apical actin 0.5 µm x 1) at target side 1.35/sqrt(N) µm: disc1 ~23k DOF,
-disc4 ~90k, disc16 ~370k, disc18 ~410k. Materials and drag as morphogenesis_36h (E apical 100,
+``sideH`` = the gmsh 48 h half wing disc (84 x 46 µm half ellipse; basal ECM 0.5 µm x 1 row,
+columnar 12.5 µm x 2, apical actin 0.5 µm x 1) at target side H µm: side1.12 23k DOF, side0.565
+90k, side0.265 ~410k (``discN``: side 1.35/sqrt(N) µm, disc1 = 15.9k DOF). Materials and drag as morphogenesis_36h (E apical 100,
 basal/mid 25 Pa, ν 0.29, η apical 16000, basal 10 Pa·s/µm), uniform in-plane growth 5 %/h,
 Δt = 900 s: the matrix is the first Newton iteration's K_r of that step (SPD).
 
@@ -114,10 +114,10 @@ def _engine(case: str, petsc: dict | None = None):
     else:
         from morphofold.mesh import build_outline_mesh
 
-        factor = float(case.removeprefix("disc"))
-        mesh = build_outline_mesh("ellipse", length_x_um=84.0, width_y_um=46.0,
-                                  target_side_um=BASE_SIDE_UM / np.sqrt(factor), layers=LAYERS, half_domain=True,
-                                  generator="gmsh")
+        side = float(case.removeprefix("side")) if case.startswith("side") else \
+            BASE_SIDE_UM / np.sqrt(float(case.removeprefix("disc")))
+        mesh = build_outline_mesh("ellipse", length_x_um=84.0, width_y_um=46.0, target_side_um=side, layers=LAYERS,
+                                  half_domain=True, generator="gmsh")
     E = np.where(mesh.element_placement == ElementPlacement.APICAL, 100.0, 25.0)
     growth = UniformGrowth((0.05, 0.05, 0.0), 0.0, 0.0, 1e12, np.ones(mesh.num_elements, bool))
     t = time.perf_counter()
