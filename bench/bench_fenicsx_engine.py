@@ -75,13 +75,14 @@ def _bench(engine_name: str, data_dir, repeats: int, petsc: dict, linear_solver:
     start = TissueState.initial(mesh.positions_um, mesh.num_elements, sc.time.start_s)
     for updater in model.state_updaters:  # pin the growth maps as the run would
         start = updater.before_step(model, start, sc.time.step_s)
-    runs = []
+    runs, cpus = [], []
     for k in range(repeats + 1):  # the first run warms up (JAX compile, MUMPS first analysis)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         state, report = advance(model, start, sc.time.step_s, linear_solver=linear, options=options)
         wall = time.perf_counter() - t
         if k:
             runs.append((wall, report))
+            cpus.append(time.process_time() - c)
     wall = statistics.median(w for w, _ in runs)
     report = min(runs, key=lambda r: abs(r[0] - wall))[1]
     it = max(report.newton_iterations, 1)
@@ -91,7 +92,7 @@ def _bench(engine_name: str, data_dir, repeats: int, petsc: dict, linear_solver:
     return dict(engine=f"{engine_name} ({name})", build_s=build_s, step_s=wall, iterations=report.newton_iterations,
                 substeps=report.substeps, assembly_per_it=tm.get("assembly", 0.0) / it, linear_per_it=linear_s / it,
                 factorization_per_it=tm.get("factorization", 0.0) / it, solve_per_it=tm.get("solve", 0.0) / it,
-                steps=[w for w, _ in runs],
+                steps=[w for w, _ in runs], cpu_s=statistics.median(cpus),
                 dofs=mesh.num_dofs, free=int(model.reduced.num_reduced), positions=state.positions_um,
                 fg=state.growth_gradients, reference=mesh.positions_um)
 
@@ -154,7 +155,8 @@ def main() -> None:
               f"{r['assembly_per_it']:.4f} | {r['factorization_per_it']:.4f} | {r['solve_per_it']:.4f} | "
               f"{per_it / max(r['linear_per_it'], 1e-12):.2f} |")
     disp = np.abs(bs["positions"] - bs["reference"]).max()
-    print(f"FEniCSx / bespoke step time: {fx['step_s'] / bs['step_s']:.2f}")
+    print(f"FEniCSx / bespoke step time: {fx['step_s'] / bs['step_s']:.2f} (wall, median), "
+          f"CPU time {fx['cpu_s']:.3f} / {bs['cpu_s']:.3f} s = {fx['cpu_s'] / bs['cpu_s']:.2f}")
     print(f"agreement: max |x_fx - x_bespoke| = {np.abs(fx['positions'] - bs['positions']).max():.3g} µm "
           f"(displacement {disp:.3g} µm), max |Fg_fx - Fg_bespoke| = {np.abs(fx['fg'] - bs['fg']).max():.3g}")
     if args.jit:

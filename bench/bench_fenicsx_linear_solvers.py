@@ -43,6 +43,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 LAYERS = [("basal_ecm", 0.5, 1), ("columnar", 12.5, 2), ("apical_actin", 0.5, 1)]
 BASE_SIDE_UM = 1.35
+RESULTS = ROOT / "bench" / "results"
 
 #: named PETSc option sets (the KSP/PC part; SNES options are the engine's)
 CONFIGS = {
@@ -70,6 +71,7 @@ CONFIGS = {
     "superlu_dist": {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "superlu_dist"},
     "petsc_chol_nd": {"ksp_type": "preonly", "pc_type": "cholesky", "pc_factor_mat_ordering_type": "nd"},
     "cg_gamg": {"ksp_type": "cg", "pc_type": "gamg", "ksp_rtol": "1e-10", "ksp_atol": "0"},
+    "cg_gamg_rtol6": {"ksp_type": "cg", "pc_type": "gamg", "ksp_rtol": "1e-6", "ksp_atol": "0"},
     "cg_gamg_reuse": {"ksp_type": "cg", "pc_type": "gamg", "ksp_rtol": "1e-10", "ksp_atol": "0",
                       "pc_gamg_reuse_interpolation": "true"},
     "cg_hypre": {"ksp_type": "cg", "pc_type": "hypre", "pc_hypre_type": "boomeramg", "ksp_rtol": "1e-10",
@@ -99,6 +101,24 @@ def _peak_mib() -> float:
 
 def _reset_peak() -> None:
     Path("/proc/self/clear_refs").write_text("5")
+
+
+def _blas() -> str:
+    import re
+
+    libs = set()
+    for line in Path("/proc/self/maps").read_text().splitlines():
+        m = re.search(r"(/\S*blas\S*\.so\S*)", line)
+        if m:
+            libs.add(Path(m.group(1)).resolve().name)
+    return ",".join(sorted(libs))
+
+
+def _save(row: dict) -> None:
+    """Append a result to bench/results/fenicsx_linear_solvers.jsonl (git-ignored)."""
+    RESULTS.mkdir(exist_ok=True)
+    with open(RESULTS / "fenicsx_linear_solvers.jsonl", "a") as f:
+        f.write(json.dumps(row) + "\n")
 
 
 def _engine(case: str, petsc: dict | None = None):
@@ -164,6 +184,7 @@ def matrix_case(case: str, configs: list[str], repeats: int) -> list[dict]:
         for k, v in CONFIGS[name].items():
             opts[prefix + k] = v
         setups, refactors, solves, its, peaks, resid = [], [], [], [], [], []
+        refactors_cpu, solves_cpu = [], []
         failed = ""
         for _ in range(repeats):
             system.jacobian(None, x_r, K_r, None)
@@ -178,13 +199,15 @@ def matrix_case(case: str, configs: list[str], repeats: int) -> list[dict]:
                 ksp.setUp()
                 setups.append(time.perf_counter() - t)
                 system.jacobian(None, x_r2, K_r, None)  # new values, same pattern
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 ksp.getPC().setUp()  # PCSetUp sees the Mat's new state: numeric factorization only
                 refactors.append(time.perf_counter() - t)
+                refactors_cpu.append(time.process_time() - c)
                 sol = g_r.duplicate()
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 ksp.solve(g_r, sol)
                 solves.append(time.perf_counter() - t)
+                solves_cpu.append(time.process_time() - c)
                 its.append(ksp.getIterationNumber())
                 r = g_r.duplicate()
                 K_r.mult(sol, r)
@@ -203,8 +226,10 @@ def matrix_case(case: str, configs: list[str], repeats: int) -> list[dict]:
                          config=name, setup_s=med(setups), refactor_s=med(refactors), solve_s=med(solves),
                          iterations=int(med(its)) if its else -1, rel_residual=med(resid), peak_mib=peaks[0] if peaks else float('nan'),  # first: later ones reuse freed memory
                         
-                         failed=failed, build_s=build_s))
+                         failed=failed, build_s=build_s, refactor_cpu_s=med(refactors_cpu), solve_cpu_s=med(solves_cpu),
+                         blas=_blas()))
         print("ROW " + json.dumps(rows[-1]), flush=True)
+        _save(rows[-1])
     return rows
 
 
@@ -218,13 +243,14 @@ def step_case(case: str, config: str, steps: int) -> dict:
     mesh_s = time.perf_counter() - t - build_s
     x, fg, dt = _first_step_inputs(mesh, engine)
     fg = np.broadcast_to(np.eye(3), (mesh.num_elements, 3, 3)).copy()
-    walls, reports = [], []
+    walls, cpus, reports = [], [], []
     t_sim = 0.0
     for _ in range(steps):
         fg = engine.grown(x, fg, t_sim, t_sim + dt)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         result, _ = engine.solve_substep(x, fg, dt, None, options=NewtonOptions())
         walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
         reports.append(result)
         if not result.converged:
             break
@@ -235,11 +261,13 @@ def step_case(case: str, config: str, steps: int) -> dict:
     row = dict(case=case, dofs=3 * mesh.num_nodes, reduced=int(engine.reduced.num_reduced), config=config,
                linear_solver=engine.linear_solver_name, mesh_s=mesh_s, build_s=build_s,
                step_s=statistics.median(walls[1:] if len(walls) > 1 else walls), first_step_s=walls[0],
+               step_cpu_s=statistics.median(cpus[1:] if len(cpus) > 1 else cpus), first_step_cpu_s=cpus[0],
                iterations=last.iterations, converged=last.converged, reason=last.reason,
                assembly_s=tm.get("assembly", 0.0), factorization_s=tm.get("factorization", 0.0),
                solve_s=tm.get("solve", 0.0), linear_iterations=tm.get("linear_iterations", 0),
-               peak_mib=_peak_mib())
+               peak_mib=_peak_mib(), blas=_blas())
     print("STEP " + json.dumps(row), flush=True)
+    _save(row)
     return row
 
 

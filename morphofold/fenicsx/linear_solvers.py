@@ -29,7 +29,9 @@ __all__ = [
 LINEAR_SOLVER_OPTIONS: dict[str, dict[str, str]] = {
     # sparse Cholesky (LDLᵀ for indefinite K_r) by MUMPS; symbolic analysis kept across Newton
     # iterations and steps (the pattern of K_r never changes while the constraints do not)
-    "mumps": {"ksp_type": "preonly", "pc_type": "cholesky", "pc_factor_mat_solver_type": "mumps"},
+    # (ICNTL(7) = 5: METIS ordering, the fastest of AMD, SCOTCH, PORD, METIS measured)
+    "mumps": {"ksp_type": "preonly", "pc_type": "cholesky", "pc_factor_mat_solver_type": "mumps",
+              "mat_mumps_icntl_7": "5"},
     "mumps_lu": {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"},
     # SuiteSparse's supernodal Cholesky (SPD only: a non-positive pivot fails the sub-step, which
     # is then halved)
