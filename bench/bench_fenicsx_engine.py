@@ -15,21 +15,27 @@ cache load; ``--jit`` also builds it in two fresh processes with an empty DOLFIN
 call is printed (Debian's default is the reference netlib BLAS; OpenBLAS makes MUMPS's and
 CHOLMOD's dense kernels 2-3x faster: see docs/performance.md).
 
-Measured 2026-12-15 on the shared 2-core development machine (load average 4-5 from other
-runs, so +-50 % between runs; both engines timed in the same run, 3 Newton iterations each, the
-positions agree to 1e-14 µm, Fg exactly):
+Measured 2026-12-15 on the shared 2-core development machine, both engines in the same run,
+3 Newton iterations each, positions agreeing to 1e-14 µm, Fg exactly. Earlier runs (MUMPS LU,
+load 2.5-5; +-50 % between runs):
 
 | PETSc options | FEniCSx step s | bespoke step s | ratio | FEniCSx assembly s/it | FEniCSx linear s/it | iteration / linear solve |
 |---|---|---|---|---|---|---|
-| defaults (MUMPS LU) | 1.12 | 0.70 | 1.61 | 0.072 | 0.29 | 1.28 |
-| defaults (MUMPS LU) | 2.36 | 1.35 | 1.76 | 0.152 | 0.62 | 1.28 |
-| defaults (MUMPS LU), load 2.5 | 1.11 | 0.86 | 1.29 | 0.073 | 0.29 | 1.29 |
-| pc_type=cholesky (MUMPS) | 1.36-1.56 | 0.70-1.20 | 1.30-1.95 | 0.11 | 0.33-0.39 | 1.35-1.37 |
+| MUMPS LU | 1.12 | 0.70 | 1.61 | 0.072 | 0.29 | 1.28 |
+| MUMPS LU | 2.36 | 1.35 | 1.76 | 0.152 | 0.62 | 1.28 |
+| MUMPS LU, load 2.5 | 1.11 | 0.86 | 1.29 | 0.073 | 0.29 | 1.29 |
 
-The linear solve (MUMPS factorization of the 9878-unknown reduced matrix, ~0.3 s) is what the
-FEniCSx step spends more than the bespoke one (CHOLMOD/PARDISO-class solvers, ~0.14 s);
-assembly (UFL residual + Jacobian + drag + MatPtAP) is no slower than the JAX kernels.
-JIT: the first compile of the forms and expressions takes ~6 s, a cached start ~1 s.
+With the linear solver of morphofold.fenicsx.linear_solvers ("auto" = MUMPS Cholesky, METIS),
+load 6-10 (`python bench/bench_fenicsx_engine.py --repeats 3 --jit`, then the same with
+OpenBLAS preloaded):
+
+| BLAS | FEniCSx step s | bespoke step s (PARDISO) | ratio (wall) | ratio (CPU) | FEniCSx assembly / factorization / solve s/it | iteration / linear solve |
+|---|---|---|---|---|---|---|
+| Debian's netlib | 2.47 | 1.30 | 1.90 | 1.94 | 0.184 / 0.599 / 0.016 | 1.34 |
+| OpenBLAS 0.3.15 | 0.97 | 1.32 | 0.73 | 0.74 | 0.158 / 0.132 / 0.014 | 2.22 |
+
+JIT (same load): first compile of the forms and expressions 7.4 s, a cached start 3.9 s (the
+engine's whole build; 6 s and 1 s on a quieter machine).
 """
 
 from __future__ import annotations
