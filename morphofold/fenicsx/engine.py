@@ -10,8 +10,8 @@ with g_elast, K_elast from the UFL forms of ``morphofold.fenicsx.forms`` (eq. 4,
 nodal drag coefficients c of eq. (14) from the apical/basal triangles at x_{n-1}
 (``morphofold.physics.drag``, the bespoke engine's code). PETSc SNES (newtonls, basic line
 search) solves it with the linear solver of ``morphofold.fenicsx.linear_solvers`` (by default
-MUMPS Cholesky/LDLᵀ below 150k reduced unknowns, CG + GAMG above); the convergence test and the damping of an update that
-inverts an element are those of ``morphofold.bespoke.newton`` (same NewtonOptions, same
+MUMPS LDLᵀ up to 1M reduced unknowns, CG + GAMG above); the convergence test and the damping
+of an update that inverts an element are those of ``morphofold.bespoke.newton`` (same NewtonOptions, same
 max-norms of the reduced residual and update), so both engines stop at the same iterate.
 Growth, the state updaters and all state arrays are NumPy in the input mesh's order
 (``morphofold.physics.tissue_growth``), identical on every rank.

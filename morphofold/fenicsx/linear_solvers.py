@@ -3,9 +3,13 @@ between them by problem size, and the rigid-body near-nullspace that algebraic m
 
 K_r = Pᵀ (K_elast + c/dt I) P is symmetric, and positive definite away from buckling. The choice
 was made by measurement (bench/bench_fenicsx_linear_solvers.py, tables in docs/performance.md):
-a sparse Cholesky factorization up to ``ITERATIVE_ABOVE_REDUCED_DOFS`` reduced unknowns, CG
-preconditioned by smoothed-aggregation AMG (GAMG, with the 6 rigid-body modes as its
-near-nullspace) above, where a factorization's fill and time grow faster than the mesh.
+MUMPS's LDLᵀ factorization (METIS ordering, symbolic analysis kept while the pattern is) up to
+``ITERATIVE_ABOVE_REDUCED_DOFS`` reduced unknowns, CG preconditioned by smoothed-aggregation AMG
+(GAMG, with the 6 rigid-body modes as its near-nullspace) above. With OpenBLAS the direct solver
+was the faster at every size measured (2.7x at 85k DOF, 1.4x at 409k, where its factors take
+1.8 GiB); its time grows as ~N^1.5 and its memory as ~N^1.2 against ~N^1.4 and ~N for CG + GAMG,
+so the threshold is set where the factors would start to crowd a 24 GB machine (~5 GiB at 1M
+unknowns, extrapolated), not where the times cross (later still).
 Every name maps to PETSc options under the engine's prefix; the scenario's
 ``[solver] petsc_options`` are applied over them.
 """
@@ -27,7 +31,7 @@ __all__ = [
 
 #: name -> PETSc KSP/PC options (without prefix)
 LINEAR_SOLVER_OPTIONS: dict[str, dict[str, str]] = {
-    # sparse Cholesky (LDLᵀ for indefinite K_r) by MUMPS; symbolic analysis kept across Newton
+    # sparse LDLᵀ (sym = 2: right for an indefinite K_r too) by MUMPS; symbolic analysis kept across Newton
     # iterations and steps (the pattern of K_r never changes while the constraints do not)
     # (ICNTL(7) = 5: METIS ordering, the fastest of AMD, SCOTCH, PORD, METIS measured)
     "mumps": {"ksp_type": "preonly", "pc_type": "cholesky", "pc_factor_mat_solver_type": "mumps",
@@ -43,7 +47,7 @@ LINEAR_SOLVER_OPTIONS: dict[str, dict[str, str]] = {
 }
 
 #: "auto" uses a direct solver up to this many reduced unknowns, CG + GAMG above (measured)
-ITERATIVE_ABOVE_REDUCED_DOFS = 150_000
+ITERATIVE_ABOVE_REDUCED_DOFS = 1_000_000
 AUTO_DIRECT = "mumps"
 AUTO_ITERATIVE = "cg_gamg"
 

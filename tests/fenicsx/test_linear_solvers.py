@@ -7,7 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+try:  # DOLFINx through the compat module first: a plain `import dolfinx` (importorskip) makes VTK abort later
+    from morphofold.fenicsx import dolfinx_compat  # noqa: F401
+except ImportError:
+    pytest.skip("the FEniCSx stack is installed by `make test`", allow_module_level=True)
 
 from slab import SuperLUSolver  # noqa: E402
 
@@ -78,6 +81,7 @@ def test_petsc_options_override_the_linear_solver():
 
 def test_auto_is_direct_up_to_the_threshold_and_iterative_above():
     assert resolve_linear_solver("auto", 10_000) == "mumps"
+    assert resolve_linear_solver("auto", 410_000) == "mumps"  # direct was the faster at 409k DOF (OpenBLAS)
     assert resolve_linear_solver("auto", ITERATIVE_ABOVE_REDUCED_DOFS) == "mumps"
     assert resolve_linear_solver("auto", ITERATIVE_ABOVE_REDUCED_DOFS + 1) == "cg_gamg"
     assert resolve_linear_solver("cholmod", 10) == "cholmod"

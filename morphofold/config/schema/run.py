@@ -134,7 +134,7 @@ class SolverSettings(_Model):
         description=(
             "Linear solver of engine = 'fenicsx' (PETSc): 'mumps' (Cholesky/LDLᵀ), 'mumps_lu', "
             "'cholmod' (SPD only), 'cg_gamg' (CG + algebraic multigrid, for large meshes); 'auto' "
-            "takes 'mumps' up to 150k reduced unknowns and 'cg_gamg' above (measured, "
+            "takes 'mumps' up to 1M reduced unknowns and 'cg_gamg' above (measured, "
             "docs/performance.md). petsc_options override its options."
         ),
     )
