@@ -40,9 +40,12 @@ LINEAR_SOLVER_OPTIONS: dict[str, dict[str, str]] = {
     # SuiteSparse's supernodal Cholesky (SPD only: a non-positive pivot fails the sub-step, which
     # is then halved)
     "cholmod": {"ksp_type": "preonly", "pc_type": "cholesky", "pc_factor_mat_solver_type": "cholmod"},
-    # CG + smoothed aggregation AMG with the rigid-body near-nullspace; the tolerance is far below
-    # what the Newton convergence test needs of an update (1e-8 µm on updates of ~0.1 µm)
-    "cg_gamg": {"ksp_type": "cg", "pc_type": "gamg", "ksp_rtol": "1e-10", "ksp_atol": "0",
+    # CG + smoothed aggregation AMG with the rigid-body near-nullspace. An inexact Newton: with a
+    # relative tolerance of 1e-6 each iteration still contracts the error ~1e-6-fold, and the
+    # Newton test (on the updates) decides when the step is converged, not the linear one;
+    # measured at 409k DOF: the same 3 Newton iterations as with 1e-10, 135 CG iterations
+    # instead of 235, 28 % less time per step
+    "cg_gamg": {"ksp_type": "cg", "pc_type": "gamg", "ksp_rtol": "1e-6", "ksp_atol": "0",
                 "ksp_max_it": "1000", "ksp_norm_type": "unpreconditioned"},
 }
 
