@@ -6,10 +6,9 @@ was made by measurement (bench/bench_fenicsx_linear_solvers.py, tables in docs/p
 MUMPS's LDLᵀ factorization (METIS ordering, symbolic analysis kept while the pattern is) up to
 ``ITERATIVE_ABOVE_REDUCED_DOFS`` reduced unknowns, CG preconditioned by smoothed-aggregation AMG
 (GAMG, with the 6 rigid-body modes as its near-nullspace) above. With OpenBLAS the direct solver
-was the faster at every size measured (2.7x at 85k DOF, 1.4x at 409k, where its factors take
-1.8 GiB); its time grows as ~N^1.5 and its memory as ~N^1.2 against ~N^1.4 and ~N for CG + GAMG,
-so the threshold is set where the factors would start to crowd a 24 GB machine (~5 GiB at 1M
-unknowns, extrapolated), not where the times cross (later still).
+was the faster at every size measured (2.7x at 85k DOF, 1.2x at 409k, where its factors take
+1.8 GiB); its time grows as ~N^1.5 and its memory as ~N^1.2 against ~N^1.3 and ~N for CG + GAMG:
+the times cross near 0.9M unknowns (extrapolated), where the factors take ~5 GiB.
 Every name maps to PETSc options under the engine's prefix; the scenario's
 ``[solver] petsc_options`` are applied over them.
 """
