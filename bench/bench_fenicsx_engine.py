@@ -33,9 +33,11 @@ OpenBLAS preloaded):
 |---|---|---|---|---|---|---|
 | Debian's netlib | 2.47 | 1.30 | 1.90 | 1.94 | 0.184 / 0.599 / 0.016 | 1.34 |
 | OpenBLAS 0.3.15 | 0.97 | 1.32 | 0.73 | 0.74 | 0.158 / 0.132 / 0.014 | 2.22 |
+| OpenBLAS 0.3.15, --repeats 5 | 0.675 | 0.631 | 1.07 | 0.87 | 0.115 / 0.087 / 0.008 | 2.37 |
+| Debian's netlib, --repeats 5 | 1.403 | 0.739 | 1.90 | 1.80 | 0.103 / 0.335 / 0.012 | 1.35 |
 
-JIT (same load): first compile of the forms and expressions 7.4 s, a cached start 3.9 s (the
-engine's whole build; 6 s and 1 s on a quieter machine).
+JIT: first compile of the forms and expressions 5.1-7.4 s, a cached start 2.2-3.9 s (the
+engine's whole build, load 6-10; 6 s and 1 s on a quieter machine).
 """
 
 from __future__ import annotations
