@@ -80,8 +80,8 @@ def _is_input_error(exc: BaseException) -> bool:
     known: tuple[type[BaseException], ...] = (
         ScenarioError, MeshInputError, InvertedElementError, OutputDirError, CheckpointError, OSError,
     )
-    if "morphofold.io.tissuefolding_modelinput" in sys.modules:
-        known += (sys.modules["morphofold.io.tissuefolding_modelinput"].ModelInputError,)
+    if "morphofold.io.tissuefolding.parser" in sys.modules:
+        known += (sys.modules["morphofold.io.tissuefolding.parser"].ModelInputError,)
     if isinstance(exc, known):
         return True
     # ValueError: a check of the input. ArithmeticError (overflow, division by zero): numbers
@@ -392,7 +392,7 @@ def import_tissuefolding(
     debug: DebugOption = False,
 ) -> None:
     """Convert a TissueFolding .modelinput into an morphofold scenario (prints what is not mapped)."""
-    from morphofold.io.tissuefolding_modelinput import convert_modelinput, write_scenario_toml
+    from morphofold.io.tissuefolding import convert_modelinput, write_scenario_toml
 
     data = _resolve_data_dir(data_dir)
     if out.exists() and not overwrite:

@@ -8,7 +8,7 @@ import tomllib
 import pytest
 
 from morphofold.config import FileMesh, ScenarioError, load_scenario, scenario_from_dict
-from morphofold.io.tissuefolding_modelinput import (
+from morphofold.io.tissuefolding import (
     UNIFORM_GROWTH_TYPE,
     ModelInputError,
     convert_modelinput,

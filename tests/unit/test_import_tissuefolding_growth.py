@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from morphofold.config import scenario_from_dict
-from morphofold.io.tissuefolding_modelinput import convert_modelinput
+from morphofold.io.tissuefolding import convert_modelinput
 from morphofold.simulation.simulation import Simulation
 
 HEAD = (

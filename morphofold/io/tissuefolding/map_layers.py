@@ -1,0 +1,68 @@
+"""Explicit ECM and actin layers, and contact (adhesion, node collapse) of a modelinput."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from morphofold.io.tissuefolding.base import ConverterBase
+from morphofold.io.tissuefolding.units import seconds
+
+__all__ = ["LayersAndContactMapping"]
+
+
+class LayersAndContactMapping(ConverterBase):
+    def map_ecm_and_actin(self) -> None:
+        """ExplicitECMOptions -> [ecm], ExplicitActinOptions -> [actin] (layers by element
+        placement, as ThereIsExplicitECM / ThereIsExplicitActin select them)."""
+        s = self.section("ExplicitECMOptions")
+        on = self.take(s.get("ThereIsExplicitECM")) if s else None
+        if on is not None and on.bool():
+            ecm: dict[str, Any] = {}
+            modulus = self.take(s.get("ECMColumnarYoungsModulus"))
+            if modulus is not None:
+                ecm["youngs_modulus_pa"] = modulus.float()
+            else:
+                self.defaults_used.append("ECMColumnarYoungsModulus absent: ecm.youngs_modulus_pa 1600 Pa")
+            half_life = self.take(s.get("ECMRemodellingHalfLife"))
+            if half_life is not None and half_life.float() > 0:
+                ecm["remodelling_half_life_s"] = seconds(half_life)
+            lateral = self.take(s.get("AddLateralECM"))
+            # Absent (as in morphogenesis_36h, whose lateral ECM grows in z): a lateral ECM.
+            ecm["lateral"] = lateral.bool() if lateral is not None else True
+            if self.section("PeripodialMembraneParameters") is None or not self._peripodial_on():
+                self.take(s.get("ECMPeripodialYoungsModulus"))  # no peripodial membrane: no effect
+            ecm["poisson_ratio"] = self.scenario.get("materials", [{}])[0].get("poisson_ratio", 0.29)
+            self.scenario["ecm"] = ecm
+        elif on is not None:
+            for e in s.entries:  # options of an ECM that is off
+                self.take(e)
+        a = self.section("ExplicitActinOptions")
+        actin = self.take(a.get("ThereIsExplicitActin")) if a else None
+        if actin is not None and actin.bool():
+            self.scenario["actin"] = {}
+
+    def _peripodial_on(self) -> bool:
+        p = self.section("PeripodialMembraneParameters")
+        entry = p.get("AddPeripodialMembrane") if p else None
+        return entry is not None and entry.bool()
+
+    def map_contact(self) -> None:
+        """AdhesionOptions / NodeCollapseOptions -> [contact] (spec section 2.6). Packing is always
+        on in TissueFolding and in morphofold's default. Absent sections: off, as TissueFolding."""
+        contact: dict[str, Any] = {}
+        adhesion = self.section("AdhesionOptions")
+        on = self.take(adhesion.get("ThereIsAdhesion")) if adhesion else None
+        contact["adhesion"] = on.bool() if on is not None else False
+        if on is None:
+            self.defaults_used.append("ThereIsAdhesion absent: contact.adhesion = false")
+        merge = adhesion.get("CollapseNodesOnAdhesion") if adhesion else None
+        # morphofold's adhesion always moves both nodes to the mid-point and merges their DOFs
+        # (spec 2.6.2), i.e. CollapseNodesOnAdhesion = 1; 0 has no equivalent and stays listed.
+        if merge is not None and merge.bool():
+            self.take(merge)
+        collapse = self.section("NodeCollapseOptions")
+        on = self.take(collapse.get("ThereIsNodeCollapse")) if collapse else None
+        contact["collapse"] = on.bool() if on is not None else False
+        if on is None:
+            self.defaults_used.append("ThereIsNodeCollapse absent: contact.collapse = false")
+        self.scenario["contact"] = contact
