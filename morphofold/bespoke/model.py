@@ -17,10 +17,11 @@ import numpy as np
 
 from morphofold.growth.base import GrowthContext, GrowthSource
 from morphofold.growth.pinning import PINNED_REL_POSITIONS_KEY
+from morphofold.growth.rules import GrowthRules
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
 from morphofold.bespoke.elasticity import ElasticModel, ElementFields
-from morphofold.physics.growth_kinematics import growth_increment, rigid_rotation_angle_z
+from morphofold.physics.growth_kinematics import growth_increment, rigid_rotation_angle_deg, rigid_rotation_angle_z
 from morphofold.bespoke.neohookean import lame_parameters
 from morphofold.physics.prism import shape_function_gradients_np
 from morphofold.bespoke.assembly import ReducedAssembler
@@ -95,6 +96,8 @@ class TissueModel:
     contact: optional ContactSettings (packing, adhesion, node collapse, spec section 2.6); the
         ContactModel built from it is ``self.contact`` and, with adhesion or collapse on, the
         last of the state updaters.
+    growth_rules: GrowthRules, TissueFolding's own growth rules ([tissuefolding_compat]);
+        default: the specification's.
     """
 
     def __init__(
@@ -110,8 +113,10 @@ class TissueModel:
         applied_forces_pn: np.ndarray | None = None,
         state_updaters=(),
         contact: "ContactSettings | None" = None,
+        growth_rules: "GrowthRules | None" = None,
     ):
         E = mesh.num_elements
+        self.growth_rules = growth_rules if growth_rules is not None else GrowthRules()
         self.mesh = mesh
         self.youngs_modulus_pa = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (E,)).copy()
         self.poisson_ratio = np.broadcast_to(np.asarray(poisson_ratio, float), (E,)).copy()
@@ -150,10 +155,29 @@ class TissueModel:
         """Total F = dx/dX at each element centre, (E, 3, 3)."""
         return np.einsum("eai,eaj->eij", positions_um[self.mesh.elements], self._centre_grad)
 
+    def tissue_frame_rotation(self, positions_um: np.ndarray) -> np.ndarray:
+        """(3, 3) rotation into the frame growth is measured in: the identity, or with
+        GrowthRules.frame_axis_nodes (i, j) the least rotation that turns x_j - x_i onto +x
+        (TissueFolding turns the tissue so at the start of every step)."""
+        nodes = self.growth_rules.frame_axis_nodes
+        if nodes is None:
+            return np.eye(3)
+        from scipy.spatial.transform import Rotation
+
+        axis = positions_um[nodes[1]] - positions_um[nodes[0]]
+        rotation, _ = Rotation.align_vectors([[1.0, 0.0, 0.0]], [axis])
+        return rotation.as_matrix()
+
     def element_centres_relative(self, positions_um: np.ndarray) -> np.ndarray:
-        """(E, 2) element centres relative to the current xy bounding box of the tissue."""
+        """(E, 2) element centres relative to the current xy bounding box of the tissue (in the
+        frame of :meth:`tissue_frame_rotation`)."""
+        if self.growth_rules.frame_axis_nodes is not None:
+            positions_um = positions_um @ self.tissue_frame_rotation(positions_um).T
         lo = positions_um[:, :2].min(axis=0)
-        span = np.maximum(positions_um[:, :2].max(axis=0) - lo, 1e-300)
+        hi = positions_um[:, :2].max(axis=0)
+        if self.growth_rules.map_box_mirrored_y:
+            lo = np.array([lo[0], -hi[1]])  # the half y >= 0 of a box symmetric about y = 0
+        span = np.maximum(hi - lo, 1e-300)
         centres = positions_um[self.mesh.elements].mean(axis=1)[:, :2]
         return (centres - lo) / span
 
@@ -167,7 +191,8 @@ class TissueModel:
         pinned = None if extras is None else extras.get(PINNED_REL_POSITIONS_KEY)
         ctx = GrowthContext(t0_s, t1_s, self.mesh.num_elements, self.element_centres_relative(positions_um),
                             element_centres_um=positions_um[self.mesh.elements].mean(axis=1),
-                            pinned_centres_rel=pinned)
+                            pinned_centres_rel=pinned, window_rule=self.growth_rules.window_rule)
+        rules = self.growth_rules
         theta_z = None
         fg = growth_gradients
         for source in self.growth_sources:
@@ -175,8 +200,16 @@ class TissueModel:
             if planar is None:
                 continue
             if theta_z is None:
-                theta_z = rigid_rotation_angle_z(self.deformation_gradient_at_centres(positions_um))
-            inc = growth_increment(planar.rates_per_s, planar.orientation_rad, planar.duration_s, theta_z)
+                F = self.deformation_gradient_at_centres(positions_um)
+                F = self.tissue_frame_rotation(positions_um) @ F  # (E, 3, 3)
+                theta_z = rigid_rotation_angle_z(F)
+                if rules.rotation_correction_min_deg > 0.0:
+                    # TissueFolding corrects only elements turned by more than a threshold
+                    theta_z = np.where(np.degrees(np.abs(theta_z)) > rules.rotation_correction_min_deg, theta_z, 0.0)
+            rates = planar.rates_per_s
+            if rules.no_z_growth is not None:
+                rates = np.where(rules.no_z_growth[:, None] & (np.arange(3) == 2), 0.0, rates)
+            inc = growth_increment(rates, planar.orientation_rad, planar.duration_s, theta_z)
             fg = inc @ fg
         return fg
 

@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 # Bump when the meaning of a resolved scenario changes, so old hashes stop matching.
-_HASH_VERSION = "morphofold-scenario/6"  # 2: solver.update_criterion, 3: mesh.on_reference_mismatch, 4: ecm, actin, stiffness, force_relaxation, 5: contact, 6: solver.inversion_backtracks
+_HASH_VERSION = "morphofold-scenario/7"  # 2: solver.update_criterion, 3: mesh.on_reference_mismatch, 4: ecm, actin, stiffness, force_relaxation, 5: contact, 6: solver.inversion_backtracks, 7: tissuefolding_compat
 
 
 # ---------------------------------------------------------------------------------------------

@@ -36,6 +36,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from morphofold.datadir import resolve_data_path
+from morphofold.config.tissuefolding_compat import TissueFoldingCompat  # issue 14
 
 __all__ = [
     "SECONDS_PER_HOUR",
@@ -1163,6 +1164,12 @@ class Scenario(_Model):
     contact: ContactSection = Field(
         default=ContactSection(), description="Self-contact: packing, adhesion, node collapse."
     )
+    # --- tissuefolding_compat (issue 14): the one field of morphofold/config/tissuefolding_compat.py
+    tissuefolding_compat: TissueFoldingCompat = Field(
+        default=TissueFoldingCompat(),
+        description="TissueFolding's own rules beyond the specification (all off; set by the modelinput importer).",
+    )
+    # --- end tissuefolding_compat
 
     @model_validator(mode="before")
     @classmethod

@@ -30,6 +30,16 @@ class GrowthContext:
     # (E, 2) relative positions pinned on the mesh at chosen times (growth.pinning), for grid maps
     # that follow material points instead of the current bounding box.
     pinned_centres_rel: np.ndarray | None = None
+    # How a window [start, end) acts on the step ([tissuefolding_compat] growth_window):
+    # "overlap" (specification) or "step_start" (TissueFolding: the whole step or nothing).
+    window_rule: str = "overlap"
+
+    def active_s(self, window_start_s: float, window_end_s: float) -> float:
+        """Growth time (s) within this step of a source active during [window_start, window_end)."""
+        if self.window_rule == "step_start":
+            inside = window_start_s <= self.t_start_s < window_end_s
+            return self.t_end_s - self.t_start_s if inside else 0.0
+        return window_overlap_s(self.t_start_s, self.t_end_s, window_start_s, window_end_s)
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphofold.growth.base import GrowthContext, GrowthSource, PlanarGrowth, window_overlap_s
+from morphofold.growth.base import GrowthContext, GrowthSource, PlanarGrowth
 
 __all__ = ["ScaledGrowth", "clone_mask"]
 
@@ -44,7 +44,7 @@ class ScaledGrowth:
         planar = self.inner.growth(context)
         if planar is None:
             return None
-        overlap = window_overlap_s(context.t_start_s, context.t_end_s, self.start_s, self.end_s)
+        overlap = context.active_s(self.start_s, self.end_s)
         if overlap <= 0.0 or not np.any(self.element_mask):
             return planar
         d = np.asarray(planar.duration_s, float)

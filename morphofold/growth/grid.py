@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphofold.growth.base import GrowthContext, PlanarGrowth, window_overlap_s
+from morphofold.growth.base import GrowthContext, PlanarGrowth
 from morphofold.growth.gridmap import GrowthMap, interpolate_growth_map, interpolate_scalar_grid
 
 __all__ = ["GridGrowth", "normalised_volume_field", "relative_z_mask"]
@@ -73,6 +73,7 @@ class GridGrowth:
     isotropic: bool = False
     volume_field: np.ndarray | None = None  # (gx, gy) normalised cell volume, see normalised_volume_field
     name: str = "grid"
+    corner_quarter_turns: bool = False  # TissueFolding's ±45° corner rule (gridmap.quarter_turn_corners)
 
     def __post_init__(self) -> None:
         if self.interpolation not in ("linear", "step"):
@@ -91,7 +92,8 @@ class GridGrowth:
 
     def rates_and_angles(self, rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rates (E, 3) in 1/h and angles (E,) in degrees at relative positions, options applied."""
-        rates, angles = interpolate_growth_map(self.growth_map, rel, method=self.interpolation)
+        rates, angles = interpolate_growth_map(self.growth_map, rel, method=self.interpolation,
+                                               corner_quarter_turns=self.corner_quarter_turns)
         if self.isotropic:
             planar = 0.5 * (rates[:, 0] + rates[:, 1])
             rates = np.column_stack([planar, planar, rates[:, 2]])
@@ -102,7 +104,7 @@ class GridGrowth:
         return rates * factor[:, None], angles
 
     def growth(self, context: GrowthContext) -> PlanarGrowth | None:
-        overlap = window_overlap_s(context.t_start_s, context.t_end_s, self.start_s, self.end_s)
+        overlap = context.active_s(self.start_s, self.end_s)
         if overlap <= 0.0 or not np.any(self.element_mask):
             return None
         rates_h, angles_deg = self.rates_and_angles(self.positions(context))

@@ -29,6 +29,7 @@ __all__ = [
     "read_growth_map",
     "write_growth_map",
     "interpolate_growth_map",
+    "quarter_turn_corners",
     "ANISOTROPY_THRESHOLD",
     "interpolate_scalar_grid",
     "read_scalar_map",
@@ -155,7 +156,24 @@ def _corners(shape: tuple[int, int], rel: np.ndarray):
     return i0, u - i0
 
 
-def interpolate_growth_map(growth_map: GrowthMap, rel_xy: np.ndarray, *, method: str = "linear") -> tuple[np.ndarray, np.ndarray]:
+def quarter_turn_corners(corner_rates: np.ndarray, corner_angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """TissueFolding's rule for the four corners of a grid cell: each corner's angle is turned by
+    multiples of 90° until it lies within ±45° of the first corner's, its x and y rates swapped
+    once per odd number of quarter turns (growth along θ+90° with rates (r_y, r_x) is the same
+    growth). corner_rates (E, 4, 3), corner_angles (E, 4) degrees -> the same, turned."""
+    ref = corner_angles[:, :1]  # (E, 1)
+    turns = np.round((corner_angles - ref) / 90.0)  # (E, 4): nearest multiple of 90° to ref
+    angles = corner_angles - 90.0 * turns
+    odd = (turns.astype(np.int64) % 2) == 1  # (E, 4)
+    rates = corner_rates.copy()
+    rates[..., 0] = np.where(odd, corner_rates[..., 1], corner_rates[..., 0])
+    rates[..., 1] = np.where(odd, corner_rates[..., 0], corner_rates[..., 1])
+    return rates, angles
+
+
+def interpolate_growth_map(
+    growth_map: GrowthMap, rel_xy: np.ndarray, *, method: str = "linear", corner_quarter_turns: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Rates (E, 3) in 1/h and angles (E,) in degrees at relative positions ``rel_xy`` (E, 2).
 
     ``method`` "linear": bilinear in the four surrounding grid points; the angle is the
@@ -163,6 +181,8 @@ def interpolate_growth_map(growth_map: GrowthMap, rel_xy: np.ndarray, *, method:
     (0 where none is), each corner's angle first shifted by a multiple of 180° to within 90° of
     the angle of the heaviest such corner (angles are axes). Where the corners' angles lie within
     90° of each other (the usual case) this is the plain weighted mean. ``method`` "step": everything from the nearest of the four corners.
+    ``corner_quarter_turns``: first apply :func:`quarter_turn_corners` (TissueFolding's rule,
+    ``[tissuefolding_compat] grid_corner_quarter_turns``), linear only.
     """
     i0, f = _corners(growth_map.shape, rel_xy)
     R, A = growth_map.rates_per_h, growth_map.angles_deg
@@ -176,6 +196,8 @@ def interpolate_growth_map(growth_map: GrowthMap, rel_xy: np.ndarray, *, method:
     offsets = ((0, 0), (1, 0), (0, 1), (1, 1))
     corner_rates = np.stack([R[i0[:, 0] + di, i0[:, 1] + dj] for di, dj in offsets], axis=1)  # (E, 4, 3)
     corner_angles = np.stack([A[i0[:, 0] + di, i0[:, 1] + dj] for di, dj in offsets], axis=1)  # (E, 4)
+    if corner_quarter_turns:
+        corner_rates, corner_angles = quarter_turn_corners(corner_rates, corner_angles)
     rates = np.einsum("ek,ekc->ec", weights, corner_rates)
     big = np.maximum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))
     small = np.minimum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphofold.growth.base import GrowthContext, PlanarGrowth, window_overlap_s
+from morphofold.growth.base import GrowthContext, PlanarGrowth
 
 __all__ = ["RingGrowth", "ring_profile"]
 
@@ -48,7 +48,7 @@ class RingGrowth:
             raise ValueError(f"need 0 <= inner radius < outer radius, got {self.inner_radius_um} and {self.outer_radius_um} µm")
 
     def growth(self, context: GrowthContext) -> PlanarGrowth | None:
-        overlap = window_overlap_s(context.t_start_s, context.t_end_s, self.start_s, self.end_s)
+        overlap = context.active_s(self.start_s, self.end_s)
         if overlap <= 0.0 or not np.any(self.element_mask):
             return None
         if context.element_centres_um is None:

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphofold.growth.base import GrowthContext, PlanarGrowth, window_overlap_s
+from morphofold.growth.base import GrowthContext, PlanarGrowth
 
 __all__ = ["UniformGrowth"]
 
@@ -29,7 +29,7 @@ class UniformGrowth:
     name: str = "uniform"
 
     def growth(self, context: GrowthContext) -> PlanarGrowth | None:
-        overlap = window_overlap_s(context.t_start_s, context.t_end_s, self.start_s, self.end_s)
+        overlap = context.active_s(self.start_s, self.end_s)
         if overlap <= 0.0 or not np.any(self.element_mask):
             return None
         E = context.num_elements

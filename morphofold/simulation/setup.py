@@ -17,9 +17,10 @@ from morphofold.config.schema import FILE_MESH_LAYER, FileMesh, OutlineMesh, Sce
 from morphofold.growth import GridGrowth, GrowthPinning, RingGrowth, ScaledGrowth, UniformGrowth, clone_mask
 from morphofold.growth.grid import normalised_volume_field, relative_z_mask
 from morphofold.growth.gridmap import GrowthMapError, read_growth_map, read_scalar_map
+from morphofold.growth.rules import GrowthRules
 from morphofold.mesh import build_outline_mesh
 from morphofold.mesh.prism_mesh import ElementPlacement, NodeSurface, PrismMesh
-from morphofold.mesh.explicit_layers import ECM_LAYERS, assign_explicit_layers
+from morphofold.mesh.explicit_layers import APICAL_ACTIN, ECM_LAYERS, assign_explicit_layers
 from morphofold.mesh.tissuefolding import read_tissuefolding_mesh
 from morphofold.bespoke.model import TissueModel
 from morphofold.constraints import standard_constraints
@@ -27,7 +28,7 @@ from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
 
 __all__ = [
     "build_mesh", "build_model", "element_materials", "element_drag", "growth_sources",
-    "growth_state_updaters", "state_updaters", "contact_settings",
+    "growth_state_updaters", "state_updaters", "contact_settings", "growth_rules",
 ]
 
 _PLACEMENT_NAMES = {ElementPlacement.APICAL: "apical", ElementPlacement.BASAL: "basal", ElementPlacement.MIDDLE: "middle"}
@@ -186,7 +187,30 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
         growth_sources=growth_sources(scenario, mesh, source),
         state_updaters=state_updaters(scenario, mesh),
         contact=contact_settings(scenario),
+        growth_rules=growth_rules(scenario, mesh),
     )
+
+
+def growth_rules(scenario: Scenario, mesh: PrismMesh) -> GrowthRules:
+    """The growth rules of [tissuefolding_compat] (the specification's when the section is absent)."""
+    compat = scenario.tissuefolding_compat
+    no_z = None
+    if not compat.actin_z_growth and APICAL_ACTIN in mesh.layer_names:
+        no_z = mesh.element_layer == mesh.layer_names.index(APICAL_ACTIN)
+    return GrowthRules(
+        window_rule=compat.growth_window,
+        rotation_correction_min_deg=compat.rotation_correction_min_deg,
+        map_box_mirrored_y=compat.growth_map_box_mirrored_y and scenario.mesh.is_half,
+        no_z_growth=no_z,
+        frame_axis_nodes=_basal_axis_nodes(mesh) if compat.rotation_frame_basal_axis else None,
+    )
+
+
+def _basal_axis_nodes(mesh: PrismMesh) -> tuple[int, int]:
+    """The basal nodes of least and greatest x of the mesh as read (TissueFolding's tissue axis)."""
+    basal = np.flatnonzero(mesh.node_surface == NodeSurface.BASAL)
+    x = mesh.positions_um[basal, 0]
+    return int(basal[np.argmin(x)]), int(basal[np.argmax(x)])
 
 
 def contact_settings(scenario: Scenario):
@@ -230,7 +254,8 @@ def _extra_growth_source(scenario: Scenario, mesh: PrismMesh, source: str, i: in
     mask = mask & relative_z_mask(X, mesh.elements, g.z_range)
     return GridGrowth(growth_map, g.start_s, g.end_or_inf_s, mask, interpolation=g.interpolation,
                       pinned=g.positions == "pinned", scale=g.scale, isotropic=g.isotropic,
-                      volume_field=volume, name=name)
+                      volume_field=volume, name=name,
+                      corner_quarter_turns=scenario.tissuefolding_compat.grid_corner_quarter_turns)
 
 
 def growth_state_updaters(scenario: Scenario) -> list:

@@ -232,7 +232,7 @@ def test_paperversion_growth_functions_and_time(modelinputs):
     # maps are mapped with the author's file paths (warned: not in the data directory).
     assert [(g["type"], g["start_s"], g["end_s"]) for g in d["growth"]] == [("grid", 57600.0, 115200.0), ("grid", 115200.0, 172800.0)]
     assert d["growth"][0]["file"].endswith("Growth_56-88hr_1_0_1_0_2")
-    assert sum("Growth_56-88hr_1_0_1_0_2' is a path on the author's machine" in x for x in warnings) == 1
+    assert sum("Growth_56-88hr_1_0_1_0_2' is neither beside the modelinput" in x for x in warnings) == 1
     w = unmapped_warning(warnings)
     assert "growth function 1 (line 105, type 1 uniform, ApplyTo* all 0: applies to no tissue)" in w
     assert "MaxValue(fractionPerHour-DV,AP,AB) = 0.01444 0.01444 0.0" in w

@@ -68,17 +68,32 @@ class ConverterBase:
 
     # -- mapping ------------------------------------------------------------------------------
 
-    def data_file(self, entry: ModelInputEntry, folder: str) -> str:
-        """``folder/<basename>`` when the data directory has it, else the path as written (warned)."""
-        written = entry.string()
-        base = Path(written.replace("\\", "/")).name
-        candidate = f"{folder}/{base}"
+    def data_file(self, entry: ModelInputEntry, folder: str) -> str | None:
+        """Where the file an entry names is: the path as written relative to the modelinput's
+        folder when it exists there (TissueFolding reads it so), else ``folder/<basename>`` in
+        the data directory; a file inside the data directory is named relative to it. None when
+        neither exists (the caller warns)."""
+        written = entry.string().replace("\\", "/")
         root = find_data_dir(self.data_dir)
+        beside = (Path(self.parsed.path).parent / written).resolve()
+        if beside.is_file():
+            if root is not None and beside.is_relative_to(root.resolve()):
+                return beside.relative_to(root.resolve()).as_posix()
+            return str(beside)
+        candidate = f"{folder}/{Path(written).name}"
         if root is not None and (root / candidate).is_file():
             return candidate
+        return None
+
+    def data_file_or_written(self, entry: ModelInputEntry, folder: str) -> str:
+        """:meth:`data_file`, or the path as written with a warning."""
+        found = self.data_file(entry, folder)
+        if found is not None:
+            return found
+        written = entry.string()
         self.warnings.append(
-            f"{self.basename}:{entry.line}: {entry.name} '{written}' is a path on the author's machine "
-            f"and {candidate} is not in the data directory: kept as is"
+            f"{self.basename}:{entry.line}: {entry.name} '{written}' is neither beside the modelinput "
+            f"nor {folder}/{Path(written.replace(chr(92), '/')).name} in the data directory: kept as is"
         )
         return written
 

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from morphofold.config.loader import format_toml, scenario_from_dict
+from morphofold.config.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE
 from morphofold.io.atomic import atomic_write_text
 from morphofold.io.tissuefolding.map_growth import GrowthMapping
 from morphofold.io.tissuefolding.map_layers import LayersAndContactMapping
@@ -32,6 +33,8 @@ class _Converter(SetupMapping, GrowthMapping, LayersAndContactMapping):
             "name": stem,
             "description": f"Imported from the TissueFolding input {self.basename}.",
         }
+        # TissueFolding's own rules beyond the specification (morphofold.config.tissuefolding_compat)
+        self.scenario["tissuefolding_compat"] = dict(TISSUEFOLDING_COMPATIBLE)
         self.map_mesh()
         self.map_time()
         self.map_materials()

@@ -106,7 +106,7 @@ class GrowthMapping(ConverterBase):
         if file_entry is None:
             raise kind_entry.error("grid growth needs Filename")
         self.take(file_entry)
-        item: dict[str, Any] = {"file": self.data_file(file_entry, "tissuefolding/growth_maps")}
+        item: dict[str, Any] = {"file": self.data_file_or_written(file_entry, "tissuefolding/growth_maps")}
         interp = self.take(section.get("GridGrowthsInterpolationType"))
         if interp is not None:
             if interp.int() not in (0, 1):

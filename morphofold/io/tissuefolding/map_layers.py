@@ -27,8 +27,13 @@ class LayersAndContactMapping(ConverterBase):
             if half_life is not None and half_life.float() > 0:
                 ecm["remodelling_half_life_s"] = seconds(half_life)
             lateral = self.take(s.get("AddLateralECM"))
-            # Absent (as in morphogenesis_36h, whose lateral ECM grows in z): a lateral ECM.
-            ecm["lateral"] = lateral.bool() if lateral is not None else True
+            # Absent (as in morphogenesis_36h): TissueFolding marks no element lateral ECM, so its
+            # z-only growth of the lateral ECM acts on nothing (reference README); the same here.
+            ecm["lateral"] = lateral.bool() if lateral is not None else False
+            if lateral is None:
+                self.defaults_used.append(
+                    "AddLateralECM absent: ecm.lateral = false (TissueFolding marks no element lateral ECM)"
+                )
             if self.section("PeripodialMembraneParameters") is None or not self._peripodial_on():
                 self.take(s.get("ECMPeripodialYoungsModulus"))  # no peripodial membrane: no effect
             ecm["poisson_ratio"] = self.scenario.get("materials", [{}])[0].get("poisson_ratio", 0.29)

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+import math
+
 from typing import Any
 
-from morphofold.datadir import find_data_dir
 from morphofold.io.tissuefolding.base import ConverterBase
 from morphofold.io.tissuefolding.parser import ModelInputError
 from morphofold.io.tissuefolding.units import seconds
@@ -30,18 +30,16 @@ class SetupMapping(ConverterBase):
             self.take(entry)
         elif entry is not None:
             self.take(entry)
-            written = entry.string()
-            base = Path(written.replace("\\", "/")).name
-            candidate = f"tissuefolding/meshes/{base}"
-            root = find_data_dir(self.data_dir)
-            if root is not None and (root / candidate).is_file():
-                mesh["file"] = candidate
+            found = self.data_file(entry, "tissuefolding/meshes")
+            if found is not None:
+                mesh["file"] = found
             else:
+                written = entry.string()
                 mesh["file"] = written
                 self.warnings.append(
                     f"{self.basename}:{entry.line}: MeshFile '{written}' is a path on the author's "
-                    f"machine and {candidate} is not in the data directory: kept as is; pass "
-                    "mesh_file= (e.g. tissuefolding/meshes/Exp48hr-noPeri_04.mesh)"
+                    f"machine, neither beside the modelinput nor in tissuefolding/meshes/ of the data "
+                    "directory: kept as is; pass mesh_file= (e.g. tissuefolding/meshes/Exp48hr-noPeri_04.mesh)"
                 )
         else:
             raise ModelInputError(self.parsed.path, None, "no InputMeshParameters MeshFile and no mesh_file given")
@@ -63,14 +61,10 @@ class SetupMapping(ConverterBase):
         step_s, length_s = seconds(step), seconds(length)
         if step_s <= 0:
             raise step.error(f"must be > 0 (got {step_s:g} s)")
-        end_s = length_s
-        if length_s < step_s:
-            # TissueFolding steps while t < length: a length below one step runs at most one.
-            end_s = step_s
-            self.warnings.append(
-                f"{self.basename}:{length.line}: SimulationLength {length_s:g} s is shorter than one "
-                f"time step; the scenario needs end > start: end_s set to one step ({step_s:g} s)"
-            )
+        # TissueFolding steps while t <= SimulationLength: floor(length / step) + 1 steps
+        # (7200 s at 1800 s is 5 steps), so the scenario ends one step after the last multiple.
+        steps = math.floor(length_s / step_s * (1.0 + 1e-12)) + 1
+        end_s = steps * step_s
         self.scenario["time"] = {"start_s": 0.0, "end_s": end_s, "step_s": step_s}
 
     def map_materials(self) -> None:

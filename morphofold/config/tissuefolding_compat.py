@@ -1,0 +1,86 @@
+"""``[tissuefolding_compat]``: TissueFolding's own choices that are not the specification's.
+
+TissueFolding (the paper's C++ program) makes a few decisions the specification (Method S1)
+does not state. Each is a named option here, off in a scene written from scratch (morphofold
+then does what the specification says), and switched on by the modelinput importer
+(:mod:`morphofold.io.tissuefolding`), so that an imported scene reproduces TissueFolding's
+outputs node by node (tests/verification/test_tissuefolding_reference.py; docs/verification.md).
+
+This section is kept in its own module so that the scenario schema only gains one field.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = ["TissueFoldingCompat", "TISSUEFOLDING_COMPATIBLE"]
+
+
+class TissueFoldingCompat(BaseModel):
+    """``[tissuefolding_compat]``: reproduce TissueFolding's own rules (all off by default)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False)
+
+    growth_window: Literal["overlap", "step_start"] = Field(
+        default="overlap",
+        description=(
+            "How a growth window [start, end) acts on a step: 'overlap' grows for the part of the "
+            "step inside the window (specification); 'step_start' grows for the whole step when the "
+            "step's start time lies in [start, end), else not at all (TissueFolding)."
+        ),
+    )
+    rotation_correction_min_deg: float = Field(
+        default=0.0,
+        ge=0.0,
+        lt=180.0,
+        description=(
+            "The rigid-rotation correction of growth (eq. 16-19) applies only to elements whose "
+            "rotation about z, |theta_z|, exceeds this angle (degrees); 0: always (specification). "
+            "TissueFolding: 0.974 (0.017 rad; its Fg outputs place the cut between 0.9725 and 0.9858)."
+        ),
+    )
+    rotation_frame_basal_axis: bool = Field(
+        default=False,
+        description=(
+            "Measure element rotations (and the bounding box of grid maps) in the frame that turns "
+            "the basal vector from the basal node of least x to the one of greatest x (of the "
+            "mesh as read) onto +x: TissueFolding rigidly rotates the whole tissue so at the start "
+            "of every step. false: the world frame (specification)."
+        ),
+    )
+    grid_corner_quarter_turns: bool = Field(
+        default=False,
+        description=(
+            "Before interpolating a grid map, turn each corner's orientation by 90 degrees (and "
+            "swap its x and y rates, the same growth) until it lies within ±45 degrees of the "
+            "cell's first corner (TissueFolding). false: corners are only shifted by 180 degrees."
+        ),
+    )
+    growth_map_box_mirrored_y: bool = Field(
+        default=False,
+        description=(
+            "On a half mesh (y >= 0), grid maps span the bounding box mirrored to y in "
+            "[-y_max, y_max], so the half reads the upper half of the map (TissueFolding's "
+            "symmetricInY). false: the map spans the half mesh's own box."
+        ),
+    )
+    actin_z_growth: bool = Field(
+        default=True,
+        description=(
+            "Growth of the columnar layer also grows the explicit apical actin row along z. "
+            "TissueFolding: false (the actin row grows in plane only)."
+        ),
+    )
+
+
+#: The options as the modelinput importer sets them.
+TISSUEFOLDING_COMPATIBLE: dict[str, object] = {
+    "growth_window": "step_start",
+    "rotation_correction_min_deg": 0.974,
+    "rotation_frame_basal_axis": True,
+    "grid_corner_quarter_turns": True,
+    "growth_map_box_mirrored_y": True,
+    "actin_z_growth": False,
+}
