@@ -158,10 +158,16 @@ def _corners(shape: tuple[int, int], rel: np.ndarray):
 
 def quarter_turn_corners(corner_rates: np.ndarray, corner_angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """TissueFolding's rule for the four corners of a grid cell: each corner's angle is turned by
-    multiples of 90° until it lies within ±45° of the first corner's, its x and y rates swapped
-    once per odd number of quarter turns (growth along θ+90° with rates (r_y, r_x) is the same
-    growth). corner_rates (E, 4, 3), corner_angles (E, 4) degrees -> the same, turned."""
-    ref = corner_angles[:, :1]  # (E, 1)
+    multiples of 90° until it lies within ±45° of the reference corner's, its x and y rates
+    swapped once per odd number of quarter turns (growth along θ+90° with rates (r_y, r_x) is the
+    same growth). corner_rates (E, 4, 3), corner_angles (E, 4) degrees, corners in the order
+    (i, j), (i+1, j), (i, j+1), (i+1, j+1) -> the same, turned.
+
+    The reference is the corner (i+1, j+1): with it TissueFolding's growth tensors of case C
+    (reference data) are reproduced to round-off in cells of four oriented corners, where the
+    corner (i, j) as reference leaves some wrong. Cells with a near-isotropic corner (aspect
+    ratio < 1.1) still differ (docs/verification.md)."""
+    ref = corner_angles[:, 3:4]  # (E, 1)
     turns = np.round((corner_angles - ref) / 90.0)  # (E, 4): nearest multiple of 90° to ref
     angles = corner_angles - 90.0 * turns
     odd = (turns.astype(np.int64) % 2) == 1  # (E, 4)
