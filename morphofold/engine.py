@@ -9,6 +9,11 @@ only the methods below, so it never knows which engine it drives:
   sparse assembly and direct solvers, morphofold's own Newton).
 - the FEniCSx engine (``morphofold.fenicsx``): UFL forms, PETSc SNES.
 
+An engine that renumbers the input mesh (DOLFINx reorders nodes and cells and distributes
+them over MPI ranks) also has ``input_numbering`` (``morphofold.io.series.InputNumbering``), the
+input-mesh index of each node and element it writes; output frames carry it as point data
+``input_node_id`` and cell data ``input_cell_id``. Without it the identity is written.
+
 Growth (eq. 15-19) and the state updaters (remodelling, pinning, contact bindings) act on
 NumPy arrays in the input mesh's node and element order on both engines, so the same code
 serves both.

@@ -44,6 +44,10 @@ from morphofold.io.vtk import VTK_WEDGE_ORDER, read_vtu, write_vtu
 
 __all__ = [
     "Frame",
+    "InputNumbering",
+    "with_input_numbering",
+    "INPUT_NODE_ID",
+    "INPUT_CELL_ID",
     "SeriesWriter",
     "read_pvd",
     "export_xdmf",
@@ -59,6 +63,28 @@ XDMF_NAME = "series.xdmf"
 TIME_UNIT = "s"
 
 _FRAME_RE = re.compile(r"^frame_(\d{6,})\.vtu$")
+
+#: Point / cell data of every frame: each node's and each element's index in the input mesh.
+INPUT_NODE_ID = "input_node_id"
+INPUT_CELL_ID = "input_cell_id"
+
+
+@dataclass(frozen=True)
+class InputNumbering:
+    """Where each written node and element comes from in the input mesh (0-based, mesh file order).
+
+    The bespoke engine writes the input mesh as it is (:meth:`identity`); an engine that
+    renumbers or distributes the mesh (FEniCSx: DOLFINx reorders nodes and cells, and each MPI
+    rank holds a part) passes its map, so frames can be compared node by node with
+    TissueFolding and between runs whatever the engine or rank count.
+    """
+
+    node_ids: np.ndarray  # (N,) int: input index of written node k
+    cell_ids: np.ndarray  # (E,) int: input index of written element k
+
+    @classmethod
+    def identity(cls, num_nodes: int, num_elements: int) -> "InputNumbering":
+        return cls(np.arange(num_nodes, dtype=np.int64), np.arange(num_elements, dtype=np.int64))
 
 
 @dataclass(frozen=True)
@@ -131,6 +157,25 @@ def _pvd_bytes(frames: list[Frame]) -> bytes:
         )
     ET.indent(root)
     return b'<?xml version="1.0"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+def with_input_numbering(
+    point_data: dict[str, np.ndarray] | None,
+    cell_data: dict[str, np.ndarray] | None,
+    numbering: InputNumbering | None,
+    num_nodes: int,
+    num_elements: int,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """The data with ``input_node_id`` / ``input_cell_id`` from ``numbering``; without one, the
+    ids already in the data are kept and missing ones are the identity."""
+    point_data, cell_data = dict(point_data or {}), dict(cell_data or {})
+    if numbering is None:
+        numbering = InputNumbering(
+            point_data.get(INPUT_NODE_ID, np.arange(num_nodes)), cell_data.get(INPUT_CELL_ID, np.arange(num_elements))
+        )
+    point_data[INPUT_NODE_ID] = np.asarray(numbering.node_ids, np.int64)
+    cell_data[INPUT_CELL_ID] = np.asarray(numbering.cell_ids, np.int64)
+    return point_data, cell_data
 
 
 class SeriesWriter:
@@ -213,6 +258,8 @@ class SeriesWriter:
         elements: np.ndarray,
         point_data: dict[str, np.ndarray] | None = None,
         cell_data: dict[str, np.ndarray] | None = None,
+        *,
+        input_numbering: InputNumbering | None = None,
     ) -> Frame:
         """Write the next frame and list it in ``series.pvd``.
 
@@ -222,6 +269,10 @@ class SeriesWriter:
             Simulation time in seconds; must be later than the last frame's.
         positions_um, elements, point_data, cell_data:
             As for ``morphofold.io.vtk.write_vtu`` (morphofold prism order).
+        input_numbering:
+            Each node's and element's index in the input mesh, written as point data
+            ``input_node_id`` and cell data ``input_cell_id``; None: the identity (the nodes
+            and elements are the input mesh's, in its order).
 
         Returns
         -------
@@ -240,6 +291,8 @@ class SeriesWriter:
             )
         index = self._frames[-1].index + 1 if self._frames else 0
         frame = Frame(index=index, time_s=time_s, file=_frame_file(index))
+        point_data, cell_data = with_input_numbering(point_data, cell_data, input_numbering,
+                                                     len(positions_um), len(elements))
         write_vtu(self.out_dir / frame.file, positions_um, elements, point_data, cell_data)
         self._frames.append(frame)
         self._write_pvd()

@@ -45,7 +45,7 @@ from morphofold.config.loader import dump_scenario_toml, load_scenario, scenario
 from morphofold.config.schema import OutlineMesh, Scenario
 from morphofold.io.atomic import OutputDirError, atomic_write_text, prepare_output_dir
 from morphofold.io.checkpoint import CHECKPOINTS_DIR, CheckpointError, CheckpointStore
-from morphofold.io.series import SeriesWriter, export_xdmf
+from morphofold.io.series import SeriesWriter, export_xdmf, with_input_numbering
 from morphofold.io.summary import LOG_NAME, SUMMARY_NAME, RunLog, RunSummary, package_version
 from morphofold.io.vtk import read_vtu, write_vtu
 from morphofold.mesh.prism_mesh import PrismMesh
@@ -341,7 +341,8 @@ class _Run:
         if "compartment" in fields:
             cell["compartment"] = mesh.element_compartment.astype(np.int32)
         cell["placement"] = mesh.element_placement.astype(np.int32)
-        return point, cell
+        # each node's / element's index in the input mesh (the engine's map, identity on the bespoke engine)
+        return with_input_numbering(point, cell, sim.input_numbering, mesh.num_nodes, mesh.num_elements)
 
     def write_frame(self) -> None:
         state = self.sim.state

@@ -118,6 +118,16 @@ class Simulation:
         return self.state.positions_um
 
     @property
+    def input_numbering(self):
+        """Each node's and element's index in the input mesh (``morphofold.io.series.InputNumbering``):
+        the engine's ``input_numbering`` when it has one (an engine that renumbers the mesh),
+        else the identity (the bespoke engine keeps the input order)."""
+        from morphofold.io.series import InputNumbering
+
+        numbering = getattr(self.model, "input_numbering", None)
+        return numbering if numbering is not None else InputNumbering.identity(self.mesh.num_nodes, self.mesh.num_elements)
+
+    @property
     def displacements_um(self) -> np.ndarray:
         return self.state.positions_um - self.mesh.positions_um
 

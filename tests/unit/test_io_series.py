@@ -172,11 +172,14 @@ def test_xdmf_export_reads_back_with_meshio_time_series_reader(tmp_path, monkeyp
             t, point_data, cell_data = reader.read_data(k)
             pos, pd, cd = state(k)
             assert t == t_expected
-            assert set(point_data) == set(pd) | {"positions_um"}
+            assert set(point_data) == set(pd) | {"positions_um", "input_node_id"}
             np.testing.assert_array_equal(point_data["positions_um"], pos)
+            # every frame carries the input-mesh numbering (identity unless an engine passes one)
+            np.testing.assert_array_equal(point_data["input_node_id"].ravel(), np.arange(len(pos)))
+            np.testing.assert_array_equal(cell_data["input_cell_id"][0].ravel(), np.arange(len(ELEMENTS)))
             for name, value in pd.items():
                 np.testing.assert_array_equal(point_data[name], value)
-            assert set(cell_data) == set(cd)
+            assert set(cell_data) == set(cd) | {"input_cell_id"}
             for name, value in cd.items():
                 np.testing.assert_array_equal(cell_data[name][0], value)
 

@@ -67,8 +67,12 @@ def test_run_writes_every_output(reference):
     assert [f.time_s for f in frames] == [0.0, 1800.0, 3600.0, 5400.0, 7200.0]
     points, elements, point_data, cell_data = read_vtu(out / frames[-1].file)
     np.testing.assert_array_equal(points, result.positions_um)
-    assert set(point_data) == {"displacement"}
-    assert set(cell_data) == {"growth_det", "elastic_strain", "cauchy_stress", "von_mises", "layer", "compartment", "placement"}
+    assert set(point_data) == {"displacement", "input_node_id"}
+    assert set(cell_data) == {"growth_det", "elastic_strain", "cauchy_stress", "von_mises", "layer", "compartment", "placement",
+                              "input_cell_id"}
+    # the bespoke engine keeps the input mesh's numbering: the identity, in frames and final.vtu
+    for data, n in ((point_data["input_node_id"], points.shape[0]), (cell_data["input_cell_id"], elements.shape[0])):
+        np.testing.assert_array_equal(data, np.arange(n))
     assert cell_data["elastic_strain"].shape == (elements.shape[0], 9)
     # det Fg = exp((r_x + r_y) t) exactly (growth is applied as exp(r dt) per step)
     np.testing.assert_allclose(cell_data["growth_det"], np.exp(2 * RATE_PER_H * 2.0), rtol=1e-12)
@@ -76,6 +80,7 @@ def test_run_writes_every_output(reference):
     np.testing.assert_allclose(point_data["displacement"], points - ref_points, atol=1e-12)
     final = read_vtu(out / "final.vtu")
     np.testing.assert_array_equal(final[0], result.positions_um)
+    np.testing.assert_array_equal(final[2]["input_node_id"], np.arange(points.shape[0]))
 
     doc = json.loads((out / "summary.json").read_text())
     assert doc["status"] == "completed" and doc["scenario_hash"] == scenario_hash(scenario())
