@@ -504,6 +504,10 @@ from morphofold.cli.growth import app as _growth_map_app  # noqa: E402 (light: t
 
 app.add_typer(_growth_map_app, name="growth-map")
 
+from morphofold.cli.compare import compare_tissuefolding as _compare_tissuefolding  # noqa: E402 (light: typer only)
+
+app.command("compare-tissuefolding")(_compare_tissuefolding)
+
 
 @app.command()
 def sweep(

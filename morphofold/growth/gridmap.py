@@ -163,11 +163,15 @@ def quarter_turn_corners(corner_rates: np.ndarray, corner_angles: np.ndarray) ->
     same growth). corner_rates (E, 4, 3), corner_angles (E, 4) degrees, corners in the order
     (i, j), (i+1, j), (i, j+1), (i+1, j+1) -> the same, turned.
 
-    The reference is the corner (i+1, j+1): with it TissueFolding's growth tensors of case C
-    (reference data) are reproduced to round-off in cells of four oriented corners, where the
-    corner (i, j) as reference leaves some wrong. Cells with a near-isotropic corner (aspect
-    ratio < 1.1) still differ (docs/verification.md)."""
-    ref = corner_angles[:, 3:4]  # (E, 1)
+    The reference is the first corner in that order whose aspect ratio is at least
+    ANISOTROPY_THRESHOLD (the first one if none is): with it TissueFolding's growth tensors of
+    case C (reference data) are reproduced to round-off in cells of four oriented corners; a
+    near-isotropic corner carries no orientation to refer to. Cells with a near-isotropic corner
+    still differ in a way not yet found (docs/verification.md)."""
+    big = np.maximum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))  # (E, 4)
+    small = np.minimum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))
+    first = np.argmax((big >= ANISOTROPY_THRESHOLD * small) & (big > 0.0), axis=1)  # (E,), 0 if none
+    ref = np.take_along_axis(corner_angles, first[:, None], axis=1)  # (E, 1)
     turns = np.round((corner_angles - ref) / 90.0)  # (E, 4): nearest multiple of 90° to ref
     angles = corner_angles - 90.0 * turns
     odd = (turns.astype(np.int64) % 2) == 1  # (E, 4)

@@ -232,7 +232,8 @@ def test_importer_maps_the_mechanics_of_morphogenesis_36h(tf_data):
         {"placements": ["basal"], "youngs_modulus_pa": 25.0, "poisson_ratio": 0.29},
         {"placements": ["apical"], "youngs_modulus_pa": 100.0, "poisson_ratio": 0.29},
     ]
-    assert d["ecm"] == {"youngs_modulus_pa": 1600.0, "remodelling_half_life_s": 8 * 3600.0, "lateral": True, "poisson_ratio": 0.29}
+    # no AddLateralECM: TissueFolding marks no element lateral ECM
+    assert d["ecm"] == {"youngs_modulus_pa": 1600.0, "remodelling_half_life_s": 8 * 3600.0, "lateral": False, "poisson_ratio": 0.29}
     assert d["actin"] == {}
     assert "stiffness" not in d  # Noise 0
     joined = "\n".join(warnings)

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import os
 import tomllib
 
 import pytest
 
 from morphofold.config import FileMesh, ScenarioError, load_scenario, scenario_from_dict
+from morphofold.config.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE
 from morphofold.io.tissuefolding import (
     UNIFORM_GROWTH_TYPE,
     ModelInputError,
@@ -138,7 +141,8 @@ def test_mapped_values_equal_the_files_numbers(modelinputs, name):
     assert s.time.step_s == t.get("TimeStep").float()
     assert s.time.start_s == 0.0
     length = t.get("SimulationLength").float()
-    assert s.time.end_s == max(length, s.time.step_s)
+    # TissueFolding steps while t <= SimulationLength: one step more than length / step
+    assert s.time.end_s == (math.floor(length / s.time.step_s + 1e-9) + 1) * s.time.step_s
 
     sym = m.section("InputMeshParameters").get("symmetricInY").bool()
     assert s.mesh.symmetric_y is sym and s.boundary.symmetry_y_fixed is sym
@@ -160,11 +164,11 @@ def test_morphogenesis_36h_numbers(modelinputs):
         {"placements": ["apical"], "youngs_modulus_pa": 100.0, "poisson_ratio": 0.29},
     ]
     assert d["drag"] == {"apical_pa_s_per_um": 16000.0, "basal_pa_s_per_um": 10.0}
-    assert d["time"] == {"start_s": 0.0, "end_s": 36000.0, "step_s": 900.0}
+    assert d["time"] == {"start_s": 0.0, "end_s": 36900.0, "step_s": 900.0}  # 41 steps: t <= 36000 s
     assert d["boundary"] == {"symmetry_y_fixed": True, "circumference_no_bending": True}
     assert d["contact"] == {"adhesion": True, "collapse": True}
-    # The three columnar grid maps (the actin row is part of the columnar layer and grows with it)
-    # and the two z-only maps of the lateral ECM (explicit ECM is on in this file).
+    # The three columnar grid maps (the actin row is part of the columnar layer and grows with it);
+    # the two z-only maps of the lateral ECM act on nothing, as in TissueFolding (no lateral ECM).
     pinned = {"interpolation": "linear", "positions": "pinned", "pin_times_s": [57600.0, 115200.0]}
     columnar = {**pinned, "layers": ["columnar", "apical_actin"]}
     lateral = {**pinned, "layers": ["lateral_ecm"]}
@@ -173,18 +177,25 @@ def test_morphogenesis_36h_numbers(modelinputs):
         {"type": "grid", "file": maps + "Growth48-64hr", "start_s": 10.0, "end_s": 57600.0, **columnar},
         {"type": "grid", "file": maps + "Growth64-80hr", "start_s": 57600.0, "end_s": 115200.0, **columnar},
         {"type": "grid", "file": maps + "Growth80-96hr", "start_s": 115200.0, "end_s": 172800.0, **columnar},
-        {"type": "grid", "file": maps + "Growth48-64hr-zOnly", "start_s": 0.0, "end_s": 115200.0, **lateral},
-        {"type": "grid", "file": maps + "Growth64-96hr-zOnly", "start_s": 115200.0, "end_s": 172800.0, **lateral},
     ]
+    assert d["ecm"]["lateral"] is False and lateral["layers"] == ["lateral_ecm"]
+    assert d["tissuefolding_compat"] == TISSUEFOLDING_COMPATIBLE
 
 
 def test_morphogenesis_36h_warning_lists_the_unmapped_options(modelinputs):
     _, warnings = convert_modelinput(modelinputs / "morphogenesis_36h.modelinput")
     w = unmapped_warning(warnings)
-    # Every grid map is mapped (the z-only ones to the explicit lateral ECM), and the grid options.
-    assert "not in this mesh" not in w and "GrowthFunctionType" not in w
-    for name in ("Growth48-64hr", "Growth64-80hr", "Growth80-96hr", "Growth48-64hr-zOnly", "Growth64-96hr-zOnly"):
-        assert f"../GrowthMaps/{name}" not in w
+    # The columnar grid maps are mapped, and the grid options; the z-only maps of the lateral ECM
+    # are listed: TissueFolding marks no element lateral ECM, so they act on nothing.
+    for name in ("Growth48-64hr", "Growth64-80hr", "Growth80-96hr"):
+        assert f"../GrowthMaps/{name} " not in w and f"../GrowthMaps/{name};" not in w
+    for name in ("Growth48-64hr-zOnly", "Growth64-96hr-zOnly"):
+        assert f"../GrowthMaps/{name}" in w
+    assert w.count("its layers (lateral_ecm) are not in this mesh") == 2
+    assert any("AddLateralECM absent: ecm.lateral = false" in x for x in warnings)
+    # What is mapped but not reproduced exactly says so.
+    approx = next(x for x in warnings if "only approximated" in x)
+    assert "ThereIsExplicitActin = 1" in approx and "GridGrowthsInterpolationType = 1" in approx
     assert "GridGrowthsInterpolationType" not in w and "PinningUpdateTimes" not in w
     # Explicit ECM and actin are mapped: [ecm], [actin].
     assert "ThereIsExplicitECM" not in w and "ECMColumnarYoungsModulus" not in w and "ThereIsExplicitActin" not in w
@@ -242,9 +253,8 @@ def test_paperversion_growth_functions_and_time(modelinputs):
     assert "growth function 6 (line 159, type 3 grid map, ApplyTo* all 0: applies to no tissue)" in w
     # its clone's relative centre (2.05, 1.5) lies outside the tissue: listed
     assert "cloneInformation" in w
-    # SimulationLength 0 cannot be a scenario (end > start): one step, and a warning says so.
+    # SimulationLength 0: TissueFolding takes the one step at t = 0 <= 0.
     assert d["time"] == {"start_s": 0.0, "end_s": 2.0, "step_s": 2.0}
-    assert any("SimulationLength 0 s" in x and "end_s set to one step (2 s)" in x for x in warnings)
     # Everything else of this everything-file is listed.
     for option in ("bindEllipses(bool,nFunctions) = 1 2", "StretcherAttached(bool) = 0", "numberOfClones(int) = 1",
                    "LateralECMThickness(microns) = 0.2", "PipetteAspitarionActive(bool) = 0",
@@ -289,7 +299,7 @@ def test_growth_time_in_hours_and_rates_per_second(tmp_path):
         "  MaxValue(fractionPerSec-DV,AP,AB): 0.0001 0.0002 0\n  Angle(degrees): 0\n"
     )
     d, warnings = convert_modelinput(f)
-    assert d["time"] == {"start_s": 0.0, "end_s": 7200.0, "step_s": 600.0}
+    assert d["time"] == {"start_s": 0.0, "end_s": 7800.0, "step_s": 600.0}  # t <= 2 h: 13 steps
     g = d["growth"][0]
     assert (g["start_s"], g["end_s"]) == (1800.0, 5400.0)
     assert g["rates_per_h"] == pytest.approx([0.36, 0.72, 0.0])
@@ -343,9 +353,10 @@ def test_mesh_file_override_loads_fully(tmp_path, modelinputs, data_dir):
     out = tmp_path / "morphogenesis_36h.toml"
     write_scenario_toml(d, out, comment="\n".join(warnings))
     s = load_scenario(out, data_dir=data_dir)
-    assert s.time.end_s == 36000.0 and s.drag.apical_pa_s_per_um == 16000.0
+    assert s.time.end_s == 36900.0 and s.drag.apical_pa_s_per_um == 16000.0
     text = out.read_text()
-    assert text.startswith("# morphogenesis_36h.modelinput: not mapped")
+    assert text.startswith("# morphogenesis_36h.modelinput: mapped, but only approximated")
+    assert "\n# morphogenesis_36h.modelinput: not mapped" in text
     assert tomllib.loads(text)["mesh"] == {"file": "tissuefolding/meshes/Exp48hr-noPeri_04.mesh", "symmetric_y": True}
 
 

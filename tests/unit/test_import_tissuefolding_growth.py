@@ -22,23 +22,24 @@ def test_morphogenesis_36h_imports_its_grid_maps_and_grows_by_them(tf_data, data
     d, _ = convert_modelinput(tf_data / "modelinputs" / "morphogenesis_36h.modelinput",
                               mesh_file="tissuefolding/meshes/Exp48hr-noPeri_04.mesh", data_dir=data_dir)
     s = scenario_from_dict(d, "morphogenesis_36h", data_dir=data_dir)  # map files checked
-    phases = ("48-64hr", "64-80hr", "80-96hr", "48-64hr-zOnly", "64-96hr-zOnly")
+    # the two z-only maps of the lateral ECM act on nothing (TissueFolding marks no lateral ECM)
+    phases = ("48-64hr", "64-80hr", "80-96hr")
     assert [g.file for g in s.growth] == [f"tissuefolding/growth_maps/Growth{p}" for p in phases]
     assert all(g.positions == "pinned" and g.pin_times_s == (57600.0, 115200.0) for g in s.growth)
     sim = Simulation(s)
     sim.step()
+    # TissueFolding's window rule: the first phase starts at InitialTime 10 s, after the start of
+    # the first step (0 s), so that step does not grow at all
+    np.testing.assert_array_equal(sim.state.growth_gradients, np.broadcast_to(np.eye(3), sim.state.growth_gradients.shape))
+    sim.step()  # starts at 900 s, inside [10 s, 57600 s): grows for the whole 900 s
     pins = sim.state.extras["growth.pinned_rel_positions"]
-    active_h = (900.0 - 10.0) / 3600.0  # the first phase starts at InitialTime 10 s
     growing = sim.mesh.layer_mask("columnar", "apical_actin")
+    actin = sim.mesh.layer_mask("apical_actin")
     rates, _ = sim.model.growth_sources[0].rates_and_angles(pins)
+    rates[actin, 2] = 0.0  # TissueFolding's actin row grows in plane only (actin_z_growth = false)
     det_fg = np.linalg.det(sim.state.growth_gradients)
-    assert np.allclose(det_fg[growing], np.exp(rates.sum(axis=1) * active_h)[growing], rtol=1e-12)
-    # the lateral ECM grows by the z-only map over the whole first step (it starts at 0 s); the
-    # in-plane remodelling of eq. (20-23) conserves no volume but leaves Fg_zz alone
-    lateral = sim.mesh.layer_mask("lateral_ecm")
-    z_rates, _ = sim.model.growth_sources[3].rates_and_angles(pins)
-    assert np.allclose(sim.state.growth_gradients[lateral, 2, 2], np.exp(z_rates[lateral, 2] * 0.25), rtol=1e-12)
-    assert np.all(z_rates[:, :2] == 0.0)
+    assert np.allclose(det_fg[growing], np.exp(rates.sum(axis=1) * 0.25)[growing], rtol=1e-12)
+    np.testing.assert_allclose(sim.state.growth_gradients[actin, 2, 2], 1.0, rtol=0, atol=1e-12)
     basal = sim.mesh.layer_mask("basal_ecm")
     np.testing.assert_array_equal(sim.state.growth_gradients[basal, 2, 2], 1.0)
 

@@ -29,6 +29,8 @@ class ConverterBase:
         self.unmapped: list[tuple[str, list[ModelInputEntry]]] = []
         self.warnings: list[str] = []
         self.defaults_used: list[str] = []
+        # mapped, but TissueFolding's result is not reproduced exactly: one line each, shown once
+        self.approximated: list[str] = []
         self.scenario: dict[str, Any] = {}
         self.basename = Path(parsed.path).name
 

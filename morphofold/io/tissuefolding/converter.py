@@ -48,6 +48,11 @@ class _Converter(SetupMapping, GrowthMapping, LayersAndContactMapping):
         self.finish_growth()
         self.collect_unmapped()
         warnings = list(self.warnings)
+        if self.approximated:
+            warnings.append(
+                f"{self.basename}: mapped, but only approximated (TissueFolding's outputs are not reproduced "
+                "exactly; docs/verification.md): " + "; ".join(dict.fromkeys(self.approximated))
+            )
         if self.defaults_used:
             warnings.append(
                 f"{self.basename}: not in the file, morphofold's defaults used: " + "; ".join(self.defaults_used)

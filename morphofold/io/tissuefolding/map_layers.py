@@ -45,6 +45,11 @@ class LayersAndContactMapping(ConverterBase):
         actin = self.take(a.get("ThereIsExplicitActin")) if a else None
         if actin is not None and actin.bool():
             self.scenario["actin"] = {}
+            self.approximated.append(
+                f"ThereIsExplicitActin = 1 (line {actin.line}): the actin row is the apical element row with "
+                "the apical modulus and no z growth; TissueFolding's actin layer behaves otherwise in a way not "
+                "yet found (case D: 46 % of the shape change after the first growth step)"
+            )
 
     def _peripodial_on(self) -> bool:
         p = self.section("PeripodialMembraneParameters")
@@ -63,8 +68,8 @@ class LayersAndContactMapping(ConverterBase):
         merge = adhesion.get("CollapseNodesOnAdhesion") if adhesion else None
         # morphofold's adhesion always moves both nodes to the mid-point and merges their DOFs
         # (spec 2.6.2), i.e. CollapseNodesOnAdhesion = 1; 0 has no equivalent and stays listed.
-        if merge is not None and merge.bool():
-            self.take(merge)
+        if merge is not None and (merge.bool() or not contact["adhesion"]):
+            self.take(merge)  # 1: what morphofold does; without adhesion the flag does nothing
         collapse = self.section("NodeCollapseOptions")
         on = self.take(collapse.get("ThereIsNodeCollapse")) if collapse else None
         contact["collapse"] = on.bool() if on is not None else False

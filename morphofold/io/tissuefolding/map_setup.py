@@ -170,6 +170,9 @@ class SetupMapping(ConverterBase):
         images = self.take(s.get("SaveImages"))
         if images is not None:
             output["pictures"] = images.bool()
+            if not images.bool():  # the image options only matter when images are saved
+                self.take(s.get("ImageSaveInterval"))
+                self.take(s.get("ImagesSaveDirectory"))
         data = s.get("SaveData")
         interval = s.get("DataSaveInterval")
         if data is not None and data.bool() and interval is not None:
