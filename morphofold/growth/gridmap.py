@@ -166,13 +166,15 @@ def quarter_turn_corners(corner_rates: np.ndarray, corner_angles: np.ndarray) ->
     The reference is the first corner in that order whose aspect ratio is at least
     ANISOTROPY_THRESHOLD (the first one if none is): with it TissueFolding's growth tensors of
     case C (reference data) are reproduced to round-off in cells of four oriented corners; a
-    near-isotropic corner carries no orientation to refer to. Cells with a near-isotropic corner
-    still differ in a way not yet found (docs/verification.md)."""
+    near-isotropic corner carries no orientation to refer to and is not turned. Cells with a
+    near-isotropic corner still differ in a way not yet found (docs/verification.md).""" 
     big = np.maximum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))  # (E, 4)
     small = np.minimum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))
-    first = np.argmax((big >= ANISOTROPY_THRESHOLD * small) & (big > 0.0), axis=1)  # (E,), 0 if none
+    oriented = (big >= ANISOTROPY_THRESHOLD * small) & (big > 0.0)  # (E, 4)
+    first = np.argmax(oriented, axis=1)  # (E,), 0 if none
     ref = np.take_along_axis(corner_angles, first[:, None], axis=1)  # (E, 1)
-    turns = np.round((corner_angles - ref) / 90.0)  # (E, 4): nearest multiple of 90° to ref
+    # nearest multiple of 90° to ref; near-isotropic corners are left as they are
+    turns = np.where(oriented, np.round((corner_angles - ref) / 90.0), 0.0)  # (E, 4)
     angles = corner_angles - 90.0 * turns
     odd = (turns.astype(np.int64) % 2) == 1  # (E, 4)
     rates = corner_rates.copy()
