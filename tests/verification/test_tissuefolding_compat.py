@@ -1,0 +1,144 @@
+"""The [tissuefolding_compat] rules, each alone on a case whose answer is known, and their
+defaults: off in a scene written from scratch (the specification's behaviour)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from slab import slab_mesh
+
+from morphofold.bespoke.model import TissueModel
+from morphofold.config import scenario_from_dict
+from morphofold.config.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE, TissueFoldingCompat
+from morphofold.growth import GrowthContext, UniformGrowth
+from morphofold.growth.gridmap import GrowthMap, interpolate_growth_map, quarter_turn_corners
+from morphofold.growth.rules import GrowthRules
+from morphofold.physics.growth_kinematics import rotation_z
+
+H = 3600.0
+
+
+def test_scratch_scene_has_the_specification_rules():
+    s = scenario_from_dict({"scenario": {"name": "t"}, "mesh": {"outline": "circle", "length_x_um": 20.0}},
+                           check_files=False)
+    assert s.tissuefolding_compat == TissueFoldingCompat()
+    assert s.tissuefolding_compat.growth_window == "overlap"
+    assert s.tissuefolding_compat.rotation_correction_min_deg == 0.0
+    assert not (s.tissuefolding_compat.rotation_frame_basal_axis or s.tissuefolding_compat.grid_corner_quarter_turns
+                or s.tissuefolding_compat.growth_map_box_mirrored_y)
+    assert s.tissuefolding_compat.actin_z_growth
+    # every default differs from what the importer sets
+    for key, value in TISSUEFOLDING_COMPATIBLE.items():
+        assert getattr(TissueFoldingCompat(), key) != value, key
+
+
+def test_unknown_compat_key_is_rejected():
+    with pytest.raises(Exception, match="rotation_threshold"):
+        scenario_from_dict({"scenario": {"name": "t"}, "mesh": {"outline": "circle", "length_x_um": 20.0},
+                            "tissuefolding_compat": {"rotation_threshold": 1.0}}, check_files=False)
+
+
+@pytest.mark.parametrize(("rule", "window", "expected_s"), [
+    ("overlap", (1000.0, 5000.0), 800.0),  # the part of [0, 1800] inside the window
+    ("step_start", (1000.0, 5000.0), 0.0),  # the step starts before the window: nothing
+    ("step_start", (0.0, 10.0), 1800.0),  # starts inside: the whole step, past the window's end
+    ("step_start", (10.0, 5000.0), 0.0),  # TissueFolding's morphogenesis example, step 1
+])
+def test_growth_window_rule(rule, window, expected_s):
+    ctx = GrowthContext(0.0, 1800.0, 1, np.zeros((1, 2)), window_rule=rule)
+    assert ctx.active_s(*window) == expected_s
+
+
+def test_quarter_turn_rule_on_one_cell():
+    # corners (i,j), (i+1,j), (i,j+1), (i+1,j+1): near-isotropic first, then 10°, 70°, -100°
+    rates = np.array([[[0.030, 0.0301, 0.0], [0.04, 0.01, 0.0], [0.05, 0.02, 0.0], [0.06, 0.03, 0.0]]])
+    angles = np.array([[80.0, 10.0, 70.0, -100.0]])
+    r, a = quarter_turn_corners(rates, angles)
+    # reference: the first oriented corner (10°); the isotropic one is left alone
+    np.testing.assert_allclose(a, [[80.0, 10.0, -20.0, -10.0]])
+    np.testing.assert_allclose(r[0, :, :2], [[0.030, 0.0301], [0.04, 0.01], [0.02, 0.05], [0.03, 0.06]])
+    # a turn with swapped rates is the same growth: the tensor R diag(r) R^T of each corner is kept
+    for k in range(4):
+        before = rotation_z(np.radians(angles[0, k]))[:2, :2] @ np.diag(rates[0, k, :2]) @ rotation_z(np.radians(angles[0, k]))[:2, :2].T
+        after = rotation_z(np.radians(a[0, k]))[:2, :2] @ np.diag(r[0, k, :2]) @ rotation_z(np.radians(a[0, k]))[:2, :2].T
+        np.testing.assert_allclose(after, before, atol=1e-15)
+
+
+def test_quarter_turns_change_the_interpolated_orientation():
+    """Midway between corners at 10° (rates 0.04, 0.01) and 70° (rates 0.05, 0.02): the plain rule
+    averages the axes to 40°; TissueFolding's turns 70° to -20° (rates swapped) first: -5°."""
+    rates = np.zeros((2, 2, 3))
+    rates[0, :] = [0.04, 0.01, 0.0]
+    rates[1, :] = [0.05, 0.02, 0.0]
+    angles = np.array([[10.0, 10.0], [70.0, 70.0]])
+    gm = GrowthMap(rates_per_h=rates, angles_deg=angles)
+    rel = np.array([[0.5, 0.5]])
+    _, plain = interpolate_growth_map(gm, rel)
+    r, turned = interpolate_growth_map(gm, rel, corner_quarter_turns=True)
+    assert plain[0] == pytest.approx(40.0) and turned[0] == pytest.approx(-5.0)
+    np.testing.assert_allclose(r[0, :2], [0.5 * (0.04 + 0.02), 0.5 * (0.01 + 0.05)])
+
+
+def _rotated_slab_model(angle_deg, rules):
+    mesh = slab_mesh(2, 2, 1, lx=4.0, ly=4.0, lz=1.0)
+    source = UniformGrowth((0.1, 0.0, 0.0), 0.0, 0.0, np.inf, np.ones(mesh.num_elements, bool))
+    model = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, growth_sources=[source], growth_rules=rules)
+    R = rotation_z(np.radians(angle_deg))
+    return model, mesh.positions_um @ R.T
+
+
+@pytest.mark.parametrize(("angle_deg", "corrected"), [(0.5, False), (2.0, True)])
+def test_rotation_correction_threshold(angle_deg, corrected):
+    """A slab turned rigidly about z: growth along world x needs the correction (eq. 16-19).
+    With the threshold it is applied only to elements turned by more than 0.974°."""
+    model, x = _rotated_slab_model(angle_deg, GrowthRules(rotation_correction_min_deg=0.974))
+    fg = model.grown(x, np.broadcast_to(np.eye(3), (model.mesh.num_elements, 3, 3)).copy(), 0.0, H)
+    theta = 0.0 if not corrected else np.radians(angle_deg)
+    R = rotation_z(-theta)  # growth along the material direction that is world x now
+    expected = R @ np.diag([np.exp(0.1), 1.0, 1.0]) @ R.T
+    np.testing.assert_allclose(fg, np.broadcast_to(expected, fg.shape), atol=1e-12)
+    # without the threshold the correction is always applied
+    model, x = _rotated_slab_model(angle_deg, GrowthRules())
+    fg = model.grown(x, np.broadcast_to(np.eye(3), (model.mesh.num_elements, 3, 3)).copy(), 0.0, H)
+    R = rotation_z(-np.radians(angle_deg))
+    np.testing.assert_allclose(fg, np.broadcast_to(R @ np.diag([np.exp(0.1), 1.0, 1.0]) @ R.T, fg.shape), atol=1e-12)
+
+
+def test_tissue_frame_removes_a_whole_tissue_rotation():
+    """In the frame that turns the basal axis onto +x, a rigid turn of the whole tissue is no
+    element rotation: growth stays along the tissue's own x (TissueFolding turns the tissue back)."""
+    model, x = _rotated_slab_model(5.0, GrowthRules())
+    X0 = model.mesh.positions_um
+    basal = np.flatnonzero(X0[:, 2] == 0.0)
+    i, j = basal[np.argmin(X0[basal, 0])], basal[np.argmax(X0[basal, 0] - 1e-9 * X0[basal, 1])]
+    model.growth_rules = GrowthRules(frame_axis_nodes=(int(i), int(j)))
+    fg = model.grown(x, np.broadcast_to(np.eye(3), (model.mesh.num_elements, 3, 3)).copy(), 0.0, H)
+    np.testing.assert_allclose(fg, np.broadcast_to(np.diag([np.exp(0.1), 1.0, 1.0]), fg.shape), atol=1e-12)
+
+
+def test_mirrored_box_reads_the_upper_half_of_the_map():
+    mesh = slab_mesh(2, 2, 1, lx=4.0, ly=2.0, lz=1.0)  # the half y >= 0 of a 4 x 4 tissue
+    plain = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3)
+    mirrored = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3,
+                           growth_rules=GrowthRules(map_box_mirrored_y=True))
+    centres = mesh.positions_um[mesh.elements].mean(axis=1)
+    rel_plain = plain.element_centres_relative(mesh.positions_um)
+    rel_mirrored = mirrored.element_centres_relative(mesh.positions_um)
+    np.testing.assert_allclose(rel_plain[:, 1], centres[:, 1] / 2.0)
+    np.testing.assert_allclose(rel_mirrored[:, 1], (centres[:, 1] + 2.0) / 4.0)
+    np.testing.assert_allclose(rel_mirrored[:, 0], rel_plain[:, 0])
+
+
+def test_no_z_growth_elements():
+    mesh = slab_mesh(1, 1, 2, lx=1.0, ly=1.0, lz=1.0)
+    source = UniformGrowth((0.1, 0.1, 0.2), 0.0, 0.0, np.inf, np.ones(mesh.num_elements, bool))
+    top = mesh.positions_um[mesh.elements].mean(axis=1)[:, 2] > 0.5
+    model = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, growth_sources=[source],
+                        growth_rules=GrowthRules(no_z_growth=top))
+    fg = model.grown(mesh.positions_um, np.broadcast_to(np.eye(3), (mesh.num_elements, 3, 3)).copy(), 0.0, H)
+    np.testing.assert_allclose(fg[top, 2, 2], 1.0)
+    np.testing.assert_allclose(fg[~top, 2, 2], np.exp(0.2))
+    np.testing.assert_allclose(fg[:, 0, 0], np.exp(0.1))
