@@ -55,7 +55,8 @@ class TissueFoldingCompat(BaseModel):
         description=(
             "Before interpolating a grid map, turn each corner's orientation by 90 degrees (and "
             "swap its x and y rates, the same growth) until it lies within ±45 degrees of the "
-            "cell's first corner (TissueFolding). false: corners are only shifted by 180 degrees."
+            "cell's first oriented corner; near-isotropic corners (aspect < 1.1) are left alone "
+            "(TissueFolding). false: corners are only shifted by 180 degrees."
         ),
     )
     growth_map_box_mirrored_y: bool = Field(

@@ -238,4 +238,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "ef965f78d3db0b7500a7a3c79a5135cb8d62f3fa2cd464409b620c45be460fd3"
+EXPECTED_MINIMAL_HASH = "c26cdb6dbca12f7e6348da8d3410ac49597fa51512acd69e5ace0b7b6ded07af"
