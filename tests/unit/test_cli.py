@@ -143,8 +143,10 @@ def test_import_tissuefolding(tmp_path, tf_data):
     assert f"wrote {target}" in result.stdout
     warnings = result.stderr.strip().splitlines()
     assert sum("not mapped" in w for w in warnings) == 1 and all(w.startswith("warning: ") for w in warnings)
-    # everything physical is mapped now (grid growth, ECM, actin, contact); only a picture folder is left
-    assert "Growth48-64hr" not in result.stderr and "ImagesSaveDirectory" in result.stderr
+    # everything physical is mapped (grid growth, ECM, actin, contact) but the z-only maps of the
+    # lateral ECM, which act on nothing as in TissueFolding (no element is lateral ECM there)
+    assert "Growth48-64hr " not in result.stderr and "Growth48-64hr;" not in result.stderr
+    assert "Growth48-64hr-zOnly" in result.stderr and "ImagesSaveDirectory" in result.stderr
     assert "tissuefolding/growth_maps/Growth48-64hr" in target.read_text()
     assert invoke("validate", str(target)).exit_code == 0
     again = invoke(*args)
