@@ -20,7 +20,7 @@ import time
 
 from morphofold.analysis.tissuefolding_cases import run_reference_case
 from morphofold.analysis.tissuefolding_compare import compare_positions, read_reference_positions
-from morphofold.config.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE, TissueFoldingCompat
+from morphofold.config.schema.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE, TissueFoldingCompat
 from morphofold.datadir import find_data_dir
 
 CASES = {

@@ -1,5 +1,5 @@
 """The ``morphofold`` command line: run, resume, validate, import-tissuefolding, analyze, plot, sweep,
-growth-map.
+growth-map, demo.
 
 Exit codes: 0 success; 2 bad input (scenario, mesh, outline, data file, output folder,
 checkpoint), reported as ONE line on stderr naming the file and the key or line, no traceback
@@ -47,7 +47,7 @@ app = typer.Typer(
 
 # Modules whose ValueErrors describe bad input (as opposed to a bug elsewhere).
 _INPUT_MODULES = ("morphofold.config", "morphofold.mesh", "morphofold.datadir", "morphofold.io", "morphofold.simulation.setup",
-                  "morphofold.analysis")
+                  "morphofold.analysis", "morphofold.plot.run")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -391,7 +391,7 @@ def import_tissuefolding(
     data_dir: DataDirOption = None,
     debug: DebugOption = False,
 ) -> None:
-    """Convert a TissueFolding .modelinput into an morphofold scenario (prints what is not mapped)."""
+    """Convert a TissueFolding .modelinput into a morphofold scenario (prints what is not mapped)."""
     from morphofold.io.tissuefolding import convert_modelinput, write_scenario_toml
 
     data = _resolve_data_dir(data_dir)
@@ -481,9 +481,14 @@ def plot(
                                                 show_default=False)] = None,
     experimental: ExperimentalOption = None,
     threshold_um: ThresholdOption = None,
+    field: Annotated[str, typer.Option("--field", help="What the 3D apical and basal views are coloured by: height, "
+                                       "von_mises, growth_det, strain_dv or strain_ap.")] = "height",
+    animation: Annotated[Optional[Path], typer.Option("--animation", help="Also write a GIF of the apical surface "
+                                                      "over every frame to this file (.gif).",
+                                                      show_default=False)] = None,
     debug: DebugOption = False,
 ) -> None:
-    """Pictures of a run (top view, section, indentation map, strain, kymograph, summary) or a sweep's score map."""
+    """Pictures of a run (3D views, indentation map, strain, kymograph, summary) or a sweep's score map."""
     exp = _floats(experimental, "--experimental")
     at = _floats(times, "--times")
     if (directory / "sweep.json").is_file():
@@ -495,7 +500,7 @@ def plot(
 
         threshold = _guard(lambda: _threshold(directory, threshold_um), debug=debug)
         written = _guard(lambda: plot_run(directory, times_h=at, out_dir=out, experimental_positions=exp,
-                                          threshold_um=threshold), debug=debug)
+                                          threshold_um=threshold, field=field, animation=animation), debug=debug)
     for path in written:
         typer.echo(str(path))
 
@@ -507,6 +512,10 @@ app.add_typer(_growth_map_app, name="growth-map")
 from morphofold.cli.compare import compare_tissuefolding as _compare_tissuefolding  # noqa: E402 (light: typer only)
 
 app.command("compare-tissuefolding")(_compare_tissuefolding)
+
+from morphofold.cli.demo import demo as _demo_command  # noqa: E402 (light: typer only)
+
+app.command("demo")(_demo_command)
 
 
 @app.command()

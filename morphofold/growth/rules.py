@@ -2,7 +2,7 @@
 
 Engine-neutral: an engine reads these when it turns the sources' planar growth into Fg
 increments (eq. 15-19). The scenario's ``[tissuefolding_compat]`` section
-(morphofold.config.tissuefolding_compat) fills them; :func:`morphofold.simulation.setup.growth_rules`.
+(morphofold.config.schema.tissuefolding_compat) fills them; :func:`morphofold.simulation.setup.growth_rules`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ __all__ = ["GrowthRules"]
 @dataclass(frozen=True, eq=False)
 class GrowthRules:
     """How growth is applied beyond the sources: the specification's rules by default, or
-    TissueFolding's ([tissuefolding_compat], morphofold.config.tissuefolding_compat)."""
+    TissueFolding's ([tissuefolding_compat], morphofold.config.schema.tissuefolding_compat)."""
 
     window_rule: str = "overlap"  # or "step_start"
     rotation_correction_min_deg: float = 0.0  # correct only elements rotated by more (degrees)

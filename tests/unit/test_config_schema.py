@@ -238,4 +238,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "c26cdb6dbca12f7e6348da8d3410ac49597fa51512acd69e5ace0b7b6ded07af"
+EXPECTED_MINIMAL_HASH = "c5ea652314b00077bc646121e380321edd64b43537a55d035adb86d05f5406a1"

@@ -10,7 +10,7 @@ import tomllib
 import pytest
 
 from morphofold.config import FileMesh, ScenarioError, load_scenario, scenario_from_dict
-from morphofold.config.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE
+from morphofold.config.schema.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE
 from morphofold.io.tissuefolding import (
     UNIFORM_GROWTH_TYPE,
     ModelInputError,

@@ -12,7 +12,7 @@ from slab import slab_mesh
 
 from morphofold.bespoke.model import TissueModel
 from morphofold.config import scenario_from_dict
-from morphofold.config.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE, TissueFoldingCompat
+from morphofold.config.schema.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE, TissueFoldingCompat
 from morphofold.growth import GrowthContext, UniformGrowth
 from morphofold.growth.gridmap import GrowthMap, interpolate_growth_map, quarter_turn_corners
 from morphofold.growth.rules import GrowthRules

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from morphofold.config.loader import format_toml, scenario_from_dict
-from morphofold.config.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE
+from morphofold.config.schema.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE
 from morphofold.io.atomic import atomic_write_text
 from morphofold.io.tissuefolding.map_growth import GrowthMapping
 from morphofold.io.tissuefolding.map_layers import LayersAndContactMapping
@@ -33,7 +33,7 @@ class _Converter(SetupMapping, GrowthMapping, LayersAndContactMapping):
             "name": stem,
             "description": f"Imported from the TissueFolding input {self.basename}.",
         }
-        # TissueFolding's own rules beyond the specification (morphofold.config.tissuefolding_compat)
+        # TissueFolding's own rules beyond the specification (morphofold.config.schema.tissuefolding_compat)
         self.scenario["tissuefolding_compat"] = dict(TISSUEFOLDING_COMPATIBLE)
         self.map_mesh()
         self.map_time()
@@ -72,7 +72,7 @@ def convert_modelinput(
     mesh_file: str | os.PathLike[str] | None = None,
     data_dir: str | os.PathLike[str] | None = None,
 ) -> tuple[dict[str, Any], list[str]]:
-    """Map a TissueFolding ``.modelinput`` onto an morphofold scenario dict.
+    """Map a TissueFolding ``.modelinput`` onto a morphofold scenario dict.
 
     Parameters
     ----------

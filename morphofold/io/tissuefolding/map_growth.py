@@ -212,7 +212,7 @@ class GrowthMapping(ConverterBase):
             self.scenario.pop("growth", None)
 
     def take_if_range(self, entry: ModelInputEntry) -> None:
-        # zRange 0 1 covers the whole thickness, which is what an morphofold growth source does.
+        # zRange 0 1 covers the whole thickness, which is what a morphofold growth source does.
         try:
             low, high = entry.floats(2)
         except ModelInputError:

@@ -6,22 +6,22 @@ then does what the specification says), and switched on by the modelinput import
 (:mod:`morphofold.io.tissuefolding`), so that an imported scene reproduces TissueFolding's
 outputs node by node (tests/verification/test_tissuefolding_reference.py; docs/verification.md).
 
-This section is kept in its own module so that the scenario schema only gains one field.
+The section is this module of the schema package and one field of ``Scenario`` (schema/scenario.py).
 """
 
 from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
+
+from morphofold.config.schema.base import _Model
 
 __all__ = ["TissueFoldingCompat", "TISSUEFOLDING_COMPATIBLE"]
 
 
-class TissueFoldingCompat(BaseModel):
+class TissueFoldingCompat(_Model):
     """``[tissuefolding_compat]``: reproduce TissueFolding's own rules (all off by default)."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False)
 
     growth_window: Literal["overlap", "step_start"] = Field(
         default="overlap",
