@@ -375,3 +375,21 @@ def test_write_is_atomic_and_validates(tmp_path, modelinputs):
     assert write_scenario_toml(d, out) == out
     assert tomllib.loads(out.read_text()) == d
     assert sorted(os.listdir(tmp_path)) == ["pipette.toml"]  # no temporary file left behind
+
+
+@pytest.mark.data
+def test_no_entry_silently_dropped_in_any_modelinput(tf_data):
+    """Every entry of every shipped and reference modelinput (growth blocks included) is either
+    consumed by a mapping or shown, with its value, in the one 'not mapped' warning."""
+    from morphofold.io.tissuefolding.converter import _Converter
+
+    files = sorted((tf_data / "modelinputs").glob("*.modelinput")) + sorted((tf_data / "reference").glob("*/modelinput"))
+    assert len(files) == 7
+    for path in files:
+        converter = _Converter(parse_modelinput(path), mesh_file=None, data_dir=None)
+        _, warnings = converter.run()
+        unmapped = " ".join(w for w in warnings if "not mapped" in w)
+        for section in converter.parsed.sections:
+            for entry in section.all_entries():
+                if entry.ident not in converter.consumed:
+                    assert converter.show(entry) in unmapped, (path, entry.key)
