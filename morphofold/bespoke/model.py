@@ -21,7 +21,7 @@ from morphofold.growth.rules import GrowthRules
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
 from morphofold.bespoke.elasticity import ElasticModel, ElementFields
-from morphofold.physics.growth_kinematics import growth_increment, rigid_rotation_angle_deg, rigid_rotation_angle_z
+from morphofold.physics.growth_kinematics import growth_increment, rigid_rotation_angle_z
 from morphofold.bespoke.neohookean import lame_parameters
 from morphofold.physics.prism import shape_function_gradients_np
 from morphofold.bespoke.assembly import ReducedAssembler
@@ -200,14 +200,16 @@ class TissueModel:
             if planar is None:
                 continue
             if theta_z is None:
-                F = self.deformation_gradient_at_centres(positions_um)
-                F = self.tissue_frame_rotation(positions_um) @ F  # (E, 3, 3)
-                theta_z = rigid_rotation_angle_z(F)
+                F = self.deformation_gradient_at_centres(positions_um)  # (E, 3, 3)
+                if rules.frame_axis_nodes is not None:
+                    # rotations measured in TissueFolding's frame (it turns the tissue every step)
+                    F = self.tissue_frame_rotation(positions_um) @ F
+                theta_z = rigid_rotation_angle_z(F)  # (E,) eq. 16-19
                 if rules.rotation_correction_min_deg > 0.0:
-                    # TissueFolding corrects only elements turned by more than a threshold
+                    # TissueFolding corrects only elements turned about z by more than a threshold
                     theta_z = np.where(np.degrees(np.abs(theta_z)) > rules.rotation_correction_min_deg, theta_z, 0.0)
-            rates = planar.rates_per_s
-            if rules.no_z_growth is not None:
+            rates = planar.rates_per_s  # (E, 3)
+            if rules.no_z_growth is not None:  # e.g. TissueFolding's actin row: in-plane growth only
                 rates = np.where(rules.no_z_growth[:, None] & (np.arange(3) == 2), 0.0, rates)
             inc = growth_increment(rates, planar.orientation_rad, planar.duration_s, theta_z)
             fg = inc @ fg

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rotation_z", "polar_rotation", "rigid_rotation_angle_z", "rigid_rotation_angle_deg", "growth_increment"]
+__all__ = ["rotation_z", "polar_rotation", "rigid_rotation_angle_z", "growth_increment"]
 
 
 def rotation_z(angle_rad: np.ndarray) -> np.ndarray:
@@ -54,13 +54,6 @@ def rigid_rotation_angle_z(F: np.ndarray) -> np.ndarray:
     """theta_z (rad) of the rigid rotation of F, eq. (18)-(19); (..., 3, 3) -> (...,)."""
     R = polar_rotation(F)
     return np.arctan2(-R[..., 0, 1], R[..., 0, 0])
-
-
-def rigid_rotation_angle_deg(F: np.ndarray) -> np.ndarray:
-    """Angle (degrees) of the whole rigid rotation of F about its axis: acos((tr R - 1) / 2)."""
-    R = polar_rotation(F)
-    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    return np.degrees(np.arccos(cos))
 
 
 def growth_increment(

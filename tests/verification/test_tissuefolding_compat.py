@@ -3,8 +3,6 @@ defaults: off in a scene written from scratch (the specification's behaviour).""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
