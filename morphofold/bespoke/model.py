@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from morphofold.growth.base import GrowthSource
+from morphofold.growth.rules import GrowthRules
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
 from morphofold.bespoke.elasticity import ElasticModel, ElementFields
@@ -93,6 +94,8 @@ class TissueModel:
     contact: optional ContactSettings (packing, adhesion, node collapse, spec section 2.6); the
         ContactModel built from it is ``self.contact`` and, with adhesion or collapse on, the
         last of the state updaters.
+    growth_rules: GrowthRules, TissueFolding's own growth rules ([tissuefolding_compat]);
+        default: the specification's.
     """
 
     def __init__(
@@ -108,6 +111,7 @@ class TissueModel:
         applied_forces_pn: np.ndarray | None = None,
         state_updaters=(),
         contact: "ContactSettings | None" = None,
+        growth_rules: "GrowthRules | None" = None,
     ):
         E = mesh.num_elements
         self.mesh = mesh
@@ -127,7 +131,7 @@ class TissueModel:
         self.reduced = self.constraints.reduce()
         self.assembler = ReducedAssembler(mesh.elements, self.reduced)
         # growth (eq. 15-19) and the centre kinematics it needs: shared with the FEniCSx engine
-        self.growth = TissueGrowth(mesh, growth_sources)
+        self.growth = TissueGrowth(mesh, growth_sources, growth_rules)
         self.growth_sources: tuple[GrowthSource, ...] = self.growth.growth_sources
         self.state_updaters: tuple[StateUpdater, ...] = tuple(state_updaters)
         self.contact = None
@@ -138,10 +142,23 @@ class TissueModel:
             if contact.adhesion or contact.collapse:
                 self.state_updaters = self.state_updaters + (self.contact,)
         self.applied_forces_pn = None if applied_forces_pn is None else np.asarray(applied_forces_pn, float)
+    @property
+    def growth_rules(self) -> GrowthRules:
+        """How growth is applied (``TissueGrowth.rules``); assignable."""
+        return self.growth.rules
+
+    @growth_rules.setter
+    def growth_rules(self, rules: GrowthRules) -> None:
+        self.growth.rules = rules
+
     # --- per-step pieces ---------------------------------------------------------------------
     def deformation_gradient_at_centres(self, positions_um: np.ndarray) -> np.ndarray:
         """Total F = dx/dX at each element centre, (E, 3, 3)."""
         return self.growth.deformation_gradient_at_centres(positions_um)
+
+    def tissue_frame_rotation(self, positions_um: np.ndarray) -> np.ndarray:
+        """(3, 3) rotation into the frame growth is measured in (``TissueGrowth``)."""
+        return self.growth.tissue_frame_rotation(positions_um)
 
     def element_centres_relative(self, positions_um: np.ndarray) -> np.ndarray:
         """(E, 2) element centres relative to the current xy bounding box of the tissue."""

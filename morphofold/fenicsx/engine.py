@@ -35,6 +35,7 @@ from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
 from morphofold.physics.elastic_constants import lame_parameters
 from morphofold.physics.prism import shape_function_gradients_np
+from morphofold.growth.rules import GrowthRules
 from morphofold.physics.tissue_growth import TissueGrowth
 from morphofold.state import StateUpdater
 
@@ -86,7 +87,7 @@ class FenicsxEngine:
     def __init__(self, mesh: PrismMesh, *, youngs_modulus_pa, poisson_ratio, apical_viscosity_pa_s_per_um=0.0,
                  basal_viscosity_pa_s_per_um=0.0, constraints: DofConstraints | None = None, growth_sources=(),
                  applied_forces_pn: np.ndarray | None = None, state_updaters=(), petsc_options: dict | None = None,
-                 comm: MPI.Comm = MPI.COMM_WORLD):
+                 growth_rules: GrowthRules | None = None, comm: MPI.Comm = MPI.COMM_WORLD):
         E = mesh.num_elements
         self.mesh = mesh
         self.youngs_modulus_pa = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (E,)).copy()
@@ -97,7 +98,7 @@ class FenicsxEngine:
             raise ValueError("Poisson ratio must be in (-1, 0.5) for every element")
         self.apical_viscosity = np.broadcast_to(np.asarray(apical_viscosity_pa_s_per_um, float), (E,)).copy()
         self.basal_viscosity = np.broadcast_to(np.asarray(basal_viscosity_pa_s_per_um, float), (E,)).copy()
-        self.growth = TissueGrowth(mesh, growth_sources)
+        self.growth = TissueGrowth(mesh, growth_sources, growth_rules)
         self.growth_sources = self.growth.growth_sources
         self.state_updaters: tuple[StateUpdater, ...] = tuple(state_updaters)
         self.contact = None  # packing, adhesion and collapse are not on this engine yet
@@ -140,6 +141,11 @@ class FenicsxEngine:
         self._snes_for: tuple[ReducedLayout, PETSc.SNES, PETSc.Mat, PETSc.Vec] | None = None
 
     # --- engine-neutral pieces (NumPy, input order) -------------------------------------------
+    @property
+    def growth_rules(self) -> GrowthRules:
+        """How growth is applied (``TissueGrowth.rules``, shared with the bespoke engine)."""
+        return self.growth.rules
+
     def deformation_gradient_at_centres(self, positions_um: np.ndarray) -> np.ndarray:
         return self.growth.deformation_gradient_at_centres(positions_um)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module: it keeps VTK working)
 
 from typer.testing import CliRunner  # noqa: E402
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module)
 
 from morphofold.config import scenario_from_dict  # noqa: E402
 from morphofold.io.tissuefolding_modelinput import convert_modelinput  # noqa: E402
