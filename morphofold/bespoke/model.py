@@ -21,6 +21,7 @@ from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
 from morphofold.bespoke.elasticity import ElasticModel, ElementFields
 from morphofold.bespoke.neohookean import lame_parameters
+from morphofold.physics.elastic_constants import element_moduli
 from morphofold.physics.tissue_growth import TissueGrowth
 from morphofold.bespoke.assembly import ReducedAssembler
 from morphofold.constraints import DofConstraints, ReducedDofs, standard_constraints
@@ -115,12 +116,7 @@ class TissueModel:
     ):
         E = mesh.num_elements
         self.mesh = mesh
-        self.youngs_modulus_pa = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (E,)).copy()
-        self.poisson_ratio = np.broadcast_to(np.asarray(poisson_ratio, float), (E,)).copy()
-        if np.any(self.youngs_modulus_pa <= 0):
-            raise ValueError("Young's modulus must be > 0 Pa for every element")
-        if np.any((self.poisson_ratio <= -1) | (self.poisson_ratio >= 0.5)):
-            raise ValueError("Poisson ratio must be in (-1, 0.5) for every element")
+        self.youngs_modulus_pa, self.poisson_ratio = element_moduli(youngs_modulus_pa, poisson_ratio, E)
         mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)
         self.elastic = ElasticModel(mesh.positions_um, mesh.elements, mu, lam)
         self.apical_viscosity = np.broadcast_to(np.asarray(apical_viscosity_pa_s_per_um, float), (E,)).copy()

@@ -33,7 +33,7 @@ from morphofold.fenicsx.dofs import DofLayout, ReducedLayout
 from morphofold.fenicsx.forms import grown_neo_hookean_forms
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
-from morphofold.physics.elastic_constants import lame_parameters
+from morphofold.physics.elastic_constants import element_moduli, lame_parameters
 from morphofold.physics.prism import shape_function_gradients_np
 from morphofold.growth.rules import GrowthRules
 from morphofold.physics.tissue_growth import TissueGrowth
@@ -90,12 +90,7 @@ class FenicsxEngine:
                  growth_rules: GrowthRules | None = None, comm: MPI.Comm = MPI.COMM_WORLD):
         E = mesh.num_elements
         self.mesh = mesh
-        self.youngs_modulus_pa = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (E,)).copy()
-        self.poisson_ratio = np.broadcast_to(np.asarray(poisson_ratio, float), (E,)).copy()
-        if np.any(self.youngs_modulus_pa <= 0):
-            raise ValueError("Young's modulus must be > 0 Pa for every element")
-        if np.any((self.poisson_ratio <= -1) | (self.poisson_ratio >= 0.5)):
-            raise ValueError("Poisson ratio must be in (-1, 0.5) for every element")
+        self.youngs_modulus_pa, self.poisson_ratio = element_moduli(youngs_modulus_pa, poisson_ratio, E)
         self.apical_viscosity = np.broadcast_to(np.asarray(apical_viscosity_pa_s_per_um, float), (E,)).copy()
         self.basal_viscosity = np.broadcast_to(np.asarray(basal_viscosity_pa_s_per_um, float), (E,)).copy()
         self.growth = TissueGrowth(mesh, growth_sources, growth_rules)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["lame_parameters"]
+__all__ = ["lame_parameters", "element_moduli"]
 
 
 def lame_parameters(youngs_modulus_pa, poisson_ratio):
@@ -15,3 +15,15 @@ def lame_parameters(youngs_modulus_pa, poisson_ratio):
     mu = E / (2.0 * (1.0 + nu))
     lam = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
     return mu, lam
+
+
+def element_moduli(youngs_modulus_pa, poisson_ratio, num_elements: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-element (E,) arrays of Young's modulus (Pa) and Poisson ratio from scalars or arrays,
+    checked: E > 0 and nu in (-1, 0.5) (the neo-Hookean law of eq. 8 needs lambda, mu > 0)."""
+    E = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (num_elements,)).copy()
+    nu = np.broadcast_to(np.asarray(poisson_ratio, float), (num_elements,)).copy()
+    if np.any(E <= 0):
+        raise ValueError("Young's modulus must be > 0 Pa for every element")
+    if np.any((nu <= -1) | (nu >= 0.5)):
+        raise ValueError("Poisson ratio must be in (-1, 0.5) for every element")
+    return E, nu
