@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[2]
 DEMOS = ROOT / "demos"
 SCENES = (
     "default", "wing_disc_fold", "uniform_disc", "bilayer_curl", "tissuefolding_48h",
-    "wing_disc_uniform", "wing_disc_experimental", "wing_disc_clone", "wing_disc_ecm",
+    "wing_disc_uniform", "wing_disc_experimental", "wing_disc_clone", "wing_disc_ecm", "mpi_run",
 )
 SCRIPTS = (*SCENES, "tissuefolding_import", "sweep_ecm_stiffness_drag")
 
@@ -90,6 +90,15 @@ def test_wing_disc_demo_folds_at_the_hinge(name, min_depth_um, tmp_path):
     lo, hi = hinge_x_range(run_ends(result.out_dir).mesh)
     assert result.numbers["fold_depth_um"] > min_depth_um
     assert lo - 3.0 < result.numbers["fold_x_um"] < hi + 3.0  # the fold is in the hinge (within a triangle side)
+
+
+def test_mpi_demo_gives_the_serial_positions_on_two_ranks(tmp_path):
+    """demos/mpi_run.py: `mpirun -n 2` and a serial run of the same scene on the FEniCSx engine end
+    in the same positions (relative to the largest displacement), and the hinge starts to fold."""
+    n = run_small("mpi_run", tmp_path / "m").numbers
+    assert n["max_relative_difference"] < 1e-10  # measured 4.7e-15
+    assert n["fold_depth_um"] > 0.2  # 0.44 µm after the small setting's 2 h
+    assert n["serial_wall_s"] > 0 and n["two_ranks_wall_s"] > 0
 
 
 def test_uniform_disc_area_grows_as_the_growth(tmp_path):
