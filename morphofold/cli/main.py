@@ -543,6 +543,10 @@ from morphofold.cli.demo import demo as _demo_command  # noqa: E402 (light: type
 
 app.command("demo")(_demo_command)
 
+from morphofold.cli.study import app as _study_app  # noqa: E402 (light: typer only)
+
+app.add_typer(_study_app, name="study")
+
 
 @app.command()
 def sweep(

@@ -81,12 +81,14 @@ class FenicsxEngine:
     applied_forces_pn: optional constant nodal forces (N, 3) in pN.
     petsc_options: PETSc options (without prefix) over ``DEFAULT_PETSC_OPTIONS``.
     comm: the MPI communicator to distribute the mesh over.
+    quadrature_degree, reduced_volumetric: see ``morphofold.fenicsx.forms.grown_neo_hookean_forms``
+        (default: the spec's 6-point rule for every term).
     """
 
     def __init__(self, mesh: PrismMesh, *, youngs_modulus_pa, poisson_ratio, apical_viscosity_pa_s_per_um=0.0,
                  basal_viscosity_pa_s_per_um=0.0, constraints: DofConstraints | None = None, growth_sources=(),
                  applied_forces_pn: np.ndarray | None = None, state_updaters=(), petsc_options: dict | None = None,
-                 comm: MPI.Comm = MPI.COMM_WORLD):
+                 comm: MPI.Comm = MPI.COMM_WORLD, quadrature_degree: int | None = None, reduced_volumetric: bool = False):
         E = mesh.num_elements
         self.mesh = mesh
         self.youngs_modulus_pa = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (E,)).copy()
@@ -121,7 +123,8 @@ class FenicsxEngine:
         mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)
         mu_fn.x.array[scalar_dofs] = mu[self.local_cells]
         lam_fn.x.array[scalar_dofs] = lam[self.local_cells]
-        self.forms = grown_neo_hookean_forms(self.u, self._growth_fn, mu_fn, lam_fn)
+        self.forms = grown_neo_hookean_forms(self.u, self._growth_fn, mu_fn, lam_fn, quadrature_degree=quadrature_degree,
+                                             reduced_volumetric=reduced_volumetric)
         self._cells_i32 = np.arange(self.local_cells.size, dtype=np.int32)
         self._vol_q, self._dN_dX = _reference_quadrature(compat.reference_positions(self.dolfinx_mesh)[
             compat.geometry_cell_nodes(self.dolfinx_mesh)])

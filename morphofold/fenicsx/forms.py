@@ -38,11 +38,20 @@ class GrownNeoHookeanForms:
     reference_stress: object  # Expression: dPsi/dF = det(Fg) P(Fe) Fg^-T (Pa) at the 6 points, row-major
 
 
-def grown_neo_hookean_forms(u, growth_gradient, mu, lam) -> GrownNeoHookeanForms:
+def grown_neo_hookean_forms(u, growth_gradient, mu, lam, *, quadrature_degree: int | None = None,
+                            reduced_volumetric: bool = False) -> GrownNeoHookeanForms:
     """Forms of Pi(u) = sum over cells of det(Fg) W(F Fg^-1) dV for Functions u (P1 vector),
-    growth_gradient (DG0 tensor), mu, lam (DG0, Pa)."""
+    growth_gradient (DG0 tensor), mu, lam (DG0, Pa). ``quadrature_degree``: None for the spec's
+    6-point rule (both engines), else FFCx's default prism rule of that degree (the accuracy
+    study's knob, morphofold.study; det Fe is still checked at the 6 points).
+    ``reduced_volumetric``: the lambda term of eq. 8 at the cell centre only (selective reduced
+    integration, a remedy for the volumetric locking of linear prisms at nu -> 0.5; measured
+    in tests/stability/test_near_incompressible.py; not the spec's rule, off by default)."""
     mesh = u.function_space.mesh
-    dx = compat.quadrature_measure(mesh, QUADRATURE_POINTS, QUADRATURE_WEIGHTS)
+    if quadrature_degree is None:
+        dx = compat.quadrature_measure(mesh, QUADRATURE_POINTS, QUADRATURE_WEIGHTS)
+    else:
+        dx = ufl.dx(domain=mesh, metadata={"quadrature_degree": int(quadrature_degree)})
     v, du = ufl.TestFunction(u.function_space), ufl.TrialFunction(u.function_space)
 
     F = ufl.variable(ufl.Identity(3) + ufl.grad(u))           # total deformation gradient
@@ -51,7 +60,12 @@ def grown_neo_hookean_forms(u, growth_gradient, mu, lam) -> GrownNeoHookeanForms
     Ce = Fe.T * Fe
     W = mu / 2 * (ufl.tr(Ce) - 3) - mu * ufl.ln(Je) + lam / 2 * ufl.ln(Je) ** 2   # eq. 8
     psi = ufl.det(growth_gradient) * W                        # per unit reference volume
-    Pi = psi * dx
+    if reduced_volumetric:
+        W_volumetric = lam / 2 * ufl.ln(Je) ** 2
+        dx_centre = compat.quadrature_measure(mesh, np.array([[1 / 3, 1 / 3, 0.5]]), np.array([0.5]))
+        Pi = (psi - ufl.det(growth_gradient) * W_volumetric) * dx + ufl.det(growth_gradient) * W_volumetric * dx_centre
+    else:
+        Pi = psi * dx
 
     residual = ufl.derivative(Pi, u, v)                       # eq. 4: g = int sigma grad N dv
     jacobian = ufl.derivative(residual, u, du)                # eq. 11-13

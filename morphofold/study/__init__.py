@@ -1,0 +1,1 @@
+"""Studies of a scene over settings: ``morphofold.study.accuracy`` (what accuracy costs in time)."""
