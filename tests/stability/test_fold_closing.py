@@ -1,0 +1,107 @@
+"""A fold closing onto itself, with contact (packing, spec 2.6.1) and without.
+
+The case: a U-fold (tests/folded_sheet.py: a 3 µm sheet, 6 µm walls whose apical faces stand
+2 µm apart) taken as the reference shape, its flat ends held, the two walls pushed towards each
+other by nodal forces (1 pN per node, drag 10 Pa·s/µm on both surfaces), 16 steps of 0.5 s.
+The gap is the mean x distance between the two walls' apical nodes (2 µm at the start, < 0 once
+they crossed). Measured (bespoke), step 1, 4, 8, 9, 12, 16:
+
+    packing on    1.71  1.04  0.48  0.45  0.06  -0.23 µm   (50-127 packing pairs, 2 halvings)
+    contact off   1.71  1.05  0.42  0.29  -0.03 -0.37 µm   (no halving)
+
+- Contact off (both engines): nothing stops the walls; they pass through each other and the run
+  still completes: each element stays valid, the engine simply does not see the other wall. The
+  result is a tissue through itself, a state without physical meaning that no element check
+  flags: the reason contact is on wherever folds close (demos/wing_disc_ecm.toml).
+- Contact on (the bespoke engine only: the FEniCSx engine has no contact yet): packing engages
+  and stalls the walls at ~0.45 µm (about 2 Δpack) for two steps, then lets them through, two
+  steps behind the run without contact. A defect, recorded by the strict xfail below: node-based
+  packing (2.6.1) with a saturating force does not hold a fold pushed shut with 1 pN per node.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import folded_sheet as fs
+from healthy import assert_healthy
+from slab import SuperLUSolver
+
+from morphofold.constraints import DofConstraints
+from morphofold.simulation.stepper import advance
+from morphofold.state import TissueState
+
+PUSH_PN = 1.0
+STEPS, DT_S = 16, 0.5
+
+
+def _closing_fold(engine_class, *, packing: bool | None):
+    flat, folded = fs.folded_sheet(1)
+    mesh = replace(flat, positions_um=folded).check()
+    s = flat.positions_um[:, 0]  # arc length along the sheet
+    wall1_start = fs.FLAT + np.pi * fs.RC / 2
+    wall2_start = wall1_start + fs.WALL + np.pi * fs.R
+    wall1 = (s > wall1_start + 0.5) & (s < wall1_start + fs.WALL)
+    wall2 = (s > wall2_start) & (s < wall2_start + fs.WALL - 0.5)
+    forces = np.zeros((mesh.num_nodes, 3))
+    forces[wall1, 0] = PUSH_PN  # wall 1 is on the low-x side of the fold
+    forces[wall2, 0] = -PUSH_PN
+    held = np.flatnonzero((s < 3.0) | (s > s.max() - 3.0))
+    c = DofConstraints(mesh.num_dofs)
+    for k in range(3):
+        c = c.fix(3 * held + k, mesh.positions_um[held, k])
+    kw = dict(youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
+              basal_viscosity_pa_s_per_um=10.0, constraints=c, applied_forces_pn=forces)
+    if packing is not None:
+        from morphofold.contact.model import ContactSettings
+
+        kw["contact"] = ContactSettings(packing=packing, force_per_volume_pa_per_um=100.0)
+    model = engine_class(mesh, **kw)
+    state = TissueState.initial(mesh.positions_um, mesh.num_elements)
+    apical = mesh.node_surface == 1
+    a1, a2 = np.flatnonzero(apical & wall1), np.flatnonzero(apical & wall2)
+    halvings, gaps = 0, []
+    for _ in range(STEPS):
+        state, report = advance(model, state, DT_S, linear_solver=SuperLUSolver())
+        halvings += report.halvings
+        x = state.positions_um
+        gaps.append(float((x[a2, 0].mean() - x[a1, 0].mean())))  # signed: < 0 when the walls crossed
+    return model, state, np.array(gaps), halvings
+
+
+@pytest.fixture(scope="module")
+def with_packing():
+    from morphofold.bespoke.model import TissueModel
+
+    return _closing_fold(TissueModel, packing=True)
+
+
+def test_closing_fold_with_packing_completes_and_packing_resists(with_packing):
+    model, state, gaps, halvings = with_packing
+    assert_healthy(model, state)
+    assert halvings <= 3  # measured 2
+    from morphofold.bespoke.model import TissueModel
+
+    _, _, free, _ = _closing_fold(TissueModel, packing=False)
+    # packing stalls the closure near 0.45 µm: at step 9 the walls are 0.16 µm further apart
+    # than without contact (measured 0.45 against 0.29)
+    assert gaps[8] - free[8] > 0.1
+    assert np.all(gaps[:8] - free[:8] > -0.02)  # and never closer (round-off aside)
+
+
+@pytest.mark.xfail(strict=True, reason="defect: packing lets a fold pushed shut with 1 pN per node pass through "
+                   "itself (gap -0.23 µm at step 16); see the module docstring")
+def test_closing_fold_with_packing_never_crosses(with_packing):
+    _, _, gaps, _ = with_packing
+    assert gaps.min() > 0.0
+
+
+def test_closing_fold_without_contact_passes_through_itself(engine_class):
+    model, state, gaps, halvings = _closing_fold(engine_class, packing=False if engine_class.__name__ == "TissueModel" else None)
+    assert_healthy(model, state)
+    assert halvings == 0
+    assert gaps[0] == pytest.approx(1.71, abs=0.02)
+    assert gaps.min() < -0.3  # the apical faces crossed (measured -0.37 µm at step 16)
