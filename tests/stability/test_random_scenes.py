@@ -1,0 +1,79 @@
+"""Random scenes (hypothesis) within the documented ranges: no crash; a failure is a clean
+StepFailedError naming the time and the elements.
+
+Ranges (docs/accuracy.md, "Stability"): a disc of 16-30 µm diameter, target side 4-8 µm, one or
+two layers of 1-8 µm with 1-2 rows, Young's modulus 10-5000 Pa and Poisson ratio 0-0.45 per
+layer, in-plane growth rates -0.05 to 0.25 per hour and 0-0.1 along z per layer, drag 1-16000
+Pa·s/µm apical and basal, three steps of 300-3600 s, half or whole domain. Every scene must
+either complete (finite positions, no inverted element) or stop with StepFailedError whose time
+lies in the run and whose message says where; any other exception fails the test.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from healthy import assert_healthy
+
+from morphofold.config.loader import scenario_from_dict
+from morphofold.simulation.simulation import Simulation
+from morphofold.simulation.stepper import StepFailedError
+
+layer = st.fixed_dictionaries({
+    "thickness_um": st.floats(1.0, 8.0), "rows": st.integers(1, 2),
+    "youngs_modulus_pa": st.floats(10.0, 5000.0), "poisson_ratio": st.floats(0.0, 0.45),
+    "rx": st.floats(-0.05, 0.25), "ry": st.floats(-0.05, 0.25), "rz": st.floats(0.0, 0.1),
+})
+scene = st.fixed_dictionaries({
+    "diameter_um": st.floats(16.0, 30.0), "side_um": st.floats(4.0, 8.0),
+    "layers": st.lists(layer, min_size=1, max_size=2), "apical_drag": st.floats(1.0, 16000.0),
+    "basal_drag": st.floats(1.0, 16000.0), "step_s": st.floats(300.0, 3600.0), "half": st.booleans(),
+})
+
+
+def _scenario(p: dict, engine: str):
+    names = [f"layer{i}" for i in range(len(p["layers"]))]
+    return scenario_from_dict({
+        "scenario": {"name": "random"},
+        "mesh": {"outline": "circle", "length_x_um": p["diameter_um"], "target_side_um": p["side_um"],
+                 "half_domain": p["half"],
+                 "layers": [{"name": n, "thickness_um": L["thickness_um"], "rows": L["rows"]} for n, L in zip(names, p["layers"])]},
+        "materials": [{"layers": [n], "youngs_modulus_pa": L["youngs_modulus_pa"], "poisson_ratio": L["poisson_ratio"]}
+                      for n, L in zip(names, p["layers"])],
+        "drag": {"apical_pa_s_per_um": p["apical_drag"], "basal_pa_s_per_um": p["basal_drag"]},
+        "growth": [{"type": "uniform", "rates_per_h": [L["rx"], L["ry"], L["rz"]], "layers": [n]}
+                   for n, L in zip(names, p["layers"])],
+        "contact": {"packing": False, "adhesion": False, "collapse": False},
+        "solver": {"engine": engine},
+        "time": {"end_s": 3 * p["step_s"], "step_s": p["step_s"]},
+        "output": {"pictures": False},
+    }, "random scene")
+
+
+def _check(p: dict, engine: str) -> None:
+    sim = Simulation(_scenario(p, engine))
+    try:
+        sim.run()
+    except StepFailedError as exc:
+        assert sim.scenario.time.start_s <= exc.time_s <= sim.scenario.time.end_s
+        assert f"failed at t = {exc.time_s:.6g} s" in str(exc)
+        assert exc.elements.size == 0 or "elements involved" in str(exc)
+        return
+    assert sim.finished
+    assert_healthy(sim.model, sim.state)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
+@given(scene)
+def test_random_scenes_bespoke(p):
+    _check(p, "bespoke")
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
+@given(scene)
+def test_random_scenes_fenicsx(p):
+    pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+    _check(p, "fenicsx")
