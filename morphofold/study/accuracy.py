@@ -66,7 +66,7 @@ TARGETS = (("exploration", 0.05), ("figures", 0.01), ("publication-grade", 0.001
 CSV_COLUMNS = (
     "scene", "quantity", "knob", "key", "value", "size", "is_base", "engine", "mpi_ranks", "status", "wall_s",
     "step_wall_s", "steps", "newton_iterations", "halvings", "peak_rss_mib", "num_elements", "num_nodes",
-    "primary", "reference", "reference_kind", "error", "message",
+    "primary", "reference", "reference_kind", "error", "knob_error", "message",
 )
 
 
@@ -222,6 +222,7 @@ class RunRecord:
     # filled by the analysis
     error: float = math.nan
     reference: float = math.nan
+    knob_error: float = math.nan  # against this knob's own Richardson limit (its share of the error)
 
 
 def _peak_rss_mib() -> float:
@@ -405,6 +406,7 @@ def _analyse(ladder: Ladder, records: list[RunRecord], scenario) -> tuple[dict, 
     primary = next(iter(base.quantity))
     kind = ERROR_KIND[ladder.quantity]
     orders: dict[str, dict] = {}
+    knob_limits: dict[str, float] = {}
     if ladder.quantity in ANALYTIC:
         reference = dict(base.quantity)
         reference[primary] = ANALYTIC[ladder.quantity](scenario)
@@ -428,14 +430,19 @@ def _analyse(ladder: Ladder, records: list[RunRecord], scenario) -> tuple[dict, 
                 reference[name] += limit - base.quantity[name]
                 if name == primary:
                     orders.setdefault(knob.name, {})["richardson"] = p
+                    knob_limits[knob.name] = limit
     for r in records:
         r.error = _primary_error(kind, r.quantity, reference, primary)
         r.reference = reference[primary]
+        if r.knob in knob_limits and r.quantity:
+            own = {**reference, primary: knob_limits[r.knob]}
+            r.knob_error = _primary_error("relative" if kind == "relative" else "max_abs",
+                                          {primary: r.quantity[primary]}, {primary: own[primary]}, primary)
     for knob in ladder.knobs:
         runs = [r for r in records if r.knob == knob.name and r.quantity]
         if knob.refines and len(runs) >= 2:
-            orders.setdefault(knob.name, {})["observed"] = fitted_order([knob.h(r.value) for r in runs],
-                                                                       [r.error for r in runs])
+            own = [r.knob_error if math.isfinite(r.knob_error) else r.error for r in runs]
+            orders.setdefault(knob.name, {})["observed"] = fitted_order([knob.h(r.value) for r in runs], own)
     return reference, ref_kind, orders
 
 
@@ -552,7 +559,7 @@ def write_csv(result: StudyResult, path: Path) -> None:
                 "" if knob is None or not knob.refines else knob.h(r.value), int(r.is_base), r.engine, r.mpi_ranks,
                 r.status, _num(r.wall_s), _num(r.step_wall_s), r.steps, r.newton_iterations, r.halvings,
                 _num(r.peak_rss_mib), r.num_elements, r.num_nodes, primary, _num(r.reference), result.reference_kind,
-                _num(r.error), r.message, *(_num(r.quantity.get(n, math.nan)) for n in names),
+                _num(r.error), _num(r.knob_error), r.message, *(_num(r.quantity.get(n, math.nan)) for n in names),
             ])
 
 
@@ -576,7 +583,10 @@ def plot_pareto(result: StudyResult, path: Path) -> None:
         if not runs:
             continue
         t = np.array([r.wall_s for r in runs])
-        e = np.maximum(np.array([r.error for r in runs]), floor)
+        # against a Richardson reference each knob's curve is its own error (against its own
+        # limit): the share of the error that knob controls, and what refining it buys
+        own = all(math.isfinite(r.knob_error) for r in runs)
+        e = np.maximum(np.array([r.knob_error if own else r.error for r in runs]), floor)
         ax.plot(t, e, marker=MARKERS[i % len(MARKERS)], linestyle="-" if knob.refines else "none",
                 label=f"{knob.name} ({knob.key})", markersize=7, alpha=0.85)
         for r, ti, ei in zip(runs, t, e):
@@ -584,8 +594,10 @@ def plot_pareto(result: StudyResult, path: Path) -> None:
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("wall time per run (s)")
-    what = "relative" if result.reference_kind and result.records and result.ladder.quantity != "fold_positions" else "absolute"
-    ax.set_ylabel(f"{what} error of {result.primary} (vs {result.reference_kind} reference)")
+    what = "absolute" if result.ladder.quantity == "fold_positions" else "relative"
+    against = ("analytic value" if result.reference_kind == "analytic"
+               else "the knob's Richardson limit (choices: the combined limit)")
+    ax.set_ylabel(f"{what} error of {result.primary}\nagainst {against}", fontsize=8)
     ax.set_title(f"{result.ladder.scene.stem}: accuracy against wall time", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="best")
@@ -594,18 +606,20 @@ def plot_pareto(result: StudyResult, path: Path) -> None:
 
 
 def knob_efficiency(result: StudyResult) -> list[dict]:
-    """Per refinement knob: error and time at its coarsest and finest rung, and the slope
-    -d log(error) / d log(time) (accuracy bought per second: larger is better)."""
+    """Per refinement knob: error (the knob's own, against its Richardson limit, where there is
+    one) and time at its coarsest and finest rung, and the slope -d log(error) / d log(time)
+    (accuracy bought per second: larger is better)."""
     rows = []
     for knob in result.ladder.knobs:
         runs = [r for r in result.records if r.knob == knob.name and math.isfinite(r.error) and math.isfinite(r.wall_s)]
         if len(runs) < 2:
             continue
         a, b = runs[0], runs[-1]
+        ea, eb = (a.knob_error, b.knob_error) if math.isfinite(a.knob_error) and math.isfinite(b.knob_error) else (a.error, b.error)
         slope = math.nan
-        if a.error > 0 and b.error > 0 and b.wall_s != a.wall_s:
-            slope = -math.log(b.error / a.error) / math.log(b.wall_s / a.wall_s)
-        rows.append({"knob": knob.name, "from": a.value, "to": b.value, "error_from": a.error, "error_to": b.error,
+        if ea > 0 and eb > 0 and b.wall_s != a.wall_s:
+            slope = -math.log(eb / ea) / math.log(b.wall_s / a.wall_s)
+        rows.append({"knob": knob.name, "from": a.value, "to": b.value, "error_from": ea, "error_to": eb,
                      "wall_from_s": a.wall_s, "wall_to_s": b.wall_s, "slope": slope})
     return rows
 
@@ -626,12 +640,13 @@ def markdown(result: StudyResult) -> str:
     ref = ", ".join(f"{k} = {_fmt(v, 6)}" for k, v in result.reference.items())
     lines += [f"Reference ({result.reference_kind}): {ref}. Ladder: `{result.ladder.source}`.", ""]
     lines += ["| knob | value | engine | ranks | status | wall s | Newton | halvings | peak MiB | elements | "
-              f"{result.primary} | error |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              f"{result.primary} | error | knob's own error |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in result.records:
         lines.append(f"| {r.knob}{' (base)' if r.is_base else ''} | {r.value} | {r.engine} | {r.mpi_ranks} | {r.status} | "
                      f"{_fmt(r.wall_s)} | {r.newton_iterations} | {r.halvings} | {_fmt(r.peak_rss_mib, 4)} | "
-                     f"{r.num_elements} | {_fmt(r.quantity.get(result.primary, math.nan), 6)} | {_fmt(r.error)} |")
-    lines += ["", "| knob | observed order (errors) | Richardson order (runs) | error coarse → fine | "
+                     f"{r.num_elements} | {_fmt(r.quantity.get(result.primary, math.nan), 6)} | {_fmt(r.error)} | "
+                     f"{_fmt(r.knob_error)} |")
+    lines += ["", "| knob | observed order (its errors) | Richardson order (runs) | its error coarse → fine | "
               "wall s coarse → fine | accuracy per time, -dlog e/dlog t |", "|---|---|---|---|---|---|"]
     eff = {e["knob"]: e for e in knob_efficiency(result)}
     for knob in result.ladder.knobs:
@@ -665,6 +680,25 @@ def write_outputs(result: StudyResult, out_dir: Path) -> None:
     }, indent=1, default=str), encoding="utf-8")
 
 
+def reanalyse(study_dir: str | os.PathLike[str], *, ladder_path: str | os.PathLike[str] | None = None) -> StudyResult:
+    """Recompute references, errors and orders from a study's ``study.json`` (the measured runs)
+    with the current analysis, and rewrite its outputs: no run is repeated."""
+    from morphofold.config.loader import scenario_from_dict
+    from morphofold.config.toml_io import read_toml_file
+
+    study_dir = Path(study_dir)
+    doc = json.loads((study_dir / "study.json").read_text(encoding="utf-8"))
+    ladder = load_ladder(ladder_path or doc["ladder"])
+    records = [RunRecord(**{k: v for k, v in r.items() if k in RunRecord.__dataclass_fields__}) for r in doc["records"]]
+    scene_dict = read_toml_file(ladder.scene, what="scenario file")
+    base = scenario_from_dict(apply_overrides(scene_dict, ladder.set), str(ladder.scene),
+                              base_dir=str(Path(ladder.scene).resolve().parent), check_files=False)
+    reference, ref_kind, orders = _analyse(ladder, records, base)
+    result = StudyResult(ladder, records, reference, ref_kind, orders, out_dir=study_dir)
+    write_outputs(result, study_dir)
+    return result
+
+
 # ---------------------------------------------------------------------------------------------
 # docs/accuracy.md
 
@@ -681,6 +715,8 @@ def regenerate_docs(results_dir: str | os.PathLike[str], docs_path: str | os.Pat
     images = Path(images_dir) if images_dir is not None else docs_path.parent / "images" / "accuracy"
     images.mkdir(parents=True, exist_ok=True)
     parts = [DOCS_BEGIN, ""]
+    for doc in sorted(results_dir.glob("*/study.json")):
+        reanalyse(doc.parent)  # the tables from the measured runs with the current analysis
     for study in sorted(results_dir.glob("*/study.md")):
         name = study.parent.name
         parts.append(study.read_text(encoding="utf-8").strip())

@@ -77,3 +77,23 @@ def test_random_scenes_bespoke(p):
 def test_random_scenes_fenicsx(p):
     pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
     _check(p, "fenicsx")
+
+
+@pytest.mark.parametrize("engine", ["bespoke", "fenicsx"])
+def test_the_failure_branch_a_scene_whose_solver_may_not_converge_fails_cleanly(engine):
+    """No scene inside the ranges failed (measured: 8 + 4 here, 20 + 20 in bench/bench_stability.py),
+    so the failure branch is checked on one outside them: one Newton iteration allowed, no halving."""
+    if engine == "fenicsx":
+        pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+    p = {"diameter_um": 20.0, "side_um": 5.0, "half": True, "apical_drag": 100.0, "basal_drag": 10.0, "step_s": 1800.0,
+         "layers": [{"thickness_um": 4.0, "rows": 2, "youngs_modulus_pa": 100.0, "poisson_ratio": 0.3,
+                     "rx": 0.25, "ry": 0.0, "rz": 0.0}]}
+    scenario = _scenario(p, engine)
+    scenario = scenario.model_copy(update={"solver": scenario.solver.model_copy(
+        update={"max_newton_iterations": 1, "max_step_halvings": 0})})
+    sim = Simulation(scenario)
+    with pytest.raises(StepFailedError) as info:
+        sim.run()
+    assert info.value.time_s == 0.0 and info.value.step_index == 1
+    assert str(info.value).startswith("step 1 failed at t = 0 s (0 h) with sub-step 1800 s: no convergence in 1 Newton iteration")
+    assert sim.state.time_s == 0.0 and np.array_equal(sim.state.positions_um, sim.mesh.positions_um)  # state kept
