@@ -712,6 +712,9 @@ def regenerate_docs(results_dir: str | os.PathLike[str], docs_path: str | os.Pat
     """Replace the measured part of docs/accuracy.md with the study.md of every study under
     ``results_dir`` (bench/results/accuracy/*), copying their pareto.png into ``images_dir``."""
     results_dir, docs_path = Path(results_dir), Path(docs_path)
+    if not sorted(results_dir.glob("*/study.json")):
+        raise LadderError(f"{results_dir}: no study (*/study.json) to put into {docs_path}; run "
+                          "python bench/accuracy/run_all.py first (bench/results/ is not in git)")
     images = Path(images_dir) if images_dir is not None else docs_path.parent / "images" / "accuracy"
     images.mkdir(parents=True, exist_ok=True)
     parts = [DOCS_BEGIN, ""]
@@ -753,7 +756,11 @@ def main(argv: list[str] | None = None) -> None:
         _run_one_main(a.run_one, a.result)
         return
     if a.regenerate_docs:
-        print(regenerate_docs(a.results, a.docs))
+        try:
+            print(regenerate_docs(a.results, a.docs))
+        except LadderError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            raise SystemExit(2) from None
         return
     ap.print_help()
 
