@@ -157,14 +157,14 @@ def _ladder_error_type():
 
 def default_ladder(scene: str | os.PathLike[str]) -> Ladder:
     """The ladder of a scene given without --ladder: the displacement RMS over the time step
-    (x4, x2, x1), the Newton tolerance (1e-4 .. 1e-8 µm) and the engine."""
+    (the scene's, /2, /4), the Newton tolerance (1e-4 .. 1e-8 µm) and the engine, contact off."""
     from morphofold.config.toml_io import read_toml_file
 
     raw = read_toml_file(scene, what="scenario file")
     t = raw.get("time", {})
     step = float(t["step_s"]) if "step_s" in t else 3600.0 * float(t.get("step_h", 0.25))
     knobs = [
-        Knob("time step", "time.step_s", (4 * step, 2 * step, step), "value", 1.0),
+        Knob("time step", "time.step_s", (step, step / 2, step / 4), "value", 1.0),
         Knob("Newton tolerance", "solver.update_tolerance_um", (1e-4, 1e-6, 1e-8), "value", 1.0),
         Knob("engine", "solver.engine", ("bespoke", "fenicsx"), "none"),
     ]
