@@ -4,7 +4,8 @@ What `morphofold import-tissuefolding` does, from Python: the .modelinput is rea
 DATA/tissuefolding/modelinputs (in place, never copied) and mapped onto a scenario
 (morphofold.io.tissuefolding_modelinput.convert_modelinput), on TissueFolding's 48 h mesh
 Exp48hr-noPeri_04.mesh (its MeshFile names a path on the author's machine): explicit ECM with
-remodelling, actin, adhesion, node collapse, five pinned growth maps, its 10 h at 900 s steps.
+remodelling, actin, adhesion, node collapse, three pinned growth maps (the two z-only maps of
+the lateral ECM act on nothing, as in TissueFolding), its 10 h at 900 s steps (41 steps: t <= 10 h).
 The demo writes the imported scenario to OUT/imported.toml (options not mapped are listed in
 its header) and runs it. Numbers: apical_area_ratio (end / start), bowl_depth_um (midline),
 unmapped_warnings (the import's warnings).

@@ -80,8 +80,8 @@ def _is_input_error(exc: BaseException) -> bool:
     known: tuple[type[BaseException], ...] = (
         ScenarioError, MeshInputError, InvertedElementError, OutputDirError, CheckpointError, OSError,
     )
-    if "morphofold.io.tissuefolding_modelinput" in sys.modules:
-        known += (sys.modules["morphofold.io.tissuefolding_modelinput"].ModelInputError,)
+    if "morphofold.io.tissuefolding.parser" in sys.modules:
+        known += (sys.modules["morphofold.io.tissuefolding.parser"].ModelInputError,)
     if isinstance(exc, known):
         return True
     # ValueError: a check of the input. ArithmeticError (overflow, division by zero): numbers
@@ -450,7 +450,7 @@ def import_tissuefolding(
     debug: DebugOption = False,
 ) -> None:
     """Convert a TissueFolding .modelinput into a morphofold scenario (prints what is not mapped)."""
-    from morphofold.io.tissuefolding_modelinput import convert_modelinput, write_scenario_toml
+    from morphofold.io.tissuefolding import convert_modelinput, write_scenario_toml
 
     data = _resolve_data_dir(data_dir)
     if out.exists() and not overwrite:
@@ -567,9 +567,17 @@ from morphofold.cli.growth import app as _growth_map_app  # noqa: E402 (light: t
 
 app.add_typer(_growth_map_app, name="growth-map")
 
+from morphofold.cli.compare import compare_tissuefolding as _compare_tissuefolding  # noqa: E402 (light: typer only)
+
+app.command("compare-tissuefolding")(_compare_tissuefolding)
+
 from morphofold.cli.demo import demo as _demo_command  # noqa: E402 (light: typer only)
 
 app.command("demo")(_demo_command)
+
+from morphofold.cli.study import app as _study_app  # noqa: E402 (light: typer only)
+
+app.add_typer(_study_app, name="study")
 
 
 @app.command()

@@ -35,8 +35,9 @@ from morphofold.fenicsx.forms import grown_neo_hookean_forms
 from morphofold.fenicsx.linear_solvers import linear_solver_options, rigid_body_modes, set_near_nullspace
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
-from morphofold.physics.elastic_constants import lame_parameters
+from morphofold.physics.elastic_constants import element_moduli, lame_parameters
 from morphofold.physics.prism import shape_function_gradients_np
+from morphofold.growth.rules import GrowthRules
 from morphofold.physics.tissue_growth import TissueGrowth
 from morphofold.state import StateUpdater
 
@@ -84,23 +85,21 @@ class FenicsxEngine:
     petsc_options: PETSc options (without prefix) over ``DEFAULT_PETSC_OPTIONS`` and the linear
         solver's.
     comm: the MPI communicator to distribute the mesh over.
+    quadrature_degree, reduced_volumetric: see ``morphofold.fenicsx.forms.grown_neo_hookean_forms``
+        (default: the spec's 6-point rule for every term).
     """
 
     def __init__(self, mesh: PrismMesh, *, youngs_modulus_pa, poisson_ratio, apical_viscosity_pa_s_per_um=0.0,
                  basal_viscosity_pa_s_per_um=0.0, constraints: DofConstraints | None = None, growth_sources=(),
                  applied_forces_pn: np.ndarray | None = None, state_updaters=(), petsc_options: dict | None = None,
-                 linear_solver: str = "auto", comm: MPI.Comm = MPI.COMM_WORLD):
+                 growth_rules: GrowthRules | None = None, comm: MPI.Comm = MPI.COMM_WORLD,
+                 quadrature_degree: int | None = None, reduced_volumetric: bool = False, linear_solver: str = "auto"):
         E = mesh.num_elements
         self.mesh = mesh
-        self.youngs_modulus_pa = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (E,)).copy()
-        self.poisson_ratio = np.broadcast_to(np.asarray(poisson_ratio, float), (E,)).copy()
-        if np.any(self.youngs_modulus_pa <= 0):
-            raise ValueError("Young's modulus must be > 0 Pa for every element")
-        if np.any((self.poisson_ratio <= -1) | (self.poisson_ratio >= 0.5)):
-            raise ValueError("Poisson ratio must be in (-1, 0.5) for every element")
+        self.youngs_modulus_pa, self.poisson_ratio = element_moduli(youngs_modulus_pa, poisson_ratio, E)
         self.apical_viscosity = np.broadcast_to(np.asarray(apical_viscosity_pa_s_per_um, float), (E,)).copy()
         self.basal_viscosity = np.broadcast_to(np.asarray(basal_viscosity_pa_s_per_um, float), (E,)).copy()
-        self.growth = TissueGrowth(mesh, growth_sources)
+        self.growth = TissueGrowth(mesh, growth_sources, growth_rules)
         self.growth_sources = self.growth.growth_sources
         self.state_updaters: tuple[StateUpdater, ...] = tuple(state_updaters)
         self.contact = None  # packing, adhesion and collapse are not on this engine yet
@@ -124,7 +123,8 @@ class FenicsxEngine:
         mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)
         mu_fn.x.array[scalar_dofs] = mu[self.local_cells]
         lam_fn.x.array[scalar_dofs] = lam[self.local_cells]
-        self.forms = grown_neo_hookean_forms(self.u, self._growth_fn, mu_fn, lam_fn)
+        self.forms = grown_neo_hookean_forms(self.u, self._growth_fn, mu_fn, lam_fn, quadrature_degree=quadrature_degree,
+                                             reduced_volumetric=reduced_volumetric)
         self._cells_i32 = np.arange(self.local_cells.size, dtype=np.int32)
         self._vol_q, self._dN_dX = _reference_quadrature(compat.reference_positions(self.dolfinx_mesh)[
             compat.geometry_cell_nodes(self.dolfinx_mesh)])
@@ -146,6 +146,11 @@ class FenicsxEngine:
         self._snes_for: tuple[ReducedLayout, PETSc.SNES, PETSc.Mat, PETSc.Vec] | None = None
 
     # --- engine-neutral pieces (NumPy, input order) -------------------------------------------
+    @property
+    def growth_rules(self) -> GrowthRules:
+        """How growth is applied (``TissueGrowth.rules``, shared with the bespoke engine)."""
+        return self.growth.rules
+
     def deformation_gradient_at_centres(self, positions_um: np.ndarray) -> np.ndarray:
         return self.growth.deformation_gradient_at_centres(positions_um)
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module: it keeps VTK working)
 
 from scipy.optimize import brentq  # noqa: E402
 from slab import SuperLUSolver, slab_mesh  # noqa: E402

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module: it keeps VTK working)
 
 from mpi_scene import run_scene  # noqa: E402
 

@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[2]
 DEMOS = ROOT / "demos"
 SCENES = (
     "default", "wing_disc_fold", "uniform_disc", "bilayer_curl", "tissuefolding_48h",
-    "wing_disc_uniform", "wing_disc_experimental", "wing_disc_clone", "wing_disc_ecm",
+    "wing_disc_uniform", "wing_disc_experimental", "wing_disc_clone", "wing_disc_ecm", "mpi_run",
 )
 SCRIPTS = (*SCENES, "tissuefolding_import", "sweep_ecm_stiffness_drag")
 
@@ -92,6 +92,15 @@ def test_wing_disc_demo_folds_at_the_hinge(name, min_depth_um, tmp_path):
     assert lo - 3.0 < result.numbers["fold_x_um"] < hi + 3.0  # the fold is in the hinge (within a triangle side)
 
 
+def test_mpi_demo_gives_the_serial_positions_on_two_ranks(tmp_path):
+    """demos/mpi_run.py: `mpirun -n 2` and a serial run of the same scene on the FEniCSx engine end
+    in the same positions (relative to the largest displacement), and the hinge starts to fold."""
+    n = run_small("mpi_run", tmp_path / "m").numbers
+    assert n["max_relative_difference"] < 1e-10  # measured 4.7e-15
+    assert n["fold_depth_um"] > 0.2  # 0.44 µm after the small setting's 2 h
+    assert n["serial_wall_s"] > 0 and n["two_ranks_wall_s"] > 0
+
+
 def test_uniform_disc_area_grows_as_the_growth(tmp_path):
     n = run_small("uniform_disc", tmp_path / "u").numbers
     assert n["growth_area_ratio"] == pytest.approx(np.exp(0.1 * 4.0), rel=1e-12)  # 5 %/h along x and y, 4 h
@@ -140,7 +149,9 @@ def test_tissuefolding_import_demo_writes_and_runs_the_imported_scenario(tmp_pat
     result = run_small("tissuefolding_import", tmp_path / "i")
     imported = load_scenario(result.out_dir / "imported.toml")
     assert imported.ecm is not None and imported.contact.adhesion  # ECM and adhesion of morphogenesis_36h mapped
-    assert result.numbers["unmapped_warnings"] == 1  # only SaveOptions is not mapped
+    # three warnings: mapped but only approximated (explicit actin, linear grid maps), AddLateralECM
+    # absent (no lateral ECM, as in TissueFolding), not mapped (SaveOptions' folder, the z-only maps)
+    assert result.numbers["unmapped_warnings"] == 3
     assert result.numbers["apical_area_ratio"] > 1.0
     assert result.run.step_index == 2
 

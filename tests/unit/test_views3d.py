@@ -32,7 +32,7 @@ from morphofold.plot.views3d import (
     save_tissue_picture,
 )
 
-pv = pytest.importorskip("pyvista")
+import pyvista as pv  # noqa: E402
 
 LENGTH, WIDTH, THICK = 20.0, 10.0, 4.0
 SMALL = (320, 200)  # pixels of one view in these tests

@@ -40,7 +40,7 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-skfem = pytest.importorskip("skfem")
+import skfem  # noqa: E402  (a test extra)
 from skfem import (  # noqa: E402
     Basis, BilinearForm, ElementVector, ElementWedge1, Functional, LinearForm, MeshWedge1, asm, condense,
 )

@@ -20,7 +20,8 @@ them into one-line :class:`morphofold.config.errors.ScenarioError` messages.
 The sections live in one module each: :mod:`.base` (what every section shares), :mod:`.mesh`
 ([scenario], [mesh]), :mod:`.materials` ([[materials]], [ecm], [actin], [stiffness],
 [[force_relaxation]]), :mod:`.growth` ([[growth]]), :mod:`.boundary` ([drag], [boundary]),
-:mod:`.contact` ([contact]), :mod:`.run` ([time], [solver], [output], [analysis]) and
+:mod:`.contact` ([contact]), :mod:`.run` ([time], [solver], [output], [analysis]),
+:mod:`.tissuefolding_compat` ([tissuefolding_compat], TissueFolding's own rules) and
 :mod:`.scenario` (the whole file). Import the names from here.
 """
 
