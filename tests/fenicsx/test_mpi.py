@@ -104,7 +104,10 @@ def test_checkpoints_resume_on_another_rank_count(tmp_path):
     assert displacement > 1e-2
     serial_files = sorted(p.name for p in (tmp_path / "serial").iterdir())
     for name in ("two_then_one", "one_then_two"):
-        final = read_vtu(tmp_path / name / "final.vtu")[0]
+        final, _, point_data, cell_data = read_vtu(tmp_path / name / "final.vtu")
         assert np.abs(np.asarray(final) - np.asarray(reference)).max() <= 1e-10 * displacement
+        # the state is kept in input order on every rank: the input numbering is the identity
+        assert np.array_equal(point_data["input_node_id"], np.arange(mesh.num_nodes))
+        assert np.array_equal(cell_data["input_cell_id"], np.arange(mesh.num_elements))
         assert json.loads((tmp_path / name / "summary.json").read_text())["status"] == "completed"
         assert sorted(p.name for p in (tmp_path / name).iterdir()) == serial_files
