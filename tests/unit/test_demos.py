@@ -27,6 +27,7 @@ DEMOS = ROOT / "demos"
 SCENES = (
     "default", "wing_disc_fold", "uniform_disc", "bilayer_curl", "tissuefolding_48h",
     "wing_disc_uniform", "wing_disc_experimental", "wing_disc_clone", "wing_disc_ecm", "mpi_run",
+    "accuracy_study",
 )
 SCRIPTS = (*SCENES, "tissuefolding_import", "sweep_ecm_stiffness_drag")
 
@@ -59,6 +60,8 @@ def run_small(name: str, out: Path) -> DemoResult:
     names = {p.name for p in result.pictures}
     if name.startswith("sweep"):
         assert "score_map.png" in names
+    elif name == "accuracy_study":
+        assert names == {"pareto.png"}
     else:
         assert {"tissue_final.png", "tissue_timeline.png", "kymograph.png", "summary.png"} <= names
     return result
@@ -90,6 +93,16 @@ def test_wing_disc_demo_folds_at_the_hinge(name, min_depth_um, tmp_path):
     lo, hi = hinge_x_range(run_ends(result.out_dir).mesh)
     assert result.numbers["fold_depth_um"] > min_depth_um
     assert lo - 3.0 < result.numbers["fold_x_um"] < hi + 3.0  # the fold is in the hinge (within a triangle side)
+
+
+def test_accuracy_study_demo_converges_at_second_order_in_the_mesh_side(tmp_path):
+    """demos/accuracy_study.py --small: the bilayer's curvature error against Timoshenko falls
+    with the mesh side at a fitted order near 2 (linear prisms), and both engines ran."""
+    n = run_small("accuracy_study", tmp_path / "a").numbers
+    assert 1.5 < n["mesh_side_order"] < 2.5  # measured 1.76 over 2, 1.41, 1 µm
+    assert 0.0 < n["finest_mesh_error"] < 0.08  # 4.5 % at 1 µm
+    assert n["runs"] == 5  # three sides (the base is one of them) and two engines
+    assert "fenicsx" in (tmp_path / "a" / "study.csv").read_text()
 
 
 def test_mpi_demo_gives_the_serial_positions_on_two_ranks(tmp_path):
