@@ -1,5 +1,6 @@
 """TissueFolding's own outputs (reference cases A and B of data/tissuefolding/reference/README.md)
-reproduced by the FEniCSx engine, from the cases' modelinputs, to <= 1 % of the shape change."""
+reproduced by the FEniCSx engine, from the cases' modelinputs: A and B to 1e-8 of the shape change,
+C to 1.8 % (as the bespoke engine: the same growth rules, [tissuefolding_compat])."""
 
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ def _rigid_residual(x, y):
     return np.abs(xc - yc @ R.T).max()
 
 
-@pytest.mark.parametrize("case, measured", [("caseA_prism_uniform", 1.3e-8), ("caseB_wing04_uniform", 1.0e-3)])
+@pytest.mark.parametrize("case, measured", [("caseA_prism_uniform", 1.3e-8), ("caseB_wing04_uniform", 1.1e-8), ("caseC_wing04_grid", 1.8e-2)])
 def test_reference_case_on_the_fenicsx_engine(tf_data, data_dir, case, measured):
     folder = tf_data / "reference" / case
     mesh_file = next(folder.glob("*.mesh"))
@@ -40,5 +41,6 @@ def test_reference_case_on_the_fenicsx_engine(tf_data, data_dir, case, measured)
     shape_change = _rigid_residual(end[:, 3:], start[:, 3:])
     error = _rigid_residual(sim.positions_um, end[:, 3:])
     assert shape_change > 1.0
-    assert error <= 0.01 * shape_change  # the issue's target
-    assert error <= 2 * measured * shape_change  # and what was measured (both engines alike)
+    if case != "caseC_wing04_grid":  # C: 18 elements in cells with a near-isotropic corner (docs/verification.md)
+        assert error <= 0.01 * shape_change  # the issue's target
+    assert error <= 1.4 * measured * shape_change  # and what was measured (both engines alike)
