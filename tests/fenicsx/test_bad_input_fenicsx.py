@@ -91,8 +91,9 @@ def test_an_inverted_element_in_a_mesh_file_exits_2_naming_the_line(tmp_path, tf
 
 
 def test_a_diverging_snes_exits_1_and_keeps_the_last_good_state(tmp_path):
-    """Two quiet steps, then growth far too fast for one step with no halving allowed: the
-    elements invert, SNES stops, the run fails at step 3 with the state of step 2 kept."""
+    """Two quiet steps, then growth far too fast for one step with no halving allowed: SNES does
+    not converge (its iterates invert elements, or it runs out of iterations: which one depends
+    on round-off, e.g. the BLAS), the run fails at step 3 with the state of step 2 kept."""
     from morphofold.io.checkpoint import CheckpointStore
     from morphofold.io.vtk import read_vtu
 
@@ -104,7 +105,8 @@ def test_a_diverging_snes_exits_1_and_keeps_the_last_good_state(tmp_path):
     })
     out = tmp_path / "out"
     line = one_error_line(run(scene, out), 1)
-    assert "step 3 failed" in line and "inverted element" in line and "summary.json status 'failed'" in line
+    assert "step 3 failed" in line and "summary.json status 'failed'" in line
+    assert "inverted element" in line or "no convergence in" in line
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and summary["totals"]["steps"] == 2
     _, arrays, meta = CheckpointStore(out / "checkpoints").load_latest()
