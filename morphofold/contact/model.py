@@ -43,7 +43,8 @@ _NO_PAIRS = np.zeros((0, 2), np.int64)
 
 @dataclass(frozen=True, kw_only=True)
 class ContactSettings:
-    """Switches and parameters of section 2.6 (defaults: the paper's values where it gives them).
+    """Switches and parameters of section 2.6 (defaults: every effect off; the paper's values
+    where it gives them).
 
     packing_threshold_fraction: Δpack as a fraction of the local average side length (0.4).
     saturation: s_sat of eq. (25) (5).
@@ -54,7 +55,7 @@ class ContactSettings:
         reference length (0.1).
     """
 
-    packing: bool = True
+    packing: bool = False
     packing_threshold_fraction: float = 0.4
     saturation: float = 5.0
     midpoint_fraction: float = 0.6
@@ -73,12 +74,14 @@ class PackingTerms:
     """The packing pairs of one step and their forces / Jacobian blocks at any iterate."""
 
     def __init__(self, pairs: np.ndarray, amplitude_pn: np.ndarray, threshold_um: np.ndarray,
-                 settings: ContactSettings, assembler: ReducedAssembler):
+                 settings: ContactSettings, assembler: ReducedAssembler | None):
         self.pairs = pairs  # (P, 2)
         self.amplitude_pn = amplitude_pn  # (P,) <m>
         self.threshold_um = threshold_um  # (P,) Δpack
         self.settings = settings
-        self.scatter = PairScatter(assembler, pairs)
+        # the bespoke engine's extended sparsity pattern (None on the FEniCSx engine, which adds
+        # the blocks to its PETSc matrix itself)
+        self.scatter = None if assembler is None else PairScatter(assembler, pairs)
 
     @property
     def num_pairs(self) -> int:
@@ -190,7 +193,7 @@ class ContactModel:
 
     # --- packing: once per step, before the Newton loop (spec 2.8) --------------------------
     def packing_terms(self, positions_um: np.ndarray, growth_gradients: np.ndarray, bindings: np.ndarray,
-                      assembler: ReducedAssembler) -> PackingTerms | None:
+                      assembler: ReducedAssembler | None) -> PackingTerms | None:
         s = self.settings
         if not s.packing:
             return None

@@ -14,6 +14,19 @@ inverts an element are those of ``morphofold.bespoke.newton`` (same NewtonOption
 max-norms of the reduced residual and update), so both engines stop at the same iterate.
 Growth, the state updaters and all state arrays are NumPy in the input mesh's order
 (``morphofold.physics.tissue_growth``), identical on every rank.
+
+Contact (spec section 2.6), only when the scenario names it (``contact``):
+
+- packing (eq. 24-26): the pairs are searched once per sub-step at x_{n-1}, which every rank
+  holds whole (``morphofold.contact.ContactModel.packing_terms``, the bespoke engine's code); at
+  each SNES residual the iterate is gathered to every rank, the pair forces are subtracted from
+  the owned rows of g, and the Jacobian blocks of eq. (26), mapped to the reduced unknowns
+  (Pᵀ C P of the pair blocks C), are added to K_r in a matrix of the step's extended pattern;
+- adhesion and node collapse (eq. 27-30): ``ContactModel.before_step`` binds pairs between steps
+  (a state updater, NumPy); the bindings become constraints of a new prolongation P, rebuilt
+  only when the binding set changes (``reduced_layout_for``; ``binding_rebuild_s`` keeps the
+  seconds of each rebuild). P has the slave row in its own rank and the master's column in the
+  master's, so master and slave may sit on different ranks.
 """
 
 from __future__ import annotations
@@ -79,14 +92,16 @@ class FenicsxEngine:
     constraints: DofConstraints (default ``standard_constraints(mesh)``).
     growth_sources, state_updaters: as ``TissueModel``.
     applied_forces_pn: optional constant nodal forces (N, 3) in pN.
+    contact: optional ``morphofold.contact.ContactSettings`` (packing, adhesion, collapse); None
+        or all off: no contact model is built, nothing is searched.
     petsc_options: PETSc options (without prefix) over ``DEFAULT_PETSC_OPTIONS``.
     comm: the MPI communicator to distribute the mesh over.
     """
 
     def __init__(self, mesh: PrismMesh, *, youngs_modulus_pa, poisson_ratio, apical_viscosity_pa_s_per_um=0.0,
                  basal_viscosity_pa_s_per_um=0.0, constraints: DofConstraints | None = None, growth_sources=(),
-                 applied_forces_pn: np.ndarray | None = None, state_updaters=(), petsc_options: dict | None = None,
-                 comm: MPI.Comm = MPI.COMM_WORLD):
+                 applied_forces_pn: np.ndarray | None = None, state_updaters=(), contact=None,
+                 petsc_options: dict | None = None, comm: MPI.Comm = MPI.COMM_WORLD):
         E = mesh.num_elements
         self.mesh = mesh
         self.youngs_modulus_pa = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (E,)).copy()
@@ -100,10 +115,19 @@ class FenicsxEngine:
         self.growth = TissueGrowth(mesh, growth_sources)
         self.growth_sources = self.growth.growth_sources
         self.state_updaters: tuple[StateUpdater, ...] = tuple(state_updaters)
-        self.contact = None  # packing, adhesion and collapse are not on this engine yet
         self.applied_forces_pn = None if applied_forces_pn is None else np.asarray(applied_forces_pn, float)
         self.constraints = constraints if constraints is not None else standard_constraints(mesh)
         self.reduced: ReducedDofs = self.constraints.reduce()
+        self.contact = None
+        if contact is not None and contact.any:
+            from morphofold.contact.model import ContactModel
+
+            vol_q, dN_dX = _reference_quadrature(mesh.positions_um[mesh.elements])  # input order
+            self.contact = ContactModel(mesh, contact, self.reduced, dN_dX, vol_q.sum(axis=1))
+            if contact.adhesion or contact.collapse:
+                self.state_updaters = self.state_updaters + (self.contact,)
+        #: seconds of each rebuild of P and the reduced system after the binding set changed
+        self.binding_rebuild_s: list[float] = []
         self._elastic_fields = None
 
         # --- DOLFINx mesh, spaces, per-cell data --------------------------------------------
@@ -138,6 +162,7 @@ class FenicsxEngine:
         for k, v in self.petsc_options.items():
             opts[self._prefix + k] = v
         self._snes_for: tuple[ReducedLayout, PETSc.SNES, PETSc.Mat, PETSc.Vec] | None = None
+        self._binding_layout: tuple[bytes, ReducedLayout] | None = None
 
     # --- engine-neutral pieces (NumPy, input order) -------------------------------------------
     def deformation_gradient_at_centres(self, positions_um: np.ndarray) -> np.ndarray:
@@ -170,8 +195,29 @@ class FenicsxEngine:
         self._growth_fn.x.array.reshape(-1, 9)[self._tensor_dofs] = np.asarray(growth_gradients)[self.local_cells].reshape(-1, 9)
         compat.scatter_forward(self._growth_fn)
 
+    def reduced_layout_for(self, bindings: np.ndarray) -> ReducedLayout:
+        """The reduced layout with extra node bindings (k, 2) rows (master, slave), all three
+        components (adhesion, collapse: eq. 27-30); cached by the binding set, so P (and, in
+        ``_solver``, K_r's PtAP pattern and the SNES) are rebuilt only when the bindings change."""
+        bindings = np.asarray(bindings, np.int64).reshape(-1, 2)
+        if bindings.size == 0:
+            return self._reduced_layout
+        key = bindings.tobytes()
+        if self._binding_layout is None or self._binding_layout[0] != key:
+            t = time.perf_counter()
+            m, s = bindings[:, 0], bindings[:, 1]
+            constraints = self.constraints
+            for comp in range(3):
+                constraints = constraints.bind(3 * s + comp, 3 * m + comp)
+            self._binding_layout = (key, ReducedLayout.build(self.layout, constraints.reduce(), self.mesh.positions_um))
+            self._solver(self._binding_layout[1])
+            self.binding_rebuild_s.append(time.perf_counter() - t)
+        return self._binding_layout[1]
+
     def _solver(self, reduced_layout: ReducedLayout):
         if self._snes_for is None or self._snes_for[0] is not reduced_layout:
+            if self._snes_for is not None:
+                self._snes_for[1].destroy()
             compat.assemble_matrix_into(self._K_full, self.forms.jacobian)
             K_r = self._K_full.PtAP(reduced_layout.prolongation)
             g_r = reduced_layout.create_reduced_vector()
@@ -187,16 +233,27 @@ class FenicsxEngine:
         ``linear_solver`` is ignored: the linear solver is PETSc's (``petsc_options``)."""
         x_prev = np.asarray(previous_positions_um, float).reshape(-1)
         self.set_growth_gradients(growth_gradients)
-        rl = self._reduced_layout
-        step = SubstepSystem(self, rl, x_prev, float(dt_s), options)
-        return step.run(), {}
+        rl, packing, counts = self._reduced_layout, None, {}
+        if self.contact is not None:
+            bindings = self.contact.bindings(extras or {})
+            rl = self.reduced_layout_for(bindings)
+            packing = self.contact.packing_terms(x_prev.reshape(-1, 3), growth_gradients, bindings, None)
+            counts = self.contact.counts(extras or {}, packing)
+        step = SubstepSystem(self, rl, x_prev, float(dt_s), options, packing=packing)
+        return step.run(), counts
 
     def substep_system(self, previous_positions_um, growth_gradients, dt_s: float,
-                       options: NewtonOptions = NewtonOptions()) -> "SubstepSystem":
-        """The reduced residual and Jacobian of one sub-step, for checks (``SubstepSystem``)."""
+                       options: NewtonOptions = NewtonOptions(), extras: dict | None = None) -> "SubstepSystem":
+        """The reduced residual and Jacobian of one sub-step, for checks (``SubstepSystem``),
+        with the contact terms of ``solve_substep``."""
         self.set_growth_gradients(growth_gradients)
-        return SubstepSystem(self, self._reduced_layout, np.asarray(previous_positions_um, float).reshape(-1),
-                             float(dt_s), options)
+        x_prev = np.asarray(previous_positions_um, float).reshape(-1)
+        rl, packing = self._reduced_layout, None
+        if self.contact is not None:
+            bindings = self.contact.bindings(extras or {})
+            rl = self.reduced_layout_for(bindings)
+            packing = self.contact.packing_terms(x_prev.reshape(-1, 3), growth_gradients, bindings, None)
+        return SubstepSystem(self, rl, x_prev, float(dt_s), options, packing=packing)
 
     def evaluate_full(self, positions_flat: np.ndarray) -> np.ndarray:
         """(3 N,) elastic nodal forces g_elast(x) in input order (pN), for checks."""
@@ -244,8 +301,9 @@ class SubstepSystem:
     pre-check, convergence test (``run`` solves it)."""
 
     def __init__(self, engine: FenicsxEngine, rl: ReducedLayout, x_prev_flat: np.ndarray, dt_s: float,
-                 options: NewtonOptions):
+                 options: NewtonOptions, packing=None):
         self.engine, self.rl, self.options = engine, rl, options
+        self.packing = packing  # morphofold.contact.PackingTerms of this sub-step, or None
         layout = engine.layout
         c = engine.drag_coefficients(x_prev_flat.reshape(-1, 3))  # (N,) Pa s µm at x_{n-1}
         self.drag_owned = np.repeat(c, 3)[layout.owned_input_dofs] / dt_s  # (owned DOFs,) Pa µm
@@ -263,6 +321,43 @@ class SubstepSystem:
         self.bad_local = np.zeros(0, np.int64)
         self.last_x: np.ndarray | None = None
         self.u_full = rl.prolongation.createVecLeft()
+        self._packing_matrices = None if packing is None else self._packing_pattern()
+
+    # --- packing (eq. 24-26): the pair blocks in the reduced unknowns ---------------------------
+    def _packing_pattern(self):
+        """(C_r, K_step, rows, cols, keep): the matrix of the pair blocks Pᵀ C P (this rank's
+        rows) and the step's Jacobian matrix with the elastic pattern plus C_r's."""
+        e, rl = self.engine, self.rl
+        pairs = self.packing.pairs  # (P, 2)
+        dofs = (3 * pairs[:, :, None] + np.arange(3)).reshape(-1, 6)  # (P, 6) x_i then x_j
+        red = rl.reduced.dof_map[dofs]  # (P, 6) reduced unknown (master of a slave), -1 fixed
+        glob = np.where(red >= 0, rl.petsc_index[np.maximum(red, 0)], -1)  # (P, 6) PETSc index
+        rows = np.broadcast_to(glob[:, :, None], (pairs.shape[0], 6, 6)).ravel()
+        cols = np.broadcast_to(glob[:, None, :], (pairs.shape[0], 6, 6)).ravel()
+        _, _, K_r, _ = e._solver(rl)
+        lo, hi = K_r.getOwnershipRange()
+        keep = (rows >= lo) & (rows < hi) & (cols >= 0)  # this rank's rows only: no communication
+        self._pair_rows, self._pair_cols, self._pair_keep, self._row_range = rows, cols, keep, (lo, hi)
+        C_r = PETSc.Mat().createAIJ(size=K_r.getSizes(), csr=self._pair_csr(np.ones(keep.sum())), comm=e.comm)
+        C_r.assemble()
+        K_step = K_r.copy()
+        K_step.axpy(1.0, C_r, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+        return C_r, K_step
+
+    def _pair_csr(self, values: np.ndarray):
+        """This rank's rows of the pair blocks as CSR (indptr, global columns, values), summed."""
+        import scipy.sparse
+
+        lo, hi = self._row_range
+        keep = self._pair_keep
+        m = scipy.sparse.coo_matrix((values, (self._pair_rows[keep] - lo, self._pair_cols[keep])),
+                                    shape=(hi - lo, self.engine._snes_for[2].getSize()[1])).tocsr()
+        m.sort_indices()
+        return (m.indptr.astype(PETSc.IntType), m.indices.astype(PETSc.IntType), m.data)
+
+    def _positions_full(self, x_r: PETSc.Vec) -> np.ndarray:
+        """(N, 3) the iterate on every rank (packing pairs may join nodes of two ranks)."""
+        return self.rl.positions_from_reduced(x_r).reshape(-1, 3)
 
     def reduced_residual(self, positions_flat: np.ndarray) -> np.ndarray:
         """g_r (pN) at (3 N,) positions (serial)."""
@@ -277,6 +372,8 @@ class SubstepSystem:
         import scipy.sparse
 
         _, _, K_r, _ = self.engine._solver(self.rl)
+        if self._packing_matrices is not None:
+            K_r = self._packing_matrices[1]
         x_r = self.rl.create_reduced_vector()
         self.rl.set_reduced_from_positions(x_r, positions_flat)
         self.jacobian(None, x_r, K_r, None)
@@ -301,6 +398,10 @@ class SubstepSystem:
         g += self.drag_owned * (e.u.x.array[:n] - self.u_prev_owned)  # eq. 14, backward Euler
         if self.f_owned is not None:
             g -= self.f_owned
+        if self.packing is not None:  # packing forces are external nodal forces (eq. 26)
+            x = self._positions_full(x_r)
+            f_i, _ = self.packing.forces(x)
+            g -= self.packing.nodal_forces(x, f_i)[e.layout.owned_input_dofs]
         self.rl.prolongation.multTranspose(e._g_full, g_r)  # g_r = Pᵀ g
         self.bad_local = self._bad_cells()
         if self.r0 is None:
@@ -315,7 +416,20 @@ class SubstepSystem:
         n = self.u_full.getLocalSize()
         e._diag.array[:n] = self.drag_owned
         e._K_full.setDiagonal(e._diag, addv=PETSc.InsertMode.ADD_VALUES)  # c/dt I of eq. 14
-        e._K_full.PtAP(self.rl.prolongation, result=K_r)  # K_r = Pᵀ K P
+        if self._packing_matrices is None:
+            e._K_full.PtAP(self.rl.prolongation, result=K_r)  # K_r = Pᵀ K P
+        else:  # K_step = Pᵀ K P + Pᵀ C P, C the pair blocks of eq. (26) at this iterate
+            C_r, K_step = self._packing_matrices
+            _, _, K_el, _ = e._solver(self.rl)
+            e._K_full.PtAP(self.rl.prolongation, result=K_el)
+            _, B = self.packing.forces(self._positions_full(x_r))
+            values = self.packing.residual_blocks(B).ravel()[self._pair_keep]
+            indptr, indices, data = self._pair_csr(values)
+            C_r.zeroEntries()
+            C_r.setValuesCSR(indptr, indices + 0, data, addv=PETSc.InsertMode.INSERT_VALUES)
+            C_r.assemble()
+            K_el.copy(K_step, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+            K_step.axpy(1.0, C_r, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
         self.timing["assembly"] += time.perf_counter() - t
 
     def precheck(self, x_r, y, *args):
@@ -385,6 +499,8 @@ class SubstepSystem:
     def run(self) -> SnesResult:
         e, rl = self.engine, self.rl
         _, snes, K_r, g_r = e._solver(rl)
+        if self._packing_matrices is not None:
+            K_r = self._packing_matrices[1]  # the step's extended pattern
         snes.setFunction(self.residual, g_r)
         snes.setJacobian(self.jacobian, K_r)
         snes.setConvergenceTest(self.converged)

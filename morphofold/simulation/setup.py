@@ -190,27 +190,30 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
     )
     contact = contact_settings(scenario)
     if scenario.solver.engine == "fenicsx":
-        if contact.any:
-            raise ScenarioError(source, "contact (packing, adhesion, collapse) is not yet supported on the "
-                                "FEniCSx engine; use engine = \"bespoke\", or set packing, adhesion and collapse to false "
-                                "in [contact] (packing is on by default)", key="solver.engine")
         from morphofold.fenicsx.engine import FenicsxEngine  # DOLFINx, PETSc and MPI load here only
 
-        return FenicsxEngine(mesh, **common, petsc_options=dict(scenario.solver.petsc_options))
+        return FenicsxEngine(mesh, **common, contact=contact, petsc_options=dict(scenario.solver.petsc_options))
     return TissueModel(mesh, **common, contact=contact)
 
 
 def contact_settings(scenario: Scenario):
-    """ContactSettings of the scenario's [contact] section (spec section 2.6)."""
+    """ContactSettings of the scenario's [contact] tables (spec section 2.6), or None when the
+    scenario names no contact effect (then no contact model is built)."""
     from morphofold.contact.model import ContactSettings
 
     c = scenario.contact
-    return ContactSettings(
-        packing=c.packing, packing_threshold_fraction=c.packing_threshold_fraction, saturation=c.saturation,
-        midpoint_fraction=c.midpoint_fraction, force_per_volume_pa_per_um=c.force_per_volume_pa_per_um,
-        adhesion=c.adhesion, adhesion_threshold_fraction=c.adhesion_threshold_fraction,
-        collapse=c.collapse, collapse_fraction=c.collapse_fraction,
-    )
+    if not c.any:
+        return None
+    kw: dict = dict(packing=c.packing is not None, adhesion=c.adhesion is not None, collapse=c.collapse is not None)
+    if c.packing is not None:
+        kw.update(packing_threshold_fraction=c.packing.threshold_fraction, saturation=c.packing.saturation,
+                  midpoint_fraction=c.packing.midpoint_fraction,
+                  force_per_volume_pa_per_um=c.packing.force_per_volume_pa_per_um)
+    if c.adhesion is not None:
+        kw.update(adhesion_threshold_fraction=c.adhesion.threshold_fraction)
+    if c.collapse is not None:
+        kw.update(collapse_fraction=c.collapse.edge_fraction)
+    return ContactSettings(**kw)
 
 
 def _extra_growth_source(scenario: Scenario, mesh: PrismMesh, source: str, i: int, g, mask: np.ndarray):

@@ -1,20 +1,32 @@
-"""``[contact]``: self-contact of the tissue surfaces (packing, adhesion, node collapse)."""
+"""``[contact]``: self-contact of the tissue surfaces, three effects each switched on by its own
+table: ``[contact.packing]`` (eq. 24-26), ``[contact.adhesion]`` and ``[contact.collapse]``
+(eq. 27-30). A table that is absent is an effect that is off: a run then never searches for
+contact pairs nor builds a contact model. ``packing = true`` is short for an empty
+``[contact.packing]`` table (the paper's parameters), ``packing = false`` for none."""
 
 from __future__ import annotations
 
-from pydantic import Field
+from typing import Annotated, Any
 
-from morphofold.config.schema.base import _Model
+from pydantic import BeforeValidator, Field, model_validator
+
+from morphofold.config.schema.base import _Model, scenario_error
 
 
-class ContactSection(_Model):
-    """``[contact]``: self-contact of the tissue surfaces (specification section 2.6)."""
+def _switch(value: Any) -> Any:
+    # `packing = true` -> a table of defaults; `packing = false` -> off (None)
+    if value is True:
+        return {}
+    if value is False:
+        return None
+    return value
 
-    packing: bool = Field(
-        default=True,
-        description="Packing hard-wall potential between apical (and between basal) nodes that share no element (eq. 24-26).",
-    )
-    packing_threshold_fraction: float = Field(
+
+class PackingSettings(_Model):
+    """``[contact.packing]``: hard-wall potential between apical (and between basal) surface
+    nodes that share no element (spec section 2.6.1, eq. 24-26)."""
+
+    threshold_fraction: float = Field(
         default=0.4, gt=0, le=2,
         description="Δpack as a fraction of the local average element side length (10 × 5 grid over the xy bounding box).",
     )
@@ -26,18 +38,61 @@ class ContactSection(_Model):
         default=1.0, gt=0,
         description="Packing force amplitude per µm³ of the pair's mean nodal volume (pN/µm³ = Pa/µm): the spec's ⟨mass⟩ ∝ volume.",
     )
-    adhesion: bool = Field(
-        default=True,
-        description="Surface nodes that come within the adhesion threshold bind at their mid-point (eq. 27-30).",
-    )
-    adhesion_threshold_fraction: float = Field(
+
+
+class AdhesionSettings(_Model):
+    """``[contact.adhesion]``: surface nodes that come within the adhesion distance bind at their
+    mid-point for good (spec section 2.6.2, eq. 27-30)."""
+
+    threshold_fraction: float = Field(
         default=0.4, gt=0, le=2,
         description="Adhesion distance as a fraction of the local average element side length (as Δpack).",
     )
-    collapse: bool = Field(
-        default=True,
-        description="Collapse the two nodes of an element edge that shrank below collapse_fraction of its reference length.",
-    )
-    collapse_fraction: float = Field(
+
+
+class CollapseSettings(_Model):
+    """``[contact.collapse]``: the two nodes of an element edge that shrank below ``edge_fraction``
+    of its reference length merge (spec section 2.6.3)."""
+
+    edge_fraction: float = Field(
         default=0.1, gt=0, lt=1, description="Edge collapse threshold as a fraction of the reference edge length."
     )
+
+
+_MOVED_KEYS = {
+    "packing_threshold_fraction": ("packing", "threshold_fraction"),
+    "saturation": ("packing", "saturation"),
+    "midpoint_fraction": ("packing", "midpoint_fraction"),
+    "force_per_volume_pa_per_um": ("packing", "force_per_volume_pa_per_um"),
+    "adhesion_threshold_fraction": ("adhesion", "threshold_fraction"),
+    "collapse_fraction": ("collapse", "edge_fraction"),
+}
+
+
+class ContactSection(_Model):
+    """``[contact]``: self-contact of the tissue surfaces (specification section 2.6). Each effect
+    is on when its table is given (or its key is true), off otherwise."""
+
+    packing: Annotated[PackingSettings | None, BeforeValidator(_switch)] = Field(
+        default=None, description="Packing (eq. 24-26): the table [contact.packing], or true for its defaults. Omitted: off.",
+    )
+    adhesion: Annotated[AdhesionSettings | None, BeforeValidator(_switch)] = Field(
+        default=None, description="Adhesion (eq. 27-30): the table [contact.adhesion], or true for its defaults. Omitted: off.",
+    )
+    collapse: Annotated[CollapseSettings | None, BeforeValidator(_switch)] = Field(
+        default=None, description="Node collapse: the table [contact.collapse], or true for its defaults. Omitted: off.",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved_keys(cls, data: Any) -> Any:
+        # the flat keys of morphofold-scenario/8 moved into the effect tables: say where to
+        if isinstance(data, dict):
+            for old, (table, new) in _MOVED_KEYS.items():
+                if old in data:
+                    raise scenario_error(old, f"moved: write it as {new} in [contact.{table}] (the table switches {table} on)")
+        return data
+
+    @property
+    def any(self) -> bool:
+        return self.packing is not None or self.adhesion is not None or self.collapse is not None

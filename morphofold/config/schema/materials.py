@@ -80,6 +80,12 @@ class ECMSettings(_Model):
         description="Remodelling half-life t½ (s); or remodelling_half_life_h (h). Omitted: no remodelling.",
     )
 
+    @model_validator(mode="after")
+    def _check_effects(self) -> "ECMSettings":
+        if not self.enabled and self.remodelling_half_life_s is not None:
+            raise scenario_error("remodelling_half_life_s", "remodelling needs the ECM layer: enabled = false contradicts it")
+        return self
+
 
 class ActinSettings(_Model):
     """``[actin]``: an explicit apical actomyosin layer (TissueFolding's ThereIsExplicitActin).
@@ -99,6 +105,12 @@ class ActinSettings(_Model):
     poisson_ratio: float = Field(
         default=0.29, gt=-1, lt=0.5, description="Poisson ratio of the actin layer (used with youngs_modulus_pa)."
     )
+
+    @model_validator(mode="after")
+    def _check_effects(self) -> "ActinSettings":
+        if not self.enabled and self.youngs_modulus_pa is not None:
+            raise scenario_error("youngs_modulus_pa", "an actin modulus needs the actin layer: enabled = false contradicts it")
+        return self
 
 
 class StiffnessSettings(_Model):

@@ -59,7 +59,8 @@ class Scenario(_Model):
         default=(), description="Force-relaxation events."
     )
     contact: ContactSection = Field(
-        default=ContactSection(), description="Self-contact: packing, adhesion, node collapse."
+        default=ContactSection(),
+        description="Self-contact: [contact.packing], [contact.adhesion], [contact.collapse], each on when given (omitted: no contact).",
     )
 
     @model_validator(mode="before")
@@ -177,6 +178,20 @@ class Scenario(_Model):
                             f"'{layer}' in compartment '{compartment}' (start with a rule "
                             "without selectors)",
                         )
+
+        seen_relaxations: dict[float, int] = {}
+        for i, r in enumerate(self.force_relaxation):
+            if r.time_s in seen_relaxations:
+                raise scenario_error(
+                    f"force_relaxation[{i}].time_s",
+                    f"force relaxation at {r.time_s:g} s named twice (also force_relaxation[{seen_relaxations[r.time_s]}])",
+                )
+            seen_relaxations[r.time_s] = i
+            if not (self.time.start_s <= r.time_s < self.time.end_s):
+                raise scenario_error(
+                    f"force_relaxation[{i}].time_s",
+                    f"{r.time_s:g} s is outside the run ({self.time.start_s:g} to {self.time.end_s:g} s): it would never happen",
+                )
 
         if not self.mesh.is_half:
             flag = "mesh.half_domain" if isinstance(self.mesh, OutlineMesh) else "mesh.symmetric_y"
