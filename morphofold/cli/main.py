@@ -386,7 +386,8 @@ def validate(
     data_dir: DataDirOption = None,
     debug: DebugOption = False,
 ) -> None:
-    """Check a scenario without running it: load it, build the mesh and the model."""
+    """Check a scenario without running it: load it, build the mesh and the model, and list the
+    effects that will run with what each touches."""
     from morphofold.config.loader import load_scenario
     from morphofold.simulation.runner import check_scenario
 
@@ -406,6 +407,9 @@ def validate(
         f"  time      {check.start_s / 3600:g} h to {check.end_s / 3600:g} h, step {check.step_s:g} s: "
         f"{check.num_steps} steps, {check.num_frames} frames"
     )
+    typer.echo(f"  effects   {len(check.effects)} (nothing else is built or called):")
+    for effect in check.effects:
+        typer.echo(f"    {effect.describe()}")
 
 
 @app.command("import-tissuefolding")

@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 # Bump when the meaning of a resolved scenario changes, so old hashes stop matching.
-_HASH_VERSION = "morphofold-scenario/8"  # 2: solver.update_criterion, 3: mesh.on_reference_mismatch, 4: ecm, actin, stiffness, force_relaxation, 5: contact, 6: solver.inversion_backtracks, 7: the project renamed (epifold -> morphofold), 8: mesh.generator
+_HASH_VERSION = "morphofold-scenario/9"  # 9: contact effects as tables, off by default; 2: solver.update_criterion, 3: mesh.on_reference_mismatch, 4: ecm, actin, stiffness, force_relaxation, 5: contact, 6: solver.inversion_backtracks, 7: the project renamed (epifold -> morphofold), 8: mesh.generator
 
 
 # ---------------------------------------------------------------------------------------------

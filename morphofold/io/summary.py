@@ -124,6 +124,8 @@ class RunSummary:
         self.package_version = version if version is not None else package_version()
         self.records: list[StepRecord] = []
         self.segments: list[dict[str, Any]] = []
+        #: the effects the run simulates (``morphofold.simulation.effects.RunEffect.as_dict``)
+        self.effects: list[dict[str, Any]] = []
         self.status = "running"
         self._start_segment(resumed_from_time_s=None)
 
@@ -248,6 +250,7 @@ class RunSummary:
                 "timestamps": "ISO 8601, UTC",
             },
             "totals": totals,
+            "effects": self.effects,
             "segments": self.segments,
             # an empty ``counts`` is left out, so runs without counted events keep the old records
             "steps": [{k: v for k, v in asdict(r).items() if k != "counts" or v} for r in self.records],
@@ -300,6 +303,7 @@ class RunSummary:
         self.package_version = package_version()
         self.records = [StepRecord(**r) for r in doc["steps"]]
         self.segments = list(doc["segments"])
+        self.effects = list(doc.get("effects", []))
         self.status = doc["status"]
         # Reloaded segments are history; timing only runs in a new (resumed) segment.
         self._t0 = None

@@ -733,14 +733,16 @@ class _Converter:
             self.take(entry)
 
     def map_contact(self) -> None:
-        """AdhesionOptions / NodeCollapseOptions -> [contact] (spec section 2.6). Packing is always
-        on in TissueFolding and in morphofold's default. Absent sections: off, as TissueFolding."""
-        contact: dict[str, Any] = {}
+        """AdhesionOptions / NodeCollapseOptions -> [contact] (spec section 2.6), through
+        ``morphofold.io.tissuefolding_effects.contact_effects``: packing (always on in
+        TissueFolding), adhesion and collapse only when switched on. Absent sections: off."""
+        from morphofold.io.tissuefolding_effects import contact_effects
+
         adhesion = self.section("AdhesionOptions")
         on = self.take(adhesion.get("ThereIsAdhesion")) if adhesion else None
-        contact["adhesion"] = on.bool() if on is not None else False
+        there_is_adhesion = on.bool() if on is not None else False
         if on is None:
-            self.defaults_used.append("ThereIsAdhesion absent: contact.adhesion = false")
+            self.defaults_used.append("ThereIsAdhesion absent: no [contact.adhesion]")
         merge = adhesion.get("CollapseNodesOnAdhesion") if adhesion else None
         # morphofold's adhesion always moves both nodes to the mid-point and merges their DOFs
         # (spec 2.6.2), i.e. CollapseNodesOnAdhesion = 1; 0 has no equivalent and stays listed.
@@ -748,10 +750,11 @@ class _Converter:
             self.take(merge)
         collapse = self.section("NodeCollapseOptions")
         on = self.take(collapse.get("ThereIsNodeCollapse")) if collapse else None
-        contact["collapse"] = on.bool() if on is not None else False
+        there_is_collapse = on.bool() if on is not None else False
         if on is None:
-            self.defaults_used.append("ThereIsNodeCollapse absent: contact.collapse = false")
-        self.scenario["contact"] = contact
+            self.defaults_used.append("ThereIsNodeCollapse absent: no [contact.collapse]")
+        self.scenario["contact"] = contact_effects(there_is_adhesion=there_is_adhesion,
+                                                   there_is_node_collapse=there_is_collapse)
 
     def map_boundary(self) -> None:
         boundary = self.scenario["boundary"]

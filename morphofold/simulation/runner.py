@@ -47,6 +47,7 @@ from morphofold.config.schema import OutlineMesh, Scenario
 from morphofold.io.atomic import OutputDirError, atomic_write_text, prepare_output_dir
 from morphofold.io.checkpoint import CHECKPOINTS_DIR, CheckpointError, CheckpointStore
 from morphofold.io.series import SeriesWriter, export_xdmf
+from morphofold.simulation.effects import effects_line, scenario_effects
 from morphofold.io.summary import LOG_NAME, SUMMARY_NAME, RunLog, RunSummary, package_version
 from morphofold.io.vtk import read_vtu, write_vtu
 from morphofold.mesh.prism_mesh import PrismMesh
@@ -156,6 +157,7 @@ class ScenarioCheck:
     half_domain: bool
     layers: dict[str, int]  # name -> elements
     compartments: dict[str, int]  # name -> elements
+    effects: tuple = ()  # morphofold.simulation.effects.RunEffect, in the order a step meets them
 
 
 # ---------------------------------------------------------------------------------------------
@@ -262,6 +264,7 @@ def check_scenario(
         half_domain=scenario.mesh.is_half,
         layers={n: int(np.sum(mesh.element_layer == k)) for k, n in enumerate(mesh.layer_names)},
         compartments={n: int(np.sum(mesh.element_compartment == k)) for k, n in enumerate(mesh.compartment_names)},
+        effects=scenario_effects(scenario, mesh, model),
     )
 
 
@@ -667,6 +670,8 @@ def run_to_directory(
     atomic_write_text(out / SCENARIO_NAME, dump_scenario_toml(scenario))
     store = CheckpointStore(out / CHECKPOINTS_DIR, keep=CHECKPOINTS_KEPT)
     summary = RunSummary(scenario_hash=digest)
+    effects = scenario_effects(scenario, sim.mesh, sim.model)
+    summary.effects = [e.as_dict() for e in effects]
     with RunLog(out / LOG_NAME) as log, SeriesWriter(out, resume=False) as series:
         m = sim.mesh
         log.write(
@@ -677,6 +682,7 @@ def run_to_directory(
         log.write("layers (cell data 'layer'): " + ", ".join(f"{k} = {n}" for k, n in enumerate(m.layer_names))
                   + "; compartments: " + ", ".join(f"{k} = {n}" for k, n in enumerate(m.compartment_names))
                   + "; placement: 0 = basal, 1 = apical, 2 = middle")
+        log.write(effects_line(effects))
         run = _Run(sim, out, summary=summary, series=series, store=store, log=log, digest=digest, progress=progress)
         run.loop()
         return run.result()

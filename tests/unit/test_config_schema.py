@@ -238,4 +238,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "566b0a305de6c03d6e6d5888e9788ac89188674513b179ef70112ca107d9b865"
+EXPECTED_MINIMAL_HASH = "7fda5ea286f8745cc5aa71474c1b7ee0dd8ce116fa8b5a6b2699a3bb1dbf9b68"

@@ -28,7 +28,8 @@ def _scenario(tmp_path, **contact):
                      "fixed_nodes": [{"region": "basal", "axes": ["x", "y", "z"]}]},
         "time": {"end_h": 1.0, "step_h": 0.1},
         "output": {"interval_h": 0.5, "checkpoint_interval_steps": 1, "pictures": False},
-        "contact": contact,
+        # the three contact effects named (contact is off unless the scenario names it)
+        "contact": {"packing": True, "adhesion": True, "collapse": True, **contact},
     }
     return scenario_from_dict(d, "adhesion.toml"), mesh
 

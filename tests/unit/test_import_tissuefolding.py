@@ -162,7 +162,7 @@ def test_morphogenesis_36h_numbers(modelinputs):
     assert d["drag"] == {"apical_pa_s_per_um": 16000.0, "basal_pa_s_per_um": 10.0}
     assert d["time"] == {"start_s": 0.0, "end_s": 36000.0, "step_s": 900.0}
     assert d["boundary"] == {"symmetry_y_fixed": True, "circumference_no_bending": True}
-    assert d["contact"] == {"adhesion": True, "collapse": True}
+    assert d["contact"] == {"packing": True, "adhesion": True, "collapse": True}  # exactly what it switches on
     # The three columnar grid maps (the actin row is part of the columnar layer and grows with it)
     # and the two z-only maps of the lateral ECM (explicit ECM is on in this file).
     pinned = {"interpolation": "linear", "positions": "pinned", "pin_times_s": [57600.0, 115200.0]}

@@ -104,8 +104,8 @@ class Boundary(_Model):
         json_schema_extra={"rule": "true only for a half mesh"},
     )
     circumference_no_bending: bool = Field(
-        default=True,
-        description="Bind x, y of every node of a circumference column to its basal node (no bending).",
+        default=False,
+        description="Bind x, y of every node of a circumference column to its basal node (no bending; an effect: off unless named).",
     )
     fixed_nodes: Annotated[tuple[FixedNodes, ...], BeforeValidator(_as_tuple)] = Field(
         default=(), description="Further fixed coordinates."

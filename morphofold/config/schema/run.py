@@ -126,7 +126,7 @@ class SolverSettings(_Model):
         default="bespoke",
         description=(
             "Which engine solves each step: 'bespoke' (JAX kernels, SciPy solvers) or 'fenicsx' "
-            "(UFL forms, PETSc SNES; no contact yet)."
+            "(UFL forms, PETSc SNES)."
         ),
     )
     petsc_options: dict[str, str | int | float | bool] = Field(
