@@ -23,6 +23,10 @@ rows = 2
 type = "uniform"
 rates_per_h = [{RATE_PER_H}, {RATE_PER_H}, 0.0]
 
+# the paper's rim condition (Fig. S1F), named: an effect is off unless the scene names it
+[boundary]
+circumference_no_bending = true
+
 [time]
 end_s = {end_s!r}
 step_s = {step_s!r}

@@ -58,7 +58,8 @@ def test_defaults_are_the_morphogenesis_36h_values(tf_data):
     assert s.time.step_s == 900.0
     assert s.solver.update_tolerance_um == 1e-8
     assert s.analysis.fold_distance_um == 3.0
-    assert s.boundary.symmetry_y_fixed is True and s.boundary.circumference_no_bending is True
+    assert s.boundary.symmetry_y_fixed is True  # a half mesh comes with its symmetry line
+    assert s.boundary.circumference_no_bending is False  # an effect: off unless the scene names it
     assert isinstance(s.mesh, OutlineMesh) and s.mesh.half_domain
     assert s.mesh.layer_names == ("columnar",) and s.mesh.compartment_names == ("tissue",)
 
@@ -238,4 +239,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "7fda5ea286f8745cc5aa71474c1b7ee0dd8ce116fa8b5a6b2699a3bb1dbf9b68"
+EXPECTED_MINIMAL_HASH = "6e2ec31ee6cc4a4b9d2656f37fc5b0b6bc962c75678661ad59eba2b47c399347"

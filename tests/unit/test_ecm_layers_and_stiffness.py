@@ -209,14 +209,13 @@ def test_noise_is_seeded_reproducible_and_has_the_requested_spread(data_dir):
 
 def test_ecm_remodelling_and_relaxation_scenario_keys():
     s = scenario_from_dict(
-        _rectangle(ecm={"remodelling_half_life_h": 8.0}, force_relaxation=[{"time_h": 10.0}, {"time_s": 600.0}])
+        _rectangle(ecm={"remodelling_half_life_h": 8.0}, force_relaxation=[{"time_h": 9.0}, {"time_s": 600.0}])
     )
     assert s.ecm.remodelling_half_life_s == 8 * 3600.0
     mesh = build_mesh(s)
     updaters = build_model(s, mesh).state_updaters
-    relax, remodel, contact = updaters  # contact (on by default) binds after the remodelling
-    assert type(contact).__name__ == "ContactModel"
-    assert isinstance(relax, ForceRelaxation) and relax.times_s == (600.0, 36000.0)
+    relax, remodel = updaters  # exactly the two named (no contact: not named)
+    assert isinstance(relax, ForceRelaxation) and relax.times_s == (600.0, 32400.0)
     assert isinstance(remodel, ECMRemodelling) and remodel.half_life_s == 28800.0
     np.testing.assert_array_equal(remodel.element_mask, mesh.layer_mask("basal_ecm", "lateral_ecm"))
     with pytest.raises(ScenarioError, match="remodelling_half_life"):

@@ -44,7 +44,7 @@ def test_grid_with_z_range_volume_field_and_pinning(tmp_path, map_file):
     assert np.array_equal(src.element_mask, zc >= 4.0) and src.element_mask.sum() == mesh.num_elements // 2
     assert np.allclose(src.volume_field, [[0.5, 0.5], [1.0, 1.0], [1.5, 1.5]])
     # the pinning first; the contact updater (on by default) last
-    assert [type(u).__name__ for u in model.state_updaters] == ["GrowthPinning", "ContactModel"]
+    assert [type(u).__name__ for u in model.state_updaters] == ["GrowthPinning"]  # no contact named: none built
     assert isinstance(model.state_updaters[0], GrowthPinning) and model.state_updaters[0].times_s == (7200.0,)
     r, _ = src.rates_and_angles(np.array([[1.0, 0.0], [0.5, 0.5]]))
     assert np.allclose(r[:, 0], [0.06 * 1.5, 0.04 * 1.0], atol=1e-15)

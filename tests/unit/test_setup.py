@@ -22,6 +22,7 @@ def _tf_scenario(data_dir, mesh_file):
             ],
             "drag": {"apical_pa_s_per_um": 16000.0, "basal_pa_s_per_um": 10.0},
             "time": {"end_h": 1.0, "step_s": 900.0},
+            "boundary": {"circumference_no_bending": True},  # TissueFolding's bindCircumferenceXYToBasal
         },
         "tf.toml",
     )
