@@ -136,12 +136,13 @@ class FenicsxEngine:
         V = compat.vector_p1_space(self.dolfinx_mesh)
         self.u = compat.function(V)  # displacement x - X, µm
         self._growth_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh, (3, 3)))
-        mu_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
-        lam_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
+        # the materials (layers, ECM, actin, patterns, noise) as one value per cell (DG0), Pa
+        self.shear_modulus_fn = mu_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
+        self.lame_lambda_fn = lam_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
         #: (local cells,) input element of each local DOLFINx cell
         self.local_cells = compat.original_cell_indices(self.dolfinx_mesh)[: compat.cell_dofs(mu_fn.function_space).shape[0]]
         self._tensor_dofs = compat.cell_dofs(self._growth_fn.function_space)[:, 0]  # (cells,) DG0 block
-        scalar_dofs = compat.cell_dofs(mu_fn.function_space)[:, 0]
+        self._scalar_dofs = scalar_dofs = compat.cell_dofs(mu_fn.function_space)[:, 0]
         mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)
         mu_fn.x.array[scalar_dofs] = mu[self.local_cells]
         lam_fn.x.array[scalar_dofs] = lam[self.local_cells]

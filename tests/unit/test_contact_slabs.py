@@ -1,4 +1,5 @@
-"""Two slabs pushed together by applied forces through drag (spec 2.6.1): packing keeps them apart."""
+"""Two slabs pushed together by applied forces through drag (spec 2.6.1): packing keeps them
+apart, on both engines (the FEniCSx engine adds the pair forces and blocks in its SNES callbacks)."""
 
 from __future__ import annotations
 
@@ -19,7 +20,17 @@ DT_S = 0.1
 STEPS = 60
 
 
-def _run(packing: bool):
+@pytest.fixture(scope="module", params=["bespoke", "fenicsx"])
+def engine_class(request):
+    if request.param == "bespoke":
+        return TissueModel
+    pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+    from morphofold.fenicsx.engine import FenicsxEngine
+
+    return FenicsxEngine
+
+
+def _run(packing: bool, engine_class=TissueModel, steps: int = STEPS):
     mesh = facing_slabs(4, 4, 1, lx=4.0, ly=4.0, lz=1.0, gap_um=1.0)
     n_a = mesh.num_nodes // 2
     forces = np.zeros((mesh.num_nodes, 3))
@@ -31,17 +42,17 @@ def _run(packing: bool):
     constraints = DofConstraints(mesh.num_dofs)
     for k in (0, 1):
         constraints = constraints.fix(3 * basal + k, mesh.positions_um[basal, k])
-    model = TissueModel(
+    model = engine_class(
         mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
         basal_viscosity_pa_s_per_um=10.0, constraints=constraints, applied_forces_pn=forces,
-        contact=ContactSettings(packing=packing, force_per_volume_pa_per_um=100.0),
+        contact=ContactSettings(packing=packing, force_per_volume_pa_per_um=100.0) if packing else None,
     )
     state = TissueState.initial(mesh.positions_um, mesh.num_elements)
     apical = mesh.node_surface == 1
     a_top = np.flatnonzero(apical[:n_a])
     b_bottom = n_a + np.flatnonzero(apical[n_a:])
     min_gap, pairs = [], []
-    for _ in range(STEPS):
+    for _ in range(steps):
         state, report = advance(model, state, DT_S, linear_solver=SuperLUSolver())
         x = state.positions_um
         d = np.linalg.norm(x[a_top][:, None] - x[b_bottom][None], axis=-1).min()
@@ -52,14 +63,14 @@ def _run(packing: bool):
     return np.array(min_gap), penetration, delta, pairs
 
 
-def test_packing_keeps_the_surfaces_apart_and_without_it_they_interpenetrate():
-    gaps, penetration, delta, pairs = _run(packing=True)
+def test_packing_keeps_the_surfaces_apart_and_without_it_they_interpenetrate(engine_class):
+    gaps, penetration, delta, pairs = _run(packing=True, engine_class=engine_class)
     # in-plane sides 1, 1, sqrt 2 µm: Δpack = 0.4 (2 + sqrt 2) / 3 = 0.455 µm
     assert delta == pytest.approx(0.4 * (2 + np.sqrt(2)) / 3, rel=1e-2)  # at the final, slightly compressed state
     assert gaps.min() > 0.5 * delta  # the hard wall holds: the equilibrium gap is ~0.65-0.85 Δpack
     assert penetration < 0
     assert max(pairs) >= 25  # every one of the 5 x 5 facing node pairs interacts
-    free_gaps, free_penetration, _, free_pairs = _run(packing=False)
+    free_gaps, free_penetration, _, free_pairs = _run(packing=False, engine_class=engine_class)
     assert max(free_pairs) == 0
     assert free_penetration > 1.0  # the apical faces passed through each other by > 1 µm
     assert free_gaps.min() < 0.1 * delta

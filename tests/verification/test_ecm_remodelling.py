@@ -106,18 +106,19 @@ def test_intermediate_normal_follows_the_cofactor_of_fg():
     np.testing.assert_allclose(np.einsum("eia,eib->eab", T, T), np.eye(2)[None], atol=1e-15)
 
 
-def _slab_model(**kwargs):
+def _slab_model(engine_class=TissueModel, **kwargs):
     mesh = slab_mesh(3, 2, 2, lx=6.0, ly=4.0, lz=2.0)
-    return mesh, TissueModel(
+    return mesh, engine_class(
         mesh, youngs_modulus_pa=100.0, poisson_ratio=0.29,
         apical_viscosity_pa_s_per_um=1e3, basal_viscosity_pa_s_per_um=1e3,
         constraints=DofConstraints(mesh.num_dofs), **kwargs,
     )
 
 
-def test_force_relaxation_leaves_zero_stress_and_unchanged_positions():
+def test_force_relaxation_leaves_zero_stress_and_unchanged_positions(engine_class):
+    # on both engines: the per-cell callback on Fg between steps, then a solve that must not move
     relax = ForceRelaxation((3600.0,))
-    mesh, model = _slab_model(state_updaters=(relax,))
+    mesh, model = _slab_model(engine_class, state_updaters=(relax,))
     # a stressed state: an affine deformation (stretch, shear, rotation) with a grown reference
     # that does not match it, different in every element
     A = np.array([[1.15, 0.10, 0.05], [-0.08, 0.95, 0.02], [0.03, 0.12, 1.20]])
@@ -173,8 +174,7 @@ def test_force_relaxation_of_a_buckled_disc_through_the_scenario():
     }
     sim = Simulation(scenario_from_dict(d))
     sim.run(until_s=3600.0)
-    relax, contact = sim.model.state_updaters  # contact (on by default) comes last
-    assert type(contact).__name__ == "ContactModel"
+    (relax,) = sim.model.state_updaters  # the one named (no contact: not named)
     assert isinstance(relax, ForceRelaxation) and relax.times_s == (3600.0,)
     before = sim.state
     relaxed = relax.before_step(sim.model, before, 900.0)
