@@ -54,6 +54,19 @@ suggestion for a misspelt one), types are checked strictly (`1.0` is a number, `
   Placement follows TissueFolding's node rule: the lowest element row is `basal`, the highest
   `apical`, the rows between (and a single row through the whole thickness) `middle`.
 - The defaults are the wing-disc values of TissueFolding's `morphogenesis_36h.modelinput`.
+- **Effects are opt-in.** A scene simulates mechanics (eq. 4-13) and external drag (eq. 14);
+  every other effect runs only when its section names it, and a run builds, assembles and
+  calls nothing else: growth sources (`[[growth]]`, with `positions = "pinned"` for pinned
+  grid positions), the explicit ECM (`[ecm]`) and its remodelling (`remodelling_half_life_h`,
+  eq. 20-23), the explicit actin layer (`[actin]`), stiffness patterns and noise
+  (`[stiffness]`), force relaxation (`[[force_relaxation]]`), packing (`[contact.packing]`,
+  eq. 24-26), adhesion (`[contact.adhesion]`) and node collapse (`[contact.collapse]`,
+  eq. 27-30), the no-bending circumference (`[boundary] circumference_no_bending = true`) and
+  fixed nodes (`[[boundary.fixed_nodes]]`); a half mesh comes with its symmetry line.
+  `morphofold validate SCENE` lists the effects that will run and what each touches; the run
+  log and `summary.json` (`effects`) record them. An effect named twice, an unknown one, or
+  one that contradicts another (remodelling with `[ecm] enabled = false`, ...) is a one-line
+  error.
 
 Smallest useful scenario:
 
