@@ -44,7 +44,7 @@ def test_mpirun_morphofold_run_writes_the_serial_outputs_once(tmp_path):
 
     scene = tmp_path / "tiny.toml"
     scene.write_text(tiny_scenario_toml(end_s=1800.0, interval_s=1800.0, checkpoint_every=0)
-                     + '\n[solver]\nengine = "fenicsx"\n\n[contact]\npacking = false\nadhesion = false\ncollapse = false\n')
+                     + '\n[solver]\nengine = "fenicsx"\n')  # no contact: not named
     env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
            "PYTHONPATH": os.pathsep.join([str(HERE.parents[1]), os.environ.get("PYTHONPATH", "")])}
     cli = [sys.executable, "-c", "from morphofold.cli.main import app; app()", "run", str(scene), "-q"]

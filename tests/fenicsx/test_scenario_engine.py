@@ -16,7 +16,8 @@ from morphofold.config.loader import load_scenario  # noqa: E402
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.simulation.simulation import Simulation  # noqa: E402
 
-NO_CONTACT = "\n[contact]\npacking = false\nadhesion = false\ncollapse = false\n"
+NO_CONTACT = ""  # contact is off unless the scene names it
+CONTACT = "\n[contact.packing]\n[contact.adhesion]\n[contact.collapse]\n"
 
 
 def _scene(tmp_path, engine: str, contact: str = NO_CONTACT, petsc: str = "") -> str:
@@ -41,11 +42,15 @@ def test_both_engines_run_the_same_scenario_to_the_same_state(tmp_path):
     assert np.allclose(fx.cauchy_stress_pa, bs.cauchy_stress_pa, rtol=1e-9, atol=1e-9)
 
 
-def test_contact_on_the_fenicsx_engine_is_a_one_line_error_with_exit_2(tmp_path):
-    result = CliRunner().invoke(app, ["run", _scene(tmp_path, "fenicsx", contact=""), "--out", str(tmp_path / "out")])
-    assert result.exit_code == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "solver.engine" in lines[0] and "not yet supported on the FEniCSx engine" in lines[0]
+def test_a_contact_scene_runs_on_the_fenicsx_engine_as_on_the_bespoke_one(tmp_path):
+    fx = Simulation(load_scenario(_scene(tmp_path, "fenicsx", contact=CONTACT)))
+    bs = Simulation(load_scenario(_scene(tmp_path, "bespoke", contact=CONTACT)))
+    assert fx.model.contact is not None and fx.model.contact in fx.model.state_updaters
+    fx.run()
+    bs.run()
+    displacement = np.abs(bs.positions_um - bs.mesh.positions_um).max()
+    assert np.abs(fx.positions_um - bs.positions_um).max() <= 1e-10 * displacement
+    assert [r.counts for r in fx.reports] == [r.counts for r in bs.reports]
 
 
 def test_morphofold_run_works_on_the_fenicsx_engine(tmp_path):
