@@ -105,12 +105,12 @@ def scenario_effects(scenario: Scenario, mesh: PrismMesh, model=None) -> tuple[R
                              "at " + ", ".join(f"{r.time_s / 3600:g} h" for r in scenario.force_relaxation)))
     c = scenario.contact
     surface = int(np.isin(mesh.node_surface, [NodeSurface.APICAL, NodeSurface.BASAL]).sum())
-    if c.packing is not None:
+    if c.packing_on:
         out.append(RunEffect("packing", "[contact.packing]", surface, "surface nodes searched each sub-step",
                              _pairs_at_start(scenario, mesh, model)))
-    if c.adhesion is not None:
+    if c.adhesion_on:
         out.append(RunEffect("adhesion", "[contact.adhesion]", surface, "surface nodes searched each step"))
-    if c.collapse is not None:
+    if c.collapse_on:
         from morphofold.contact.binding import element_edges
 
         out.append(RunEffect("collapse", "[contact.collapse]", int(element_edges(mesh.elements).shape[0]),

@@ -204,14 +204,14 @@ def contact_settings(scenario: Scenario):
     c = scenario.contact
     if not c.any:
         return None
-    kw: dict = dict(packing=c.packing is not None, adhesion=c.adhesion is not None, collapse=c.collapse is not None)
-    if c.packing is not None:
+    kw: dict = dict(packing=c.packing_on, adhesion=c.adhesion_on, collapse=c.collapse_on)
+    if c.packing_on:
         kw.update(packing_threshold_fraction=c.packing.threshold_fraction, saturation=c.packing.saturation,
                   midpoint_fraction=c.packing.midpoint_fraction,
                   force_per_volume_pa_per_um=c.packing.force_per_volume_pa_per_um)
-    if c.adhesion is not None:
+    if c.adhesion_on:
         kw.update(adhesion_threshold_fraction=c.adhesion.threshold_fraction)
-    if c.collapse is not None:
+    if c.collapse_on:
         kw.update(collapse_fraction=c.collapse.edge_fraction)
     return ContactSettings(**kw)
 

@@ -93,6 +93,20 @@ class ContactSection(_Model):
                     raise scenario_error(old, f"moved: write it as {new} in [contact.{table}] (the table switches {table} on)")
         return data
 
+    # An effect is on when its table is there. (A copy made with model_copy(update=...) skips
+    # validation and may hold False: that is off too.)
+    @property
+    def packing_on(self) -> bool:
+        return isinstance(self.packing, PackingSettings)
+
+    @property
+    def adhesion_on(self) -> bool:
+        return isinstance(self.adhesion, AdhesionSettings)
+
+    @property
+    def collapse_on(self) -> bool:
+        return isinstance(self.collapse, CollapseSettings)
+
     @property
     def any(self) -> bool:
-        return self.packing is not None or self.adhesion is not None or self.collapse is not None
+        return self.packing_on or self.adhesion_on or self.collapse_on
