@@ -132,6 +132,10 @@ def contact_share(checkpoint: Path, engine: str, steps: int) -> str:
     for label, s in sorted(spent.items(), key=lambda kv: -kv[1]):
         rows.append(f"| {label} | {s:.3f} | {100 * s / wall:.1f} % |")
     rows.append(f"| all contact | {total:.3f} | {100 * total / wall:.1f} % |")
+    rebuilds = getattr(sim.model, "binding_rebuild_s", None)
+    if rebuilds is not None:
+        rows.append(f"FEniCSx rebuilds of P, K_r's PtAP pattern and the SNES for a new binding set: "
+                    f"{len(rebuilds)}, " + ", ".join(f"{s:.3f} s" for s in rebuilds))
     del np
     return "\n".join(rows)
 

@@ -160,3 +160,15 @@ def test_bad_effects_are_one_line_errors_with_exit_2(tmp_path, extra, key, words
         assert f"'{key}'" in message
     result = runner.invoke(app, ["validate", str(path)])
     assert result.exit_code == 2 and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_resolved_dump_names_the_same_effects():
+    import tomllib
+
+    from morphofold.config.loader import dump_scenario_toml, scenario_hash
+
+    named = scenario_from_dict(_rectangle(contact={"packing": {"saturation": 4.0}, "collapse": True}))
+    again = scenario_from_dict(tomllib.loads(dump_scenario_toml(named)))
+    assert again == named and scenario_hash(again) == scenario_hash(named)
+    assert again.contact.packing_on and again.contact.collapse_on and not again.contact.adhesion_on
+    assert scenario_hash(named) != scenario_hash(scenario_from_dict(_rectangle(contact={"packing": {"saturation": 4.0}})))
