@@ -17,6 +17,22 @@ defaults") and with the three switched off ("before, contact off", the same phys
 two steps with timers on every contact piece (adhesion/collapse binding between steps, the
 packing search, the pair forces and blocks in each residual/Jacobian, the rebuild of the
 reduced system for a new binding set), against the wall time of the steps.
+
+Measured 2026-12-15 on the 2-core development machine shared with other jobs (load 5-12):
+
+    speed --before <checkout of 2d09719> --repeats 5 (bespoke engine, 19 steps after warm-up)
+    | code                | contact model | state updaters | min wall s | min CPU s |
+    | after (this tree)   | no            | none           | 4.21       | 1.09      |
+    | before, defaults    | yes           | ContactModel   | 6.08       | 1.14      |
+    | before, contact off | no            | none           | 7.06       | 1.11      |
+
+    contact-share --checkpoint <Fig. 5G run>/checkpoints/step_00000120.npz (78 h, 38 adhesions,
+    2 packing pairs), 2 steps, 11 Newton iterations each engine:
+    | engine  | steps wall s | contact s | share | of which: rebuild for the new binding set |
+    | bespoke | 9.18         | 0.44      | 4.8 % | 0.36 s                                    |
+    | fenicsx | 16.98        | 0.74      | 4.4 % | 0.57 s (2 rebuilds: 0.35 s, 0.22 s)       |
+    (pair search 0.02 s, pair forces/blocks 0.02-0.03 s, adhesion/collapse 0.05 s; the bespoke
+    engine's whole-K assembly with the pair pattern, 0.97 s, is not counted as contact.)
 """
 
 from __future__ import annotations
@@ -30,6 +46,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+WHOLE_K = "K assembled with the pair pattern (whole K, elastic part included; not counted)"
 
 _SPEED_CHILD = r"""
 import json, sys, time, tomllib
@@ -113,7 +130,9 @@ def contact_share(checkpoint: Path, engine: str, steps: int) -> str:
         from morphofold.bespoke import assembly, model
 
         timed(model.TissueModel, "reduced_for", "binding set: P and K_r rebuilt")
-        timed(assembly.PairScatter, "matrix", "pair pattern in K_r (per evaluation)")
+        # the bespoke engine assembles the whole K through PairScatter when there are pairs: shown,
+        # but not counted as contact (the elastic scatter is most of it)
+        timed(assembly.PairScatter, "matrix", WHOLE_K)
     scene = load_scenario(checkpoint.parents[1] / "scenario.toml")
     solver = {**scene.solver.model_dump(), "engine": engine}
     scene = scene.model_copy(update={"solver": type(scene.solver)(**solver)})
@@ -125,7 +144,7 @@ def contact_share(checkpoint: Path, engine: str, steps: int) -> str:
     t = time.perf_counter()
     reports = [sim.step() for _ in range(steps)]
     wall = time.perf_counter() - t
-    total = sum(spent.values())
+    total = sum(v for k, v in spent.items() if k != WHOLE_K)
     rows = [f"engine {engine}, {steps} steps from t = {meta['time_s'] / 3600:g} h: {wall:.2f} s wall, "
             f"{sum(r.newton_iterations for r in reports)} Newton iterations, last counts {reports[-1].counts}",
             "| contact piece | s | share of the steps |", "|---|---|---|"]
