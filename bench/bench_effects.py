@@ -93,8 +93,6 @@ def speed(before: Path, repeats: int, engine: str) -> str:
 
 
 def contact_share(checkpoint: Path, engine: str, steps: int) -> str:
-    import numpy as np
-
     from morphofold.config import load_scenario
     from morphofold.contact import model as contact_model
     from morphofold.io.checkpoint import load_checkpoint
@@ -155,7 +153,6 @@ def contact_share(checkpoint: Path, engine: str, steps: int) -> str:
     if rebuilds is not None:
         rows.append(f"FEniCSx rebuilds of P, K_r's PtAP pattern and the SNES for a new binding set: "
                     f"{len(rebuilds)}, " + ", ".join(f"{s:.3f} s" for s in rebuilds))
-    del np
     return "\n".join(rows)
 
 
