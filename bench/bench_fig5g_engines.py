@@ -11,9 +11,21 @@ prints the table; ``--table`` prints it from existing output folders. The folds 
 midline), each with its current x (µm) and relative DV position; "how close" is the largest
 difference of the relative positions to the first engine's at the same time, fold by fold.
 
-Measured 2026-12-15 on the 2-core development machine while other helpers' jobs ran (load
-average 7-9: the wall times are upper bounds and only roughly comparable with each other):
-see the table in the report of issue 13 / docs/performance.md.
+Measured 2026-12-15 on the 2-core development machine while other jobs ran (load average
+5-12, the three runs partly at the same time: the wall times are upper bounds and only roughly
+comparable with each other; the bespoke run is main's code at 2d09719, whose bespoke path this
+change leaves as it was):
+
+| engine | status | wall s | Newton its | folds at 64 h (relative DV positions) | at 72 h | at 84 h |
+|---|---|---|---|---|---|---|
+| bespoke | completed 84 h | 850 | 896 | 3: 0.467, 0.679, 0.938 | 3: 0.490, 0.675, 0.938 | 3: 0.450, 0.490, 0.933 |
+| fenicsx | completed 84 h | 2509 | 898 | 3: same (max Δx 1.8e-14 µm) | 3: same (max Δx 2.1e-14 µm) | 3: same (max Δx 2.5e-13 µm) |
+| fenicsx, 2 ranks | completed 84 h | 1824 | 977 | 3: same (max Δx 1.4e-14 µm) | 3: same (max Δx 1.4e-14 µm) | 2: 0.451, 0.933 |
+
+The 2-rank run follows the serial one to round-off until its last step (83.75 -> 84 h), where
+the closing folds made Newton fail 24 times (24 halvings, 389 s; serial: 2): MUMPS' parallel
+factorization rounds differently, and at that step the difference decides which nodes adhere,
+so at 84 h one of the two neighbouring folds at 0.45-0.49 is not detected.
 """
 
 from __future__ import annotations
