@@ -22,10 +22,11 @@ change leaves as it was):
 | fenicsx | completed 84 h | 2509 | 898 | 3: same (max Δx 1.8e-14 µm) | 3: same (max Δx 2.1e-14 µm) | 3: same (max Δx 2.5e-13 µm) |
 | fenicsx, 2 ranks | completed 84 h | 1824 | 977 | 3: same (max Δx 1.4e-14 µm) | 3: same (max Δx 1.4e-14 µm) | 2: 0.451, 0.933 |
 
-The 2-rank run follows the serial one to round-off until its last step (83.75 -> 84 h), where
-the closing folds made Newton fail 24 times (24 halvings, 389 s; serial: 2): MUMPS' parallel
-factorization rounds differently, and at that step the difference decides which nodes adhere,
-so at 84 h one of the two neighbouring folds at 0.45-0.49 is not detected.
+The 2-rank run follows the serial one to round-off until 80 h, where one sub-step needed a
+halving the serial run did not (MUMPS' parallel factorization rounds differently and that
+Newton solve sat at the edge of its 25 iterations); from 81.5 h it holds one node collapse
+fewer (1 against 2), its last step took 24 halvings (389 s; serial: 2) and at 84 h one of the
+two neighbouring folds at 0.45-0.49 is not detected. 64 and 72 h are unaffected.
 """
 
 from __future__ import annotations
