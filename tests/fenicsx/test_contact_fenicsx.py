@@ -15,7 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+# through the compat module: a plain `import dolfinx` makes its libraries RTLD_GLOBAL and
+# breaks pyvista later in the same process (morphofold/fenicsx/dolfinx_compat.py)
+pytest.importorskip("morphofold.fenicsx.dolfinx_compat", reason="the FEniCSx stack is installed by `make test`")
 
 from mpi_contact_scene import binding_scene, packing_scene  # noqa: E402
 

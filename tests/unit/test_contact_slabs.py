@@ -24,7 +24,9 @@ STEPS = 60
 def engine_class(request):
     if request.param == "bespoke":
         return TissueModel
-    pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+    # through the compat module: a plain `import dolfinx` makes its libraries RTLD_GLOBAL and
+    # breaks pyvista later in the same process (morphofold/fenicsx/dolfinx_compat.py)
+    pytest.importorskip("morphofold.fenicsx.dolfinx_compat", reason="the FEniCSx stack is installed by `make test`")
     from morphofold.fenicsx.engine import FenicsxEngine
 
     return FenicsxEngine
