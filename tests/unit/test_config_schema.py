@@ -58,7 +58,8 @@ def test_defaults_are_the_morphogenesis_36h_values(tf_data):
     assert s.time.step_s == 900.0
     assert s.solver.update_tolerance_um == 1e-8
     assert s.analysis.fold_distance_um == 3.0
-    assert s.boundary.symmetry_y_fixed is True and s.boundary.circumference_no_bending is True
+    assert s.boundary.symmetry_y_fixed is True  # a half mesh comes with its symmetry line
+    assert s.boundary.circumference_no_bending is False  # an effect: off unless the scene names it
     assert isinstance(s.mesh, OutlineMesh) and s.mesh.half_domain
     assert s.mesh.layer_names == ("columnar",) and s.mesh.compartment_names == ("tissue",)
 
@@ -238,4 +239,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "c5ea652314b00077bc646121e380321edd64b43537a55d035adb86d05f5406a1"
+EXPECTED_MINIMAL_HASH = "53c0a3eeb8f8b83aa40640f565d10d68166c39a1ee9b5dea6dba0871c61b3d72"

@@ -126,7 +126,7 @@ class SolverSettings(_Model):
         default="bespoke",
         description=(
             "Which engine solves each step: 'bespoke' (JAX kernels, SciPy solvers) or 'fenicsx' "
-            "(UFL forms, PETSc SNES; no contact yet)."
+            "(UFL forms, PETSc SNES)."
         ),
     )
     fenicsx_linear_solver: Literal["auto", "mumps", "mumps_lu", "cholmod", "cg_gamg"] = Field(
