@@ -53,38 +53,57 @@ def _scenario(p: dict, engine: str):
     }, "random scene")
 
 
-def _check(p: dict, engine: str) -> None:
+def _run(p: dict, engine: str):
+    """Run a random scene: (simulation, the StepFailedError or None)."""
     sim = Simulation(_scenario(p, engine))
     try:
         sim.run()
     except StepFailedError as exc:
-        assert sim.scenario.time.start_s <= exc.time_s <= sim.scenario.time.end_s
-        assert f"failed at t = {exc.time_s:.6g} s" in str(exc)
-        assert exc.elements.size == 0 or "elements involved" in str(exc)
-        return
-    assert sim.finished
+        return sim, exc
+    return sim, None
+
+
+def _expected_det_fg(p: dict, sim) -> np.ndarray:
+    """(E,) det Fg = exp((r_x + r_y + r_z) t) of each element's layer (eq. 15: the rotations of
+    R_er and R_gr leave the determinant alone), t the time the state reached."""
+    hours = (sim.state.time_s - sim.scenario.time.start_s) / 3600.0
+    rate_sum = np.array([L["rx"] + L["ry"] + L["rz"] for L in p["layers"]])
+    return np.exp(rate_sum[sim.mesh.element_layer] * hours)
+
+
+def _assert_clean_outcome(p: dict, sim, failure) -> None:
+    """A completed run reaches its end with a valid state whose growth is the analytic one; a
+    failed one names its time within the run and keeps the last good state (also valid)."""
+    if failure is not None:
+        assert sim.scenario.time.start_s <= failure.time_s <= sim.scenario.time.end_s
+        assert f"failed at t = {failure.time_s:.6g} s" in str(failure)
+        assert failure.elements.size == 0 or "elements involved" in str(failure)
+        assert sim.state.time_s <= failure.time_s  # the kept state is the last good one
+    else:
+        assert sim.finished and sim.state.time_s == pytest.approx(sim.scenario.time.end_s)
     assert_healthy(sim.model, sim.state)
+    np.testing.assert_allclose(np.linalg.det(sim.state.growth_gradients), _expected_det_fg(p, sim), rtol=1e-10)
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 @given(scene)
 def test_random_scenes_bespoke(p):
-    _check(p, "bespoke")
+    sim, failure = _run(p, "bespoke")
+    _assert_clean_outcome(p, sim, failure)
 
 
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 @given(scene)
 def test_random_scenes_fenicsx(p):
-    pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
-    _check(p, "fenicsx")
+    sim, failure = _run(p, "fenicsx")
+    _assert_clean_outcome(p, sim, failure)
+    assert type(sim.model).__name__ == "FenicsxEngine"
 
 
 @pytest.mark.parametrize("engine", ["bespoke", "fenicsx"])
 def test_the_failure_branch_a_scene_whose_solver_may_not_converge_fails_cleanly(engine):
     """No scene inside the ranges failed (measured: 8 + 4 here, 20 + 20 in bench/bench_stability.py),
     so the failure branch is checked on one outside them: one Newton iteration allowed, no halving."""
-    if engine == "fenicsx":
-        pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
     p = {"diameter_um": 20.0, "side_um": 5.0, "half": True, "apical_drag": 100.0, "basal_drag": 10.0, "step_s": 1800.0,
          "layers": [{"thickness_um": 4.0, "rows": 2, "youngs_modulus_pa": 100.0, "poisson_ratio": 0.3,
                      "rx": 0.25, "ry": 0.0, "rz": 0.0}]}
