@@ -12,10 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-try:  # DOLFINx through the compat module first: a plain `import dolfinx` (importorskip) makes VTK abort later
-    from morphofold.fenicsx import dolfinx_compat  # noqa: F401
-except ImportError:
-    pytest.skip("the FEniCSx stack is installed by `make test`", allow_module_level=True)
+# DOLFINx through the compat module first: a plain `import dolfinx` makes VTK abort later
+from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402
 
 from typer.testing import CliRunner  # noqa: E402
 

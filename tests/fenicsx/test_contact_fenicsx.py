@@ -17,7 +17,7 @@ import pytest
 
 # through the compat module: a plain `import dolfinx` makes its libraries RTLD_GLOBAL and
 # breaks pyvista later in the same process (morphofold/fenicsx/dolfinx_compat.py)
-pytest.importorskip("morphofold.fenicsx.dolfinx_compat", reason="the FEniCSx stack is installed by `make test`")
+from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402  (DOLFINx through the compat module)
 
 from mpi_contact_scene import binding_scene, packing_scene  # noqa: E402
 

@@ -7,10 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-try:  # DOLFINx through the compat module first: a plain `import dolfinx` (importorskip) makes VTK abort later
-    from morphofold.fenicsx import dolfinx_compat  # noqa: F401
-except ImportError:
-    pytest.skip("the FEniCSx stack is installed by `make test`", allow_module_level=True)
+# DOLFINx through the compat module first: a plain `import dolfinx` makes VTK abort later
+from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402
 
 from slab import SuperLUSolver  # noqa: E402
 

@@ -15,7 +15,7 @@ def engine_class(request):
         from morphofold.bespoke.model import TissueModel
 
         return TissueModel
-    pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+    from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module: it keeps VTK working)
     from morphofold.fenicsx.engine import FenicsxEngine
 
     return FenicsxEngine

@@ -54,7 +54,7 @@ class _StopAt:
 @pytest.fixture(scope="module", params=["bespoke", "fenicsx"])
 def engine(request):
     if request.param == "fenicsx":
-        pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+        from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module: it keeps VTK working)
     return request.param
 
 

@@ -52,7 +52,7 @@ def test_near_incompressible_layers_do_not_blow_up_and_lock_as_measured(engine_c
 
 
 def test_reduced_volumetric_integration_removes_the_locking():
-    pytest.importorskip("dolfinx", reason="the FEniCSx stack is installed by `make test`")
+    from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module: it keeps VTK working)
     from morphofold.fenicsx.engine import FenicsxEngine
 
     def reduced(mesh, **kw):

@@ -26,7 +26,7 @@ def engine_class(request):
         return TissueModel
     # through the compat module: a plain `import dolfinx` makes its libraries RTLD_GLOBAL and
     # breaks pyvista later in the same process (morphofold/fenicsx/dolfinx_compat.py)
-    pytest.importorskip("morphofold.fenicsx.dolfinx_compat", reason="the FEniCSx stack is installed by `make test`")
+    from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402  (DOLFINx through the compat module)
     from morphofold.fenicsx.engine import FenicsxEngine
 
     return FenicsxEngine
