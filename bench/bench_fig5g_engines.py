@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
 import subprocess
 import sys
@@ -59,10 +58,11 @@ def run(engine: str, out_root: Path) -> Path:
     out = out_root / engine
     cli = [sys.executable, "-c", "from morphofold.cli.main import app; app()", "run",
            str(_scene_for(engine, out_root)), "--out", str(out), "--overwrite", "-q"]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    from morphofold.mpi_launch import mpirun_command, mpirun_environment
+
+    env = mpirun_environment()
     if engine == "fenicsx-2":
-        env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-        cli = ["mpirun", "-n", "2", "--oversubscribe", *cli]
+        cli = [*mpirun_command(2), *cli]
     subprocess.run(cli, check=True, env=env)
     return out
 

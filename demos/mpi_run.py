@@ -13,7 +13,6 @@ Pictures in OUT/ranks2/pictures/: tissue_final.png, tissue_NNNNNN.png per frame;
 tissue_at_{0,5,10}.00h.png, indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.
 """
 
-import os
 import shutil
 import subprocess
 import sys
@@ -23,6 +22,7 @@ import numpy as np
 
 from morphofold.demos import DemoResult, demo_options, draw_figure_pictures, midline_fold, print_result, scene_dict
 from morphofold.demos import scenario_with_overrides
+from morphofold.mpi_launch import mpirun_command, mpirun_environment
 
 SMALL = {"time.end_h": 2.0}
 
@@ -42,8 +42,10 @@ def main(argv=None):
     from morphofold.io.vtk import read_vtu
 
     opts = demo_options("mpi_run", __doc__, argv)
-    if shutil.which("mpirun") is None:
-        raise SystemExit("demo mpi_run: mpirun not found (Debian package openmpi-bin, install/debian-packages.txt)")
+    try:
+        mpirun = mpirun_command(2)
+    except RuntimeError as exc:
+        raise SystemExit(f"demo mpi_run: {exc}") from None
     raw, path = scene_dict("mpi_run")
     scenario = scenario_with_overrides(raw, SMALL if opts.small else {}, source=str(path), base_dir=path.parent,
                                        data_dir=opts.data_dir)
@@ -52,12 +54,12 @@ def main(argv=None):
     opts.out.mkdir(parents=True)
     scene = opts.out / "scene.toml"
     scene.write_text(dump_scenario_toml(scenario))
-    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+    env = mpirun_environment()
     cli = [sys.executable, "-m", "morphofold.cli.main", "run", str(scene), "--quiet"]
     if opts.data_dir is not None:
         cli += ["--data-dir", str(opts.data_dir)]
     serial_s = _run([*cli, "--out", str(opts.out / "ranks1")], env, "serial")
-    mpi_s = _run(["mpirun", "-n", "2", "--oversubscribe", *cli, "--out", str(opts.out / "ranks2")], env, "2-rank")
+    mpi_s = _run([*mpirun, *cli, "--out", str(opts.out / "ranks2")], env, "2-rank")
     run = open_run(opts.out / "ranks2")
     x0, _ = run.read(0)
     x1 = read_vtu(opts.out / "ranks1" / "final.vtu")[0]

@@ -54,6 +54,8 @@ from typing import Any
 
 import numpy as np
 
+from morphofold.mpi_launch import mpirun_command, mpirun_environment
+
 __all__ = [
     "Knob", "Ladder", "RunRecord", "StudyResult", "load_ladder", "default_ladder", "run_study",
     "apply_overrides", "richardson_limit", "fitted_order", "TARGETS", "regenerate_docs",
@@ -280,16 +282,6 @@ class _nothing:
         return False
 
 
-def _mpirun() -> list[str]:
-    exe = shutil.which("mpirun") or shutil.which("mpiexec")
-    if exe is None:
-        raise LadderError("mpi_ranks needs mpirun (OpenMPI, installed by `make test`)")
-    extra = ["--oversubscribe"]
-    if hasattr(os, "geteuid") and os.geteuid() == 0:
-        extra.append("--allow-run-as-root")
-    return [exe, *extra]
-
-
 def run_isolated(scene_dict: dict, overrides: dict, quantity: str, *, source: str, base_dir: str,
                  timeout_s: float | None = None) -> dict:
     """``run_one`` in a fresh Python process (its own peak memory; mpirun -n k for mpi_ranks)."""
@@ -301,9 +293,11 @@ def run_isolated(scene_dict: dict, overrides: dict, quantity: str, *, source: st
                                    "source": source, "base_dir": base_dir}), encoding="utf-8")
         cmd = [sys.executable, "-m", "morphofold.study.accuracy", "--run-one", str(job), "--result", str(result)]
         if ranks > 1:
-            cmd = [*_mpirun(), "-n", str(ranks), *cmd]
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[2]), env.get("PYTHONPATH", "")])
+            try:
+                cmd = [*mpirun_command(ranks), *cmd]
+            except RuntimeError as exc:
+                raise LadderError(f"mpi_ranks: {exc}") from None
+        env = mpirun_environment()
         proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout_s)
         if proc.returncode != 0 or not result.is_file():
             tail = " ".join((proc.stderr or proc.stdout).strip().splitlines()[-3:])

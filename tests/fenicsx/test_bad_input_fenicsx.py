@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 # DOLFINx through the compat module first: a plain `import dolfinx` makes VTK abort later
 from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402

@@ -6,17 +6,15 @@ whatever the scene; ECM and actin layers get their own DG0 moduli."""
 
 from __future__ import annotations
 
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 # through the compat module: a plain `import dolfinx` makes its libraries RTLD_GLOBAL and
 # breaks pyvista later in the same process (morphofold/fenicsx/dolfinx_compat.py)
+from morphofold.mpi_launch import mpirun_command, mpirun_environment  # noqa: E402
 from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402  (DOLFINx through the compat module)
 
 from mpi_contact_scene import binding_scene, packing_scene  # noqa: E402
@@ -82,12 +80,10 @@ def test_bindings_give_the_bespoke_positions_and_rebuild_p_only_when_they_change
     assert len(fenicsx.binding_rebuild_s) == 1 and fenicsx.binding_rebuild_s[0] < 5.0
 
 
-@pytest.mark.skipif(shutil.which("mpirun") is None, reason="needs mpirun (Debian's openmpi-bin)")
 def test_two_ranks_pack_and_bind_across_ranks_as_one(tmp_path):
     out = tmp_path / "contact.npz"
-    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-           "PYTHONPATH": os.pathsep.join([str(HERE.parents[1]), os.environ.get("PYTHONPATH", "")])}
-    subprocess.run(["mpirun", "-n", "2", "--oversubscribe", sys.executable, str(HERE / "mpi_contact_scene.py"), str(out)],
+    env = mpirun_environment(python_path=[HERE.parents[1]])
+    subprocess.run([*mpirun_command(2), sys.executable, str(HERE / "mpi_contact_scene.py"), str(out)],
                    check=True, env=env, timeout=300, capture_output=True)
     saved = np.load(out)
     for name, scene in (("packing", packing_scene), ("binding", binding_scene)):

@@ -6,12 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from morphofold.fenicsx import dolfinx_compat as compat  # first: it keeps the interpreter's dlopen flags
+from morphofold.fenicsx import dolfinx_compat as compat  # first: DOLFINx with its libraries kept local
 import dolfinx  # noqa: E402
-
 import ufl  # noqa: E402
 
-from morphofold.fenicsx import dolfinx_compat as compat  # noqa: E402
 from morphofold.mesh import build_outline_mesh  # noqa: E402
 from morphofold.mesh.prism_mesh import reference_jacobian_determinants  # noqa: E402
 from morphofold.physics.prism import GAUSS_WEIGHTS  # noqa: E402

@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
+from morphofold.mpi_launch import mpirun_command, mpirun_environment  # noqa: E402
 from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module: it keeps VTK working)
 
 from mpi_scene import run_scene  # noqa: E402
@@ -19,12 +17,10 @@ from mpi_scene import run_scene  # noqa: E402
 HERE = Path(__file__).resolve().parent
 
 
-@pytest.mark.skipif(shutil.which("mpirun") is None, reason="needs mpirun (Debian's openmpi-bin)")
 def test_two_ranks_give_the_serial_positions(tmp_path):
     out = tmp_path / "positions.npz"
-    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-           "PYTHONPATH": os.pathsep.join([str(HERE.parents[1]), os.environ.get("PYTHONPATH", "")])}
-    subprocess.run(["mpirun", "-n", "2", "--oversubscribe", sys.executable, str(HERE / "mpi_scene.py"), str(out)],
+    env = mpirun_environment(python_path=[HERE.parents[1]])
+    subprocess.run([*mpirun_command(2), sys.executable, str(HERE / "mpi_scene.py"), str(out)],
                    check=True, env=env, timeout=300, capture_output=True)
     saved = np.load(out)
     parallel = saved["positions_um"]
@@ -35,7 +31,6 @@ def test_two_ranks_give_the_serial_positions(tmp_path):
     assert np.abs(parallel - serial).max() <= 1e-10 * displacement
 
 
-@pytest.mark.skipif(shutil.which("mpirun") is None, reason="needs mpirun (Debian's openmpi-bin)")
 def test_mpirun_morphofold_run_writes_the_serial_outputs_once(tmp_path):
     """`mpirun -n 2 morphofold run`: rank 0 writes --out (the others a scratch folder), and the
     final state equals a serial run's."""
@@ -46,10 +41,9 @@ def test_mpirun_morphofold_run_writes_the_serial_outputs_once(tmp_path):
     scene = tmp_path / "tiny.toml"
     scene.write_text(tiny_scenario_toml(end_s=1800.0, interval_s=1800.0, checkpoint_every=0)
                      + '\n[solver]\nengine = "fenicsx"\n')  # no contact: not named
-    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-           "PYTHONPATH": os.pathsep.join([str(HERE.parents[1]), os.environ.get("PYTHONPATH", "")])}
+    env = mpirun_environment(python_path=[HERE.parents[1]])
     cli = [sys.executable, "-c", "from morphofold.cli.main import app; app()", "run", str(scene), "-q"]
-    subprocess.run(["mpirun", "-n", "2", "--oversubscribe", *cli, "--out", str(tmp_path / "mpi")],
+    subprocess.run([*mpirun_command(2), *cli, "--out", str(tmp_path / "mpi")],
                    check=True, env=env, timeout=300, capture_output=True)
     subprocess.run([*cli, "--out", str(tmp_path / "serial")], check=True, env=env, timeout=300, capture_output=True)
     parallel, serial = (read_vtu(tmp_path / name / "final.vtu")[0] for name in ("mpi", "serial"))
@@ -66,7 +60,6 @@ def _tiny_fenicsx_scene(tmp_path: Path, steps: int) -> Path:
     return scene
 
 
-@pytest.mark.skipif(shutil.which("mpirun") is None, reason="needs mpirun (Debian's openmpi-bin)")
 def test_checkpoints_resume_on_another_rank_count(tmp_path):
     """Interrupted after step 2 on 2 ranks, resumed on 1 (and the other way round): the final
     positions equal an uninterrupted serial run's (relative 1e-10 of the displacement), and the
@@ -74,9 +67,8 @@ def test_checkpoints_resume_on_another_rank_count(tmp_path):
     from morphofold.io.vtk import read_vtu
 
     scene = _tiny_fenicsx_scene(tmp_path, steps=4)
-    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-           "PYTHONPATH": os.pathsep.join([str(HERE.parents[1]), os.environ.get("PYTHONPATH", "")])}
-    mpi = ["mpirun", "-n", "2", "--oversubscribe"]
+    env = mpirun_environment(python_path=[HERE.parents[1]])
+    mpi = mpirun_command(2)
     cli = [sys.executable, "-c", "from morphofold.cli.main import app; app()"]
     interrupt = [sys.executable, str(HERE / "interrupted_run.py"), str(scene)]
 

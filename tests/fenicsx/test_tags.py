@@ -6,10 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from morphofold.fenicsx import dolfinx_compat as compat  # first: it keeps the interpreter's dlopen flags
-import dolfinx  # noqa: E402
-
-from morphofold.fenicsx import dolfinx_compat as compat  # noqa: E402
+from morphofold.fenicsx import dolfinx_compat as compat  # DOLFINx through the compat module (keeps VTK working)
 from morphofold.fenicsx.tags import FacetMarker, tagged_prism_mesh  # noqa: E402
 from morphofold.mesh import NodeSurface, build_outline_mesh, read_tissuefolding_mesh  # noqa: E402
 
@@ -133,21 +130,16 @@ def _two_rank_check() -> None:
 
 
 def test_tags_on_two_ranks():
-    import os
-    import shutil
     import subprocess
     import sys
     from pathlib import Path
 
-    mpirun = shutil.which("mpirun")
-    assert mpirun, "mpirun not found (Debian package openmpi-bin, installed with python3-dolfinx)"
-    env = dict(os.environ)
-    if hasattr(os, "geteuid") and os.geteuid() == 0:  # containers run as root
-        env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    from morphofold.mpi_launch import mpirun_command, mpirun_environment
+
     root = Path(__file__).resolve().parents[2]
-    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")])
+    env = mpirun_environment()
     result = subprocess.run(
-        [mpirun, "-n", "2", "--oversubscribe", sys.executable, __file__],
+        [*mpirun_command(2), sys.executable, __file__],
         capture_output=True, text=True, timeout=300, env=env, cwd=root,
     )
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
