@@ -43,6 +43,7 @@ import pytest
 
 from slab import SuperLUSolver, slab_mesh
 
+from morphofold.study.quantities import circle_curvature, timoshenko_curvature  # the study measures the same way
 from morphofold.growth import UniformGrowth
 from morphofold.bespoke.model import TissueModel
 from morphofold.state import TissueState
@@ -55,10 +56,6 @@ E_TOP, E_BOTTOM = 200.0, 100.0  # n = E1/E2 = 2
 LENGTH = 10.0  # L = 10 h
 EPS = 1e-3  # growth strain of the top layer along x
 
-
-def timoshenko_curvature(eps: float, h: float, m: float, n: float) -> float:
-    """Timoshenko's bimetal curvature (1/µm); m = t1/t2, n = E1/E2 for the same layer 1."""
-    return 6.0 * eps * (1.0 + m) ** 2 / (h * (3.0 * (1.0 + m) ** 2 + (1.0 + m * n) * (m**2 + 1.0 / (m * n))))
 
 
 def locking_error_estimate(dx: float, t_top: float, t_bottom: float, e_top: float, e_bottom: float) -> float:
@@ -85,17 +82,6 @@ class BilayerResult:
     newton_iterations: int
     max_uy: float  # largest |u_y| (µm); 0 in the exact nu = 0 solution
 
-
-def _fit_circle_curvature(xz: np.ndarray) -> float:
-    """Algebraic (Kasa) circle fit, returns 1/R; points centred and scaled for conditioning."""
-    c = xz.mean(axis=0)
-    s = np.abs(xz - c).max()
-    p = (xz - c) / s
-    A = np.column_stack([p[:, 0], p[:, 1], np.ones(len(p))])
-    b = -(p**2).sum(axis=1)
-    (D, E, F), *_ = np.linalg.lstsq(A, b, rcond=None)
-    r = np.sqrt(D**2 / 4.0 + E**2 / 4.0 - F) * s
-    return 1.0 / r
 
 
 def solve_bilayer(
@@ -160,7 +146,7 @@ def solve_bilayer(
     kappa_rot = float(np.polyfit(xs[keep], theta[keep], 1)[0])
     # circle through the deformed interface nodes (y = 0) away from the free end
     sel = face & np.isclose(P[:, 2], t_bottom) & (P[:, 0] <= length - free_end_exclusion * h)
-    kappa_circ = _fit_circle_curvature(x[sel][:, [0, 2]])
+    kappa_circ = circle_curvature(x[sel][:, [0, 2]])
     return BilayerResult(
         rows_per_h=rows_per_h, nx=nx, nz=nz_bottom + nz_top, dx=length / nx, dz=dz,
         num_elements=mesh.num_elements, kappa_rotation=kappa_rot, kappa_circle=float(kappa_circ),
