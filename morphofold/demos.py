@@ -155,11 +155,11 @@ def scene_dict(name: str, folder: Path | None = None) -> tuple[dict[str, Any], P
 def with_overrides(raw: dict[str, Any], overrides: Mapping[str, Any], source: str) -> dict[str, Any]:
     """A copy of ``raw`` with dotted keys set (``"time.end_h"``, ``"materials.1.youngs_modulus_pa"``),
     with the sweeps' rules: an ``_h`` key replaces the base's ``_s`` key and vice versa."""
-    from morphofold.sweep.spec import _assign, normalize_key  # the one implementation of dotted keys
+    from morphofold.sweep.spec import assign_dotted  # the one implementation of dotted keys
 
     out = copy.deepcopy(raw)
     for key, value in overrides.items():
-        _assign(out, normalize_key(key), value, source, key)
+        assign_dotted(out, key, value, source)
     return out
 
 

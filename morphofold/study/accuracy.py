@@ -175,26 +175,17 @@ def default_ladder(scene: str | os.PathLike[str]) -> Ladder:
                   source="<default ladder>")
 
 
-def apply_overrides(scene: dict, overrides: dict) -> dict:
+def apply_overrides(scene: dict, overrides: dict, source: str = "ladder") -> dict:
     """A copy of the scene dict with dotted keys set (``mesh.layers.1.rows``; a ``*_s`` key
-    replaces its ``*_h`` sibling and the other way round). Special keys (mpi_ranks,
-    quadrature_degree) are left out."""
+    replaces its ``*_h`` sibling and the other way round: the sweeps' rules,
+    ``morphofold.sweep.spec.assign_dotted``). Special keys (mpi_ranks, quadrature_degree) are
+    left out."""
+    from morphofold.sweep.spec import assign_dotted
+
     out = copy.deepcopy(scene)
     for dotted, value in overrides.items():
-        if dotted in ("mpi_ranks", "quadrature_degree"):
-            continue
-        parts = dotted.split(".")
-        node = out
-        for p in parts[:-1]:
-            node = node[int(p)] if isinstance(node, list) else node.setdefault(p, {})
-        last = parts[-1]
-        if isinstance(node, list):
-            node[int(last)] = value
-            continue
-        for a, b in (("_s", "_h"), ("_h", "_s")):
-            if last.endswith(a):
-                node.pop(last[: -len(a)] + b, None)
-        node[last] = value
+        if dotted not in ("mpi_ranks", "quadrature_degree"):
+            assign_dotted(out, dotted, value, source)
     return out
 
 

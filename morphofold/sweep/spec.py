@@ -47,7 +47,8 @@ from morphofold.config.loader import scenario_from_dict
 from morphofold.config.schema import Scenario, format_value
 from morphofold.config.toml_io import read_toml_file, toml_error_message
 
-__all__ = ["SweepError", "SweepCase", "SweepSpec", "load_sweep", "sweep_from_dict", "case_id", "normalize_key"]
+__all__ = [
+    "assign_dotted", "SweepError", "SweepCase", "SweepSpec", "load_sweep", "sweep_from_dict", "case_id", "normalize_key"]
 
 #: Hex digits of the parameter hash in a case id.
 ID_HASH_DIGITS = 8
@@ -333,6 +334,19 @@ def _assignments(raw: dict[str, Any], source: str) -> tuple[str, str, list[tuple
 
 
 _TIME_SUFFIX = re.compile(r"^(.*)_(s|h)$")
+
+
+def assign_dotted(raw: dict[str, Any], key: str, value: Any, source: str) -> None:
+    """Set a dotted key (``"growth.0.rates_per_h"``) in a raw scenario dict in place, with the
+    sweeps' rules: tables are created on the way, an array index must exist, and a time in
+    hours (``_h``) replaces the base's seconds (``_s``) and vice versa. SweepError (one line,
+    naming ``source`` and the key) when the key does not fit the scenario. The one implementation
+    of dotted keys: sweeps, demos' small settings and the accuracy study's ladders use it."""
+    try:
+        parts = normalize_key(key)
+    except ValueError as exc:
+        raise SweepError(source, str(exc), key=key) from None
+    _assign(raw, parts, value, source, key)
 
 
 def _assign(resolved: dict[str, Any], parts: list[str | int], value: Any, source: str, where: str) -> None:
