@@ -1,6 +1,8 @@
-"""TissueFolding's own outputs (reference cases A and B of data/tissuefolding/reference/README.md)
+"""TissueFolding's own outputs (reference cases of data/tissuefolding/reference/README.md)
 reproduced by the FEniCSx engine, from the cases' modelinputs: A and B to 1e-8 of the shape change,
-C to 1.8 % (as the bespoke engine: the same growth rules, [tissuefolding_compat])."""
+C to 1.8 % (as the bespoke engine: the same growth rules, [tissuefolding_compat]); D, the full
+example with contact, at every step: 0.54 % with TissueFolding's per-element growth rates, 11.2 %
+as imported (case C's open grid-map rule), as on the bespoke engine."""
 
 from __future__ import annotations
 
@@ -9,6 +11,8 @@ import pytest
 
 from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module)
 
+from morphofold.analysis.tissuefolding_cases import impose_growth_rates, reference_growth_rates, run_reference_case  # noqa: E402
+from morphofold.analysis.tissuefolding_compare import compare_positions, read_reference_positions  # noqa: E402
 from morphofold.config import scenario_from_dict  # noqa: E402
 from morphofold.io.tissuefolding_modelinput import convert_modelinput  # noqa: E402
 from morphofold.simulation.simulation import Simulation  # noqa: E402
@@ -44,3 +48,32 @@ def test_reference_case_on_the_fenicsx_engine(tf_data, data_dir, case, measured)
     if case != "caseC_wing04_grid":  # C: 18 elements in cells with a near-isotropic corner (docs/verification.md)
         assert error <= 0.01 * shape_change  # the issue's target
     assert error <= 1.4 * measured * shape_change  # and what was measured (both engines alike)
+
+
+@pytest.mark.parametrize("rates_from, worst_measured", [("caseC_wing04_grid", 5.4e-3), (None, 0.112)])
+def test_case_d_on_the_fenicsx_engine_at_every_step(tf_data, data_dir, rates_from, worst_measured):
+    """Case D (41 steps: ECM with remodelling, actin, adhesion, node collapse, circumference
+    binding) on the FEniCSx engine, contact included. With TissueFolding's own growth rates of
+    every element (case C's Fg: the same map, mesh and pinning) within the issue's 1 % at every
+    step; as imported, what the bespoke engine reaches too (the grid map's corner rule of case C
+    is still open there)."""
+    folder = tf_data / "reference" / "caseD_morphogenesis_full_04"
+    rates = None if rates_from is None else reference_growth_rates(tf_data / "reference" / rates_from)
+    engines = []
+
+    def on_fenicsx(d):
+        d["solver"] = {**d.get("solver", {}), "engine": "fenicsx"}
+
+    def prepare(sim):
+        engines.append(type(sim.model).__name__)
+        if rates is not None:
+            impose_growth_rates(sim, rates)
+
+    times, positions = run_reference_case(folder, edit=on_fenicsx, prepare=prepare, data_dir=data_dir)
+    assert engines == ["FenicsxEngine"]
+    cmp = compare_positions(times, positions, read_reference_positions(folder))
+    assert len(cmp.rows) == 42 and cmp.rows[1].max_error_um < 1e-12  # step 1: no growth yet
+    ratios = np.array([r.ratio(cmp.floor_um) for r in cmp.rows[1:]])
+    if rates is not None:
+        assert ratios.max() < 0.01  # the issue's target
+    assert ratios.max() < 1.2 * worst_measured

@@ -231,9 +231,10 @@ def test_importer_maps_the_mechanics_of_morphogenesis_36h(tf_data):
         {"placements": ["basal"], "youngs_modulus_pa": 25.0, "poisson_ratio": 0.29},
         {"placements": ["apical"], "youngs_modulus_pa": 100.0, "poisson_ratio": 0.29},
     ]
-    # no AddLateralECM: TissueFolding marks no element lateral ECM
-    assert d["ecm"] == {"youngs_modulus_pa": 1600.0, "remodelling_half_life_s": 8 * 3600.0, "lateral": False, "poisson_ratio": 0.29}
-    assert d["actin"] == {}
+    # no AddLateralECM: TissueFolding marks no element lateral ECM; its ECM has Poisson ratio 0 and
+    # its actin row the mid-layer modulus with PoissonsRatio (case D, docs/verification.md)
+    assert d["ecm"] == {"youngs_modulus_pa": 1600.0, "remodelling_half_life_s": 8 * 3600.0, "lateral": False, "poisson_ratio": 0.0}
+    assert d["actin"] == {"youngs_modulus_pa": 25.0, "poisson_ratio": 0.29}
     assert "stiffness" not in d  # Noise 0
     joined = "\n".join(warnings)
     assert "ExplicitECMOptions" not in joined and "ExplicitActinOptions" not in joined
@@ -242,6 +243,19 @@ def test_importer_maps_the_mechanics_of_morphogenesis_36h(tf_data):
     assert d2["ecm"]["youngs_modulus_pa"] == 400.0 and d2["ecm"]["remodelling_half_life_s"] == 3600.0
     assert "actin" not in d2
     assert "LateralECMThickness(microns) = 0.2" in "\n".join(w2)
+
+
+def test_importer_warns_where_the_actin_modulus_rule_is_not_known(tf_data, tmp_path):
+    """Case D fixes TissueFolding's actin modulus at 25 Pa = YoungsModulusMid = -Basal = -Apical/4;
+    with other moduli the importer still takes the mid one, and says that it may be wrong."""
+    text = (tf_data / "modelinputs" / "morphogenesis_36h.modelinput").read_text()
+    line = next(ln for ln in text.splitlines() if "YoungsModulusApical" in ln)
+    f = tmp_path / "stiff_apical.modelinput"
+    f.write_text(text.replace(line, line.replace("YoungsModulusApical: 100.0", "YoungsModulusApical: 200.0")))
+    d, warnings = convert_modelinput(f, mesh_file=MESH_08)
+    assert d["actin"] == {"youngs_modulus_pa": 25.0, "poisson_ratio": 0.29}
+    approx = next(w for w in warnings if "only approximated" in w)
+    assert "ThereIsExplicitActin = 1" in approx and "(25, 25, 50 Pa)" in approx
 
 
 def test_importer_maps_youngs_modulus_noise(tf_data, tmp_path):

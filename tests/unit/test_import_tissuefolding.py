@@ -195,7 +195,10 @@ def test_morphogenesis_36h_warning_lists_the_unmapped_options(modelinputs):
     assert any("AddLateralECM absent: ecm.lateral = false" in x for x in warnings)
     # What is mapped but not reproduced exactly says so.
     approx = next(x for x in warnings if "only approximated" in x)
-    assert "ThereIsExplicitActin = 1" in approx and "GridGrowthsInterpolationType = 1" in approx
+    assert "GridGrowthsInterpolationType = 1" in approx
+    # The actin row's modulus (YoungsModulusMid) is TissueFolding's here: Mid = Basal = Apical / 4
+    # = 25 Pa, the value case D fixes, so it is not listed as approximated.
+    assert "ThereIsExplicitActin" not in approx
     assert "GridGrowthsInterpolationType" not in w and "PinningUpdateTimes" not in w
     # Explicit ECM and actin are mapped: [ecm], [actin].
     assert "ThereIsExplicitECM" not in w and "ECMColumnarYoungsModulus" not in w and "ThereIsExplicitActin" not in w

@@ -12,7 +12,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from morphofold.analysis.tissuefolding_cases import import_reference_case, run_reference_case
+from morphofold.analysis.tissuefolding_cases import (
+    impose_growth_rates,
+    import_reference_case,
+    reference_growth_rates,
+    run_reference_case,
+)
 from morphofold.analysis.tissuefolding_compare import compare_positions, read_reference_positions
 from morphofold.config.loader import scenario_from_dict
 from morphofold.growth.gridmap import ANISOTROPY_THRESHOLD
@@ -101,13 +106,72 @@ def test_case_c_grid_map(reference_dir):
     assert max(ratios) < 0.025 and ratios[-1] < 0.02
 
 
-def test_case_d_full_morphogenesis_example(reference_dir):
-    """What is reached, not the target: step 1 (no growth: the first window opens at 10 s, after
-    the step's start) agrees to round-off; from the first growth step on the error is 46-78 % of
-    TissueFolding's shape change (explicit actin layer not reproduced, docs/verification.md)."""
-    times, cmp = _compare(reference_dir / "caseD_morphogenesis_full_04")
+CASE_D = "caseD_morphogenesis_full_04"
+
+
+@pytest.fixture(scope="module")
+def case_c_growth_rates(reference_dir):
+    """TissueFolding's own growth of every element in case C: the same map (Growth48-64hr), mesh,
+    pinning and interpolation as case D's first growth function, which is the only one active in
+    D's 41 steps (the next opens at 57600 s; D ends at 36900 s)."""
+    return reference_growth_rates(reference_dir / "caseC_wing04_grid")
+
+
+def _compare_d(reference_dir, *, rates=None, edit=None, steps=None):
+    case = reference_dir / CASE_D
+    prepare = None if rates is None else (lambda sim: impose_growth_rates(sim, rates))
+    times, positions = run_reference_case(case, steps=steps, edit=edit, prepare=prepare)
+    return times, positions, compare_positions(times, positions, read_reference_positions(case))
+
+
+def test_case_d_first_growth_step_fixes_the_layer_materials(reference_dir, case_c_growth_rates):
+    """Step 2 (the first growth step: contact and remodelling act only on a deformed tissue) with
+    TissueFolding's growth rates: the importer's layer materials (ECM Poisson ratio 0, actin row
+    at YoungsModulusMid = 25 Pa) reproduce it to round-off; the specification-like materials
+    (ECM with PoissonsRatio 0.29, actin with YoungsModulusApical 100 Pa) do not."""
+    ref = read_reference_positions(reference_dir / CASE_D)
+    # TissueFolding's ECM row (the basal row, 6.25 um) keeps its thickness while stretched in plane
+    z0 = ref.positions_um[0, :, 2]
+    basal, mid = (np.flatnonzero(np.isclose(z0, z)) for z in (0.0, 6.25))
+    order = [mid[np.argmin(np.linalg.norm(ref.positions_um[0, mid, :2] - ref.positions_um[0, i, :2], axis=1))] for i in basal]
+    def ecm_thickening(p):
+        return (p[order, 2] - p[basal, 2]).mean() - 6.25
+    assert abs(ecm_thickening(ref.positions_um[2])) < 1e-6
+    _, positions, cmp = _compare_d(reference_dir, rates=case_c_growth_rates, steps=2)
+    assert cmp.rows[2].shape_change_um == pytest.approx(0.0325, abs=1e-4)
+    assert cmp.rows[2].ratio(cmp.floor_um) < 1e-9  # measured 3.5e-12
+    assert abs(ecm_thickening(positions[2])) < 1e-6
+    def ecm_nu(d):
+        d["ecm"]["poisson_ratio"] = d["materials"][0]["poisson_ratio"]
+    def actin_apical(d):
+        d["actin"]["youngs_modulus_pa"] = d["materials"][2]["youngs_modulus_pa"]
+    for edit, measured in ((ecm_nu, 0.0529), (actin_apical, 0.632)):
+        _, positions, cmp = _compare_d(reference_dir, rates=case_c_growth_rates, edit=edit, steps=2)
+        assert cmp.rows[2].ratio(cmp.floor_um) == pytest.approx(measured, rel=0.02)
+
+
+def test_case_d_with_tissuefoldings_growth_rates_within_one_percent(reference_dir, case_c_growth_rates):
+    """All 41 steps of the full example (ECM with remodelling, actin, adhesion, collapse,
+    circumference binding) with TissueFolding's per-element growth rates (case C's Fg): within
+    the issue's 1 % at every step (measured at most 0.54 %, growing from 8.7e-5 at step 3).
+    Remodelling matters (off: 10 %); contact does not act in these 10 h."""
+    times, _, cmp = _compare_d(reference_dir, rates=case_c_growth_rates)
     assert len(times) == 42 and cmp.rows[-1].step == 41  # 36000 s at 900 s: 41 steps
     assert cmp.rows[1].max_error_um < 1e-12 and cmp.rows[1].shape_change_um < 1e-12
+    ratios = np.array([r.ratio(cmp.floor_um) for r in cmp.rows[1:]])
+    assert ratios.max() < 0.01  # the issue's target
+    assert ratios.max() < 0.0065  # what was measured (0.0054)
+    assert cmp.rows[-1].shape_change_um == pytest.approx(2.0, abs=0.05)
+
+
+def test_case_d_as_imported(reference_dir):
+    """The modelinput as a user imports it: the mechanics are TissueFolding's, but the grid map
+    grows 9 of the 102 actin elements (cells with a near-isotropic corner, case C's open rule)
+    with other orientations, so the error is 5.5 % at the first growth step and at most 11.2 %:
+    NOT within the issue's 1 % until case C's corner rule is found (docs/verification.md)."""
+    times, _, cmp = _compare_d(reference_dir)
+    assert len(times) == 42
+    assert cmp.rows[1].max_error_um < 1e-12  # step 1: no growth (the first window opens at 10 s)
     ratios = np.array([r.ratio(cmp.floor_um) for r in cmp.rows[2:]])
-    assert ratios.max() < 0.8
-    assert cmp.rows[-1].max_error_um < 1.6  # 2.1 um before the importer's TissueFolding rules
+    assert ratios[0] < 0.06  # measured 0.0547
+    assert ratios.max() < 0.12  # measured 0.112 (78 % before the layer materials were found)

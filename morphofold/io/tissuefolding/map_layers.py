@@ -13,7 +13,9 @@ __all__ = ["LayersAndContactMapping"]
 class LayersAndContactMapping(ConverterBase):
     def map_ecm_and_actin(self) -> None:
         """ExplicitECMOptions -> [ecm], ExplicitActinOptions -> [actin] (layers by element
-        placement, as ThereIsExplicitECM / ThereIsExplicitActin select them)."""
+        placement, as ThereIsExplicitECM / ThereIsExplicitActin select them), with TissueFolding's
+        materials of the two layers: the ECM's Poisson ratio 0, the actin's modulus
+        YoungsModulusMid (:meth:`_actin_material`)."""
         s = self.section("ExplicitECMOptions")
         on = self.take(s.get("ThereIsExplicitECM")) if s else None
         if on is not None and on.bool():
@@ -36,7 +38,11 @@ class LayersAndContactMapping(ConverterBase):
                 )
             if self.section("PeripodialMembraneParameters") is None or not self._peripodial_on():
                 self.take(s.get("ECMPeripodialYoungsModulus"))  # no peripodial membrane: no effect
-            ecm["poisson_ratio"] = self.scenario.get("materials", [{}])[0].get("poisson_ratio", 0.29)
+            # TissueFolding's explicit ECM has Poisson ratio 0, whatever PoissonsRatio says: in case D
+            # its ECM row keeps its thickness (mean change 0 to 1e-6 um while it is stretched in
+            # plane), and nu = 0 with the actin rule below makes the first growth step exact
+            # (docs/verification.md, rules table).
+            ecm["poisson_ratio"] = 0.0
             self.scenario["ecm"] = ecm
         elif on is not None:
             for e in s.entries:  # options of an ECM that is off
@@ -44,12 +50,30 @@ class LayersAndContactMapping(ConverterBase):
         a = self.section("ExplicitActinOptions")
         actin = self.take(a.get("ThereIsExplicitActin")) if a else None
         if actin is not None and actin.bool():
-            self.scenario["actin"] = {}
+            self.scenario["actin"] = self._actin_material(actin.line)
+
+    def _actin_material(self, line: int) -> dict[str, Any]:
+        """[actin]: TissueFolding's explicit actin row does not take YoungsModulusApical.
+
+        In case D (apical 100, basal 25, mid 25 Pa) its actin row behaves as a 25 Pa layer with
+        the tissue's PoissonsRatio: with the ECM's nu = 0 the first growth step then agrees to
+        3e-12 of the shape change (100 Pa: 46 %, docs/verification.md). 25 Pa is YoungsModulusMid,
+        YoungsModulusBasal and YoungsModulusApical / 4 alike there; the modulus is taken from
+        YoungsModulusMid (the cell body's) and the import warns where the three differ.
+        """
+        by_placement = {tuple(m.get("placements", ())): m for m in self.scenario.get("materials", [])}
+        mid = by_placement.get((), {"youngs_modulus_pa": 25.0, "poisson_ratio": 0.29})
+        basal = by_placement.get(("basal",), mid)["youngs_modulus_pa"]
+        apical = by_placement.get(("apical",), {"youngs_modulus_pa": 100.0})["youngs_modulus_pa"]
+        e_mid = mid["youngs_modulus_pa"]
+        if not (e_mid == basal == apical / 4.0):
             self.approximated.append(
-                f"ThereIsExplicitActin = 1 (line {actin.line}): the actin row is the apical element row with "
-                "the apical modulus and no z growth; TissueFolding's actin layer behaves otherwise in a way not "
-                "yet found (case D: 46 % of the shape change after the first growth step)"
+                f"ThereIsExplicitActin = 1 (line {line}): the actin row's modulus is taken as YoungsModulusMid "
+                f"({e_mid:g} Pa); TissueFolding's case D fixes it at 25 Pa, where YoungsModulusMid, -Basal and "
+                f"-Apical/4 coincide; here they differ ({e_mid:g}, {basal:g}, {apical / 4.0:g} Pa), so which one "
+                "TissueFolding uses is not known"
             )
+        return {"youngs_modulus_pa": e_mid, "poisson_ratio": mid["poisson_ratio"]}
 
     def _peripodial_on(self) -> bool:
         p = self.section("PeripodialMembraneParameters")
