@@ -92,7 +92,8 @@ class ActinSettings(_Model):
 
     The section switches it on: the apical-most element row (outside the ECM) becomes layer
     'apical_actin'. Without ``youngs_modulus_pa`` it keeps what the material rules give its
-    apical elements (TissueFolding's YoungsModulusApical).
+    apical elements. (An imported TissueFolding modelinput sets it: TissueFolding's actin row
+    has the mid-layer modulus, not YoungsModulusApical; docs/verification.md, case D.)
     """
 
     enabled: bool = Field(
