@@ -74,6 +74,7 @@ class GridGrowth:
     volume_field: np.ndarray | None = None  # (gx, gy) normalised cell volume, see normalised_volume_field
     name: str = "grid"
     corner_quarter_turns: bool = False  # TissueFolding's ±45° corner rule (gridmap.quarter_turn_corners)
+    isotropic_corners: str = "dropped"  # gridmap.ISOTROPIC_CORNER_RULES (TissueFolding: "zero_angle_in_sum")
 
     def __post_init__(self) -> None:
         if self.interpolation not in ("linear", "step"):
@@ -93,7 +94,8 @@ class GridGrowth:
     def rates_and_angles(self, rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rates (E, 3) in 1/h and angles (E,) in degrees at relative positions, options applied."""
         rates, angles = interpolate_growth_map(self.growth_map, rel, method=self.interpolation,
-                                               corner_quarter_turns=self.corner_quarter_turns)
+                                               corner_quarter_turns=self.corner_quarter_turns,
+                                               isotropic_corners=self.isotropic_corners)
         if self.isotropic:
             planar = 0.5 * (rates[:, 0] + rates[:, 1])
             rates = np.column_stack([planar, planar, rates[:, 2]])

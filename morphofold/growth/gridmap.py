@@ -31,6 +31,7 @@ __all__ = [
     "interpolate_growth_map",
     "quarter_turn_corners",
     "ANISOTROPY_THRESHOLD",
+    "ISOTROPIC_CORNER_RULES",
     "interpolate_scalar_grid",
     "read_scalar_map",
     "write_scalar_map",
@@ -39,6 +40,15 @@ __all__ = [
 #: Corners whose planar aspect ratio max(rx, ry)/min(rx, ry) is below this carry no orientation
 #: (README, "growth_maps/"): their weight is dropped from the angle average.
 ANISOTROPY_THRESHOLD = 1.1
+
+#: How near-isotropic corners (aspect < ANISOTROPY_THRESHOLD) enter a cell's orientation:
+#: "dropped" (README: their weight is dropped from the angle mean, they are not turned);
+#: "zero_angle_in_sum" (TissueFolding, found from its outputs of case C, docs/verification.md):
+#: they have angle 0, all angles are taken in [0, 180), corners after the reference corner are
+#: quarter-turned as oriented ones are (rates swapped), corners before it are left alone, and the
+#: turned angle (0, 90 or 180) of an isotropic corner is in the weighted sum while its weight is
+#: not in the normalising sum. Only with the quarter-turn rule.
+ISOTROPIC_CORNER_RULES = ("dropped", "zero_angle_in_sum")
 
 
 class GrowthMapError(ValueError):
@@ -156,7 +166,16 @@ def _corners(shape: tuple[int, int], rel: np.ndarray):
     return i0, u - i0
 
 
-def quarter_turn_corners(corner_rates: np.ndarray, corner_angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _oriented(corner_rates: np.ndarray) -> np.ndarray:
+    """(E, 4) corners whose planar aspect ratio max/min(|rx|, |ry|) is >= ANISOTROPY_THRESHOLD."""
+    big = np.maximum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))
+    small = np.minimum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))
+    return (big >= ANISOTROPY_THRESHOLD * small) & (big > 0.0)
+
+
+def quarter_turn_corners(
+    corner_rates: np.ndarray, corner_angles: np.ndarray, *, isotropic_corners: str = "dropped"
+) -> tuple[np.ndarray, np.ndarray]:
     """TissueFolding's rule for the four corners of a grid cell: each corner's angle is turned by
     multiples of 90° until it lies within ±45° of the reference corner's, its x and y rates
     swapped once per odd number of quarter turns (growth along θ+90° with rates (r_y, r_x) is the
@@ -164,17 +183,27 @@ def quarter_turn_corners(corner_rates: np.ndarray, corner_angles: np.ndarray) ->
     (i, j), (i+1, j), (i, j+1), (i+1, j+1) -> the same, turned.
 
     The reference is the first corner in that order whose aspect ratio is at least
-    ANISOTROPY_THRESHOLD (the first one if none is): with it TissueFolding's growth tensors of
-    case C (reference data) are reproduced to round-off in cells of four oriented corners; a
-    near-isotropic corner carries no orientation to refer to and is not turned. Cells with a
-    near-isotropic corner still differ in a way not yet found (docs/verification.md).""" 
-    big = np.maximum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))  # (E, 4)
-    small = np.minimum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))
-    oriented = (big >= ANISOTROPY_THRESHOLD * small) & (big > 0.0)  # (E, 4)
+    ANISOTROPY_THRESHOLD (the first one if none is). ``isotropic_corners`` (ISOTROPIC_CORNER_RULES)
+    says what happens to the others: "dropped", they are left as they are; "zero_angle_in_sum"
+    (TissueFolding), their angle becomes 0, every angle is taken in [0, 180), and every corner
+    after the reference, isotropic or not, is turned, the ones before it are not. With either
+    rule TissueFolding's growth tensors of cells with four oriented corners are reproduced; only
+    "zero_angle_in_sum" reproduces those of cells with a near-isotropic corner (case C, all 204
+    elements to its float storage, docs/verification.md)."""
+    if isotropic_corners not in ISOTROPIC_CORNER_RULES:
+        raise ValueError(f"isotropic_corners must be one of {ISOTROPIC_CORNER_RULES}, got {isotropic_corners!r}")
+    oriented = _oriented(corner_rates)  # (E, 4)
     first = np.argmax(oriented, axis=1)  # (E,), 0 if none
+    if isotropic_corners == "zero_angle_in_sum":
+        # TissueFolding keeps no orientation for a near-isotropic corner (angle 0) and holds
+        # angles as axes in [0, 180): a map angle of -29° is 151°, which decides how a 0°
+        # corner is turned (to 180°, not 0°) and so the angle sum of interpolate_growth_map.
+        corner_angles = np.where(oriented, corner_angles, 0.0) % 180.0  # (E, 4)
+        turnable = np.arange(4)[None, :] >= first[:, None]  # (E, 4): the reference and after
+    else:
+        turnable = oriented  # near-isotropic corners carry no orientation to turn
     ref = np.take_along_axis(corner_angles, first[:, None], axis=1)  # (E, 1)
-    # nearest multiple of 90° to ref; near-isotropic corners are left as they are
-    turns = np.where(oriented, np.round((corner_angles - ref) / 90.0), 0.0)  # (E, 4)
+    turns = np.where(turnable, np.round((corner_angles - ref) / 90.0), 0.0)  # (E, 4)
     angles = corner_angles - 90.0 * turns
     odd = (turns.astype(np.int64) % 2) == 1  # (E, 4)
     rates = corner_rates.copy()
@@ -184,7 +213,8 @@ def quarter_turn_corners(corner_rates: np.ndarray, corner_angles: np.ndarray) ->
 
 
 def interpolate_growth_map(
-    growth_map: GrowthMap, rel_xy: np.ndarray, *, method: str = "linear", corner_quarter_turns: bool = False
+    growth_map: GrowthMap, rel_xy: np.ndarray, *, method: str = "linear", corner_quarter_turns: bool = False,
+    isotropic_corners: str = "dropped",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Rates (E, 3) in 1/h and angles (E,) in degrees at relative positions ``rel_xy`` (E, 2).
 
@@ -195,7 +225,15 @@ def interpolate_growth_map(
     90° of each other (the usual case) this is the plain weighted mean. ``method`` "step": everything from the nearest of the four corners.
     ``corner_quarter_turns``: first apply :func:`quarter_turn_corners` (TissueFolding's rule,
     ``[tissuefolding_compat] grid_corner_quarter_turns``), linear only.
+    ``isotropic_corners`` "zero_angle_in_sum" (with the quarter turns; ``[tissuefolding_compat]
+    grid_isotropic_corners``): TissueFolding's angle, the sum over all four corners of weight
+    times turned angle (a near-isotropic corner's 0, 90 or 180) over the sum of the weights of
+    the oriented corners only (0 where none is oriented).
     """
+    if isotropic_corners not in ISOTROPIC_CORNER_RULES:
+        raise ValueError(f"isotropic_corners must be one of {ISOTROPIC_CORNER_RULES}, got {isotropic_corners!r}")
+    if isotropic_corners != "dropped" and not corner_quarter_turns:
+        raise ValueError(f"isotropic_corners={isotropic_corners!r} is part of the quarter-turn rule (corner_quarter_turns=True)")
     i0, f = _corners(growth_map.shape, rel_xy)
     R, A = growth_map.rates_per_h, growth_map.angles_deg
     if method == "step":
@@ -208,20 +246,24 @@ def interpolate_growth_map(
     offsets = ((0, 0), (1, 0), (0, 1), (1, 1))
     corner_rates = np.stack([R[i0[:, 0] + di, i0[:, 1] + dj] for di, dj in offsets], axis=1)  # (E, 4, 3)
     corner_angles = np.stack([A[i0[:, 0] + di, i0[:, 1] + dj] for di, dj in offsets], axis=1)  # (E, 4)
+    oriented = _oriented(corner_rates)  # (E, 4) no planar growth anisotropy: no orientation
     if corner_quarter_turns:
-        corner_rates, corner_angles = quarter_turn_corners(corner_rates, corner_angles)
+        corner_rates, corner_angles = quarter_turn_corners(corner_rates, corner_angles,
+                                                           isotropic_corners=isotropic_corners)
     rates = np.einsum("ek,ekc->ec", weights, corner_rates)
-    big = np.maximum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))
-    small = np.minimum(np.abs(corner_rates[..., 0]), np.abs(corner_rates[..., 1]))
-    oriented = (big >= ANISOTROPY_THRESHOLD * small) & (big > 0.0)  # no planar growth: no orientation
     w = np.where(oriented, weights, 0.0)  # (E, 4)
-    # θg is an axis (θ and θ + 180° are the same growth; the shipped maps hold e.g. 270 and -90):
-    # bring every corner within 90° of the heaviest oriented corner before the weighted mean, so
-    # that axes across the ±90° seam average to their common axis, not to the perpendicular one.
-    ref = np.take_along_axis(corner_angles, np.argmax(w, axis=1)[:, None], axis=1)  # (E, 1)
-    aligned = ref + (corner_angles - ref + 90.0) % 180.0 - 90.0  # (E, 4), in [ref - 90, ref + 90)
-    num = np.sum(w * aligned, axis=1)
     den = np.sum(w, axis=1)
+    if isotropic_corners == "zero_angle_in_sum":
+        # TissueFolding: isotropic corners' turned angles stay in the sum, their weights are not
+        # in the normaliser (reproduces its Fg of case C to 1e-9, docs/verification.md)
+        num = np.sum(weights * corner_angles, axis=1)
+    else:
+        # θg is an axis (θ and θ + 180° are the same growth; the shipped maps hold e.g. 270 and -90):
+        # bring every corner within 90° of the heaviest oriented corner before the weighted mean, so
+        # that axes across the ±90° seam average to their common axis, not to the perpendicular one.
+        ref = np.take_along_axis(corner_angles, np.argmax(w, axis=1)[:, None], axis=1)  # (E, 1)
+        aligned = ref + (corner_angles - ref + 90.0) % 180.0 - 90.0  # (E, 4), in [ref - 90, ref + 90)
+        num = np.sum(w * aligned, axis=1)
     angles = np.divide(num, den, out=np.zeros_like(num), where=den > 0.0)
     return rates, angles
 

@@ -270,7 +270,8 @@ def _extra_growth_source(scenario: Scenario, mesh: PrismMesh, source: str, i: in
     return GridGrowth(growth_map, g.start_s, g.end_or_inf_s, mask, interpolation=g.interpolation,
                       pinned=g.positions == "pinned", scale=g.scale, isotropic=g.isotropic,
                       volume_field=volume, name=name,
-                      corner_quarter_turns=scenario.tissuefolding_compat.grid_corner_quarter_turns)
+                      corner_quarter_turns=scenario.tissuefolding_compat.grid_corner_quarter_turns,
+                      isotropic_corners=scenario.tissuefolding_compat.grid_isotropic_corners)
 
 
 def growth_state_updaters(scenario: Scenario) -> list:

@@ -239,4 +239,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "53c0a3eeb8f8b83aa40640f565d10d68166c39a1ee9b5dea6dba0871c61b3d72"
+EXPECTED_MINIMAL_HASH = "7e553bfd2a5d10ed4a14aede290d9750748027077823de3bd42a6c658e273585"

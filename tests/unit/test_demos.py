@@ -162,7 +162,7 @@ def test_tissuefolding_import_demo_writes_and_runs_the_imported_scenario(tmp_pat
     result = run_small("tissuefolding_import", tmp_path / "i")
     imported = load_scenario(result.out_dir / "imported.toml")
     assert imported.ecm is not None and imported.contact.adhesion  # ECM and adhesion of morphogenesis_36h mapped
-    # three warnings: mapped but only approximated (explicit actin, linear grid maps), AddLateralECM
+    # three warnings: mapped but only approximated (explicit actin), AddLateralECM
     # absent (no lateral ECM, as in TissueFolding), not mapped (SaveOptions' folder, the z-only maps)
     assert result.numbers["unmapped_warnings"] == 3
     assert result.numbers["apical_area_ratio"] > 1.0

@@ -195,7 +195,9 @@ def test_morphogenesis_36h_warning_lists_the_unmapped_options(modelinputs):
     assert any("AddLateralECM absent: ecm.lateral = false" in x for x in warnings)
     # What is mapped but not reproduced exactly says so.
     approx = next(x for x in warnings if "only approximated" in x)
-    assert "ThereIsExplicitActin = 1" in approx and "GridGrowthsInterpolationType = 1" in approx
+    assert "ThereIsExplicitActin = 1" in approx
+    # linear grid maps are reproduced (case C, the corner rules of [tissuefolding_compat])
+    assert "GridGrowthsInterpolationType" not in approx
     assert "GridGrowthsInterpolationType" not in w and "PinningUpdateTimes" not in w
     # Explicit ECM and actin are mapped: [ecm], [actin].
     assert "ThereIsExplicitECM" not in w and "ECMColumnarYoungsModulus" not in w and "ThereIsExplicitActin" not in w

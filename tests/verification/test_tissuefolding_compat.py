@@ -28,6 +28,7 @@ def test_scratch_scene_has_the_specification_rules():
     assert not (s.tissuefolding_compat.rotation_frame_basal_axis or s.tissuefolding_compat.grid_corner_quarter_turns
                 or s.tissuefolding_compat.growth_map_box_mirrored_y)
     assert s.tissuefolding_compat.actin_z_growth
+    assert s.tissuefolding_compat.grid_isotropic_corners == "dropped"
     # every default differs from what the importer sets
     for key, value in TISSUEFOLDING_COMPATIBLE.items():
         assert getattr(TissueFoldingCompat(), key) != value, key
@@ -78,6 +79,54 @@ def test_quarter_turns_change_the_interpolated_orientation():
     r, turned = interpolate_growth_map(gm, rel, corner_quarter_turns=True)
     assert plain[0] == pytest.approx(40.0) and turned[0] == pytest.approx(-5.0)
     np.testing.assert_allclose(r[0, :2], [0.5 * (0.04 + 0.02), 0.5 * (0.01 + 0.05)])
+
+
+def test_isotropic_corner_rule_on_one_cell():
+    """TissueFolding's near-isotropic corners (grid_isotropic_corners = 'zero_angle_in_sum'), by
+    hand: oriented corners (i,j), (i,j+1) grow 0.04/0.02 1/h at -30 deg, isotropic corners
+    (i+1,j), (i+1,j+1) 0.03/0.03 1/h (stored angle 50 deg, ignored); read at fx = 0.25, so the
+    oriented corners weigh 0.75. Angles in [0, 180): -30 is 150, the isotropic corners' 0 turns
+    twice to 180 (within 45 of 150, rates not swapped); the angle is the sum over all corners
+    of weight x angle over the oriented weight only: (0.75 x 150 + 0.25 x 180) / 0.75 = 210,
+    the axis 30 deg. The README's rule (weight dropped) gives -30 deg; the rates are the same."""
+    rates = np.zeros((2, 2, 3))
+    rates[0, :] = [0.04, 0.02, 0.0]
+    rates[1, :] = [0.03, 0.03, 0.0]
+    angles = np.array([[-30.0, -30.0], [50.0, 50.0]])
+    gm = GrowthMap(rates_per_h=rates, angles_deg=angles)
+    rel = np.array([[0.25, 0.6]])
+    r_tf, a_tf = interpolate_growth_map(gm, rel, corner_quarter_turns=True, isotropic_corners="zero_angle_in_sum")
+    r_readme, a_readme = interpolate_growth_map(gm, rel, corner_quarter_turns=True)
+    assert a_tf[0] == pytest.approx(210.0, abs=1e-12) and a_readme[0] == pytest.approx(-30.0, abs=1e-12)
+    np.testing.assert_allclose(r_tf[0], [0.75 * 0.04 + 0.25 * 0.03, 0.75 * 0.02 + 0.25 * 0.03, 0.0], atol=1e-15)
+    np.testing.assert_allclose(r_readme, r_tf, atol=1e-15)
+
+
+def test_isotropic_corners_are_turned_only_after_the_reference():
+    """Corners (i,j) and (i+1,j+1) near-isotropic (0.031/0.030 1/h, aspect 1.03 < 1.1), the two
+    others oriented at 100 deg: the reference is the first oriented corner, (i+1,j). The
+    isotropic corner before it keeps angle 0 and its rates; the one after it is turned from 0
+    to 90 (within 45 of 100) with its rates swapped, as TissueFolding's Fg of case C require."""
+    iso, oriented = [0.031, 0.030, 0.0], [0.05, 0.01, 0.0]
+    rates = np.array([[iso, oriented, oriented, iso]])
+    angles = np.array([[70.0, 100.0, 100.0, 70.0]])
+    r, a = quarter_turn_corners(rates, angles, isotropic_corners="zero_angle_in_sum")
+    np.testing.assert_allclose(a, [[0.0, 100.0, 100.0, 90.0]])
+    np.testing.assert_allclose(r[0, :, :2], [[0.031, 0.030], [0.05, 0.01], [0.05, 0.01], [0.030, 0.031]])
+    # the README's rule leaves both isotropic corners as stored
+    r, a = quarter_turn_corners(rates, angles)
+    np.testing.assert_allclose(a, angles)
+    np.testing.assert_allclose(r, rates)
+
+
+def test_isotropic_corner_rule_needs_the_quarter_turns():
+    with pytest.raises(Exception, match="grid_corner_quarter_turns"):
+        scenario_from_dict({"scenario": {"name": "t"}, "mesh": {"outline": "circle", "length_x_um": 20.0},
+                            "tissuefolding_compat": {"grid_isotropic_corners": "zero_angle_in_sum"}},
+                           check_files=False)
+    gm = GrowthMap.constant([0.03, 0.03, 0.0])
+    with pytest.raises(ValueError, match="corner_quarter_turns"):
+        interpolate_growth_map(gm, np.array([[0.5, 0.5]]), isotropic_corners="zero_angle_in_sum")
 
 
 def _rotated_slab_model(angle_deg, rules):

@@ -15,7 +15,7 @@ import pytest
 from morphofold.analysis.tissuefolding_cases import import_reference_case, run_reference_case
 from morphofold.analysis.tissuefolding_compare import compare_positions, read_reference_positions
 from morphofold.config.loader import scenario_from_dict
-from morphofold.growth.gridmap import ANISOTROPY_THRESHOLD
+from morphofold.growth.gridmap import ANISOTROPY_THRESHOLD, interpolate_growth_map
 from morphofold.simulation.simulation import Simulation
 
 pytestmark = pytest.mark.data
@@ -72,33 +72,77 @@ def test_case_b_growth_tensors_follow_the_rotation_rules(reference_dir):
         np.testing.assert_allclose(sim.state.growth_gradients, tf[step], rtol=0, atol=1e-8)
 
 
-def test_case_c_grid_map(reference_dir):
-    case = reference_dir / "caseC_wing04_grid"
-    d, _ = import_reference_case(case)
-    sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
-    sim.step()
-    tf = _tf_growth_gradients(case)[1]
-    # The map read on the half mesh's mirrored box, with the ±45 deg quarter-turn rule: every
-    # element of a grid cell with four oriented corners grows as in TissueFolding (186 of 204).
-    grid = sim.model.growth_sources[0]
-    gm = grid.growth_map
+def _case_c_oriented_corners(sim):
+    """(E, 4) whether each corner of the grid cell an element of case C reads (at its pinned
+    position) is oriented, i.e. has a planar aspect ratio of at least 1.1."""
+    gm = sim.model.growth_sources[0].growth_map
     rel = sim.model.element_centres_relative(sim.mesh.positions_um)
     size = np.array(gm.shape) - 1
     i0 = np.minimum(np.floor(np.clip(rel, 0, 1) * size).astype(int), size - 1)
-    corners = np.stack([gm.rates_per_h[i0[:, 0] + a, i0[:, 1] + b] for a, b in ((0, 0), (1, 0), (0, 1), (1, 1))], 1)
-    big = np.maximum(abs(corners[..., 0]), abs(corners[..., 1]))
-    small = np.minimum(abs(corners[..., 0]), abs(corners[..., 1]))
-    oriented_cell = np.all(big >= ANISOTROPY_THRESHOLD * small, axis=1)
-    assert oriented_cell.sum() == 168
-    diff = np.abs(sim.state.growth_gradients - tf).reshape(len(tf), -1).max(axis=1)
-    assert diff[oriented_cell].max() < 1e-8
-    assert (diff < 1e-8).sum() == 186
-    # Cells with a near-isotropic corner still differ (up to 1e-2 on Fg): the node error stays at
-    # about 2 % of TissueFolding's shape change, NOT within the issue's 1 % (docs/verification.md).
+    rates = np.stack([gm.rates_per_h[i0[:, 0] + a, i0[:, 1] + b] for a, b in ((0, 0), (1, 0), (0, 1), (1, 1))], 1)
+    big = np.maximum(abs(rates[..., 0]), abs(rates[..., 1]))
+    small = np.minimum(abs(rates[..., 0]), abs(rates[..., 1]))
+    return big >= ANISOTROPY_THRESHOLD * small
+
+
+def _planar_growth_gradient(rates_per_h, angles_deg, dt_h):
+    """(E, 3, 3) R(θ) diag(exp(r dt)) R(θ)^T: one step of eq. 15 from Fg = I without rotation."""
+    t = np.radians(angles_deg)
+    R = np.zeros((len(t), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = np.cos(t), -np.sin(t), np.sin(t), np.cos(t), 1.0
+    D = np.einsum("ek,kl->ekl", np.exp(np.asarray(rates_per_h) * dt_h), np.eye(3))
+    return R @ D @ R.transpose(0, 2, 1)
+
+
+def test_case_c_isotropic_corner_rule_on_the_first_step(reference_dir):
+    """The rule for near-isotropic grid corners, from TissueFolding's Fg after one step (where
+    Fg = R(θ) diag(exp(r dt)) R(θ)^T exactly): with it (grid_isotropic_corners
+    'zero_angle_in_sum') every element grows as in TissueFolding to its float storage; with the
+    README's rule (their weight dropped) 18 elements of cells with such a corner get other
+    orientations (up to 1e-2 on Fg), and those of four-oriented-corner cells are the same."""
+    case = reference_dir / "caseC_wing04_grid"
+    d, _ = import_reference_case(case)
+    sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
+    tf = _tf_growth_gradients(case)[1]
+    oriented = _case_c_oriented_corners(sim)
+    four_oriented = oriented.all(axis=1)
+    assert four_oriented.sum() == 168 and (~oriented).any(axis=1).sum() == 36
+    gm = sim.model.growth_sources[0].growth_map
+    rel = sim.model.element_centres_relative(sim.mesh.positions_um)
+    dt_h = 0.5
+    diffs = {}
+    for rule in ("zero_angle_in_sum", "dropped"):
+        rates, angles = interpolate_growth_map(gm, rel, corner_quarter_turns=True, isotropic_corners=rule)
+        fg = _planar_growth_gradient(rates, angles, dt_h)
+        diffs[rule] = np.abs(fg - tf).reshape(len(tf), -1).max(axis=1)  # (E,)
+    tf_rule, readme_rule = diffs["zero_angle_in_sum"], diffs["dropped"]
+    # measured: 1.04e-9 at most (TF stores rates as float: 6e-10 relative on Fg)
+    assert tf_rule.max() < 2e-9
+    # the README's rule: 18 elements (9 columns of 2), all in cells with a near-isotropic corner
+    assert (readme_rule > 1e-4).sum() == 18 and not (readme_rule[four_oriented] > 1e-8).any()
+    assert 1e-2 < readme_rule.max() < 1.1e-2
+    # the simulation with the imported scene grows the same
+    sim.step()
+    np.testing.assert_allclose(sim.state.growth_gradients, tf, rtol=0, atol=2e-9)
+
+
+def test_case_c_grid_map(reference_dir):
+    """Grid map on the columnar layer, pinned, linear: Fg equals TissueFolding's at every step to
+    its float storage, the node positions to 7e-9 of its shape change (measured, steps 1-5)."""
+    case = reference_dir / "caseC_wing04_grid"
+    d, _ = import_reference_case(case)
+    sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
+    tf = _tf_growth_gradients(case)
+    for step in sorted(tf):
+        sim.step()
+        # measured 1.0e-9 (step 1) to 5.9e-9 (step 5): TF's float rates, one rounding per step
+        np.testing.assert_allclose(sim.state.growth_gradients, tf[step], rtol=0, atol=1e-8)
     _, cmp = _compare(case)
     assert len(cmp.rows) == 6
-    ratios = [r.ratio(cmp.floor_um) for r in cmp.rows[1:]]
-    assert max(ratios) < 0.025 and ratios[-1] < 0.02
+    # measured max / change 7.9e-9, 7.4e-9, 7.1e-9, 6.9e-9, 6.8e-9 (shape change 0.73-4.74 um);
+    # with the README's isotropic-corner rule 2.3e-2 to 1.9e-2 (bench --off grid_isotropic_corners)
+    assert all(r.ratio(cmp.floor_um) < 2e-8 for r in cmp.rows)
+    assert cmp.rows[-1].max_error_um < 6e-8 and cmp.rows[-1].shape_change_um == pytest.approx(4.74, abs=0.01)
 
 
 def test_case_d_full_morphogenesis_example(reference_dir):

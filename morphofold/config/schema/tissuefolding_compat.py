@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from morphofold.config.schema.base import _Model
+from morphofold.config.schema.base import _Model, scenario_error
 
 __all__ = ["TissueFoldingCompat", "TISSUEFOLDING_COMPATIBLE"]
 
@@ -55,8 +55,20 @@ class TissueFoldingCompat(_Model):
         description=(
             "Before interpolating a grid map, turn each corner's orientation by 90 degrees (and "
             "swap its x and y rates, the same growth) until it lies within ±45 degrees of the "
-            "cell's first oriented corner; near-isotropic corners (aspect < 1.1) are left alone "
-            "(TissueFolding). false: corners are only shifted by 180 degrees."
+            "cell's first oriented corner (TissueFolding); near-isotropic corners (aspect < 1.1): "
+            "see grid_isotropic_corners. false: corners are only shifted by 180 degrees."
+        ),
+    )
+    grid_isotropic_corners: Literal["dropped", "zero_angle_in_sum"] = Field(
+        default="dropped",
+        description=(
+            "How near-isotropic corners of a grid cell (aspect < 1.1) enter the interpolated "
+            "orientation: 'dropped', their weight is left out of the angle mean (the data README); "
+            "'zero_angle_in_sum' (TissueFolding, needs grid_corner_quarter_turns), their angle is 0, "
+            "all angles are taken in [0, 180), the corners after the cell's first oriented one are "
+            "quarter-turned to it (rates swapped), isotropic ones too, and an isotropic corner's "
+            "turned angle (0, 90 or 180) is in the weighted angle sum while its weight is not in "
+            "the normalising sum."
         ),
     )
     growth_map_box_mirrored_y: bool = Field(
@@ -75,6 +87,16 @@ class TissueFoldingCompat(_Model):
         ),
     )
 
+    @model_validator(mode="after")
+    def _isotropic_corner_rule_needs_quarter_turns(self) -> TissueFoldingCompat:
+        if self.grid_isotropic_corners != "dropped" and not self.grid_corner_quarter_turns:
+            raise scenario_error(
+                "grid_isotropic_corners",
+                f"'{self.grid_isotropic_corners}' is part of TissueFolding's quarter-turn rule: "
+                "set grid_corner_quarter_turns = true as well",
+            )
+        return self
+
 
 #: The options as the modelinput importer sets them.
 TISSUEFOLDING_COMPATIBLE: dict[str, object] = {
@@ -82,6 +104,7 @@ TISSUEFOLDING_COMPATIBLE: dict[str, object] = {
     "rotation_correction_min_deg": 0.974,
     "rotation_frame_basal_axis": True,
     "grid_corner_quarter_turns": True,
+    "grid_isotropic_corners": "zero_angle_in_sum",
     "growth_map_box_mirrored_y": True,
     "actin_z_growth": False,
 }

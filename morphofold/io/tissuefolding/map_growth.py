@@ -111,13 +111,9 @@ class GrowthMapping(ConverterBase):
         if interp is not None:
             if interp.int() not in (0, 1):
                 raise interp.error(f"must be 0 (step) or 1 (linear), got {interp.int()}")
+            # linear: TissueFolding's corner rules are [tissuefolding_compat] grid_corner_quarter_turns
+            # and grid_isotropic_corners (case C reproduced, docs/verification.md)
             item["interpolation"] = "linear" if interp.int() == 1 else "step"
-            if interp.int() == 1:
-                self.approximated.append(
-                    f"GridGrowthsInterpolationType = 1 (line {interp.line}): TissueFolding's ±45° corner rule "
-                    "is reproduced in grid cells of four oriented corners, not in cells with a near-isotropic "
-                    "corner (aspect < 1.1; case C: 2 % of the shape change)"
-                )
         pinned = self.take(section.get("GridGrowthsPinnedOnInitialMesh"))
         if pinned is not None and pinned.bool():
             item["positions"] = "pinned"
