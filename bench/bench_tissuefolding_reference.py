@@ -8,7 +8,8 @@ Each case's modelinput is imported as a user would (its [tissuefolding_compat] o
 to its last step (TissueFolding's: t <= SimulationLength), and compared node by node with
 TissueFolding's positions after a rigid (Kabsch) alignment. Prints markdown tables (the ones in
 docs/verification.md): max and RMS node error (µm), TissueFolding's own shape change (µm) and
-their ratio. ``--off NAME`` sets one compat option to its specification default first;
+their ratio. ``--off NAME`` sets one compat option to its specification default first (with
+the options that are part of it: grid_isotropic_corners goes off with grid_corner_quarter_turns);
 ``--ablation`` prints the last-step ratio with each option off in turn. Reads the data in place
 (the data directory: --data-dir, MORPHOFOLD_DATA_DIR or ../shared/data).
 """
@@ -31,12 +32,17 @@ CASES = {
 }
 
 
+#: Options that are part of another and go off with it (the scene rejects them alone).
+PART_OF = {"grid_corner_quarter_turns": ("grid_isotropic_corners",)}
+
+
 def run_case(data_dir, case: str, off: tuple[str, ...] = ()):
     folder = data_dir / "tissuefolding" / "reference" / CASES[case]
 
     def edit(d):
         for name in off:
-            d["tissuefolding_compat"][name] = getattr(TissueFoldingCompat(), name)
+            for option in (name, *PART_OF.get(name, ())):
+                d["tissuefolding_compat"][option] = getattr(TissueFoldingCompat(), option)
 
     t0 = time.perf_counter()
     times, positions = run_reference_case(folder, edit=edit, data_dir=data_dir)

@@ -1,6 +1,6 @@
-"""TissueFolding's own outputs (reference cases A and B of data/tissuefolding/reference/README.md)
-reproduced by the FEniCSx engine, from the cases' modelinputs: A and B to 1e-8 of the shape change,
-C to 1.8 % (as the bespoke engine: the same growth rules, [tissuefolding_compat])."""
+"""TissueFolding's own outputs (reference cases A-C of data/tissuefolding/reference/README.md)
+reproduced by the FEniCSx engine, from the cases' modelinputs: each to about 1e-8 of the shape
+change at every step (as the bespoke engine: the same growth rules, [tissuefolding_compat])."""
 
 from __future__ import annotations
 
@@ -24,7 +24,9 @@ def _rigid_residual(x, y):
     return np.abs(xc - yc @ R.T).max()
 
 
-@pytest.mark.parametrize("case, measured", [("caseA_prism_uniform", 1.3e-8), ("caseB_wing04_uniform", 1.1e-8), ("caseC_wing04_grid", 1.8e-2)])
+# measured: the largest error / shape change over steps 1-5 (A 9.8e-9 to 1.27e-8, B 1.11e-8 to
+# 1.13e-8, C 6.5e-9 to 7.3e-9; C was 1.8 % before TissueFolding's isotropic-corner rule)
+@pytest.mark.parametrize("case, measured", [("caseA_prism_uniform", 1.3e-8), ("caseB_wing04_uniform", 1.2e-8), ("caseC_wing04_grid", 7.3e-9)])
 def test_reference_case_on_the_fenicsx_engine(tf_data, data_dir, case, measured):
     folder = tf_data / "reference" / case
     mesh_file = next(folder.glob("*.mesh"))
@@ -33,14 +35,16 @@ def test_reference_case_on_the_fenicsx_engine(tf_data, data_dir, case, measured)
     scenario["contact"] = {"packing": False, "adhesion": False, "collapse": False}  # none in A, B
     scenario["time"] = {"start_s": 0.0, "end_s": STEPS * 1800.0, "step_s": 1800.0}
     sim = Simulation(scenario_from_dict(scenario), data_dir=data_dir)
-    sim.run()
     ref = np.loadtxt(folder / "positions.csv", delimiter=",", skiprows=1)  # step,time_s,node_id,x,y,z
-    assert int(ref[:, 0].max()) == STEPS == len(sim.reports)
-    start, end = (ref[ref[:, 0] == k] for k in (0, STEPS))
-    assert np.array_equal(end[:, 2], np.arange(sim.mesh.num_nodes))  # file node order = ours
-    shape_change = _rigid_residual(end[:, 3:], start[:, 3:])
-    error = _rigid_residual(sim.positions_um, end[:, 3:])
-    assert shape_change > 1.0
-    if case != "caseC_wing04_grid":  # C: 18 elements in cells with a near-isotropic corner (docs/verification.md)
+    assert int(ref[:, 0].max()) == STEPS
+    start = ref[ref[:, 0] == 0]
+    assert np.array_equal(start[:, 2], np.arange(sim.mesh.num_nodes))  # file node order = ours
+    for step in range(1, STEPS + 1):
+        sim.step()
+        end = ref[ref[:, 0] == step][:, 3:]
+        shape_change = _rigid_residual(end, start[:, 3:])
+        error = _rigid_residual(sim.positions_um, end)
+        assert shape_change > 0.3
         assert error <= 0.01 * shape_change  # the issue's target
-    assert error <= 1.4 * measured * shape_change  # and what was measured (both engines alike)
+        assert error <= 1.4 * measured * shape_change, step  # and what was measured (both engines alike)
+    assert sim.finished and len(sim.reports) == STEPS and shape_change > 1.0
