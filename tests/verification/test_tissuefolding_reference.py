@@ -116,6 +116,14 @@ def test_case_c_isotropic_corner_rule_on_the_first_step(reference_dir):
         fg = _planar_growth_gradient(rates, angles, dt_h)
         diffs[rule] = np.abs(fg - tf).reshape(len(tf), -1).max(axis=1)  # (E,)
     tf_rule, readme_rule = diffs["zero_angle_in_sum"], diffs["dropped"]
+    # element 42: oriented corners at -2.0 deg (177.995 in [0, 180)), weight 0.93545; isotropic
+    # corners (map angle 59.5 deg, aspect 1.005) at 0, turned to 180: (0.93545 x 177.995 +
+    # 0.06455 x 180) / 0.93545 = 190.416, the axis 10.416 deg TissueFolding's Fg has (10.4153)
+    _, angles = interpolate_growth_map(gm, rel, corner_quarter_turns=True, isotropic_corners="zero_angle_in_sum")
+    eigenvalues, eigenvectors = np.linalg.eigh(tf[42][:2, :2])
+    major = eigenvectors[:, np.argmax(eigenvalues)]
+    assert np.degrees(np.arctan2(major[1], major[0])) % 180 == pytest.approx(10.4153, abs=1e-3)
+    assert angles[42] % 180 == pytest.approx(10.4153, abs=1e-3)
     # measured: 1.04e-9 at most (TF stores rates as float: 6e-10 relative on Fg)
     assert tf_rule.max() < 2e-9
     # the README's rule: 18 elements (9 columns of 2), all in cells with a near-isotropic corner
