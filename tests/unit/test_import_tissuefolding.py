@@ -193,12 +193,10 @@ def test_morphogenesis_36h_warning_lists_the_unmapped_options(modelinputs):
         assert f"../GrowthMaps/{name}" in w
     assert w.count("its layers (lateral_ecm) are not in this mesh") == 2
     assert any("AddLateralECM absent: ecm.lateral = false" in x for x in warnings)
-    # What is mapped but not reproduced exactly says so.
-    approx = next(x for x in warnings if "only approximated" in x)
-    assert "GridGrowthsInterpolationType = 1" in approx
-    # The actin row's modulus (YoungsModulusMid) is TissueFolding's here: Mid = Basal = Apical / 4
-    # = 25 Pa, the value case D fixes, so it is not listed as approximated.
-    assert "ThereIsExplicitActin" not in approx
+    # Nothing mapped is only approximated: linear grid maps (case C's corner rules) and the explicit
+    # actin row (YoungsModulusMid = -Basal = -Apical/4 = 25 Pa here, the value case D fixes) are
+    # TissueFolding's.
+    assert not any("only approximated" in x for x in warnings)
     assert "GridGrowthsInterpolationType" not in w and "PinningUpdateTimes" not in w
     # Explicit ECM and actin are mapped: [ecm], [actin].
     assert "ThereIsExplicitECM" not in w and "ECMColumnarYoungsModulus" not in w and "ThereIsExplicitActin" not in w
@@ -358,7 +356,7 @@ def test_mesh_file_override_loads_fully(tmp_path, modelinputs, data_dir):
     s = load_scenario(out, data_dir=data_dir)
     assert s.time.end_s == 36900.0 and s.drag.apical_pa_s_per_um == 16000.0
     text = out.read_text()
-    assert text.startswith("# morphogenesis_36h.modelinput: mapped, but only approximated")
+    assert text.startswith("# morphogenesis_36h.modelinput: not in the file, morphofold's defaults used")
     assert "\n# morphogenesis_36h.modelinput: not mapped" in text
     assert tomllib.loads(text)["mesh"] == {"file": "tissuefolding/meshes/Exp48hr-noPeri_04.mesh", "symmetric_y": True}
 

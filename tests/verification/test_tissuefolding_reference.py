@@ -20,7 +20,7 @@ from morphofold.analysis.tissuefolding_cases import (
 )
 from morphofold.analysis.tissuefolding_compare import compare_positions, read_reference_positions
 from morphofold.config.loader import scenario_from_dict
-from morphofold.growth.gridmap import ANISOTROPY_THRESHOLD
+from morphofold.growth.gridmap import ANISOTROPY_THRESHOLD, interpolate_growth_map
 from morphofold.simulation.simulation import Simulation
 
 pytestmark = pytest.mark.data
@@ -77,44 +77,88 @@ def test_case_b_growth_tensors_follow_the_rotation_rules(reference_dir):
         np.testing.assert_allclose(sim.state.growth_gradients, tf[step], rtol=0, atol=1e-8)
 
 
-def test_case_c_grid_map(reference_dir):
-    case = reference_dir / "caseC_wing04_grid"
-    d, _ = import_reference_case(case)
-    sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
-    sim.step()
-    tf = _tf_growth_gradients(case)[1]
-    # The map read on the half mesh's mirrored box, with the ±45 deg quarter-turn rule: every
-    # element of a grid cell with four oriented corners grows as in TissueFolding (186 of 204).
-    grid = sim.model.growth_sources[0]
-    gm = grid.growth_map
+def _case_c_oriented_corners(sim):
+    """(E, 4) whether each corner of the grid cell an element of case C reads (at its pinned
+    position) is oriented, i.e. has a planar aspect ratio of at least 1.1."""
+    gm = sim.model.growth_sources[0].growth_map
     rel = sim.model.element_centres_relative(sim.mesh.positions_um)
     size = np.array(gm.shape) - 1
     i0 = np.minimum(np.floor(np.clip(rel, 0, 1) * size).astype(int), size - 1)
-    corners = np.stack([gm.rates_per_h[i0[:, 0] + a, i0[:, 1] + b] for a, b in ((0, 0), (1, 0), (0, 1), (1, 1))], 1)
-    big = np.maximum(abs(corners[..., 0]), abs(corners[..., 1]))
-    small = np.minimum(abs(corners[..., 0]), abs(corners[..., 1]))
-    oriented_cell = np.all(big >= ANISOTROPY_THRESHOLD * small, axis=1)
-    assert oriented_cell.sum() == 168
-    diff = np.abs(sim.state.growth_gradients - tf).reshape(len(tf), -1).max(axis=1)
-    assert diff[oriented_cell].max() < 1e-8
-    assert (diff < 1e-8).sum() == 186
-    # Cells with a near-isotropic corner still differ (up to 1e-2 on Fg): the node error stays at
-    # about 2 % of TissueFolding's shape change, NOT within the issue's 1 % (docs/verification.md).
+    rates = np.stack([gm.rates_per_h[i0[:, 0] + a, i0[:, 1] + b] for a, b in ((0, 0), (1, 0), (0, 1), (1, 1))], 1)
+    big = np.maximum(abs(rates[..., 0]), abs(rates[..., 1]))
+    small = np.minimum(abs(rates[..., 0]), abs(rates[..., 1]))
+    return big >= ANISOTROPY_THRESHOLD * small
+
+
+def _planar_growth_gradient(rates_per_h, angles_deg, dt_h):
+    """(E, 3, 3) R(θ) diag(exp(r dt)) R(θ)^T: one step of eq. 15 from Fg = I without rotation."""
+    t = np.radians(angles_deg)
+    R = np.zeros((len(t), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = np.cos(t), -np.sin(t), np.sin(t), np.cos(t), 1.0
+    D = np.einsum("ek,kl->ekl", np.exp(np.asarray(rates_per_h) * dt_h), np.eye(3))
+    return R @ D @ R.transpose(0, 2, 1)
+
+
+def test_case_c_isotropic_corner_rule_on_the_first_step(reference_dir):
+    """The rule for near-isotropic grid corners, from TissueFolding's Fg after one step (where
+    Fg = R(θ) diag(exp(r dt)) R(θ)^T exactly): with it (grid_isotropic_corners
+    'zero_angle_in_sum') every element grows as in TissueFolding to its float storage; with the
+    README's rule (their weight dropped) 18 elements of cells with such a corner get other
+    orientations (up to 1e-2 on Fg), and those of four-oriented-corner cells are the same."""
+    case = reference_dir / "caseC_wing04_grid"
+    d, _ = import_reference_case(case)
+    sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
+    tf = _tf_growth_gradients(case)[1]
+    oriented = _case_c_oriented_corners(sim)
+    four_oriented = oriented.all(axis=1)
+    assert four_oriented.sum() == 168 and (~oriented).any(axis=1).sum() == 36
+    gm = sim.model.growth_sources[0].growth_map
+    rel = sim.model.element_centres_relative(sim.mesh.positions_um)
+    dt_h = 0.5
+    diffs = {}
+    for rule in ("zero_angle_in_sum", "dropped"):
+        rates, angles = interpolate_growth_map(gm, rel, corner_quarter_turns=True, isotropic_corners=rule)
+        fg = _planar_growth_gradient(rates, angles, dt_h)
+        diffs[rule] = np.abs(fg - tf).reshape(len(tf), -1).max(axis=1)  # (E,)
+    tf_rule, readme_rule = diffs["zero_angle_in_sum"], diffs["dropped"]
+    # element 42: oriented corners at -2.0 deg (177.995 in [0, 180)), weight 0.93545; isotropic
+    # corners (map angle 59.5 deg, aspect 1.005) at 0, turned to 180: (0.93545 x 177.995 +
+    # 0.06455 x 180) / 0.93545 = 190.416, the axis 10.416 deg TissueFolding's Fg has (10.4153)
+    _, angles = interpolate_growth_map(gm, rel, corner_quarter_turns=True, isotropic_corners="zero_angle_in_sum")
+    eigenvalues, eigenvectors = np.linalg.eigh(tf[42][:2, :2])
+    major = eigenvectors[:, np.argmax(eigenvalues)]
+    assert np.degrees(np.arctan2(major[1], major[0])) % 180 == pytest.approx(10.4153, abs=1e-3)
+    assert angles[42] % 180 == pytest.approx(10.4153, abs=1e-3)
+    # measured: 1.04e-9 at most (TF stores rates as float: 6e-10 relative on Fg)
+    assert tf_rule.max() < 2e-9
+    # the README's rule: 18 elements (9 columns of 2), all in cells with a near-isotropic corner
+    assert (readme_rule > 1e-4).sum() == 18 and not (readme_rule[four_oriented] > 1e-8).any()
+    assert 1e-2 < readme_rule.max() < 1.1e-2
+    # the simulation with the imported scene grows the same
+    sim.step()
+    np.testing.assert_allclose(sim.state.growth_gradients, tf, rtol=0, atol=2e-9)
+
+
+def test_case_c_grid_map(reference_dir):
+    """Grid map on the columnar layer, pinned, linear: Fg equals TissueFolding's at every step to
+    its float storage, the node positions to 7e-9 of its shape change (measured, steps 1-5)."""
+    case = reference_dir / "caseC_wing04_grid"
+    d, _ = import_reference_case(case)
+    sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
+    tf = _tf_growth_gradients(case)
+    for step in sorted(tf):
+        sim.step()
+        # measured 1.0e-9 (step 1) to 5.9e-9 (step 5): TF's float rates, one rounding per step
+        np.testing.assert_allclose(sim.state.growth_gradients, tf[step], rtol=0, atol=1e-8)
     _, cmp = _compare(case)
     assert len(cmp.rows) == 6
-    ratios = [r.ratio(cmp.floor_um) for r in cmp.rows[1:]]
-    assert max(ratios) < 0.025 and ratios[-1] < 0.02
+    # measured max / change 7.9e-9, 7.4e-9, 7.1e-9, 6.9e-9, 6.8e-9 (shape change 0.73-4.74 um);
+    # with the README's isotropic-corner rule 2.3e-2 to 1.9e-2 (bench --off grid_isotropic_corners)
+    assert all(r.ratio(cmp.floor_um) < 2e-8 for r in cmp.rows)
+    assert cmp.rows[-1].max_error_um < 6e-8 and cmp.rows[-1].shape_change_um == pytest.approx(4.74, abs=0.01)
 
 
 CASE_D = "caseD_morphogenesis_full_04"
-
-
-@pytest.fixture(scope="module")
-def case_c_growth_rates(reference_dir):
-    """TissueFolding's own growth of every element in case C: the same map (Growth48-64hr), mesh,
-    pinning and interpolation as case D's first growth function, which is the only one active in
-    D's 41 steps (the next opens at 57600 s; D ends at 36900 s)."""
-    return reference_growth_rates(reference_dir / "caseC_wing04_grid")
 
 
 def _compare_d(reference_dir, *, rates=None, edit=None, steps=None):
@@ -124,54 +168,52 @@ def _compare_d(reference_dir, *, rates=None, edit=None, steps=None):
     return times, positions, compare_positions(times, positions, read_reference_positions(case))
 
 
-def test_case_d_first_growth_step_fixes_the_layer_materials(reference_dir, case_c_growth_rates):
-    """Step 2 (the first growth step: contact and remodelling act only on a deformed tissue) with
-    TissueFolding's growth rates: the importer's layer materials (ECM Poisson ratio 0, actin row
-    at YoungsModulusMid = 25 Pa) reproduce it to round-off; the specification-like materials
-    (ECM with PoissonsRatio 0.29, actin with YoungsModulusApical 100 Pa) do not."""
+def test_case_d_first_growth_step_fixes_the_layer_materials(reference_dir):
+    """Step 2, the first growth step (contact and remodelling act only on a deformed tissue): the
+    importer's layer materials (ECM Poisson ratio 0, actin row at YoungsModulusMid = 25 Pa)
+    reproduce it to TissueFolding's float rates; the specification-like materials (ECM with
+    PoissonsRatio 0.29, actin with YoungsModulusApical 100 Pa) do not. Grown instead with the
+    rates TissueFolding's case C wrote for the same map, mesh and pinning, it is exact."""
     ref = read_reference_positions(reference_dir / CASE_D)
     # TissueFolding's ECM row (the basal row, 6.25 um) keeps its thickness while stretched in plane
     z0 = ref.positions_um[0, :, 2]
     basal, mid = (np.flatnonzero(np.isclose(z0, z)) for z in (0.0, 6.25))
-    order = [mid[np.argmin(np.linalg.norm(ref.positions_um[0, mid, :2] - ref.positions_um[0, i, :2], axis=1))] for i in basal]
-    def ecm_thickening(p):
-        return (p[order, 2] - p[basal, 2]).mean() - 6.25
-    assert abs(ecm_thickening(ref.positions_um[2])) < 1e-6
-    _, positions, cmp = _compare_d(reference_dir, rates=case_c_growth_rates, steps=2)
+    above = [mid[np.argmin(np.linalg.norm(ref.positions_um[0, mid, :2] - ref.positions_um[0, i, :2], axis=1))] for i in basal]
+
+    def ecm_thickening_um(p):
+        return (p[above, 2] - p[basal, 2]).mean() - 6.25
+
+    assert abs(ecm_thickening_um(ref.positions_um[2])) < 1e-6
+    _, positions, cmp = _compare_d(reference_dir, steps=2)
     assert cmp.rows[2].shape_change_um == pytest.approx(0.0325, abs=1e-4)
-    assert cmp.rows[2].ratio(cmp.floor_um) < 1e-9  # measured 3.5e-12
-    assert abs(ecm_thickening(positions[2])) < 1e-6
+    assert cmp.rows[2].ratio(cmp.floor_um) < 1e-7  # measured 2.0e-8 (TF's float rates)
+    assert abs(ecm_thickening_um(positions[2])) < 1e-6
+    _, _, exact = _compare_d(reference_dir, rates=reference_growth_rates(reference_dir / "caseC_wing04_grid"), steps=2)
+    assert exact.rows[2].ratio(exact.floor_um) < 1e-10  # measured 3.5e-12
+
     def ecm_nu(d):
         d["ecm"]["poisson_ratio"] = d["materials"][0]["poisson_ratio"]
+
     def actin_apical(d):
         d["actin"]["youngs_modulus_pa"] = d["materials"][2]["youngs_modulus_pa"]
+
     for edit, measured in ((ecm_nu, 0.0529), (actin_apical, 0.632)):
-        _, positions, cmp = _compare_d(reference_dir, rates=case_c_growth_rates, edit=edit, steps=2)
+        _, _, cmp = _compare_d(reference_dir, edit=edit, steps=2)
         assert cmp.rows[2].ratio(cmp.floor_um) == pytest.approx(measured, rel=0.02)
 
 
-def test_case_d_with_tissuefoldings_growth_rates_within_one_percent(reference_dir, case_c_growth_rates):
-    """All 41 steps of the full example (ECM with remodelling, actin, adhesion, collapse,
-    circumference binding) with TissueFolding's per-element growth rates (case C's Fg): within
-    the issue's 1 % at every step (measured at most 0.54 %, growing from 8.7e-5 at step 3).
-    Remodelling matters (off: 10 %); contact does not act in these 10 h."""
-    times, _, cmp = _compare_d(reference_dir, rates=case_c_growth_rates)
+def test_case_d_full_morphogenesis_example(reference_dir):
+    """All 41 steps of the full example (explicit ECM with remodelling, actin, adhesion, node
+    collapse, circumference binding, 5 grid maps) within the issue's 1 % at every step: measured
+    at most 0.54 % (8.7e-5 at step 3, growing to 5.4e-3 at step 41; the remainder is not explained,
+    docs/verification.md). Remodelling matters (off: 10 %); contact does not act in these 10 h."""
+    times, _, cmp = _compare_d(reference_dir)
     assert len(times) == 42 and cmp.rows[-1].step == 41  # 36000 s at 900 s: 41 steps
+    # step 1: no growth (the first window opens at 10 s, after the step's start)
     assert cmp.rows[1].max_error_um < 1e-12 and cmp.rows[1].shape_change_um < 1e-12
     ratios = np.array([r.ratio(cmp.floor_um) for r in cmp.rows[1:]])
     assert ratios.max() < 0.01  # the issue's target
-    assert ratios.max() < 0.0065  # what was measured (0.0054)
+    assert ratios.max() < 0.0065  # what was measured (0.0054 at step 41)
     assert cmp.rows[-1].shape_change_um == pytest.approx(2.0, abs=0.05)
-
-
-def test_case_d_as_imported(reference_dir):
-    """The modelinput as a user imports it: the mechanics are TissueFolding's, but the grid map
-    grows 9 of the 102 actin elements (cells with a near-isotropic corner, case C's open rule)
-    with other orientations, so the error is 5.5 % at the first growth step and at most 11.2 %:
-    NOT within the issue's 1 % until case C's corner rule is found (docs/verification.md)."""
-    times, _, cmp = _compare_d(reference_dir)
-    assert len(times) == 42
-    assert cmp.rows[1].max_error_um < 1e-12  # step 1: no growth (the first window opens at 10 s)
-    ratios = np.array([r.ratio(cmp.floor_um) for r in cmp.rows[2:]])
-    assert ratios[0] < 0.06  # measured 0.0547
-    assert ratios.max() < 0.12  # measured 0.112 (78 % before the layer materials were found)
+    _, _, without = _compare_d(reference_dir, edit=lambda d: d["ecm"].pop("remodelling_half_life_s"))
+    assert without.worst_ratio == pytest.approx(0.104, rel=0.02)
