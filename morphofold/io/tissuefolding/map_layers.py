@@ -57,7 +57,8 @@ class LayersAndContactMapping(ConverterBase):
 
         In case D (apical 100, basal 25, mid 25 Pa) its actin row behaves as a 25 Pa layer with
         the tissue's PoissonsRatio: with the ECM's nu = 0 the first growth step then agrees to
-        3e-12 of the shape change (100 Pa: 46 %, docs/verification.md). 25 Pa is YoungsModulusMid,
+        TissueFolding's float-rate floor, 2e-8 of the shape change (100 Pa: 63 %; 24 or 26 Pa:
+        0.9 %; docs/verification.md). 25 Pa is YoungsModulusMid,
         YoungsModulusBasal and YoungsModulusApical / 4 alike there; the modulus is taken from
         YoungsModulusMid (the cell body's) and the import warns where the three differ.
         """
