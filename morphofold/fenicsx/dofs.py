@@ -40,6 +40,8 @@ class DofLayout:
         input_node = np.full(num_blocks, -1, np.int64)
         input_node[blocks.ravel()] = compat.input_node_indices(mesh)[nodes.ravel()]
         self.num_owned_blocks = compat.owned_size(space)
+        #: (local DOFs,) morphofold DOF of every local DOLFINx DOF, owned ones first, then ghosts
+        self.local_input_dofs = (3 * input_node[:, None] + np.arange(3)).ravel()
         #: (owned blocks,) input node of each owned block; (owned DOFs,) its morphofold DOFs
         self.owned_input_nodes = input_node[: self.num_owned_blocks]
         self.owned_input_dofs = (3 * self.owned_input_nodes[:, None] + np.arange(3)).ravel()
@@ -76,6 +78,10 @@ class ReducedLayout:
     owned_reduced: np.ndarray  # this rank's reduced unknowns in PETSc order
     prolongation: PETSc.Mat  # P: (full DOFs, reduced)
     fixed_offset_um: np.ndarray  # (owned DOFs,) x_fixed - X on the owned DOFs (u = P x_r + this)
+    #: (local DOFs, owned then ghosts) global PETSc index of the reduced unknown of each local
+    #: DOLFINx DOF (a slave's master's), -1 on fixed DOFs: P's column per row, for assembling
+    #: Pᵀ K P from element matrices (``morphofold.fenicsx.cell_assembly.ReducedMatrix``)
+    local_reduced_index: np.ndarray
 
     @classmethod
     def build(cls, layout: DofLayout, reduced: ReducedDofs, reference_positions_um: np.ndarray) -> "ReducedLayout":
@@ -102,7 +108,9 @@ class ReducedLayout:
         X = np.asarray(reference_positions_um, float).reshape(-1)
         d = layout.owned_input_dofs
         offset = np.where(is_fixed[d], fixed[d] - X[d], -X[d])
-        return cls(layout, reduced, petsc_index, owned_reduced, P, offset)
+        local = reduced.dof_map[layout.local_input_dofs]
+        local_reduced_index = np.where(local >= 0, petsc_index[np.maximum(local, 0)], -1)
+        return cls(layout, reduced, petsc_index, owned_reduced, P, offset, local_reduced_index)
 
     def create_reduced_vector(self) -> PETSc.Vec:
         return self.prolongation.createVecRight()

@@ -27,6 +27,17 @@ later releases is wrapped here, with what was measured on this version:
 - ``FunctionSpace(mesh, element)`` (0.6+ renamed to ``functionspace``) and
   ``mesh.geometry.input_global_indices`` / ``mesh.topology.original_cell_index`` for the
   input node and cell indices.
+- The FFCx kernel of a compiled form is ``form.ufcx_form.integrals(IntegralType)[k]
+  .tabulate_tensor_float64``, of an Expression ``expression.ufcx_expression
+  .tabulate_tensor_float64`` (both cffi pointers of FFCx's ufcx.h ABI; 0.6+ moved them);
+  the kernel's coefficient order is ``ufcx_form.original_coefficient_position`` over
+  ``form.coefficients`` (already in kernel order here) and ``original_coefficient_positions``
+  over the expression's UFL coefficients.
+- petsc4py 3.18 has no ``Mat.setPreallocationCOO``/``setValuesCOO`` (3.19+ has), although
+  libpetsc 3.18 has ``MatSetPreallocationCOO``/``MatSetValuesCOO``: they are called through
+  ctypes on the libpetsc that petsc4py loaded. Measured: entries with a negative row or
+  column are dropped, repeated entries summed, off-process rows sent to their owner
+  (tests/fenicsx/test_cell_assembly.py).
 """
 
 from __future__ import annotations
@@ -92,6 +103,12 @@ __all__ = [
     "exterior_facet_indices",
     "vertex_geometry_nodes",
     "make_meshtags",
+    "CellKernel",
+    "cell_kernel_of_form",
+    "cell_kernel_of_expression",
+    "jit_cache_dir",
+    "set_preallocation_coo",
+    "set_values_coo",
 ]
 
 DOLFINX_VERSION = dolfinx.__version__
@@ -158,8 +175,12 @@ def cell_dg0_space(mesh: dolfinx.mesh.Mesh, shape: tuple[int, ...] = ()) -> dolf
 
 
 def cell_dofs(space: dolfinx.fem.FunctionSpace) -> np.ndarray:
-    """(local cells, dofs per cell) int64 block-DOF indices of every local cell."""
+    """(local cells, dofs per cell) int64 block-DOF indices of every local cell (of a Python
+    FunctionSpace or of the C++ one a compiled form's coefficients hold, whose ``dofmap.list``
+    is a method in 0.5)."""
     dofmap = space.dofmap.list
+    if callable(dofmap):
+        dofmap = dofmap()
     num_cells = space.mesh.topology.index_map(space.mesh.topology.dim).size_local
     return np.asarray(dofmap.array, dtype=np.int64).reshape(-1, dofmap.links(0).size)[:num_cells]
 
@@ -301,3 +322,114 @@ def make_meshtags(mesh: dolfinx.mesh.Mesh, dim: int, indices: np.ndarray, values
     values = np.asarray(values, dtype=np.int32)
     order = np.argsort(indices, kind="stable")
     return dolfinx.mesh.meshtags(mesh, dim, indices[order], values[order])
+
+
+# --- FFCx kernels and PETSc's COO assembly (morphofold.fenicsx.cell_assembly) -----------------
+class CellKernel:
+    """One FFCx cell kernel ``tabulate_tensor_float64(A, w, c, coordinate_dofs, NULL, NULL)``:
+    its address, the Functions whose cell values it reads (in its coefficient order, ``w`` of a
+    cell = their cell DOF values one after the other, block components innermost), its
+    constants and the size of the tensor it adds into ``A`` per cell."""
+
+    def __init__(self, address: int, coefficients: list, constants: np.ndarray, tensor_size: int):
+        self.address = int(address)
+        self.coefficients = list(coefficients)  # dolfinx.cpp.fem.Function_float64 (or Python Functions)
+        self.constants = np.ascontiguousarray(constants, dtype=np.float64)
+        self.tensor_size = int(tensor_size)
+
+
+def _address(pointer) -> int:
+    import cffi
+
+    return int(cffi.FFI().cast("uintptr_t", pointer))
+
+
+def _check_plain_elements(spaces) -> None:
+    for space in spaces:
+        if space.element.needs_dof_transformations:
+            raise NotImplementedError("cell assembly packs DOF values without DOLFINx's DOF transformations: "
+                                      f"not for {space.element.signature}")
+
+
+def cell_kernel_of_form(form) -> CellKernel:
+    """The kernel of a compiled form with one cell integral over all cells (id -1)."""
+    cell = dolfinx.cpp.fem.IntegralType.cell
+    if list(form.integral_types) != [cell] or list(form.integral_ids(cell)) != [-1]:
+        raise NotImplementedError("cell assembly takes forms with one cell integral over all cells")
+    if form.needs_facet_permutations:
+        raise NotImplementedError("cell assembly passes no facet permutations")
+    integral = form.ufcx_form.integrals(0)[0]  # ufcx_integral_type cell = 0
+    spaces = list(form.function_spaces) + [c.function_space for c in form.coefficients]
+    _check_plain_elements(spaces)
+    size = 1
+    for V in form.function_spaces:
+        size *= V.element.space_dimension
+    constants = dolfinx.cpp.fem.pack_constants(form)
+    return CellKernel(_address(integral.tabulate_tensor_float64), list(form.coefficients), constants, size)
+
+
+def cell_kernel_of_expression(expression) -> CellKernel:
+    """The kernel of a compiled Expression without arguments: (points x value size) per cell."""
+    ufcx = expression.ufcx_expression
+    if expression.argument_function_space is not None:
+        raise NotImplementedError("cell assembly takes expressions without arguments")
+    ufl_coefficients = ufl.algorithms.extract_coefficients(expression.ufl_expression)
+    coefficients = [ufl_coefficients[ufcx.original_coefficient_positions[i]] for i in range(ufcx.num_coefficients)]
+    if ufcx.num_constants:
+        raise NotImplementedError("cell assembly packs no constants of expressions")
+    _check_plain_elements([c.function_space for c in coefficients])
+    return CellKernel(_address(ufcx.tabulate_tensor_float64), coefficients, np.zeros(0),
+                      ufcx.num_points * expression.value_size)
+
+
+def jit_cache_dir():
+    """The directory of DOLFINx's JIT cache (``XDG_CACHE_HOME``/fenics unless configured)."""
+    import dolfinx.jit
+    from pathlib import Path
+
+    return Path(dolfinx.jit.get_parameters()["cache_dir"])
+
+
+_libpetsc = None
+
+
+def _petsc_library():
+    """ctypes handle of the libpetsc that petsc4py loaded (found in /proc/self/maps)."""
+    global _libpetsc
+    if _libpetsc is None:
+        import ctypes
+        import re
+        from pathlib import Path
+
+        paths = sorted({m.group(1) for line in Path("/proc/self/maps").read_text().splitlines()
+                        if (m := re.search(r"(/\S*/libpetsc[^/\s]*\.so[^/\s]*)$", line))})
+        if not paths:
+            raise RuntimeError("libpetsc is not mapped into this process (petsc4py not imported?)")
+        lib = ctypes.CDLL(paths[0])
+        lib.MatSetPreallocationCOO.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p]
+        lib.MatSetValuesCOO.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+        _libpetsc = lib
+    return _libpetsc
+
+
+def set_preallocation_coo(A: PETSc.Mat, rows: np.ndarray, cols: np.ndarray) -> None:
+    """A's nonzero pattern from COO (global) indices; negative ones are dropped, repeated ones
+    summed by ``set_values_coo`` (``MatSetPreallocationCOO``; it may overwrite the index arrays,
+    so copies are passed)."""
+    rows = np.array(rows, dtype=PETSc.IntType)
+    cols = np.array(cols, dtype=PETSc.IntType)
+    if rows.shape != cols.shape:
+        raise ValueError("rows and cols differ in length")
+    err = _petsc_library().MatSetPreallocationCOO(A.handle, rows.size, rows.ctypes.data, cols.ctypes.data)
+    if err:
+        raise RuntimeError(f"MatSetPreallocationCOO failed with PETSc error {err}")
+
+
+def set_values_coo(A: PETSc.Mat, values: np.ndarray) -> None:
+    """A = the sums of ``values`` (float64, one per COO entry given to ``set_preallocation_coo``),
+    assembled (``MatSetValuesCOO`` with INSERT_VALUES: every entry is replaced)."""
+    if values.dtype != np.float64 or not values.flags.c_contiguous:
+        raise TypeError("values must be a contiguous float64 array")
+    err = _petsc_library().MatSetValuesCOO(A.handle, values.ctypes.data, int(PETSc.InsertMode.INSERT_VALUES))
+    if err:
+        raise RuntimeError(f"MatSetValuesCOO failed with PETSc error {err}")

@@ -4,11 +4,14 @@ One backward-Euler sub-step (spec sections 2.1-2.3) solves, in the reduced unkno
 constraints (x = P x_r + x_fixed, eq. 27-30),
 
     g_r(x_r) = Pᵀ [ g_elast(x; Fg) + c/dt (x - x_{n-1}) - f_applied ] = 0,
-    K_r      = Pᵀ [ K_elast + c/dt I ] P                                   (MatPtAP)
+    K_r      = Pᵀ [ K_elast + c/dt I ] P
 
 with g_elast, K_elast from the UFL forms of ``morphofold.fenicsx.forms`` (eq. 4, 7-13) and the
 nodal drag coefficients c of eq. (14) from the apical/basal triangles at x_{n-1}
-(``morphofold.physics.drag``, the bespoke engine's code). PETSc SNES (newtonls, basic line
+(``morphofold.physics.drag``, the bespoke engine's code). The forms' FFCx kernels run cell by
+cell and their element tensors go straight into g and K_r (``morphofold.fenicsx.cell_assembly``:
+K_r's COO pattern maps every element-matrix entry to its reduced row and column, so Pᵀ K P is
+summed without a full K or a MatPtAP). PETSc SNES (newtonls, basic line
 search) solves it with the linear solver of ``morphofold.fenicsx.linear_solvers`` (by default
 MUMPS LDLᵀ up to 1M reduced unknowns, CG + GAMG above); the convergence test and the damping
 of an update that inverts an element are those of ``morphofold.bespoke.newton`` (same NewtonOptions, same
@@ -43,6 +46,7 @@ from petsc4py import PETSc
 from morphofold.bespoke.newton import NewtonOptions, update_converged
 from morphofold.constraints import DofConstraints, ReducedDofs, standard_constraints
 from morphofold.fenicsx import dolfinx_compat as compat
+from morphofold.fenicsx.cell_assembly import CellKernels, ReducedMatrix
 from morphofold.fenicsx.dofs import DofLayout, ReducedLayout
 from morphofold.fenicsx.forms import grown_neo_hookean_forms
 from morphofold.fenicsx.linear_solvers import linear_solver_options, rigid_body_modes, set_near_nullspace
@@ -138,29 +142,41 @@ class FenicsxEngine:
         self.dolfinx_mesh = compat.create_prism_mesh(mesh.positions_um, mesh.elements, comm)
         V = compat.vector_p1_space(self.dolfinx_mesh)
         self.u = compat.function(V)  # displacement x - X, µm
-        self._growth_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh, (3, 3)))
+        # Fg^-1 and det Fg per cell (DG0), set once per sub-step: no kernel inverts Fg
+        self.growth_inverse_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh, (3, 3)))
+        self.growth_det_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
         # the materials (layers, ECM, actin, patterns, noise) as one value per cell (DG0), Pa
         self.shear_modulus_fn = mu_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
         self.lame_lambda_fn = lam_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
         #: (local cells,) input element of each local DOLFINx cell
         self.local_cells = compat.original_cell_indices(self.dolfinx_mesh)[: compat.cell_dofs(mu_fn.function_space).shape[0]]
-        self._tensor_dofs = compat.cell_dofs(self._growth_fn.function_space)[:, 0]  # (cells,) DG0 block
+        self._tensor_dofs = compat.cell_dofs(self.growth_inverse_fn.function_space)[:, 0]  # (cells,) DG0 block
         self._scalar_dofs = scalar_dofs = compat.cell_dofs(mu_fn.function_space)[:, 0]
         mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)
         mu_fn.x.array[scalar_dofs] = mu[self.local_cells]
         lam_fn.x.array[scalar_dofs] = lam[self.local_cells]
-        self.forms = grown_neo_hookean_forms(self.u, self._growth_fn, mu_fn, lam_fn, quadrature_degree=quadrature_degree,
+        self.forms = grown_neo_hookean_forms(self.u, self.growth_inverse_fn, self.growth_det_fn, mu_fn, lam_fn,
+                                             quadrature_degree=quadrature_degree,
                                              reduced_volumetric=reduced_volumetric)
-        self._cells_i32 = np.arange(self.local_cells.size, dtype=np.int32)
-        self._vol_q, self._dN_dX = _reference_quadrature(compat.reference_positions(self.dolfinx_mesh)[
-            compat.geometry_cell_nodes(self.dolfinx_mesh)])
+        self.set_growth_gradients(np.broadcast_to(np.eye(3), (E, 3, 3)))
+        # the forms' FFCx kernels, run cell by cell (morphofold.fenicsx.cell_assembly)
+        self.cells = CellKernels(self.dolfinx_mesh, V)
+        self._residual_kernel = compat.cell_kernel_of_form(self.forms.residual)
+        self._jacobian_kernel = compat.cell_kernel_of_form(self.forms.jacobian)
+        self._det_fe_kernel = compat.cell_kernel_of_expression(self.forms.det_fe)
+        #: (local cells, 18) elastic nodal forces of each cell at the last residual, pN
+        self.element_forces = np.zeros((self.cells.num_cells, self.cells.cell_dofs.shape[1]))
+        self._det_fe_values = np.zeros((self.cells.num_cells, self._det_fe_kernel.tensor_size))
+        self._checked_u: np.ndarray | None = None  # u at the last det Fe check, and its bad cells
+        self._checked_bad = np.zeros(0, np.int64)
 
         # --- DOF maps, prolongation, PETSc objects --------------------------------------------
         self.layout = DofLayout(V, mesh.num_nodes)
         self._reduced_layout = ReducedLayout.build(self.layout, self.reduced, mesh.positions_um)
         self._g_full = compat.create_vector(self.forms.residual)
-        self._K_full = compat.create_matrix(self.forms.jacobian)
-        self._diag = self._K_full.createVecLeft()
+        with self._g_full.localForm() as local:
+            if local.getSize() != self.layout.local_input_dofs.size:
+                raise RuntimeError("the residual vector's local DOFs are not those of the DOF layout")
         #: the linear solver's resolved name ("mumps", "cg_gamg", ...; "auto" picks by size)
         self.linear_solver_name, solver_options = linear_solver_options(linear_solver, self.reduced.num_reduced)
         self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **solver_options,
@@ -170,6 +186,7 @@ class FenicsxEngine:
         for k, v in self.petsc_options.items():
             opts[self._prefix + k] = v
         self._snes_for: tuple[ReducedLayout, PETSc.SNES, PETSc.Mat, PETSc.Vec] | None = None
+        self._reduced_matrix: ReducedMatrix | None = None  # K_r of _snes_for's layout
         self._binding_layout: tuple[bytes, ReducedLayout] | None = None
 
     # --- engine-neutral pieces (NumPy, input order) -------------------------------------------
@@ -205,8 +222,13 @@ class FenicsxEngine:
 
     # --- one sub-step ----------------------------------------------------------------------------
     def set_growth_gradients(self, growth_gradients: np.ndarray) -> None:
-        self._growth_fn.x.array.reshape(-1, 9)[self._tensor_dofs] = np.asarray(growth_gradients)[self.local_cells].reshape(-1, 9)
-        compat.scatter_forward(self._growth_fn)
+        """Fg per input element (E, 3, 3): the forms' Fg^-1 and det Fg of the local cells."""
+        fg = np.asarray(growth_gradients, float)[self.local_cells]  # (local cells, 3, 3)
+        self.growth_inverse_fn.x.array.reshape(-1, 9)[self._tensor_dofs] = np.linalg.inv(fg).reshape(-1, 9)
+        self.growth_det_fn.x.array[self._scalar_dofs] = np.linalg.det(fg)
+        compat.scatter_forward(self.growth_inverse_fn)
+        compat.scatter_forward(self.growth_det_fn)
+        self._checked_u = None  # det Fe depends on Fg: check again
 
     def reduced_layout_for(self, bindings: np.ndarray) -> ReducedLayout:
         """The reduced layout with extra node bindings (k, 2) rows (master, slave), all three
@@ -231,8 +253,12 @@ class FenicsxEngine:
         if self._snes_for is None or self._snes_for[0] is not reduced_layout:
             if self._snes_for is not None:
                 self._snes_for[1].destroy()
-            compat.assemble_matrix_into(self._K_full, self.forms.jacobian)
-            K_r = self._K_full.PtAP(reduced_layout.prolongation)
+            # K_r's nonzero pattern: every element-matrix entry and the owned diagonal, in the
+            # reduced unknowns (the pattern of Pᵀ (K + D) P); kept while the layout is
+            self._reduced_matrix = ReducedMatrix(reduced_layout.local_reduced_index, self.cells.cell_dofs,
+                                                 self.layout.owned_input_dofs.size, reduced_layout.owned_reduced.size,
+                                                 self.comm)
+            K_r = self._reduced_matrix.mat
             g_r = reduced_layout.create_reduced_vector()
             snes = PETSc.SNES().create(self.comm)
             snes.setOptionsPrefix(self._prefix)
@@ -273,8 +299,23 @@ class FenicsxEngine:
     def evaluate_full(self, positions_flat: np.ndarray) -> np.ndarray:
         """(3 N,) elastic nodal forces g_elast(x) in input order (pN), for checks."""
         self._set_positions_owned(self.layout.owned(positions_flat) - self.layout.owned(self.mesh.positions_um))
-        compat.assemble_vector_into(self._g_full, self.forms.residual)
+        self.assemble_elastic_forces()
         return self.layout.gather_full(self._g_full.array[: self.layout.owned_input_dofs.size].copy())
+
+    def assemble_elastic_forces(self) -> None:
+        """_g_full = g_elast at the current u (owned entries complete), and ``element_forces``."""
+        self.cells.tabulate(self._residual_kernel, out=self.element_forces)
+        with self._g_full.localForm() as local:
+            local.array[:] = self.cells.add_vectors(self.element_forces, local.getSize())
+        self._g_full.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+    def assemble_reduced_jacobian(self, drag_owned: np.ndarray) -> None:
+        """K_r (of the current layout) = Pᵀ (K_elast + diag(drag_owned)) P at the current u;
+        drag_owned: (owned DOFs,) c/dt of eq. 14, Pa µm."""
+        K = self._reduced_matrix
+        self.cells.tabulate(self._jacobian_kernel, out=K.element_matrices)
+        K.diagonal[:] = drag_owned
+        K.assemble()
 
     def _set_positions_owned(self, u_owned: np.ndarray) -> None:
         n = u_owned.size
@@ -283,14 +324,23 @@ class FenicsxEngine:
 
     def min_det_fe_local(self) -> np.ndarray:
         """(local cells,) smallest det Fe over the 6 quadrature points at the current u."""
-        return compat.evaluate_expression(self.forms.det_fe, self._cells_i32).reshape(self._cells_i32.size, -1).min(axis=1)
+        return self.cells.tabulate(self._det_fe_kernel, out=self._det_fe_values).min(axis=1)
+
+    def bad_cells_local(self) -> np.ndarray:
+        """Local cells with det Fe <= 0 (or NaN) at a quadrature point, at the current u. The
+        last answer is kept with its u: SNES evaluates the residual at the iterate whose update
+        the pre-check has just checked, and it is not checked twice."""
+        u = self.u.x.array
+        if self._checked_u is None or not np.array_equal(self._checked_u, u):
+            self._checked_bad = np.flatnonzero(~(self.min_det_fe_local() > 0))  # catches NaN too
+            self._checked_u = u.copy()
+        return self._checked_bad
 
     def element_force_scale(self) -> float:
-        """The largest elastic nodal force of any element (pN) at the current u, as the
-        bespoke engine's ``Evaluation.force_scale``: sum_q V_q dPsi/dF grad_X N_a."""
-        P = compat.evaluate_expression(self.forms.reference_stress, self._cells_i32).reshape(self._cells_i32.size, 6, 3, 3)
-        g = np.einsum("eq,eqiK,eqaK->eai", self._vol_q, P, self._dN_dX)  # (cells, 6, 3)
-        return float(self.comm.allreduce(float(np.max(np.abs(g), initial=0.0)), op=MPI.MAX))
+        """The largest elastic nodal force of any element (pN) at the u of the last residual,
+        as the bespoke engine's ``Evaluation.force_scale``: the element vectors of g_elast,
+        sum_q V_q dPsi/dF grad_X N_a."""
+        return float(self.comm.allreduce(float(np.max(np.abs(self.element_forces), initial=0.0)), op=MPI.MAX))
 
 
 def _reason_name(reason: int) -> str:
@@ -401,13 +451,13 @@ class SubstepSystem:
         self.engine._set_positions_owned(self.u_full.array + self.rl.fixed_offset_um)
 
     def _bad_cells(self) -> np.ndarray:
-        return np.flatnonzero(~(self.engine.min_det_fe_local() > 0))  # catches NaN too
+        return self.engine.bad_cells_local()
 
     def residual(self, snes, x_r, g_r):
         t = time.perf_counter()
         e = self.engine
         self._set_u(x_r)
-        compat.assemble_vector_into(e._g_full, e.forms.residual)
+        e.assemble_elastic_forces()
         n = self.u_full.getLocalSize()
         g = e._g_full.array[:n]
         g += self.drag_owned * (e.u.x.array[:n] - self.u_prev_owned)  # eq. 14, backward Euler
@@ -427,16 +477,11 @@ class SubstepSystem:
         t = time.perf_counter()
         e = self.engine
         self._set_u(x_r)
-        compat.assemble_matrix_into(e._K_full, e.forms.jacobian)
-        n = self.u_full.getLocalSize()
-        e._diag.array[:n] = self.drag_owned
-        e._K_full.setDiagonal(e._diag, addv=PETSc.InsertMode.ADD_VALUES)  # c/dt I of eq. 14
-        if self._packing_matrices is None:
-            e._K_full.PtAP(self.rl.prolongation, result=K_r)  # K_r = Pᵀ K P
-        else:  # K_step = Pᵀ K P + Pᵀ C P, C the pair blocks of eq. (26) at this iterate
+        e._solver(self.rl)
+        e.assemble_reduced_jacobian(self.drag_owned)  # K_r = Pᵀ (K + c/dt I) P, eq. 11-14
+        if self._packing_matrices is not None:  # K_step = Pᵀ K P + Pᵀ C P, C the pair blocks of eq. (26)
             C_r, K_step = self._packing_matrices
             _, _, K_el, _ = e._solver(self.rl)
-            e._K_full.PtAP(self.rl.prolongation, result=K_el)
             _, B = self.packing.forces(self._positions_full(x_r))
             values = self.packing.residual_blocks(B).ravel()[self._pair_keep]
             indptr, indices, data = self._pair_csr(values)

@@ -1,9 +1,21 @@
-"""The growth-decomposed hyperelastic weak form in UFL (spec eq. 4, 7-10), on 6-node prisms.
+"""The growth-decomposed hyperelastic weak form in UFL (spec eq. 4, 7-13), on 6-node prisms.
 
-The unknown is the P1 displacement u = x - X (µm); Fg, mu and lambda are one value per cell
-(DG0). The stored energy per unit reference volume is det(Fg) W(Fe) with W per unit grown
-volume, so the residual ``derivative(Pi, u)`` is the elastic nodal force of eq. (4)/(34) and
-its derivative the consistent tangent of eq. (11)-(13) (the Hessian of Pi: symmetric).
+The unknown is the P1 displacement u = x - X (µm); Fg^-1, det Fg, mu and lambda are one value
+per cell (DG0, set once per sub-step by the engine, so no kernel inverts Fg). With F = I + grad u,
+Fe = F Fg^-1 (eq. 7), Je = det Fe and the stored energy det(Fg) W(Fe) per unit reference volume
+(eq. 8, W per unit grown volume), the residual and its tangent are written in closed form, as
+the bespoke engine's ``_element_residual_tangent``: with dFe(v) = grad v Fg^-1 and
+L(v) = grad v F^-1 = dFe(v) Fe^-1 (the spatial gradient of v), mu' = mu - lambda ln Je,
+
+    g(v)     = int det(Fg) [ mu Fe : dFe(v) - mu' tr L(v) ] dX                     (eq. 4/34)
+    K(v, du) = int det(Fg) [ lambda tr L(v) tr L(du) + mu' tr(L(v) L(du))
+                             + mu dFe(v) : dFe(du) ] dX                             (eq. 11-13)
+
+(first Piola stress P = mu (Fe - Fe^-T) + lambda ln Je Fe^-T pulled back through Fg; K is its
+exact linearisation, symmetric: the Hessian of the energy). FFCx's kernel of this tangent is 2-3x
+cheaper than that of ``ufl.derivative`` applied twice to the energy with ``ufl.inv(Fg)`` inside
+(15 against 31-40 ms at 5440 prisms); tests/fenicsx/test_engine.py checks it against finite
+differences of the residual, and the residual against the bespoke engine's to round-off.
 
 Quadrature: the spec's 6-point rule (Supplementary Table 2) mapped to DOLFINx's reference prism
 (zeta in [-1, 1] -> z = (1 + zeta)/2 in [0, 1], weights halved), so both engines integrate
@@ -35,43 +47,43 @@ class GrownNeoHookeanForms:
     residual: object  # elastic nodal forces g(u), pN
     jacobian: object  # dg/du, Pa µm
     det_fe: object  # Expression: det Fe at the 6 quadrature points of each cell
-    reference_stress: object  # Expression: dPsi/dF = det(Fg) P(Fe) Fg^-T (Pa) at the 6 points, row-major
 
 
-def grown_neo_hookean_forms(u, growth_gradient, mu, lam, *, quadrature_degree: int | None = None,
+def grown_neo_hookean_forms(u, growth_inverse, growth_det, mu, lam, *, quadrature_degree: int | None = None,
                             reduced_volumetric: bool = False) -> GrownNeoHookeanForms:
-    """Forms of Pi(u) = sum over cells of det(Fg) W(F Fg^-1) dV for Functions u (P1 vector),
-    growth_gradient (DG0 tensor), mu, lam (DG0, Pa). ``quadrature_degree``: None for the spec's
-    6-point rule (both engines), else FFCx's default prism rule of that degree (the accuracy
-    study's knob, morphofold.study; det Fe is still checked at the 6 points).
-    ``reduced_volumetric``: the lambda term of eq. 8 at the cell centre only (selective reduced
-    integration, a remedy for the volumetric locking of linear prisms at nu -> 0.5; measured
-    in tests/stability/test_near_incompressible.py; not the spec's rule, off by default)."""
+    """Residual and tangent of Pi(u) = sum over cells of det(Fg) W(F Fg^-1) dV for Functions u
+    (P1 vector), growth_inverse = Fg^-1 (DG0 tensor), growth_det = det Fg, mu, lam (DG0, Pa).
+    ``quadrature_degree``: None for the spec's 6-point rule (both engines), else FFCx's default
+    prism rule of that degree (the accuracy study's knob, morphofold.study; det Fe is still
+    checked at the 6 points). ``reduced_volumetric``: the lambda terms of eq. 8 at the cell
+    centre only (selective reduced integration, a remedy for the volumetric locking of linear
+    prisms at nu -> 0.5; measured in tests/stability/test_near_incompressible.py; not the
+    spec's rule, off by default)."""
     mesh = u.function_space.mesh
     if quadrature_degree is None:
         dx = compat.quadrature_measure(mesh, QUADRATURE_POINTS, QUADRATURE_WEIGHTS)
     else:
         dx = ufl.dx(domain=mesh, metadata={"quadrature_degree": int(quadrature_degree)})
+    dx_volumetric = dx
+    if reduced_volumetric:
+        dx_volumetric = compat.quadrature_measure(mesh, np.array([[1 / 3, 1 / 3, 0.5]]), np.array([0.5]))
     v, du = ufl.TestFunction(u.function_space), ufl.TrialFunction(u.function_space)
 
-    F = ufl.variable(ufl.Identity(3) + ufl.grad(u))           # total deformation gradient
-    Fe = F * ufl.inv(growth_gradient)                         # eq. 7: F = Fe Fg
-    Je = ufl.det(Fe)
-    Ce = Fe.T * Fe
-    W = mu / 2 * (ufl.tr(Ce) - 3) - mu * ufl.ln(Je) + lam / 2 * ufl.ln(Je) ** 2   # eq. 8
-    psi = ufl.det(growth_gradient) * W                        # per unit reference volume
-    if reduced_volumetric:
-        W_volumetric = lam / 2 * ufl.ln(Je) ** 2
-        dx_centre = compat.quadrature_measure(mesh, np.array([[1 / 3, 1 / 3, 0.5]]), np.array([0.5]))
-        Pi = (psi - ufl.det(growth_gradient) * W_volumetric) * dx + ufl.det(growth_gradient) * W_volumetric * dx_centre
-    else:
-        Pi = psi * dx
-
-    residual = ufl.derivative(Pi, u, v)                       # eq. 4: g = int sigma grad N dv
-    jacobian = ufl.derivative(residual, u, du)                # eq. 11-13
+    F = ufl.Identity(3) + ufl.grad(u)                        # total deformation gradient
+    Fe = F * growth_inverse                                   # eq. 7: F = Fe Fg
+    ln_je = ufl.ln(ufl.det(Fe))
+    F_inv = ufl.inv(F)
+    dFe_v, dFe_du = ufl.grad(v) * growth_inverse, ufl.grad(du) * growth_inverse
+    L_v, L_du = ufl.grad(v) * F_inv, ufl.grad(du) * F_inv     # spatial gradients of v, du
+    Jg = growth_det
+    # mu' = mu - lambda ln Je split into its shear part (mu) and its volumetric part (lambda), so
+    # that reduced_volumetric can move the lambda terms (those of lambda/2 ln^2 Je) to dx_volumetric
+    residual = (Jg * mu * (ufl.inner(Fe, dFe_v) - ufl.tr(L_v)) * dx
+                + Jg * lam * ln_je * ufl.tr(L_v) * dx_volumetric)
+    jacobian = (Jg * mu * (ufl.inner(dFe_v, dFe_du) + ufl.tr(L_v * L_du)) * dx
+                + Jg * lam * (ufl.tr(L_v) * ufl.tr(L_du) - ln_je * ufl.tr(L_v * L_du)) * dx_volumetric)
     return GrownNeoHookeanForms(
         residual=compat.compile_form(residual),
         jacobian=compat.compile_form(jacobian),
-        det_fe=compat.compile_expression(Je, QUADRATURE_POINTS),
-        reference_stress=compat.compile_expression(ufl.diff(psi, F), QUADRATURE_POINTS),
+        det_fe=compat.compile_expression(ufl.det(Fe), QUADRATURE_POINTS),
     )
