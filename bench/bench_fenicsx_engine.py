@@ -97,9 +97,15 @@ def _bench(engine_name: str, data_dir, repeats: int, petsc: dict, linear_solver:
     tm = report.timings_s
     linear_s = tm.get("factorization", 0.0) + tm.get("solve", 0.0)
     name = getattr(model, "linear_solver_name", s.linear_solver)
+    # per Newton iteration, CPU s (FEniCSx engine only): medians over the repeats of each part
+    cpu_parts = {}
+    if all(f"{part}_cpu" in r.timings_s for _, r in runs for part in ("assembly", "factorization", "solve")):
+        for part in ("assembly", "factorization", "solve"):
+            cpu_parts[part] = statistics.median(r.timings_s[f"{part}_cpu"] / max(r.newton_iterations, 1) for _, r in runs)
     return dict(engine=f"{engine_name} ({name})", build_s=build_s, step_s=wall, iterations=report.newton_iterations,
                 substeps=report.substeps, assembly_per_it=tm.get("assembly", 0.0) / it, linear_per_it=linear_s / it,
                 factorization_per_it=tm.get("factorization", 0.0) / it, solve_per_it=tm.get("solve", 0.0) / it,
+                cpu_parts=cpu_parts,
                 steps=[w for w, _ in runs], cpu_s=statistics.median(cpus),
                 dofs=mesh.num_dofs, free=int(model.reduced.num_reduced), positions=state.positions_um,
                 fg=state.growth_gradients, reference=mesh.positions_um)
@@ -154,14 +160,22 @@ def main() -> None:
     print(f"Exp48hr-noPeri_08, one 900 s step, {fx['dofs']} DOFs ({fx['free']} free), median of {args.repeats}")
     print(f"PETSc options: {petsc or 'defaults'}; BLAS: {petsc_blas()}")
     print("| engine | build s | step s (each) | Newton it. | sub-steps | assembly s/it | factorization s/it | "
-          "solve s/it | iteration / linear solve |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "solve s/it | step / it. / linear solve | Newton it. / linear solve |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in results:
         per_it = r["step_s"] / max(r["iterations"], 1)
         each = ", ".join(f"{w:.2f}" for w in r["steps"])
+        newton = (r["assembly_per_it"] + r["linear_per_it"]) / max(r["linear_per_it"], 1e-12)
         print(f"| {r['engine']} | {r['build_s']:.2f} | {r['step_s']:.3f} ({each}) | {r['iterations']} | {r['substeps']} | "
               f"{r['assembly_per_it']:.4f} | {r['factorization_per_it']:.4f} | {r['solve_per_it']:.4f} | "
-              f"{per_it / max(r['linear_per_it'], 1e-12):.2f} |")
+              f"{per_it / max(r['linear_per_it'], 1e-12):.2f} | {newton:.2f} |")
+    for r in results:
+        c = r["cpu_parts"]
+        if c:
+            linear = c["factorization"] + c["solve"]
+            print(f"{r['engine']} CPU s per Newton iteration (medians): assembly {c['assembly']:.4f}, factorization "
+                  f"{c['factorization']:.4f}, solve {c['solve']:.4f}; Newton iteration / linear solve "
+                  f"{(c['assembly'] + linear) / max(linear, 1e-12):.2f}")
     disp = np.abs(bs["positions"] - bs["reference"]).max()
     print(f"FEniCSx / bespoke step time: {fx['step_s'] / bs['step_s']:.2f} (wall, median), "
           f"CPU time {fx['cpu_s']:.3f} / {bs['cpu_s']:.3f} s = {fx['cpu_s'] / bs['cpu_s']:.2f}")

@@ -35,6 +35,7 @@ Contact (spec section 2.6), only when the scenario names it (``contact``):
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import time
 from dataclasses import dataclass, field
@@ -81,7 +82,9 @@ class SnesResult:
     update_norms: list[float]  # max-norm of each update, µm
     reason: str = ""
     bad_elements: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    timings_s: dict = field(default_factory=dict)  # assembly / factorization (PCSetUp) / solve, s; linear_iterations
+    #: assembly / factorization (PCSetUp) / solve, wall s, the same with "_cpu" (this process's CPU s,
+    #: the comparable figure on a loaded machine); linear_iterations
+    timings_s: dict = field(default_factory=dict)
     damped_updates: int = 0
     snes_reason: int = 0  # PETSc's SNESConvergedReason
 
@@ -376,7 +379,8 @@ class SubstepSystem:
         self.u_prev_owned = layout.owned(x_prev_flat) - X_owned
         self.f_owned = None if engine.applied_forces_pn is None else layout.owned(engine.applied_forces_pn)
         self.x_prev_flat = x_prev_flat
-        self.timing = {"assembly": 0.0, "factorization": 0.0, "solve": 0.0}
+        self.timing = {k: 0.0 for k in ("assembly", "factorization", "solve", "assembly_cpu", "factorization_cpu",
+                                        "solve_cpu")}
         self.residual_norms: list[float] = []
         self.update_norms: list[float] = []
         self.r0 = None
@@ -453,8 +457,21 @@ class SubstepSystem:
     def _bad_cells(self) -> np.ndarray:
         return self.engine.bad_cells_local()
 
+    @contextlib.contextmanager
+    def _timed(self, part: str):
+        """Add the wall and CPU seconds of the block to timing[part] and timing[part + "_cpu"]."""
+        t, c = time.perf_counter(), time.process_time()
+        try:
+            yield
+        finally:
+            self.timing[part] += time.perf_counter() - t
+            self.timing[part + "_cpu"] += time.process_time() - c
+
     def residual(self, snes, x_r, g_r):
-        t = time.perf_counter()
+        with self._timed("assembly"):
+            self._residual(x_r, g_r)
+
+    def _residual(self, x_r, g_r):
         e = self.engine
         self._set_u(x_r)
         e.assemble_elastic_forces()
@@ -471,10 +488,17 @@ class SubstepSystem:
         self.bad_local = self._bad_cells()
         if self.r0 is None:
             self.force_scale = e.element_force_scale()
-        self.timing["assembly"] += time.perf_counter() - t
 
     def jacobian(self, snes, x_r, K_r, _pc):
-        t = time.perf_counter()
+        with self._timed("assembly"):
+            self._jacobian(x_r)
+        if snes is not None:  # factorize (or set up the AMG) here, so that it is timed apart from the solve
+            with self._timed("factorization"):
+                ksp = snes.getKSP()
+                ksp.setOperators(K_r)
+                ksp.getPC().setUp()  # numeric only while the Mat's nonzero pattern is unchanged
+
+    def _jacobian(self, x_r):
         e = self.engine
         self._set_u(x_r)
         e._solver(self.rl)
@@ -490,22 +514,12 @@ class SubstepSystem:
             C_r.assemble()
             K_el.copy(K_step, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
             K_step.axpy(1.0, C_r, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-        self.timing["assembly"] += time.perf_counter() - t
-        if snes is not None:  # factorize (or set up the AMG) here, so that it is timed apart from the solve
-            t = time.perf_counter()
-            ksp = snes.getKSP()
-            ksp.setOperators(K_r)
-            ksp.getPC().setUp()  # numeric only while the Mat's nonzero pattern is unchanged
-            self.timing["factorization"] += time.perf_counter() - t
 
     def precheck(self, x_r, y, *args):
         """Halve an update that inverts an element (det Fe <= 0), as ``bespoke.newton``; SNES
         steps x <- x - y."""
-        t = time.perf_counter()
-        try:
+        with self._timed("assembly"):  # det Fe checks count as assembly
             self._damp(x_r, y)
-        finally:
-            self.timing["assembly"] += time.perf_counter() - t  # det Fe checks count as assembly
 
     def _damp(self, x_r, y):
         trial = x_r.duplicate()
@@ -574,14 +588,16 @@ class SubstepSystem:
         snes.setTolerances(max_it=self.options.max_iterations + 1)
         x_r = rl.create_reduced_vector()
         rl.set_reduced_from_positions(x_r, self.x_prev_flat)  # x0 = x_{n-1} with the constraints enforced
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         error = ""
         try:
             snes.solve(None, x_r)
         except PETSc.Error as exc:  # e.g. a singular factorization: a failed step
             error = f"PETSc failed: {exc}"
-        total = time.perf_counter() - t
+        total, total_cpu = time.perf_counter() - t, time.process_time() - c
+        # solve: all of SNES's time that is neither assembly nor factorization (KSPSolve, SNES's own work)
         self.timing["solve"] = max(total - self.timing["assembly"] - self.timing["factorization"], 0.0)
+        self.timing["solve_cpu"] = max(total_cpu - self.timing["assembly_cpu"] - self.timing["factorization_cpu"], 0.0)
         self.timing["linear_iterations"] = int(snes.getLinearSolveIterations())
         reason = snes.getConvergedReason()
         converged = reason > 0 and not error and not self.failure
