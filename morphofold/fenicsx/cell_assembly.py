@@ -4,8 +4,9 @@ hot loop (issue 12).
 DOLFINx's own ``assemble_matrix`` inserts each cell's 18 x 18 tangent with ``MatSetValues``
 (a sorted-row search per entry) into the full matrix K, and the reduced K_r = Pᵀ (K + D) P of
 the constraints (spec eq. 27-30) then costs a ``MatPtAP``. Measured at 5440 prisms
-(Exp48hr-noPeri_08): 62 ms for DOLFINx's assembly of the tangent, of which about 20 ms was
-``MatSetValues``, plus 14 ms for the PtAP. Here instead:
+(Exp48hr-noPeri_08): 52-62 ms for DOLFINx's assembly of the (previous) tangent, of which 20 ms
+was its kernel and about 30 ms ``MatSetValues`` (the same assembly with an empty kernel), plus
+13-14 ms for the PtAP. Here K_r costs 3.5 ms on top of the kernel (CPU, minima of 30 calls):
 
 - ``CellKernels`` calls the FFCx-generated kernel of a compiled form or expression (the UFL of
   ``morphofold.fenicsx.forms``, unchanged) on every local cell from a small C loop compiled

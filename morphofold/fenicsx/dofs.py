@@ -7,7 +7,10 @@ the P1 vector space's blocks (one per node) by its own partition, owned blocks f
 ``ReducedLayout`` numbers the reduced unknowns of ``morphofold.constraints.ReducedDofs`` by
 rank (each reduced unknown is owned by the rank that owns its master DOF) and builds P
 (full DOLFINx rows x reduced columns, one 1 per free or slave row, none on fixed rows), so the
-reduced system is Pᵀ K P, Pᵀ g (``MatPtAP``), in serial and in parallel alike.
+reduced system is Pᵀ K P, Pᵀ g, in serial and in parallel alike. Since P has at most one 1 per
+row, Pᵀ K P is the element matrices summed at the reduced unknown of each row and column
+(``local_reduced_index``; -1 drops a fixed DOF): ``morphofold.fenicsx.cell_assembly`` assembles
+it that way, without forming K; P itself maps vectors (Pᵀ g, x = P x_r + x_fixed).
 
 Every rank keeps the whole state in NumPy (input order); only the solve is distributed.
 """

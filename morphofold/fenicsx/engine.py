@@ -236,7 +236,7 @@ class FenicsxEngine:
     def reduced_layout_for(self, bindings: np.ndarray) -> ReducedLayout:
         """The reduced layout with extra node bindings (k, 2) rows (master, slave), all three
         components (adhesion, collapse: eq. 27-30); cached by the binding set, so P (and, in
-        ``_solver``, K_r's PtAP pattern and the SNES) are rebuilt only when the bindings change."""
+        ``_solver``, K_r's COO pattern and the SNES) are rebuilt only when the bindings change."""
         bindings = np.asarray(bindings, np.int64).reshape(-1, 2)
         if bindings.size == 0:
             return self._reduced_layout
