@@ -338,10 +338,18 @@ class CellKernel:
         self.tensor_size = int(tensor_size)
 
 
-def _address(pointer) -> int:
-    import cffi
+_ffi = None
 
-    return int(cffi.FFI().cast("uintptr_t", pointer))
+
+def _address(pointer) -> int:
+    """The address of a cffi function pointer. The backend's FFI, not ``cffi.FFI()``: that one
+    builds a C parser (0.2 s measured, at every engine build)."""
+    global _ffi
+    if _ffi is None:
+        import _cffi_backend
+
+        _ffi = _cffi_backend.FFI()
+    return int(_ffi.cast("uintptr_t", pointer))
 
 
 def _check_plain_elements(spaces) -> None:
