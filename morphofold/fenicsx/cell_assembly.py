@@ -161,15 +161,21 @@ class ReducedMatrix:
     def __init__(self, local_reduced: np.ndarray, cell_dofs: np.ndarray, num_owned: int, owned_reduced: int,
                  comm):
         cells, n = cell_dofs.shape
-        r = local_reduced[cell_dofs]  # (cells, n)
-        rows = np.concatenate([np.broadcast_to(r[:, :, None], (cells, n, n)).ravel(), local_reduced[:num_owned]])
-        cols = np.concatenate([np.broadcast_to(r[:, None, :], (cells, n, n)).ravel(), local_reduced[:num_owned]])
+        size = cells * n * n + num_owned
+        # the COO indices in PETSc's integer type, written in place (no int64 temporaries: at
+        # 10^5-10^6 cells these arrays are the largest of the engine's build)
+        r = local_reduced[cell_dofs].astype(PETSc.IntType)  # (cells, n)
+        rows, cols = np.empty(size, PETSc.IntType), np.empty(size, PETSc.IntType)
+        rows[: cells * n * n].reshape(cells, n, n)[:] = r[:, :, None]
+        cols[: cells * n * n].reshape(cells, n, n)[:] = r[:, None, :]
+        rows[cells * n * n:] = cols[cells * n * n:] = local_reduced[:num_owned]
         self.mat = PETSc.Mat().create(comm=comm)
         self.mat.setSizes(((owned_reduced, PETSc.DECIDE), (owned_reduced, PETSc.DECIDE)))
         self.mat.setType(PETSc.Mat.Type.AIJ)
-        compat.set_preallocation_coo(self.mat, rows, cols)
+        compat.set_preallocation_coo(self.mat, rows, cols)  # may overwrite rows and cols
+        del rows, cols
         #: the COO values: element matrices (cells, n, n) then the owned DOFs' diagonal (num_owned,)
-        self.values = np.zeros(rows.size)
+        self.values = np.zeros(size)
         self.element_matrices = self.values[: cells * n * n].reshape(cells, n * n)
         self.diagonal = self.values[cells * n * n:]
         compat.set_values_coo(self.mat, self.values)  # assembled (zeros) from the start

@@ -422,10 +422,11 @@ def _petsc_library():
 
 def set_preallocation_coo(A: PETSc.Mat, rows: np.ndarray, cols: np.ndarray) -> None:
     """A's nonzero pattern from COO (global) indices; negative ones are dropped, repeated ones
-    summed by ``set_values_coo`` (``MatSetPreallocationCOO``; it may overwrite the index arrays,
-    so copies are passed)."""
-    rows = np.array(rows, dtype=PETSc.IntType)
-    cols = np.array(cols, dtype=PETSc.IntType)
+    summed by ``set_values_coo`` (``MatSetPreallocationCOO``). It may overwrite the index
+    arrays: pass arrays of PETSc's integer type that are not needed afterwards (others are
+    converted to a copy)."""
+    rows = np.ascontiguousarray(rows, dtype=PETSc.IntType)
+    cols = np.ascontiguousarray(cols, dtype=PETSc.IntType)
     if rows.shape != cols.shape:
         raise ValueError("rows and cols differ in length")
     err = _petsc_library().MatSetPreallocationCOO(A.handle, rows.size, rows.ctypes.data, cols.ctypes.data)
