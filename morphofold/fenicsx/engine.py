@@ -38,6 +38,7 @@ from __future__ import annotations
 import contextlib
 import itertools
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -188,6 +189,10 @@ class FenicsxEngine:
         opts = PETSc.Options()
         for k, v in self.petsc_options.items():
             opts[self._prefix + k] = v
+        # the options stay while the engine lives (MUMPS reads its own at the first factorization
+        # of each layout's SNES) and go with it: PETSc's options table holds 512 entries, which a
+        # process building ~85 engines (the test suite) filled ("Number of options 512 < max")
+        weakref.finalize(self, _delete_options, [self._prefix + k for k in self.petsc_options]).atexit = False
         self._snes_for: tuple[ReducedLayout, PETSc.SNES, PETSc.Mat, PETSc.Vec] | None = None
         self._reduced_matrix: ReducedMatrix | None = None  # K_r of _snes_for's layout
         self._binding_layout: tuple[bytes, ReducedLayout] | None = None
@@ -344,6 +349,12 @@ class FenicsxEngine:
         as the bespoke engine's ``Evaluation.force_scale``: the element vectors of g_elast,
         sum_q V_q dPsi/dF grad_X N_a."""
         return float(self.comm.allreduce(float(np.max(np.abs(self.element_forces), initial=0.0)), op=MPI.MAX))
+
+
+def _delete_options(names: list[str]) -> None:
+    opts = PETSc.Options()
+    for name in names:
+        opts.delValue(name)
 
 
 def _reason_name(reason: int) -> str:

@@ -193,3 +193,21 @@ def test_a_step_too_large_fails_with_step_failed_error_and_no_nan():
     assert np.all(np.isfinite(result.positions_flat))
     with pytest.raises(StepFailedError):
         advance(engine, state, 10 * H, linear_solver=None, options=NewtonOptions(max_iterations=8), max_halvings=1)
+
+
+def test_an_engine_takes_its_petsc_options_with_it():
+    """PETSc's options table holds 512 entries: each engine's prefixed SNES/KSP/MUMPS options
+    go when it is collected (a suite building ~85 engines in one process once filled it)."""
+    import gc
+
+    from petsc4py import PETSc
+
+    mesh = slab_mesh(2, 2, 1, lx=2.0, ly=2.0, lz=1.0)
+    engine = FenicsxEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3)
+    engine._solver(engine._reduced_layout)  # the SNES read them
+    prefix = engine._prefix
+    mine = [k for k in PETSc.Options().getAll() if k.startswith(prefix)]
+    assert len(mine) == len(engine.petsc_options) >= 2
+    del engine
+    gc.collect()
+    assert not [k for k in PETSc.Options().getAll() if k.startswith(prefix)]
