@@ -38,6 +38,16 @@ OpenBLAS preloaded):
 
 JIT: first compile of the forms and expressions 5.1-7.4 s, a cached start 2.2-3.9 s (the
 engine's whole build, load 6-10; 6 s and 1 s on a quieter machine).
+
+Issue 12 (the FFCx kernels of a closed-form tangent run cell by cell into K_r by
+MatSetValuesCOO, morphofold/fenicsx/cell_assembly.py), 2026-12-20, before (9ffabf2) and after
+run back to back, OpenBLAS, load 4; CPU s per Newton iteration (the comparable figures; the
+engine now records ``*_cpu`` timings beside the wall ones):
+
+| commit | assembly | factorization | solve | Newton iteration / linear solve (CPU) | FEniCSx / bespoke step (CPU) |
+|---|---|---|---|---|---|
+| 9ffabf2 | 0.0911 | 0.0644 | 0.0062 | 2.29 | 0.53 |
+| speed | 0.0413 | 0.0685 | 0.0064 | 1.55 | 0.44 |
 """
 
 from __future__ import annotations
