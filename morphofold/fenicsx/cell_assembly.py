@@ -8,8 +8,8 @@ the constraints (spec eq. 27-30) then costs a ``MatPtAP``. Measured at 5440 pris
 was its kernel and about 30 ms ``MatSetValues`` (the same assembly with an empty kernel), plus
 13-14 ms for the PtAP. Here K_r costs 3.5 ms on top of the kernel (CPU, minima of 30 calls):
 
-- ``CellKernels`` calls the FFCx-generated kernel of a compiled form or expression (the UFL of
-  ``morphofold.fenicsx.forms``, unchanged) on every local cell from a small C loop compiled
+- ``CellKernels`` calls the FFCx-generated kernel of a compiled form or expression (FFCx's own
+  code for the UFL of ``morphofold.fenicsx.forms``) on every local cell from a small C loop compiled
   once with cffi, as FFCx's JIT does (same compiler, portable ``-O2``, cached beside DOLFINx's
   JIT cache), and returns the element tensors as one NumPy array;
 - ``ReducedMatrix`` holds K_r with the COO pattern of every element-matrix entry mapped to the
