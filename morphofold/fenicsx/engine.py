@@ -4,11 +4,14 @@ One backward-Euler sub-step (spec sections 2.1-2.3) solves, in the reduced unkno
 constraints (x = P x_r + x_fixed, eq. 27-30),
 
     g_r(x_r) = Pᵀ [ g_elast(x; Fg) + c/dt (x - x_{n-1}) - f_applied ] = 0,
-    K_r      = Pᵀ [ K_elast + c/dt I ] P                                   (MatPtAP)
+    K_r      = Pᵀ [ K_elast + c/dt I ] P
 
 with g_elast, K_elast from the UFL forms of ``morphofold.fenicsx.forms`` (eq. 4, 7-13) and the
 nodal drag coefficients c of eq. (14) from the apical/basal triangles at x_{n-1}
-(``morphofold.physics.drag``, the bespoke engine's code). PETSc SNES (newtonls, basic line
+(``morphofold.physics.drag``, the bespoke engine's code). The forms' FFCx kernels run cell by
+cell and their element tensors go straight into g and K_r (``morphofold.fenicsx.cell_assembly``:
+K_r's COO pattern maps every element-matrix entry to its reduced row and column, so Pᵀ K P is
+summed without a full K or a MatPtAP). PETSc SNES (newtonls, basic line
 search) solves it with the linear solver of ``morphofold.fenicsx.linear_solvers`` (by default
 MUMPS LDLᵀ up to 1M reduced unknowns, CG + GAMG above); the convergence test and the damping
 of an update that inverts an element are those of ``morphofold.bespoke.newton`` (same NewtonOptions, same
@@ -32,8 +35,10 @@ Contact (spec section 2.6), only when the scenario names it (``contact``):
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,6 +48,7 @@ from petsc4py import PETSc
 from morphofold.bespoke.newton import NewtonOptions, update_converged
 from morphofold.constraints import DofConstraints, ReducedDofs, standard_constraints
 from morphofold.fenicsx import dolfinx_compat as compat
+from morphofold.fenicsx.cell_assembly import CellKernels, ReducedMatrix
 from morphofold.fenicsx.dofs import DofLayout, ReducedLayout
 from morphofold.fenicsx.forms import grown_neo_hookean_forms
 from morphofold.fenicsx.linear_solvers import linear_solver_options, rigid_body_modes, set_near_nullspace
@@ -77,7 +83,9 @@ class SnesResult:
     update_norms: list[float]  # max-norm of each update, µm
     reason: str = ""
     bad_elements: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    timings_s: dict = field(default_factory=dict)  # assembly / factorization (PCSetUp) / solve, s; linear_iterations
+    #: assembly / factorization (PCSetUp) / solve, wall s, the same with "_cpu" (this process's CPU s,
+    #: the comparable figure on a loaded machine); linear_iterations
+    timings_s: dict = field(default_factory=dict)
     damped_updates: int = 0
     snes_reason: int = 0  # PETSc's SNESConvergedReason
 
@@ -138,29 +146,41 @@ class FenicsxEngine:
         self.dolfinx_mesh = compat.create_prism_mesh(mesh.positions_um, mesh.elements, comm)
         V = compat.vector_p1_space(self.dolfinx_mesh)
         self.u = compat.function(V)  # displacement x - X, µm
-        self._growth_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh, (3, 3)))
+        # Fg^-1 and det Fg per cell (DG0), set once per sub-step: no kernel inverts Fg
+        self.growth_inverse_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh, (3, 3)))
+        self.growth_det_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
         # the materials (layers, ECM, actin, patterns, noise) as one value per cell (DG0), Pa
         self.shear_modulus_fn = mu_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
         self.lame_lambda_fn = lam_fn = compat.function(compat.cell_dg0_space(self.dolfinx_mesh))
         #: (local cells,) input element of each local DOLFINx cell
         self.local_cells = compat.original_cell_indices(self.dolfinx_mesh)[: compat.cell_dofs(mu_fn.function_space).shape[0]]
-        self._tensor_dofs = compat.cell_dofs(self._growth_fn.function_space)[:, 0]  # (cells,) DG0 block
+        self._tensor_dofs = compat.cell_dofs(self.growth_inverse_fn.function_space)[:, 0]  # (cells,) DG0 block
         self._scalar_dofs = scalar_dofs = compat.cell_dofs(mu_fn.function_space)[:, 0]
         mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)
         mu_fn.x.array[scalar_dofs] = mu[self.local_cells]
         lam_fn.x.array[scalar_dofs] = lam[self.local_cells]
-        self.forms = grown_neo_hookean_forms(self.u, self._growth_fn, mu_fn, lam_fn, quadrature_degree=quadrature_degree,
+        self.forms = grown_neo_hookean_forms(self.u, self.growth_inverse_fn, self.growth_det_fn, mu_fn, lam_fn,
+                                             quadrature_degree=quadrature_degree,
                                              reduced_volumetric=reduced_volumetric)
-        self._cells_i32 = np.arange(self.local_cells.size, dtype=np.int32)
-        self._vol_q, self._dN_dX = _reference_quadrature(compat.reference_positions(self.dolfinx_mesh)[
-            compat.geometry_cell_nodes(self.dolfinx_mesh)])
+        self.set_growth_gradients(np.broadcast_to(np.eye(3), (E, 3, 3)))
+        # the forms' FFCx kernels, run cell by cell (morphofold.fenicsx.cell_assembly)
+        self.cells = CellKernels(self.dolfinx_mesh, V)
+        self._residual_kernel = compat.cell_kernel_of_form(self.forms.residual)
+        self._jacobian_kernel = compat.cell_kernel_of_form(self.forms.jacobian)
+        self._det_fe_kernel = compat.cell_kernel_of_expression(self.forms.det_fe)
+        #: (local cells, 18) elastic nodal forces of each cell at the last residual, pN
+        self.element_forces = np.zeros((self.cells.num_cells, self.cells.cell_dofs.shape[1]))
+        self._det_fe_values = np.zeros((self.cells.num_cells, self._det_fe_kernel.tensor_size))
+        self._checked_u: np.ndarray | None = None  # u at the last det Fe check, and its bad cells
+        self._checked_bad = np.zeros(0, np.int64)
 
         # --- DOF maps, prolongation, PETSc objects --------------------------------------------
         self.layout = DofLayout(V, mesh.num_nodes)
         self._reduced_layout = ReducedLayout.build(self.layout, self.reduced, mesh.positions_um)
         self._g_full = compat.create_vector(self.forms.residual)
-        self._K_full = compat.create_matrix(self.forms.jacobian)
-        self._diag = self._K_full.createVecLeft()
+        with self._g_full.localForm() as local:
+            if local.getSize() != self.layout.local_input_dofs.size:
+                raise RuntimeError("the residual vector's local DOFs are not those of the DOF layout")
         #: the linear solver's resolved name ("mumps", "cg_gamg", ...; "auto" picks by size)
         self.linear_solver_name, solver_options = linear_solver_options(linear_solver, self.reduced.num_reduced)
         self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **solver_options,
@@ -169,7 +189,12 @@ class FenicsxEngine:
         opts = PETSc.Options()
         for k, v in self.petsc_options.items():
             opts[self._prefix + k] = v
+        # the options stay while the engine lives (MUMPS reads its own at the first factorization
+        # of each layout's SNES) and go with it: PETSc's options table holds 512 entries, which a
+        # process building ~85 engines (the test suite) filled ("Number of options 512 < max")
+        weakref.finalize(self, _delete_options, [self._prefix + k for k in self.petsc_options]).atexit = False
         self._snes_for: tuple[ReducedLayout, PETSc.SNES, PETSc.Mat, PETSc.Vec] | None = None
+        self._reduced_matrix: ReducedMatrix | None = None  # K_r of _snes_for's layout
         self._binding_layout: tuple[bytes, ReducedLayout] | None = None
 
     # --- engine-neutral pieces (NumPy, input order) -------------------------------------------
@@ -205,13 +230,18 @@ class FenicsxEngine:
 
     # --- one sub-step ----------------------------------------------------------------------------
     def set_growth_gradients(self, growth_gradients: np.ndarray) -> None:
-        self._growth_fn.x.array.reshape(-1, 9)[self._tensor_dofs] = np.asarray(growth_gradients)[self.local_cells].reshape(-1, 9)
-        compat.scatter_forward(self._growth_fn)
+        """Fg per input element (E, 3, 3): the forms' Fg^-1 and det Fg of the local cells."""
+        fg = np.asarray(growth_gradients, float)[self.local_cells]  # (local cells, 3, 3)
+        self.growth_inverse_fn.x.array.reshape(-1, 9)[self._tensor_dofs] = np.linalg.inv(fg).reshape(-1, 9)
+        self.growth_det_fn.x.array[self._scalar_dofs] = np.linalg.det(fg)
+        compat.scatter_forward(self.growth_inverse_fn)
+        compat.scatter_forward(self.growth_det_fn)
+        self._checked_u = None  # det Fe depends on Fg: check again
 
     def reduced_layout_for(self, bindings: np.ndarray) -> ReducedLayout:
         """The reduced layout with extra node bindings (k, 2) rows (master, slave), all three
         components (adhesion, collapse: eq. 27-30); cached by the binding set, so P (and, in
-        ``_solver``, K_r's PtAP pattern and the SNES) are rebuilt only when the bindings change."""
+        ``_solver``, K_r's COO pattern and the SNES) are rebuilt only when the bindings change."""
         bindings = np.asarray(bindings, np.int64).reshape(-1, 2)
         if bindings.size == 0:
             return self._reduced_layout
@@ -231,8 +261,12 @@ class FenicsxEngine:
         if self._snes_for is None or self._snes_for[0] is not reduced_layout:
             if self._snes_for is not None:
                 self._snes_for[1].destroy()
-            compat.assemble_matrix_into(self._K_full, self.forms.jacobian)
-            K_r = self._K_full.PtAP(reduced_layout.prolongation)
+            # K_r's nonzero pattern: every element-matrix entry and the owned diagonal, in the
+            # reduced unknowns (the pattern of Pᵀ (K + D) P); kept while the layout is
+            self._reduced_matrix = ReducedMatrix(reduced_layout.local_reduced_index, self.cells.cell_dofs,
+                                                 self.layout.owned_input_dofs.size, reduced_layout.owned_reduced.size,
+                                                 self.comm)
+            K_r = self._reduced_matrix.mat
             g_r = reduced_layout.create_reduced_vector()
             snes = PETSc.SNES().create(self.comm)
             snes.setOptionsPrefix(self._prefix)
@@ -273,8 +307,23 @@ class FenicsxEngine:
     def evaluate_full(self, positions_flat: np.ndarray) -> np.ndarray:
         """(3 N,) elastic nodal forces g_elast(x) in input order (pN), for checks."""
         self._set_positions_owned(self.layout.owned(positions_flat) - self.layout.owned(self.mesh.positions_um))
-        compat.assemble_vector_into(self._g_full, self.forms.residual)
+        self.assemble_elastic_forces()
         return self.layout.gather_full(self._g_full.array[: self.layout.owned_input_dofs.size].copy())
+
+    def assemble_elastic_forces(self) -> None:
+        """_g_full = g_elast at the current u (owned entries complete), and ``element_forces``."""
+        self.cells.tabulate(self._residual_kernel, out=self.element_forces)
+        with self._g_full.localForm() as local:
+            local.array[:] = self.cells.add_vectors(self.element_forces, local.getSize())
+        self._g_full.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+    def assemble_reduced_jacobian(self, drag_owned: np.ndarray) -> None:
+        """K_r (of the current layout) = Pᵀ (K_elast + diag(drag_owned)) P at the current u;
+        drag_owned: (owned DOFs,) c/dt of eq. 14, Pa µm."""
+        K = self._reduced_matrix
+        self.cells.tabulate(self._jacobian_kernel, out=K.element_matrices)
+        K.diagonal[:] = drag_owned
+        K.assemble()
 
     def _set_positions_owned(self, u_owned: np.ndarray) -> None:
         n = u_owned.size
@@ -283,14 +332,29 @@ class FenicsxEngine:
 
     def min_det_fe_local(self) -> np.ndarray:
         """(local cells,) smallest det Fe over the 6 quadrature points at the current u."""
-        return compat.evaluate_expression(self.forms.det_fe, self._cells_i32).reshape(self._cells_i32.size, -1).min(axis=1)
+        return self.cells.tabulate(self._det_fe_kernel, out=self._det_fe_values).min(axis=1)
+
+    def bad_cells_local(self) -> np.ndarray:
+        """Local cells with det Fe <= 0 (or NaN) at a quadrature point, at the current u. The
+        last answer is kept with its u: SNES evaluates the residual at the iterate whose update
+        the pre-check has just checked, and it is not checked twice."""
+        u = self.u.x.array
+        if self._checked_u is None or not np.array_equal(self._checked_u, u):
+            self._checked_bad = np.flatnonzero(~(self.min_det_fe_local() > 0))  # catches NaN too
+            self._checked_u = u.copy()
+        return self._checked_bad
 
     def element_force_scale(self) -> float:
-        """The largest elastic nodal force of any element (pN) at the current u, as the
-        bespoke engine's ``Evaluation.force_scale``: sum_q V_q dPsi/dF grad_X N_a."""
-        P = compat.evaluate_expression(self.forms.reference_stress, self._cells_i32).reshape(self._cells_i32.size, 6, 3, 3)
-        g = np.einsum("eq,eqiK,eqaK->eai", self._vol_q, P, self._dN_dX)  # (cells, 6, 3)
-        return float(self.comm.allreduce(float(np.max(np.abs(g), initial=0.0)), op=MPI.MAX))
+        """The largest elastic nodal force of any element (pN) at the u of the last residual,
+        as the bespoke engine's ``Evaluation.force_scale``: the element vectors of g_elast,
+        sum_q V_q dPsi/dF grad_X N_a."""
+        return float(self.comm.allreduce(float(np.max(np.abs(self.element_forces), initial=0.0)), op=MPI.MAX))
+
+
+def _delete_options(names: list[str]) -> None:
+    opts = PETSc.Options()
+    for name in names:
+        opts.delValue(name)
 
 
 def _reason_name(reason: int) -> str:
@@ -326,7 +390,8 @@ class SubstepSystem:
         self.u_prev_owned = layout.owned(x_prev_flat) - X_owned
         self.f_owned = None if engine.applied_forces_pn is None else layout.owned(engine.applied_forces_pn)
         self.x_prev_flat = x_prev_flat
-        self.timing = {"assembly": 0.0, "factorization": 0.0, "solve": 0.0}
+        self.timing = {k: 0.0 for k in ("assembly", "factorization", "solve", "assembly_cpu", "factorization_cpu",
+                                        "solve_cpu")}
         self.residual_norms: list[float] = []
         self.update_norms: list[float] = []
         self.r0 = None
@@ -401,13 +466,26 @@ class SubstepSystem:
         self.engine._set_positions_owned(self.u_full.array + self.rl.fixed_offset_um)
 
     def _bad_cells(self) -> np.ndarray:
-        return np.flatnonzero(~(self.engine.min_det_fe_local() > 0))  # catches NaN too
+        return self.engine.bad_cells_local()
+
+    @contextlib.contextmanager
+    def _timed(self, part: str):
+        """Add the wall and CPU seconds of the block to timing[part] and timing[part + "_cpu"]."""
+        t, c = time.perf_counter(), time.process_time()
+        try:
+            yield
+        finally:
+            self.timing[part] += time.perf_counter() - t
+            self.timing[part + "_cpu"] += time.process_time() - c
 
     def residual(self, snes, x_r, g_r):
-        t = time.perf_counter()
+        with self._timed("assembly"):
+            self._residual(x_r, g_r)
+
+    def _residual(self, x_r, g_r):
         e = self.engine
         self._set_u(x_r)
-        compat.assemble_vector_into(e._g_full, e.forms.residual)
+        e.assemble_elastic_forces()
         n = self.u_full.getLocalSize()
         g = e._g_full.array[:n]
         g += self.drag_owned * (e.u.x.array[:n] - self.u_prev_owned)  # eq. 14, backward Euler
@@ -421,22 +499,24 @@ class SubstepSystem:
         self.bad_local = self._bad_cells()
         if self.r0 is None:
             self.force_scale = e.element_force_scale()
-        self.timing["assembly"] += time.perf_counter() - t
 
     def jacobian(self, snes, x_r, K_r, _pc):
-        t = time.perf_counter()
+        with self._timed("assembly"):
+            self._jacobian(x_r)
+        if snes is not None:  # factorize (or set up the AMG) here, so that it is timed apart from the solve
+            with self._timed("factorization"):
+                ksp = snes.getKSP()
+                ksp.setOperators(K_r)
+                ksp.getPC().setUp()  # numeric only while the Mat's nonzero pattern is unchanged
+
+    def _jacobian(self, x_r):
         e = self.engine
         self._set_u(x_r)
-        compat.assemble_matrix_into(e._K_full, e.forms.jacobian)
-        n = self.u_full.getLocalSize()
-        e._diag.array[:n] = self.drag_owned
-        e._K_full.setDiagonal(e._diag, addv=PETSc.InsertMode.ADD_VALUES)  # c/dt I of eq. 14
-        if self._packing_matrices is None:
-            e._K_full.PtAP(self.rl.prolongation, result=K_r)  # K_r = Pᵀ K P
-        else:  # K_step = Pᵀ K P + Pᵀ C P, C the pair blocks of eq. (26) at this iterate
+        e._solver(self.rl)
+        e.assemble_reduced_jacobian(self.drag_owned)  # K_r = Pᵀ (K + c/dt I) P, eq. 11-14
+        if self._packing_matrices is not None:  # K_step = Pᵀ K P + Pᵀ C P, C the pair blocks of eq. (26)
             C_r, K_step = self._packing_matrices
             _, _, K_el, _ = e._solver(self.rl)
-            e._K_full.PtAP(self.rl.prolongation, result=K_el)
             _, B = self.packing.forces(self._positions_full(x_r))
             values = self.packing.residual_blocks(B).ravel()[self._pair_keep]
             indptr, indices, data = self._pair_csr(values)
@@ -445,22 +525,12 @@ class SubstepSystem:
             C_r.assemble()
             K_el.copy(K_step, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
             K_step.axpy(1.0, C_r, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-        self.timing["assembly"] += time.perf_counter() - t
-        if snes is not None:  # factorize (or set up the AMG) here, so that it is timed apart from the solve
-            t = time.perf_counter()
-            ksp = snes.getKSP()
-            ksp.setOperators(K_r)
-            ksp.getPC().setUp()  # numeric only while the Mat's nonzero pattern is unchanged
-            self.timing["factorization"] += time.perf_counter() - t
 
     def precheck(self, x_r, y, *args):
         """Halve an update that inverts an element (det Fe <= 0), as ``bespoke.newton``; SNES
         steps x <- x - y."""
-        t = time.perf_counter()
-        try:
+        with self._timed("assembly"):  # det Fe checks count as assembly
             self._damp(x_r, y)
-        finally:
-            self.timing["assembly"] += time.perf_counter() - t  # det Fe checks count as assembly
 
     def _damp(self, x_r, y):
         trial = x_r.duplicate()
@@ -529,14 +599,16 @@ class SubstepSystem:
         snes.setTolerances(max_it=self.options.max_iterations + 1)
         x_r = rl.create_reduced_vector()
         rl.set_reduced_from_positions(x_r, self.x_prev_flat)  # x0 = x_{n-1} with the constraints enforced
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         error = ""
         try:
             snes.solve(None, x_r)
         except PETSc.Error as exc:  # e.g. a singular factorization: a failed step
             error = f"PETSc failed: {exc}"
-        total = time.perf_counter() - t
+        total, total_cpu = time.perf_counter() - t, time.process_time() - c
+        # solve: all of SNES's time that is neither assembly nor factorization (KSPSolve, SNES's own work)
         self.timing["solve"] = max(total - self.timing["assembly"] - self.timing["factorization"], 0.0)
+        self.timing["solve_cpu"] = max(total_cpu - self.timing["assembly_cpu"] - self.timing["factorization_cpu"], 0.0)
         self.timing["linear_iterations"] = int(snes.getLinearSolveIterations())
         reason = snes.getConvergedReason()
         converged = reason > 0 and not error and not self.failure
