@@ -13,8 +13,8 @@ both in TissueFolding's outline format (line 1: the number of points N; then N l
 like the program's own outlines, and in µm (a scenario scales any outline to its
 ``length_x_um`` x ``width_y_um``);
 
-* ``small_disc.vtu``: the half disc meshed from ``contours/ellipse_84x46um`` at a 12 µm triangle
-  side, one 12.5 µm columnar layer in 2 rows, written by meshio (VTK wedges, node data
+* ``small_disc.vtu``: the half disc meshed by gmsh from ``contours/ellipse_84x46um`` at a 12 µm
+  triangle side, one 12.5 µm columnar layer in 2 rows, written by meshio (VTK wedges, node data
   ``node_surface``, cell data ``layer``, ``placement``): a mesh small enough for tests and
   for looking at in ParaView.
 """
@@ -62,7 +62,7 @@ def rectangle_points() -> np.ndarray:
 
 def small_disc_mesh(contour: Path):
     """The half disc of the ellipse contour (PrismMesh), 12 µm triangles, one columnar layer."""
-    from morphofold.mesh.extrude import build_outline_mesh
+    from morphofold.mesh import build_outline_mesh
 
     return build_outline_mesh(contour, length_x_um=LENGTH_X_UM, width_y_um=WIDTH_Y_UM,
                               target_side_um=SMALL_DISC_SIDE_UM, layers=SMALL_DISC_LAYERS, half_domain=True)

@@ -1,4 +1,4 @@
-"""Meshes of morphofold: outlines, triangulation, extrusion into prism layers, TissueFolding files.
+"""Meshes of morphofold: outlines, gmsh prism layers, TissueFolding files.
 
 Typical use::
 
@@ -7,10 +7,10 @@ Typical use::
         "tissuefolding/outlines/48hrDiscSymmetricOutline",
         length_x_um=84.0, width_y_um=46.0, target_side_um=1.3, half_domain=True,
         compartments=[("notum", 0.3), ("hinge", 0.5), ("pouch", 1.0)],
-        generator="gmsh",  # or "triangle" (Triangle + extrude)
     )
 
-gmsh is imported only when the "gmsh" generator is asked for (:mod:`morphofold.mesh.gmsh_mesh`).
+gmsh (:mod:`morphofold.mesh.gmsh_mesh`) is the only generator for outlines; libgmsh is loaded
+on the first :func:`build_outline_mesh`, not on import.
 """
 
 from morphofold.mesh.compartments import (
@@ -20,15 +20,7 @@ from morphofold.mesh.compartments import (
     compartment_rule,
 )
 from morphofold.mesh.errors import MeshInputError, MeshInputWarning
-from morphofold.mesh.extrude import (
-    MESH_GENERATORS,
-    WING_DISC_LAYERS,
-    Layer,
-    build_outline_mesh,
-    extrude,
-    normalize_layers,
-    prepare_outline,
-)
+from morphofold.mesh.layers import WING_DISC_LAYERS, Layer, normalize_layers
 from morphofold.mesh.outline import (
     CLOSURE_GAP_FACTOR,
     OVERSHOOT_FRACTION,
@@ -50,9 +42,9 @@ from morphofold.mesh.prism_mesh import (
     element_placement_from_nodes,
     reference_jacobian_determinants,
 )
+from morphofold.mesh.outline_mesh import build_outline_mesh, prepare_outline
 from morphofold.mesh.quality import TriangleQuality, footprint_quality
 from morphofold.mesh.tissuefolding import TF_LAYER_NAMES, read_tissuefolding_mesh
-from morphofold.mesh.triangulate import PlanarMesh, triangulate_outline
 
 __all__ = [
     # data model
@@ -77,16 +69,12 @@ __all__ = [
     "find_self_intersections",
     "CLOSURE_GAP_FACTOR",
     "OVERSHOOT_FRACTION",
-    # triangulation and extrusion
-    "PlanarMesh",
-    "triangulate_outline",
+    # layers and the outline builder (gmsh)
     "Layer",
     "WING_DISC_LAYERS",
     "normalize_layers",
-    "extrude",
     "build_outline_mesh",
     "prepare_outline",
-    "MESH_GENERATORS",
     # quality
     "TriangleQuality",
     "footprint_quality",

@@ -1,7 +1,7 @@
 """Prism meshes built by gmsh: a planar triangulation of the outline, extruded layer by layer.
 
-The outline (µm, counter-clockwise) is resampled to the target side exactly as the Triangle
-path does (:func:`morphofold.mesh.outline.resample_outline`); its points become gmsh points of
+The outline (µm, counter-clockwise) is resampled to the target side
+(:func:`morphofold.mesh.outline.resample_outline`); its points become gmsh points of
 mesh size ``target_side_um`` and its edges gmsh lines with one mesh edge each, so the boundary
 nodes are the resampled points. gmsh meshes the plane surface (2-D algorithm
 :data:`DEFAULT_ALGORITHM`) and every layer, basal to apical, is a structured extrusion
@@ -21,11 +21,11 @@ one per layer (its name)  3    ``element_layer``
 ========================  ===  ==============================================================
 
 Node columns come from the prisms themselves (node k + 3 lies above node k in every gmsh
-extruded prism), so they are topological. Nodes are then renumbered as the Triangle path numbers
-them (level by level: node ``p + level * P`` above basal node ``p``) and elements ordered row by
-row, so both builders give meshes of the same layout and tag semantics (module
-:mod:`morphofold.mesh.extrude`). Compartments use the same element-centre rule
-(:mod:`morphofold.mesh.compartments`).
+extruded prism), so they are topological. Nodes are then renumbered level by level (node
+``p + level * P`` above basal node ``p``, P planar nodes) and elements ordered row by row
+(element ``t + row * T`` is planar triangle ``t`` in row ``row``), the layout
+``morphofold.physics.prism`` and the analysis expect. Compartments use the element-centre rule
+of :mod:`morphofold.mesh.compartments`.
 
 Orientation, measured on gmsh 4.8: an extruded prism's nodes are the basal triangle 0-2
 (counter-clockwise seen from +z when the outline is) and the apical triangle 3-5, node k + 3
@@ -45,12 +45,19 @@ import numpy as np
 
 from morphofold.mesh.compartments import CompartmentRule, assign_compartments, compartment_rule
 from morphofold.mesh.errors import MeshInputError
-from morphofold.mesh.extrude import normalize_layers  # extrude imports this module lazily
+from morphofold.mesh.layers import normalize_layers
 from morphofold.mesh.outline import Outline, find_self_intersections, resample_outline
 from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh, element_placement_from_nodes
-from morphofold.mesh.triangulate import check_target_side
 
-__all__ = ["ALGORITHMS", "DEFAULT_ALGORITHM", "GMSH_PRISM", "build_gmsh_prism_mesh"]
+__all__ = [
+    "ALGORITHMS",
+    "DEFAULT_ALGORITHM",
+    "GMSH_PRISM",
+    "MAX_TRIANGLES",
+    "MIN_EXTENT_UM",
+    "build_gmsh_prism_mesh",
+    "check_target_side",
+]
 
 #: gmsh element type of the 6-node prism.
 GMSH_PRISM = 6
@@ -63,6 +70,34 @@ ALGORITHMS = {1: "MeshAdapt", 5: "Delaunay", 6: "Frontal-Delaunay"}
 DEFAULT_ALGORITHM = 6
 
 _BASAL, _APICAL, _SYMMETRY, _CIRCUMFERENCE = "basal", "apical", "symmetry_line", "circumference"
+
+#: Below this outline extent (µm) nothing is a tissue; refusing it keeps subnormal coordinates
+#: (an outline of 1e-300 µm) away from the mesh generator, which may crash the process on them.
+MIN_EXTENT_UM = 1e-6
+#: More triangles than this would exhaust a laptop's memory long before the solve.
+MAX_TRIANGLES = 20_000_000
+
+
+def check_target_side(outline: Outline, target_side_um: float) -> None:
+    """MeshInputError unless ``target_side_um`` is positive, shorter than the outline and gives
+    a mesh of at most :data:`MAX_TRIANGLES` triangles (estimated as the outline's area over that
+    of the equilateral triangle of side ``target_side_um``)."""
+    lo, hi = outline.bounding_box()
+    extent = float(np.max(hi - lo))
+    if not (np.isfinite(target_side_um) and target_side_um > 0):
+        raise MeshInputError(f"{outline.source}: target_side_um must be a positive number, got {target_side_um!r}")
+    if not extent >= MIN_EXTENT_UM:
+        raise MeshInputError(f"{outline.source}: outline extent {extent:g} µm is below {MIN_EXTENT_UM:g} µm")
+    if target_side_um > extent:
+        raise MeshInputError(
+            f"{outline.source}: target_side_um = {target_side_um:g} µm is longer than the outline ({extent:g} µm)"
+        )
+    estimate = abs(outline.area()) / (np.sqrt(3.0) / 4.0 * target_side_um * target_side_um)
+    if not estimate <= MAX_TRIANGLES:
+        raise MeshInputError(
+            f"{outline.source}: target_side_um = {target_side_um:g} µm gives about {estimate:.3g} "
+            f"triangles (more than {MAX_TRIANGLES:,}): raise target_side_um"
+        )
 
 
 def _checked_outline(outline: Outline) -> Outline:
@@ -102,7 +137,7 @@ def build_gmsh_prism_mesh(
     target_side_um:
         Target triangle side, µm (boundary spacing and gmsh's mesh size).
     layers:
-        ``(name, thickness_um, rows)`` or :class:`morphofold.mesh.extrude.Layer`, basal to apical.
+        ``(name, thickness_um, rows)`` or :class:`morphofold.mesh.layers.Layer`, basal to apical.
     compartments:
         ``(name, x_rel_upper_bound)`` rule; default one compartment "tissue".
     algorithm:
@@ -121,8 +156,8 @@ def build_gmsh_prism_mesh(
         )
     layer_list = normalize_layers(layers)
     rule = compartment_rule(compartments)
+    check_target_side(outline, target_side_um)  # sizes first: a 1e-300 µm outline is "too small"
     shape = _checked_outline(outline)
-    check_target_side(shape, target_side_um)
     boundary = resample_outline(shape, target_side_um)
     description = source or f"{outline.source}, h = {target_side_um:g} µm, gmsh"
 
@@ -237,7 +272,7 @@ def _to_prism_mesh(raw: dict, layer_list, rule: CompartmentRule, source: str) ->
     if np.any(columns_gmsh < 0) or np.unique(columns_gmsh).size != n or n_levels * n_planar != n:
         raise RuntimeError(f"{source}: gmsh's extrusion is not a structured stack of {n_levels} levels")
 
-    # New index: level * P + column (the Triangle path's numbering).
+    # New index: level * P + column.
     new_index = np.empty(n, dtype=np.int64)
     new_index[columns_gmsh] = np.arange(n_planar)[:, None] + (np.arange(n_levels) * n_planar)[None, :]
     positions = np.empty((n, 3), dtype=np.float64)

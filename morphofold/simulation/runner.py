@@ -168,14 +168,14 @@ def check_mesh_size(scenario: Scenario, source: str = "scenario") -> None:
     """Refuse a generated mesh estimated above :data:`MAX_PRISMS` prisms, before meshing.
 
     The estimate is an upper bound from the bounding box: 2 × box area / area of the
-    equilateral triangle of side target_side_um, times the rows (Triangle makes ~1.25 × box
-    area / max area triangles on an ellipse).
+    equilateral triangle of side target_side_um, times the rows (gmsh makes about 0.8 × box
+    area / that area triangles on an ellipse: sides near target_side_um).
     """
     spec = scenario.mesh
     if not isinstance(spec, OutlineMesh):
         return
-    # Triangle crashes the process (segmentation fault) on outlines of ~1e-300 µm; nothing
-    # below a picometre is a tissue dimension anyway.
+    # Subnormal sizes (outlines of ~1e-300 µm) once crashed the mesh generator (Triangle, with
+    # a segmentation fault); nothing below a picometre is a tissue dimension anyway.
     for key, value in (("length_x_um", spec.length_x_um), ("width_y_um", spec.width_y_um),
                        ("target_side_um", spec.target_side_um)):
         if value < MIN_LENGTH_UM:

@@ -62,7 +62,6 @@ def _build_plain_mesh(scenario: Scenario, *, data_dir: str | os.PathLike | None 
             length_x_um=spec.length_x_um,
             width_y_um=spec.width_y_um,
             target_side_um=spec.target_side_um,
-            generator=spec.generator,
             layers=[(layer.name, layer.thickness_um, layer.rows) for layer in spec.layers],
             half_domain=spec.half_domain,
             compartments=compartments,

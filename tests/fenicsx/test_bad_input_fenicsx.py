@@ -35,8 +35,7 @@ def one_error_line(result, exit_code: int) -> str:
 
 
 def gmsh_scene(tmp_path: Path, **replace: str) -> Path:
-    text = tiny_scenario_toml(end_s=1800.0, interval_s=900.0, checkpoint_every=1).replace(
-        'target_side_um = 5.0', 'target_side_um = 5.0\ngenerator = "gmsh"') + FENICSX
+    text = tiny_scenario_toml(end_s=1800.0, interval_s=900.0, checkpoint_every=1) + FENICSX
     for old, new in replace.items():
         assert old in text
         text = text.replace(old, new)

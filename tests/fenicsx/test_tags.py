@@ -72,7 +72,7 @@ def _check_tags_survive(pm):
 def test_gmsh_half_ellipse_tags_survive():
     layers = [("basal_ecm", 0.5, 1), ("columnar", 4.0, 2), ("apical_actin", 0.5, 1)]
     pm = build_outline_mesh("ellipse", length_x_um=20.0, width_y_um=12.0, target_side_um=1.5, half_domain=True,
-                            layers=layers, compartments=[("notum", 0.3), ("pouch", 1.0)], generator="gmsh")
+                            layers=layers, compartments=[("notum", 0.3), ("pouch", 1.0)])
     tagged, expected = _check_tags_survive(pm)
     # analytic counts: the cut is 20 µm at 1.5 µm -> 13 edges, times 4 rows; the curved
     # boundary's planar edges = circumference columns - 1 (an open chain between the cut ends)
@@ -88,7 +88,7 @@ def test_gmsh_half_ellipse_tags_survive():
 
 def test_rectangle_all_lateral_faces_are_circumference():
     pm = build_outline_mesh("rectangle", length_x_um=6.0, width_y_um=3.0, target_side_um=0.75,
-                            layers=[("t", 1.0, 2)], generator="gmsh")
+                            layers=[("t", 1.0, 2)])
     _, expected = _check_tags_survive(pm)
     # perimeter 18 µm at 0.75 µm: 24 boundary edges, 2 rows
     assert expected[FacetMarker.CIRCUMFERENCE] == 24 * 2
@@ -110,7 +110,7 @@ def _two_rank_check() -> None:
 
     comm = MPI.COMM_WORLD
     pm = build_outline_mesh("ellipse", length_x_um=20.0, width_y_um=12.0, target_side_um=1.5, half_domain=True,
-                            layers=[("a", 0.5, 1), ("b", 4.0, 2)], generator="gmsh")
+                            layers=[("a", 0.5, 1), ("b", 4.0, 2)])
     tagged = tagged_prism_mesh(pm)
     assert comm.size == 2 and 0 < tagged.cell_input_element.size < pm.num_elements  # really split
     owned_facets = tagged.facets.indices < compat.num_owned_entities(tagged.mesh, 2)

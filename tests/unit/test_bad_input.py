@@ -70,9 +70,14 @@ def fails_cleanly(*args: str) -> str:
         ("step_s = 900.0", "step_s = -900.0", r"key 'time\.step_s': must be > 0"),
         ("end_s = 1800.0", "start_s = 3600.0\nend_s = 1800.0", r"key 'time\.end_s': must be later than the start"),
         ("[time]", "[time\n", r"TOML syntax error at line \d+"),
+        # mesh.generator went with Triangle (issue 12): gmsh meshes every outline
+        ("target_side_um = 5.0", 'target_side_um = 5.0\ngenerator = "triangle"',
+         r"key 'mesh\.generator': 'triangle' is no longer available \(Triangle was removed; gmsh meshes every outline\): delete the key$"),
+        ("target_side_um = 5.0", 'target_side_um = 5.0\ngenerator = "gmsh"',
+         r"key 'mesh\.generator': the key was removed \(gmsh meshes every outline\): delete it \(got 'gmsh'\)$"),
     ],
     ids=["unknown-key", "wrong-type", "E-zero", "E-negative", "nu-half", "nu-minus-one", "step-zero",
-         "step-negative", "end-before-start", "toml-syntax"],
+         "step-negative", "end-before-start", "toml-syntax", "generator-triangle", "generator-gmsh"],
 )
 @pytest.mark.parametrize("command", ["validate", "run"])
 def test_scenario_errors(tmp_path, command, old, new, expected):

@@ -239,4 +239,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "53c0a3eeb8f8b83aa40640f565d10d68166c39a1ee9b5dea6dba0871c61b3d72"
+EXPECTED_MINIMAL_HASH = "c1cd2de2af9eaee453b49cbf31d0c1f9927d428a6b88824309cf23629149dd8f"

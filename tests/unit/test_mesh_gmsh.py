@@ -1,5 +1,6 @@
-"""gmsh prism meshes: geometry converges, counts and tags match the Triangle + extrusion builder's
-semantics, node order and orientation, determinism, bad input, and quality against Triangle."""
+"""gmsh prism meshes (the only mesh generator for outlines): geometry converges, counts, tags, node
+order and orientation, determinism, bad input, and quality against the numbers Triangle (the
+generator gmsh replaced, issue 12) achieved on the same outlines."""
 
 from __future__ import annotations
 
@@ -127,22 +128,20 @@ def test_surface_placement_and_column_tags():
     assert np.all(r[circ] > 1 - 1e-6) and np.all(r[~circ] < 1 - 1e-3)
 
 
-def test_half_domain_tags_match_the_triangle_builder():
+def test_half_domain_tags_on_the_resampled_boundary():
     a, b, h = 10.0, 6.0, 0.5
     kw = dict(length_x_um=2 * a, width_y_um=2 * b, target_side_um=h, half_domain=True, layers=[("t", 2.0, 1)])
-    g = build_outline_mesh("ellipse", generator="gmsh", **kw)
-    t = build_outline_mesh("ellipse", generator="triangle", **kw)
+    g = build_outline_mesh("ellipse", **kw)
     y = g.positions_um[:, 1]
     sym, circ = g.node_on_symmetry_line, g.node_on_circumference
     np.testing.assert_array_equal(sym, y == 0.0)  # symmetry nodes at y = 0, and only those
-    assert sym.sum() == 2 * 41 == t.node_on_symmetry_line.sum()  # 2 a / h = 40 pieces, 2 levels
-    # both builders put the same nodes on the circumference (the resampled boundary)
-    assert circ.sum() == t.node_on_circumference.sum()
+    assert sym.sum() == 2 * 41  # 2 a / h = 40 pieces, 2 levels
+    boundary = resample_outline(half_outline(ellipse_outline(a, b)), h)
+    # the boundary nodes are the resampled outline's points, on both levels, and only those
     np.testing.assert_array_equal(
-        np.unique(g.positions_um[circ], axis=0), np.unique(t.positions_um[t.node_on_circumference], axis=0)
+        np.unique(g.positions_um[circ | sym, :2], axis=0), np.unique(boundary.points, axis=0)
     )
     # number of circumference columns ~ (half perimeter) / h, + 1 for the two cut ends
-    boundary = resample_outline(half_outline(ellipse_outline(a, b)), h)
     curved = boundary.perimeter() - 2 * a
     assert abs(circ.sum() / 2 - (curved / h + 1)) <= 3
     # the ends of the cut are on both; the rest of the circumference is on the ellipse
@@ -150,8 +149,8 @@ def test_half_domain_tags_match_the_triangle_builder():
     np.testing.assert_array_equal(np.sort(np.abs(g.positions_um[both, 0])), [a] * 4)
     r = np.hypot(g.positions_um[:, 0] / a, y / b)
     assert np.all(r[circ] > 1 - 1e-6) and np.all(r[~circ] < 1 - 1e-3)
-    # same boundary polygon: same area to round-off
-    assert _volumes_um3(g).sum() == pytest.approx(_volumes_um3(t).sum(), rel=1e-12)
+    # the triangles tile the resampled polygon: its area to round-off, times the thickness
+    assert _volumes_um3(g).sum() == pytest.approx(2.0 * boundary.area(), rel=1e-12)
 
 
 def test_compartments_follow_the_element_centre_rule():
@@ -241,27 +240,41 @@ def test_bad_input_one_line_error_naming_the_key(outline, layers, h, message):
     assert "\n" not in str(info.value)
 
 
-def test_too_few_points_and_bad_generator_or_algorithm():
+def test_too_few_points_and_bad_algorithm():
     with pytest.raises(MeshInputError, match=r"outline points must be \(N >= 3, 2\)"):
         Outline(points=[[0, 0], [1, 0]], source="two points")
-    with pytest.raises(MeshInputError, match=r"^mesh\.generator: expected one of triangle, gmsh, got 'tetgen'"):
-        build_outline_mesh("circle", length_x_um=2.0, width_y_um=2.0, target_side_um=0.5, generator="tetgen")
     with pytest.raises(MeshInputError, match=r"^mesh\.gmsh_algorithm: expected one of \[1, 5, 6\]"):
         _gmsh(rectangle_outline(), 0.5, algorithm=8)
 
 
-# --- the 48 h half wing disc and quality against Triangle ----------------------------------
-def _disc(generator: str, h: float, data_dir=None):
+# --- the 48 h half wing disc ---------------------------------------------------------------
+def _disc(h: float, data_dir=None):
     return build_outline_mesh(
         DISC, length_x_um=84.0, width_y_um=46.0, target_side_um=h, half_domain=True,
-        layers=LAYERS, compartments=[("notum", 0.3), ("hinge", 0.5), ("pouch", 1.0)],
-        generator=generator, data_dir=data_dir,
+        layers=LAYERS, compartments=[("notum", 0.3), ("hinge", 0.5), ("pouch", 1.0)], data_dir=data_dir,
     )
+
+
+def _band_area_um2(points: np.ndarray, x_lo: float, x_hi: float) -> float:
+    """Area of the polygon ``points`` (N, 2) between x = x_lo and x = x_hi (clipped twice)."""
+    def clip(poly, keep, cut_x):
+        out = []
+        for p, q in zip(poly, np.roll(poly, -1, axis=0)):
+            if keep(p):
+                out.append(p)
+            if keep(p) != keep(q):  # the edge crosses x = cut_x
+                t = (cut_x - p[0]) / (q[0] - p[0])
+                out.append(p + t * (q - p))
+        return np.array(out)
+
+    band = clip(clip(points, lambda p: p[0] >= x_lo, x_lo), lambda p: p[0] <= x_hi, x_hi)
+    x, y = band[:, 0], band[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
 @pytest.mark.data
 def test_half_wing_disc_through_the_data_dir(data_dir):
-    mesh = _disc("gmsh", 2.0, data_dir=data_dir)
+    mesh = _disc(2.0, data_dir=data_dir)
     lo, hi = mesh.positions_um.min(axis=0), mesh.positions_um.max(axis=0)
     assert tuple(lo[:2]) == (-42.0, 0.0) and tuple(hi[:2]) == (42.0, 23.0)
     assert hi[2] == pytest.approx(13.5, abs=1e-12)
@@ -269,46 +282,61 @@ def test_half_wing_disc_through_the_data_dir(data_dir):
     # the cut is 84 µm long: 42 pieces at 2 µm, 43 nodes per level, 5 levels
     assert mesh.node_on_symmetry_line.sum() == 5 * 43
     assert set(np.unique(mesh.element_compartment)) == {0, 1, 2}
-    triangle = _disc("triangle", 2.0, data_dir=data_dir)
-    # the same boundary polygon: the same volume; the same boundary nodes
-    assert _volumes_um3(mesh).sum() == pytest.approx(_volumes_um3(triangle).sum(), rel=1e-12)
-    assert mesh.node_on_circumference.sum() == triangle.node_on_circumference.sum()
-    for name in ("notum", "hinge", "pouch"):  # compartment volumes agree to about a triangle row
-        fg = _volumes_um3(mesh)[mesh.compartment_mask(name)].sum() / _volumes_um3(mesh).sum()
-        ft = _volumes_um3(triangle)[triangle.compartment_mask(name)].sum() / _volumes_um3(triangle).sum()
-        assert fg == pytest.approx(ft, abs=2.0 / 84.0)
+    # the triangles tile the resampled outline: its area to round-off, times the thickness
+    outline = prepare_outline(DISC, length_x_um=84.0, width_y_um=46.0, half_domain=True, data_dir=data_dir)
+    boundary = resample_outline(outline, 2.0)
+    volumes = _volumes_um3(mesh)
+    assert volumes.sum() == pytest.approx(boundary.area() * 13.5, rel=1e-12)
+    # compartments by element centre: each band's volume is the outline's area in that band of
+    # x, to about one triangle row (2 µm of the 84 µm length)
+    bounds = [-42.0, -42.0 + 0.3 * 84.0, -42.0 + 0.5 * 84.0, 42.0]
+    for k, name in enumerate(("notum", "hinge", "pouch")):
+        exact = _band_area_um2(boundary.points, bounds[k], bounds[k + 1]) / boundary.area()
+        assert volumes[mesh.compartment_mask(name)].sum() / volumes.sum() == pytest.approx(exact, abs=2.0 / 84.0)
+
+
+# --- quality: at least that of Triangle, the generator gmsh replaced -----------------------
+# Triangle's footprints (``triangle`` 20230923, switches "pq30a<sqrt(3)/4 h^2>", boundary resampled
+# at h as here) measured with morphofold.mesh.footprint_quality at commit 9ffabf2, the last one
+# with Triangle, by build_outline_mesh(..., generator="triangle"): (min angle deg, mean min angle
+# deg, max R/2r, mean R/2r, triangles). Triangle guarantees the 30 degree minimum angle it was
+# asked for; gmsh promises no bound, so these numbers are the bar gmsh must keep clearing.
+TRIANGLE_ON_THE_HALF_DISC = {2.0: (30.09, 45.72, 2.144, 1.143, 1246), 1.0: (30.03, 46.46, 2.144, 1.132, 4888)}
+TRIANGLE_ON_A_30_BY_16_ELLIPSE = {1.0: (30.11, 46.74, 2.094, 1.129, 1355), 0.5: (30.02, 46.95, 1.995, 1.124, 5478)}
+
+
+def _at_least_triangles_quality(quality, recorded, h):
+    min_angle, mean_min_angle, max_ratio, mean_ratio, triangles = recorded
+    assert quality.min_angle_deg >= max(min_angle, 30.0)
+    assert quality.mean_min_angle_deg >= mean_min_angle
+    assert quality.max_radius_ratio <= max_ratio
+    assert quality.mean_radius_ratio <= mean_ratio
+    # fewer triangles: gmsh's sides come nearer h (Triangle's area bound made them smaller)
+    assert quality.num_triangles < triangles
+    assert 0.85 * h < quality.mean_side_um < 1.05 * h
 
 
 @pytest.mark.data
 @pytest.mark.parametrize("h", [2.0, 1.0])
 def test_gmsh_quality_at_least_that_of_triangle_on_the_half_disc(data_dir, h):
-    g = footprint_quality(_disc("gmsh", h, data_dir=data_dir))
-    t = footprint_quality(_disc("triangle", h, data_dir=data_dir))
-    # measured: h = 2: min angle 33.7 vs 30.1 deg, max R/2r 1.71 vs 2.14; h = 1: 36.2 vs 30.0,
-    # 1.30 vs 2.14; gmsh makes 27 % fewer triangles (sides nearer h: Triangle's area bound
-    # makes them smaller)
-    assert g.min_angle_deg >= t.min_angle_deg >= 30.0
-    assert g.max_radius_ratio <= t.max_radius_ratio
-    assert g.mean_radius_ratio <= t.mean_radius_ratio
-    assert g.num_triangles < t.num_triangles
-    assert 0.85 * h < g.mean_side_um < h
+    # measured (gmsh 4.8, Frontal-Delaunay): h = 2: min angle 33.7 deg, max R/2r 1.71, 910
+    # triangles; h = 1: 36.2 deg, 1.30, 3618 (27 % fewer than Triangle's)
+    _at_least_triangles_quality(footprint_quality(_disc(h, data_dir=data_dir)), TRIANGLE_ON_THE_HALF_DISC[h], h)
 
 
 @pytest.mark.parametrize("h", [1.0, 0.5])
 def test_gmsh_quality_at_least_that_of_triangle_on_an_ellipse(h):
+    # measured: h = 1: min angle 44.8 deg, max R/2r 1.13, 860 triangles; h = 0.5: 40.1, 1.19, 3558
     kw = dict(length_x_um=30.0, width_y_um=16.0, target_side_um=h, layers=[("t", 1.0, 1)])
-    g = footprint_quality(build_outline_mesh("ellipse", generator="gmsh", **kw))
-    t = footprint_quality(build_outline_mesh("ellipse", generator="triangle", **kw))
-    assert g.min_angle_deg >= t.min_angle_deg >= 30.0
-    assert g.max_radius_ratio <= t.max_radius_ratio
-    assert g.mean_radius_ratio <= t.mean_radius_ratio
+    _at_least_triangles_quality(footprint_quality(build_outline_mesh("ellipse", **kw)), TRIANGLE_ON_A_30_BY_16_ELLIPSE[h], h)
 
 
-# --- the pipeline accepts gmsh meshes ------------------------------------------------------
-def test_gmsh_mesh_runs_the_tiny_scenario_like_the_triangle_mesh(tmp_path):
-    """The tiny scenario (20 µm disc, uniform planar growth 0.05/h for 2 h) run end to end with
-    ``[mesh] generator = "gmsh"``: it completes and its footprint grows as on the Triangle mesh
-    (measured area ratios 1.1784 gmsh, 1.1801 Triangle)."""
+# --- the pipeline runs on gmsh meshes ------------------------------------------------------
+def test_the_tiny_scenario_grows_on_its_gmsh_mesh_as_it_did_on_triangles(tmp_path):
+    """The tiny scenario (20 µm disc, uniform planar growth 0.05/h for 2 h) run end to end on the
+    default engine: it completes and its footprint grows less than free growth exp(0.2) (the rim
+    is held upright) and as on the Triangle mesh it had before issue 12 (area ratio 1.1801,
+    bespoke engine, commit 9ffabf2; the gmsh mesh gave 1.1784 there)."""
     import dataclasses
     import sys
     import tomllib
@@ -321,17 +349,12 @@ def test_gmsh_mesh_runs_the_tiny_scenario_like_the_triangle_mesh(tmp_path):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from tiny_scenario import tiny_scenario_toml
 
-    ratios, counts = {}, {}
-    for generator in ("gmsh", "triangle"):
-        data = tomllib.loads(tiny_scenario_toml(end_s=7200.0, interval_s=7200.0, checkpoint_every=100))
-        data["mesh"]["generator"] = generator
-        scenario = scenario_from_dict(data, "tiny.toml")
-        mesh = build_mesh(scenario)
-        result = run_to_directory(scenario, tmp_path / generator)
-        assert result.status == "completed" and result.step_index == 8
-        final = dataclasses.replace(mesh, positions_um=np.asarray(result.positions_um))
-        ratios[generator] = _basal_area_um2(final) / _basal_area_um2(mesh)
-        counts[generator] = mesh.num_elements
-    assert counts["gmsh"] != counts["triangle"]  # the key reached the mesh builder
-    assert 1.15 < ratios["gmsh"] < np.exp(0.2)
-    assert ratios["gmsh"] == pytest.approx(ratios["triangle"], rel=5e-3)
+    data = tomllib.loads(tiny_scenario_toml(end_s=7200.0, interval_s=7200.0, checkpoint_every=100))
+    scenario = scenario_from_dict(data, "tiny.toml")
+    mesh = build_mesh(scenario)
+    result = run_to_directory(scenario, tmp_path / "tiny")
+    assert result.status == "completed" and result.step_index == 8
+    final = dataclasses.replace(mesh, positions_um=np.asarray(result.positions_um))
+    ratio = _basal_area_um2(final) / _basal_area_um2(mesh)
+    assert 1.15 < ratio < np.exp(0.2)
+    assert ratio == pytest.approx(1.1801, rel=5e-3)

@@ -227,7 +227,8 @@ def test_scale_rejects_bad_sizes_and_half_outlines():
 
 
 def test_degenerate_sizes_are_clean_errors_not_crashes():
-    """Triangle segfaults on ~1e-300 µm outlines and overflows on huge sides: refuse first."""
+    """Subnormal (~1e-300 µm) outlines, sides longer than the tissue and meshes too large to
+    hold are refused before the mesh generator sees them."""
     import pytest as _pytest
 
     from morphofold.mesh import MeshInputError, build_outline_mesh

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from morphofold.demos import apical_area_um2
-from morphofold.mesh.extrude import build_outline_mesh
+from morphofold.mesh import build_outline_mesh
 from morphofold.mesh.outline import read_outline
 
 MESHES = Path(__file__).resolve().parents[2] / "meshes"
@@ -71,4 +71,4 @@ def test_readme_mesh_example_gives_the_prisms_it_says(monkeypatch):
     block = re.search(r"```toml\n(.*?)```", (MESHES / "README.md").read_text(), flags=re.S).group(1)
     monkeypatch.chdir(MESHES.parent)  # the README's outline path is from the repository root
     check = check_scenario(scenario_from_dict({"scenario": {"name": "readme"}, **tomllib.loads(block)}, "meshes/README.md"))
-    assert check.num_elements == 698
+    assert check.num_elements == 462

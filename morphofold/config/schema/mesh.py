@@ -14,6 +14,7 @@ from morphofold.config.schema.base import (
     Name,
     _as_tuple,
     _Model,
+    format_value,
     scenario_error,
 )
 
@@ -135,14 +136,11 @@ class OutlineMesh(_MeshBase):
         json_schema_extra={"rule": "equal to length_x_um for 'circle'"},
     )
     target_side_um: float = Field(
-        default=4.0, gt=0, description="Target side length of the planar triangles (µm)."
-    )
-    generator: Literal["triangle", "gmsh"] = Field(
-        default="triangle",
+        default=4.0,
+        gt=0,
         description=(
-            "Mesh generator: 'gmsh' (Frontal-Delaunay triangles extruded layer by layer into prisms, "
-            "tags from gmsh's physical groups) or 'triangle' (Triangle with a 30° minimum angle and "
-            "morphofold's own extrusion)."
+            "Target side length of the planar triangles (µm). gmsh meshes the outline "
+            "(Frontal-Delaunay triangles, extruded layer by layer into prisms)."
         ),
     )
     half_domain: bool = Field(
@@ -158,6 +156,22 @@ class OutlineMesh(_MeshBase):
         min_length=1,
         description="Compartments along x (DV), in increasing x; default one compartment 'tissue'.",
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _removed_generator(cls, data: Any) -> Any:
+        # mesh.generator ("triangle" | "gmsh") was removed with Triangle (issue 12): gmsh meshes
+        # every outline. An old scenario naming it gets this line instead of "unknown key".
+        if isinstance(data, dict) and "generator" in data:
+            value = data["generator"]
+            if value == "triangle":
+                raise scenario_error(
+                    "generator", "'triangle' is no longer available (Triangle was removed; gmsh meshes every outline): delete the key"
+                )
+            raise scenario_error(
+                "generator", f"the key was removed (gmsh meshes every outline): delete it (got {format_value(value)})"
+            )
+        return data
 
     @model_validator(mode="before")
     @classmethod
