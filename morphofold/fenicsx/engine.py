@@ -32,7 +32,7 @@ Contact (spec section 2.6), only when the scenario names it (``contact``):
 
 from __future__ import annotations
 
-import itertools
+import hashlib
 import time
 from dataclasses import dataclass, field
 
@@ -63,7 +63,15 @@ DEFAULT_PETSC_OPTIONS = {
     "snes_linesearch_type": "basic",
 }
 
-_prefix_counter = itertools.count()
+
+
+def _options_prefix(options: dict[str, str]) -> str:
+    """The PETSc options prefix of an engine: one per distinct option set. PETSc 3.18's options
+    database holds at most 512 entries and nothing empties it, so a fresh prefix per engine ran
+    out after ~60 engines in one process (error 55, "Out of memory": a test session, a sweep
+    worker, a study); engines with equal options share the same entries."""
+    digest = hashlib.sha1(repr(sorted(options.items())).encode()).hexdigest()[:12]
+    return f"morphofold_fenicsx_{digest}_"
 
 
 @dataclass(frozen=True)
@@ -165,7 +173,7 @@ class FenicsxEngine:
         self.linear_solver_name, solver_options = linear_solver_options(linear_solver, self.reduced.num_reduced)
         self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **solver_options,
                               **{k: str(v) for k, v in (petsc_options or {}).items()}}
-        self._prefix = f"morphofold_fenicsx_{next(_prefix_counter)}_"
+        self._prefix = _options_prefix(self.petsc_options)
         opts = PETSc.Options()
         for k, v in self.petsc_options.items():
             opts[self._prefix + k] = v
