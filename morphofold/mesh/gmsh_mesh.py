@@ -38,9 +38,11 @@ gives the same mesh, node for node.
 
 from __future__ import annotations
 
+import signal
+import sys
+import threading
 from collections.abc import Sequence
 
-import gmsh
 import numpy as np
 
 from morphofold.mesh.compartments import CompartmentRule, assign_compartments, compartment_rule
@@ -58,6 +60,41 @@ __all__ = [
     "build_gmsh_prism_mesh",
     "check_target_side",
 ]
+
+
+def _load_gmsh():
+    """``import gmsh``, made safe off the main thread and for Ctrl-C.
+
+    gmsh 4.8's module sets SIGINT to SIG_DFL when imported (while libgmsh loads) and puts the
+    old handler back only in ``finalize()``. Python allows ``signal.signal`` in the main thread
+    only, so a sweep's dask worker, which meshes in a worker thread, failed with "signal only
+    works in main thread" on the import and on every finalize; and until the first finalize a
+    Ctrl-C killed the process instead of raising KeyboardInterrupt. Here the import sees a
+    ``signal.signal`` that does nothing off the main thread, the handler is put back at once,
+    and gmsh's ``oldsig`` is cleared so that ``finalize()`` leaves the handlers alone.
+    """
+    first_import = "gmsh" not in sys.modules
+    real_signal = signal.signal
+
+    def main_thread_only(signalnum, handler):
+        if threading.current_thread() is threading.main_thread():
+            return real_signal(signalnum, handler)
+        return signal.getsignal(signalnum)  # what gmsh keeps as "old"; a worker thread gets no signals
+
+    signal.signal = main_thread_only
+    try:
+        import gmsh as module
+    finally:
+        signal.signal = real_signal
+    if first_import and module.oldsig is not None and threading.current_thread() is threading.main_thread():
+        real_signal(signal.SIGINT, module.oldsig)
+    module.oldsig = None
+    return module
+
+
+gmsh = _load_gmsh()
+_GMSH_LOCK = threading.Lock()
+
 
 #: gmsh element type of the 6-node prism.
 GMSH_PRISM = 6
@@ -161,18 +198,19 @@ def build_gmsh_prism_mesh(
     boundary = resample_outline(shape, target_side_um)
     description = source or f"{outline.source}, h = {target_side_um:g} µm, gmsh"
 
-    gmsh.initialize(readConfigFiles=False)
-    try:
-        gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.option.setNumber("General.NumThreads", 1)  # one thread: the same mesh every run
-        gmsh.option.setNumber("Mesh.Algorithm", int(algorithm))
-        gmsh.model.add("morphofold")
+    with _GMSH_LOCK:  # one gmsh model per process: threads of one process mesh in turn
+        gmsh.initialize(readConfigFiles=False)
         try:
-            raw = _mesh_with_gmsh(boundary, layer_list, float(target_side_um))
-        except Exception as exc:  # gmsh reports failures as plain Exceptions with its log text
-            raise MeshInputError(f"{description}: gmsh could not mesh mesh.outline: {exc}") from None
-    finally:
-        gmsh.finalize()
+            gmsh.option.setNumber("General.Terminal", 0)
+            gmsh.option.setNumber("General.NumThreads", 1)  # one thread: the same mesh every run
+            gmsh.option.setNumber("Mesh.Algorithm", int(algorithm))
+            gmsh.model.add("morphofold")
+            try:
+                raw = _mesh_with_gmsh(boundary, layer_list, float(target_side_um))
+            except Exception as exc:  # gmsh reports failures as plain Exceptions with its log text
+                raise MeshInputError(f"{description}: gmsh could not mesh mesh.outline: {exc}") from None
+        finally:
+            gmsh.finalize()
 
     return _to_prism_mesh(raw, layer_list, rule, description)
 

@@ -358,3 +358,43 @@ def test_the_tiny_scenario_grows_on_its_gmsh_mesh_as_it_did_on_triangles(tmp_pat
     ratio = _basal_area_um2(final) / _basal_area_um2(mesh)
     assert 1.15 < ratio < np.exp(0.2)
     assert ratio == pytest.approx(1.1801, rel=5e-3)
+
+
+# --- gmsh off the main thread, and Ctrl-C after loading it ---------------------------------
+def test_a_worker_thread_can_mesh_and_ctrl_c_still_interrupts(tmp_path):
+    """gmsh 4.8's module sets SIGINT's handler on import and in finalize(), which Python allows
+    in the main thread only: a dask worker meshes in a worker thread (it failed there with
+    "signal only works in main thread"). Run in a fresh process, so that the first import of
+    gmsh happens in the thread; then the main thread meshes and is still interruptible."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = """
+import signal, threading
+from morphofold.mesh import build_outline_mesh
+kw = dict(length_x_um=6.0, width_y_um=4.0, target_side_um=1.0, layers=[("t", 1.0, 1)])
+out = {}
+def mesh():
+    try:
+        out["prisms"] = build_outline_mesh("ellipse", **kw).num_elements
+    except Exception as exc:
+        out["error"] = repr(exc)
+threads = [threading.Thread(target=mesh) for _ in range(2)]
+for t in threads: t.start()
+for t in threads: t.join()
+print(out)
+assert "error" not in out, out
+assert build_outline_mesh("ellipse", **kw).num_elements == out["prisms"]
+assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+try:
+    signal.raise_signal(signal.SIGINT)
+except KeyboardInterrupt:
+    print("interrupted")
+"""
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(root)})
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "interrupted"
