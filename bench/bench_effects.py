@@ -55,7 +55,7 @@ from morphofold.simulation.simulation import Simulation
 scene, engine, contact_off = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
 d = tomllib.loads(open(scene).read())
 d.setdefault("boundary", {})["circumference_no_bending"] = True
-d["solver"] = {"engine": engine} if engine != "bespoke" else {}
+d["solver"] = {"engine": engine}  # named either way: the default engine is fenicsx since issue 12
 if contact_off:
     d["contact"] = {"packing": False, "adhesion": False, "collapse": False}
 sim = Simulation(scenario_from_dict(d, scene, base_dir=sys.argv[4]))

@@ -35,6 +35,7 @@ def run_case(data_dir, case: str, off: tuple[str, ...] = ()):
     folder = data_dir / "tissuefolding" / "reference" / CASES[case]
 
     def edit(d):
+        d["solver"] = {**d.get("solver", {}), "engine": "bespoke"}  # named: the default is fenicsx
         for name in off:
             d["tissuefolding_compat"][name] = getattr(TissueFoldingCompat(), name)
 

@@ -3,7 +3,8 @@
 A reference case folder (``reference/README.md`` of the data) holds the exact ``modelinput``
 TissueFolding ran, with paths relative to the folder, and its ``positions.csv``. The modelinput
 is imported as a user would (:func:`morphofold.io.tissuefolding.convert_modelinput`, which sets
-the TissueFolding-compatible options), run with the bespoke engine, and the node positions
+the TissueFolding-compatible options), run on the engine its ``[solver]`` names (FEniCSx unless
+``edit`` names another: the bespoke verification names "bespoke"), and the node positions
 after every step are returned for :func:`morphofold.analysis.tissuefolding_compare.compare_positions`.
 """
 

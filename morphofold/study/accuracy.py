@@ -199,7 +199,7 @@ class RunRecord:
     key: str
     value: Any
     is_base: bool = False
-    engine: str = "bespoke"
+    engine: str = "fenicsx"
     mpi_ranks: int = 1
     status: str = "ok"
     wall_s: float = math.nan

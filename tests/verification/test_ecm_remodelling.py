@@ -171,6 +171,7 @@ def test_force_relaxation_of_a_buckled_disc_through_the_scenario():
         "boundary": {"fixed_nodes": [{"region": "circumference", "axes": ["x", "y", "z"]}]},
         "force_relaxation": [{"time_h": 1.0}],
         "time": {"end_h": 1.5, "step_h": 0.25},
+        "solver": {"engine": "bespoke"},  # the energy below is the bespoke engine's (model.elastic)
     }
     sim = Simulation(scenario_from_dict(d))
     sim.run(until_s=3600.0)

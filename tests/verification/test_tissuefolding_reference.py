@@ -26,8 +26,14 @@ def reference_dir(tf_data):
     return tf_data / "reference"
 
 
+def _on_bespoke(scenario: dict) -> None:
+    # this file verifies the bespoke engine (FEniCSx, the default engine, has
+    # tests/fenicsx/test_tissuefolding_reference_fenicsx.py)
+    scenario["solver"] = {**scenario.get("solver", {}), "engine": "bespoke"}
+
+
 def _compare(case_dir, steps=None):
-    times, positions = run_reference_case(case_dir, steps=steps)
+    times, positions = run_reference_case(case_dir, steps=steps, edit=_on_bespoke)
     return times, compare_positions(times, positions, read_reference_positions(case_dir))
 
 
@@ -65,6 +71,7 @@ def test_case_b_growth_tensors_follow_the_rotation_rules(reference_dir):
     above 0.974 deg of rotation about z, measured in TF's tissue frame (basal axis onto +x)."""
     case = reference_dir / "caseB_wing04_uniform"
     d, _ = import_reference_case(case)
+    _on_bespoke(d)
     sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
     tf = _tf_growth_gradients(case)
     for step in sorted(tf):
@@ -75,6 +82,7 @@ def test_case_b_growth_tensors_follow_the_rotation_rules(reference_dir):
 def test_case_c_grid_map(reference_dir):
     case = reference_dir / "caseC_wing04_grid"
     d, _ = import_reference_case(case)
+    _on_bespoke(d)
     sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
     sim.step()
     tf = _tf_growth_gradients(case)[1]

@@ -122,11 +122,11 @@ class SolverSettings(_Model):
             "sub-step counts as failed and the time step is halved (0: never damp)."
         ),
     )
-    engine: Literal["bespoke", "fenicsx"] = Field(
-        default="bespoke",
+    engine: Literal["fenicsx", "bespoke"] = Field(
+        default="fenicsx",
         description=(
-            "Which engine solves each step: 'bespoke' (JAX kernels, SciPy solvers) or 'fenicsx' "
-            "(UFL forms, PETSc SNES)."
+            "Which engine solves each step: 'fenicsx' (UFL forms, PETSc SNES; the default) or "
+            "'bespoke' (JAX kernels, SciPy solvers: the reference engine the tests compare against)."
         ),
     )
     fenicsx_linear_solver: Literal["auto", "mumps", "mumps_lu", "cholmod", "cg_gamg"] = Field(
