@@ -137,7 +137,7 @@ def _engine(case: str, petsc: dict | None = None):
         side = float(case.removeprefix("side")) if case.startswith("side") else \
             BASE_SIDE_UM / np.sqrt(float(case.removeprefix("disc")))
         mesh = build_outline_mesh("ellipse", length_x_um=84.0, width_y_um=46.0, target_side_um=side, layers=LAYERS,
-                                  half_domain=True, generator="gmsh")
+                                  half_domain=True)
     E = np.where(mesh.element_placement == ElementPlacement.APICAL, 100.0, 25.0)
     growth = UniformGrowth((0.05, 0.05, 0.0), 0.0, 0.0, 1e12, np.ones(mesh.num_elements, bool))
     t = time.perf_counter()

@@ -43,7 +43,7 @@ def main() -> None:
     comm = MPI.COMM_WORLD
     b._reset_peak()
     mesh = build_outline_mesh("ellipse", length_x_um=84.0, width_y_um=46.0, target_side_um=args.side,
-                              layers=b.LAYERS, half_domain=True, generator="gmsh")
+                              layers=b.LAYERS, half_domain=True)
     E = np.where(mesh.element_placement == ElementPlacement.APICAL, 100.0, 25.0)
     growth = UniformGrowth((0.05, 0.05, 0.0), 0.0, 0.0, 1e12, np.ones(mesh.num_elements, bool))
     engine = FenicsxEngine(mesh, youngs_modulus_pa=E, poisson_ratio=0.29, apical_viscosity_pa_s_per_um=16000.0,
