@@ -64,3 +64,86 @@ def test_the_engine_does_not_change_the_scenario_hash(tmp_path):
 
     assert scenario_hash(load_scenario(_scene(tmp_path, "fenicsx", petsc='petsc_options = {pc_type = "cholesky"}\n'))) \
         == scenario_hash(load_scenario(_scene(tmp_path, "bespoke")))
+
+
+# --- the default engine, and the bespoke one where a scene names it ---------------------------
+def test_a_scene_that_names_no_engine_runs_on_fenicsx_and_bespoke_stays_selectable(tmp_path):
+    from morphofold.bespoke.model import TissueModel
+
+    plain = tmp_path / "plain.toml"
+    plain.write_text(tiny_scenario_toml(end_s=1800.0, interval_s=1800.0, checkpoint_every=0))
+    assert load_scenario(plain).solver.engine == "fenicsx"
+    assert isinstance(Simulation(load_scenario(plain)).model, FenicsxEngine)
+    assert isinstance(Simulation(load_scenario(_scene(tmp_path, "bespoke"))).model, TissueModel)
+
+
+def test_the_bespoke_engine_through_run_interrupt_resume_and_a_sweep(tmp_path, monkeypatch):
+    """A scene that names the bespoke engine runs on it through `morphofold run`, a Ctrl-C and
+    `morphofold resume`, and as the base of a sweep on dask workers; every path ends where the
+    default FEniCSx engine ends (same forms and rule: 1e-10 of the displacement)."""
+    import json
+    import tomllib
+
+    from morphofold.analysis.run import open_run
+    from morphofold.sweep import load_sweep, run_sweep
+    from morphofold.sweep.runner import start_local_cluster
+
+    text = tiny_scenario_toml(end_s=2700.0, interval_s=900.0, checkpoint_every=1)
+    bespoke_file = tmp_path / "bespoke.toml"
+    bespoke_file.write_text(text + '\n[solver]\nengine = "bespoke"\n')
+    reference = Simulation(load_scenario(_scene_text(tmp_path, text)))  # no engine named: FEniCSx
+    reference.run()
+    displacement = np.abs(reference.positions_um - reference.mesh.positions_um).max()
+
+    engines = []
+    original_init, original_step = Simulation.__init__, Simulation.step
+
+    def recording_init(self, *args, **kwargs):
+        original_init(self, *args, **kwargs)
+        engines.append(type(self.model).__name__)
+
+    def step_then_interrupt(self):
+        report = original_step(self)
+        if self.state.step_index == 1:
+            raise KeyboardInterrupt
+        return report
+
+    monkeypatch.setattr(Simulation, "__init__", recording_init)
+    monkeypatch.setattr(Simulation, "step", step_then_interrupt)
+    out = tmp_path / "run"
+    cli = CliRunner()
+    assert cli.invoke(app, ["run", str(bespoke_file), "--out", str(out), "--quiet"]).exit_code == 130
+    monkeypatch.setattr(Simulation, "step", original_step)
+    resumed = cli.invoke(app, ["resume", str(out)])
+    assert resumed.exit_code == 0, resumed.output
+    assert engines == ["TissueModel", "TissueModel"]
+    assert json.loads((out / "summary.json").read_text())["status"] == "completed"
+    run = open_run(out)
+    final, _ = run.read(len(run.frames) - 1)
+    assert np.abs(final - reference.positions_um).max() <= 1e-10 * displacement
+
+    from morphofold.config.toml_io import format_toml
+
+    sweep_dir = tmp_path / "sweep"
+    sweep_dir.mkdir()
+    (sweep_dir / "base.toml").write_text(bespoke_file.read_text())
+    (sweep_dir / "sweep.toml").write_text(format_toml({"sweep": {"name": "bespoke", "base": "base.toml"},
+                                                              "grid": {"drag.basal_pa_s_per_um": [10.0]}}))
+    cluster, client = start_local_cluster(1)
+    try:
+        result = run_sweep(load_sweep(sweep_dir / "sweep.toml"), tmp_path / "sweep_out", client=client, analyzer=None)
+    finally:
+        client.close()
+        cluster.close()
+    assert result.counts["done"] == 1
+    (case,) = [p for p in (tmp_path / "sweep_out").iterdir() if p.name.startswith("case-")]
+    assert tomllib.loads((case / "scenario.toml").read_text())["solver"]["engine"] == "bespoke"
+    case_run = open_run(case)
+    case_final, _ = case_run.read(len(case_run.frames) - 1)
+    assert np.abs(case_final - reference.positions_um).max() <= 1e-10 * displacement
+
+
+def _scene_text(tmp_path, text: str):
+    path = tmp_path / "default_engine.toml"
+    path.write_text(text)
+    return path
