@@ -4,12 +4,12 @@ Scene demos/accuracy_study.toml (a two-layer strip whose upper layer grows 0.1 %
 so Timoshenko's bimetal curvature is exact); ladder bench/accuracy/bilayer.toml: mesh side,
 rows, time step, Newton tolerance, engine, linear solver, quadrature degree and MPI ranks, each
 varied alone from the base run (``morphofold study accuracy``, docs/accuracy.md). Numbers:
-mesh_side_order (the fitted order of the curvature error in the mesh side: 2, measured 1.98),
-finest_mesh_error (relative curvature error at the finest side: measured 0.97 % at 0.5 µm) and
-runs. --small runs only the mesh-side and engine knobs at three and two values.
+mesh_side_order (the fitted order of the curvature error in the mesh side: 2, measured 1.89),
+finest_mesh_error (relative curvature error at the finest side: measured 1.2 % at 0.5 µm) and
+runs (26). --small runs only the mesh-side and engine knobs at three and two values.
 
-Run time here (shared 2-core machine, loaded): full ~3 min (22 runs, each its own process),
---small ~15 s.
+Run time here (bench/run_demos.py, shared 2-core machine, loaded): full 71 s (26 runs),
+--small 14 s.
 Pictures in OUT/: pareto.png (error against wall time, log-log, one marker per knob), with
 study.csv, study.md and study.json beside it.
 """

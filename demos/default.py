@@ -1,12 +1,12 @@
 """The default demo (make run): a half wing disc whose hinge folds in 10 h.
 
-Scene demos/default.toml: a half ellipse of the 48 h disc's size (84 x 46 µm, 1396 prisms),
+Scene demos/default.toml: a half ellipse of the 48 h disc's size (84 x 46 µm, 924 prisms),
 notum / hinge / pouch along DV; the hinge cells grow fast along DV (12 %/h) under a slow apical
-actin layer (2 %/h) and buckle into a groove across the disc, about 7 µm deep at the midline at
-10 h. Numbers: fold_depth_um, and fold_x_um, where the deepest point started (the hinge spans
-x = -8.4 .. 1.7 µm).
+actin layer (2 %/h) and buckle into a groove across the disc, about 6.8 µm deep at the midline at
+10 h. Numbers: fold_depth_um, and fold_x_um, where the deepest point started (the hinge's element centres span
+x = -8.0 .. 0.1 µm).
 
-Run time here (bench/run_demos.py, shared 2-core machine): full 13 s, --small (4 h) 8 s.
+Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 15 s, --small (4 h) 11 s.
 Pictures in OUT/pictures/: tissue_final.png (apical surface from above + midline section),
 tissue_timeline.png, tissue_NNNNNN.png per frame; tissue_at_{0,5,10}.00h.png,
 indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.

@@ -6,10 +6,11 @@ normal run folder OUT/case-<id>/, run on a dask LocalCluster (one worker per cor
 gets each case's parameters, status, wall time and fold analysis. The demo starts the sweep
 afresh (an earlier sweep in OUT is removed). --small: the first two ECM moduli at the first drag,
 to 2 h. Numbers: cases_done, and fold_depth_um_E<modulus>pa_drag<drag>, the midline fold depth
-of each case at 10 h: a stiffer membrane or a lower apical drag gives a deeper fold (6.1 µm at
-400 Pa and 16000 Pa·s/µm, 7.2 µm at 3200 Pa).
+of each case at 10 h: a lower apical drag, and a stiffer membrane up to 1600 Pa, give a deeper
+fold (5.9 µm at 400 Pa and 16000 Pa·s/µm, 7.0 µm at 3200 Pa; at 8000 Pa·s/µm 6.5 µm at 400 Pa,
+6.9 µm at 1600 and 3200 Pa).
 
-Run time here (bench/run_demos.py, shared 2-core machine): full 87 s, --small 17 s.
+Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 79 s, --small 18 s.
 Pictures: OUT/pictures/score_map.png (each case's fold count and indentation map on the
 parameter grid) and each case's run pictures in OUT/case-<id>/pictures/.
 """

@@ -3,12 +3,12 @@
 Scene demos/wing_disc_clone.toml: the experimentally growing 48 h disc of wing_disc_experimental
 (maps of 48-64 and 64-80 h) with a clone of radius 2 µm at 60 % along DV, 20 % of the half
 width, growing at 3 x the rates around it from 48 h; it sinks into an ectopic pit (Fig. S6C),
-3.5 µm below its surroundings at 75 h.
+5.5 µm below its surroundings at 75 h.
 Numbers: clone_growth_exponent_ratio (mean log det F_g in the clone over that of the elements
 within 6 µm around it: ~3, the maps varying a little over that distance) and clone_depth_um
 (how far the clone's apical surface lies below the mean of the apical nodes within 10 µm).
 
-Run time here (bench/run_demos.py, shared 2-core machine): full 27 s, --small (48 -> 49 h) 8 s.
+Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 17 s, --small (48 -> 49 h) 7 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{48,62,75}.00h.png, indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.
 """

@@ -1,15 +1,15 @@
 """Fig. 4C: the 48 h wing disc growing by the three experimental growth-phase maps, 48 -> 84 h AEL.
 
-Scene demos/wing_disc_experimental.toml: the symmetric 48 h outline (610 prisms, half domain),
+Scene demos/wing_disc_experimental.toml: the symmetric 48 h outline (466 prisms, half domain),
 no ECM; the maps Growth48-64hr, Growth64-80hr and Growth80-96hr (read from the data directory)
 read bilinearly at positions pinned on the tissue at 48 h and re-pinned at 64 and 80 h, as in
-TissueFolding's morphogenesis_36h. The growth is uneven (at 84 h the largest det F_g is 4.4
-times the smallest) and the disc sinks into a bowl, 52 µm deep at the midline, deeper than
-under uniform growth (wing_disc_uniform: 44 µm); without the ECM no fold closes (no apical faces
+TissueFolding's morphogenesis_36h. The growth is uneven (at 84 h the largest det F_g is 4.1
+times the smallest) and the disc sinks into a bowl, 53 µm deep at the midline, deeper than
+under uniform growth (wing_disc_uniform: 43 µm); without the ECM no fold closes (no apical faces
 within the 3 µm detection distance at the midline by 84 h). Numbers: growth_det_max_over_min,
 bowl_depth_um, midline_folds.
 
-Run time here (bench/run_demos.py, shared 2-core machine): full 20 s, --small (48 -> 49 h) 7 s.
+Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 15 s, --small (48 -> 49 h) 7 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{64,72,84}.00h.png, indentation_at_*.png, strain_at_*.png (Fig. S6B), kymograph.png,
 summary.png.

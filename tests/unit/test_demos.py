@@ -99,8 +99,8 @@ def test_accuracy_study_demo_converges_at_second_order_in_the_mesh_side(tmp_path
     """demos/accuracy_study.py --small: the bilayer's curvature error against Timoshenko falls
     with the mesh side at a fitted order near 2 (linear prisms), and both engines ran."""
     n = run_small("accuracy_study", tmp_path / "a").numbers
-    assert 1.5 < n["mesh_side_order"] < 2.5  # measured 1.76 over 2, 1.41, 1 µm
-    assert 0.0 < n["finest_mesh_error"] < 0.08  # 4.5 % at 1 µm
+    assert 1.5 < n["mesh_side_order"] < 2.5  # measured 1.79 over 2, 1.41, 1 µm
+    assert 0.0 < n["finest_mesh_error"] < 0.08  # 4.4 % at 1 µm
     assert n["runs"] == 5  # three sides (the base is one of them) and two engines
     assert "fenicsx" in (tmp_path / "a" / "study.csv").read_text()
 
@@ -109,8 +109,8 @@ def test_mpi_demo_gives_the_serial_positions_on_two_ranks(tmp_path):
     """demos/mpi_run.py: `mpirun -n 2` and a serial run of the same scene on the FEniCSx engine end
     in the same positions (relative to the largest displacement), and the hinge starts to fold."""
     n = run_small("mpi_run", tmp_path / "m").numbers
-    assert n["max_relative_difference"] < 1e-10  # measured 4.7e-15
-    assert n["fold_depth_um"] > 0.2  # 0.44 µm after the small setting's 2 h
+    assert n["max_relative_difference"] < 1e-10  # measured 2.3e-15 (full setting)
+    assert n["fold_depth_um"] > 0.2  # 0.43 µm after the small setting's 2 h
     assert n["serial_wall_s"] > 0 and n["two_ranks_wall_s"] > 0
 
 

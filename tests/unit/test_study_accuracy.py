@@ -60,11 +60,12 @@ def test_tiny_bilayer_ladder_writes_csv_plot_and_converges_at_second_order(tmp_p
     mesh = [r for r in rows if r["knob"] == "mesh side"]
     h = np.array([float(r["size"]) for r in mesh])
     err = np.array([float(r["error"]) for r in mesh])
-    assert np.all(np.diff(err) < 0)  # errors fall with refinement (measured 15 %, 7.2 %, 4.5 %)
+    assert np.all(np.diff(err) < 0)  # errors fall with refinement (measured 15.2 %, 9.3 %, 4.4 %)
     # shear locking of linear prisms: second order in the side length; on these unstructured
-    # triangle meshes the fitted order of the three coarsest is 1.76 (1.98 down to 0.5 µm)
+    # gmsh meshes the fitted order of the three coarsest is 1.79 (1.89 down to 0.5 µm; 1.76 and
+    # 1.98 on Triangle's meshes before issue 12)
     assert 1.5 < fitted_order(h, err) < 2.3
-    assert err[-1] == pytest.approx(0.0449, abs=0.003)
+    assert err[-1] == pytest.approx(0.0440, abs=0.003)  # 0.0449 on Triangle's 1 µm mesh
     for r in rows:
         assert float(r["wall_s"]) > 0 and int(r["newton_iterations"]) > 0 and float(r["peak_rss_mib"]) > 0
     assert (out / "pareto.png").stat().st_size > 10_000
