@@ -158,8 +158,8 @@ def test_force_relaxation_waits_for_its_time():
 def test_force_relaxation_of_a_buckled_disc_through_the_scenario():
     # A 2-row disc held at its rim and grown 10 %/h x 5 %/h for 1 h buckles: F varies inside the
     # prisms (bending), which one Fg per element cannot absorb; only that part is left, so the
-    # elastic energy drops to ~1 % of its value (measured 3.6 of 378 Pa µm³), and the element
-    # mean stresses to ~0.2 %.
+    # elastic energy drops to ~1.5 % of its value (measured 5.7 of 384 Pa µm³ on the gmsh mesh;
+    # 3.6 of 378 on Triangle's), and the element mean stresses to ~0.06 %.
     from morphofold.config import scenario_from_dict
     from morphofold.simulation.simulation import Simulation
 
