@@ -239,4 +239,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "c1cd2de2af9eaee453b49cbf31d0c1f9927d428a6b88824309cf23629149dd8f"
+EXPECTED_MINIMAL_HASH = "3264a87d7e4f2d922009b7a667df74cf0854097987c56386fde7d9beec5ae513"
