@@ -8,8 +8,8 @@ mesh_side_order (the fitted order of the curvature error in the mesh side: 2, me
 finest_mesh_error (relative curvature error at the finest side: measured 1.2 % at 0.5 µm) and
 runs (26). --small runs only the mesh-side and engine knobs at three and two values.
 
-Run time here (bench/run_demos.py, shared 2-core machine, loaded): full 71 s (26 runs),
---small 14 s.
+Run time here (bench/run_demos.py, shared 2-core machine, loaded): full 49 s (26 runs),
+--small 12 s.
 Pictures in OUT/: pareto.png (error against wall time, log-log, one marker per knob), with
 study.csv, study.md and study.json beside it.
 """

@@ -6,7 +6,7 @@ curvature for equal layers is 3 ε / (2 h); linear prisms are ~9 % too stiff in 
 locking), so the strip reaches ~0.9 of it (measured 0.88). Numbers: curvature_per_um (of the circle fitted to
 the layer interface away from the free ends), timoshenko_per_um and their ratio.
 
-Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 16 s, --small (1 h) 9 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 10 s, --small (1 h) 7 s.
 Pictures in OUT/pictures/: tissue_final.png (the strip from above + its section along y = 0),
 tissue_timeline.png, tissue_NNNNNN.png per frame; tissue_at_{0,2,5}.00h.png, indentation_at_*.png,
 strain_at_*.png, kymograph.png, summary.png.

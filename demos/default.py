@@ -6,7 +6,7 @@ actin layer (2 %/h) and buckle into a groove across the disc, about 6.8 µm deep
 10 h. Numbers: fold_depth_um, and fold_x_um, where the deepest point started (the hinge's element centres span
 x = -8.0 .. 0.1 µm).
 
-Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 15 s, --small (4 h) 11 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 10 s, --small (4 h) 8 s.
 Pictures in OUT/pictures/: tissue_final.png (apical surface from above + midline section),
 tissue_timeline.png, tissue_NNNNNN.png per frame; tissue_at_{0,5,10}.00h.png,
 indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.

@@ -8,8 +8,8 @@ positions relative to the largest displacement (max_relative_difference: round-o
 are slower than 1 (the two vCPUs do not give two cores' throughput and MPI adds halo exchange);
 on a workstation the point is memory and larger meshes.
 
-Run time here (bench/run_demos.py, shared 2-core machine): full 55 s (serial 14 s, 2 ranks 33 s), --small (2 h)
-34 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 18 s (serial 6.7 s, 2 ranks 6.9 s),
+--small (2 h) 15 s.
 Pictures in OUT/ranks2/pictures/: tissue_final.png, tissue_NNNNNN.png per frame;
 tissue_at_{0,5,10}.00h.png, indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.
 """

@@ -10,7 +10,7 @@ of each case at 10 h: a lower apical drag, and a stiffer membrane up to 1600 Pa,
 fold (5.9 µm at 400 Pa and 16000 Pa·s/µm, 7.0 µm at 3200 Pa; at 8000 Pa·s/µm 6.5 µm at 400 Pa,
 6.9 µm at 1600 and 3200 Pa).
 
-Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 79 s, --small 18 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 26 s, --small 9 s.
 Pictures: OUT/pictures/score_map.png (each case's fold count and indentation map on the
 parameter grid) and each case's run pictures in OUT/case-<id>/pictures/.
 """

@@ -7,7 +7,7 @@ holds the apical surface back: it grows less than F_g and the disc bends into a 
 deep. Numbers: apical_area_ratio (< growth_area_ratio = exp((r_x + r_y) t)), bowl_depth_um and
 midline_folds (0).
 
-Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 16 s, --small (4 h) 15 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 10 s, --small (4 h) 9 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{0,5,10}.00h.png, indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.
 """

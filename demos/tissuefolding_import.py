@@ -10,7 +10,7 @@ The demo writes the imported scenario to OUT/imported.toml (options not mapped a
 its header) and runs it. Numbers: apical_area_ratio (end / start), bowl_depth_um (midline),
 unmapped_warnings (the import's warnings).
 
-Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 21 s, --small (2 steps) 12 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 10 s, --small (2 steps) 8 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{0,5,10}.00h.png, indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.
 """

@@ -5,7 +5,7 @@ Scene demos/uniform_disc.toml: a 60 µm disc, 10 µm thick (half domain), every 
 bending; the area grows by e = 2.718 (measured 2.716). Numbers: apical_area_ratio (end / start)
 and growth_area_ratio, exp((r_x + r_y) t).
 
-Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 15 s, --small (4 h) 14 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 10 s, --small (4 h) 9 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{0,5,10}.00h.png, indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.
 """

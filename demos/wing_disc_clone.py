@@ -8,7 +8,7 @@ Numbers: clone_growth_exponent_ratio (mean log det F_g in the clone over that of
 within 6 µm around it: ~3, the maps varying a little over that distance) and clone_depth_um
 (how far the clone's apical surface lies below the mean of the apical nodes within 10 µm).
 
-Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 17 s, --small (48 -> 49 h) 7 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 15 s, --small (48 -> 49 h) 8 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{48,62,75}.00h.png, indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.
 """

@@ -4,12 +4,11 @@ Scene demos/wing_disc_ecm.toml: TissueFolding's 48 h mesh Exp48hr-noPeri_08.mesh
 read from the data directory) with the morphogenesis_36h parameters: basal and lateral ECM
 1600 Pa remodelling with a half-life of 8 h, apical actin, the five growth maps pinned at 48 h
 and re-pinned at 64 and 80 h, packing, adhesion and node collapse. Three folds form at the
-midline by 64-72 h (three at 84 h too). Numbers: ecm_prisms (basal + lateral ECM elements of the output's layer
+midline by 64-72 h (two are detected at 84 h). Numbers: ecm_prisms (basal + lateral ECM elements of the output's layer
 data), lateral_ecm_growth_det_max (> 1: the lateral ECM grows in z by the z-only maps) and
 midline_folds at 64, 72 h and at the end.
 
-Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 224 s (3.7 min), --small (48 -> 48.5 h)
-10 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 116 s, --small (48 -> 48.5 h) 8 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{64,72,84}.00h.png, indentation_at_*.png (each fold region in its colour),
 strain_at_*.png, kymograph.png, summary.png (the README's picture).

@@ -9,7 +9,7 @@ under uniform growth (wing_disc_uniform: 43 µm); without the ECM no fold closes
 within the 3 µm detection distance at the midline by 84 h). Numbers: growth_det_max_over_min,
 bowl_depth_um, midline_folds.
 
-Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 15 s, --small (48 -> 49 h) 7 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 13 s, --small (48 -> 49 h) 8 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{64,72,84}.00h.png, indentation_at_*.png, strain_at_*.png (Fig. S6B), kymograph.png,
 summary.png.

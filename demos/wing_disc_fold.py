@@ -5,7 +5,7 @@ Scene demos/wing_disc_fold.toml: notum / hinge / pouch on a half ellipse of the 
 folds, about 7.7 µm deep at the midline at 10 h. Numbers: fold_depth_um, fold_x_um (the
 reference x of the deepest point; in the hinge).
 
-Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 19 s, --small (3 h) 10 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 12 s, --small (3 h) 8 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{0,5,10}.00h.png, indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.
 """

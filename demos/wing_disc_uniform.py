@@ -10,7 +10,7 @@ elements' det F_g against exp((r_x + r_y) t)), apical_area_ratio (9.2 at 84 h, u
 growth_area_ratio 12.4: the drag holds the apical surface back), bowl_depth_um, midline_folds
 (folds detected at the midline at the end: 0).
 
-Run time here (bench/run_demos.py, shared 2-core machine, FEniCSx engine): full 14 s, --small (48 -> 49 h) 7 s.
+Run time here (bench/run_demos.py, shared 2-core machine): full 11 s, --small (48 -> 49 h) 6 s.
 Pictures in OUT/pictures/: tissue_final.png, tissue_timeline.png, tissue_NNNNNN.png per frame;
 tissue_at_{48,66,84}.00h.png, indentation_at_*.png (the Fig. 3A indentation maps),
 strain_at_*.png, kymograph.png, summary.png.

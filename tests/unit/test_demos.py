@@ -109,7 +109,7 @@ def test_mpi_demo_gives_the_serial_positions_on_two_ranks(tmp_path):
     """demos/mpi_run.py: `mpirun -n 2` and a serial run of the same scene on the FEniCSx engine end
     in the same positions (relative to the largest displacement), and the hinge starts to fold."""
     n = run_small("mpi_run", tmp_path / "m").numbers
-    assert n["max_relative_difference"] < 1e-10  # measured 2.3e-15 (full setting)
+    assert n["max_relative_difference"] < 1e-10  # measured 1.9e-15 (full setting)
     assert n["fold_depth_um"] > 0.2  # 0.43 µm after the small setting's 2 h
     assert n["serial_wall_s"] > 0 and n["two_ranks_wall_s"] > 0
 
