@@ -47,6 +47,7 @@ def run_case(data_dir, case: str, off: tuple[str, ...] = (), *, reference_rates:
     folder = data_dir / "tissuefolding" / "reference" / CASES[case]
 
     def edit(d):
+        d["solver"] = {**d.get("solver", {}), "engine": "bespoke"}  # named: the default is fenicsx
         for name in off:
             for option in (name, *PART_OF.get(name, ())):
                 d["tissuefolding_compat"][option] = getattr(TissueFoldingCompat(), option)

@@ -1,7 +1,7 @@
 """Prism meshes built by gmsh: a planar triangulation of the outline, extruded layer by layer.
 
-The outline (µm, counter-clockwise) is resampled to the target side exactly as the Triangle
-path does (:func:`morphofold.mesh.outline.resample_outline`); its points become gmsh points of
+The outline (µm, counter-clockwise) is resampled to the target side
+(:func:`morphofold.mesh.outline.resample_outline`); its points become gmsh points of
 mesh size ``target_side_um`` and its edges gmsh lines with one mesh edge each, so the boundary
 nodes are the resampled points. gmsh meshes the plane surface (2-D algorithm
 :data:`DEFAULT_ALGORITHM`) and every layer, basal to apical, is a structured extrusion
@@ -21,11 +21,11 @@ one per layer (its name)  3    ``element_layer``
 ========================  ===  ==============================================================
 
 Node columns come from the prisms themselves (node k + 3 lies above node k in every gmsh
-extruded prism), so they are topological. Nodes are then renumbered as the Triangle path numbers
-them (level by level: node ``p + level * P`` above basal node ``p``) and elements ordered row by
-row, so both builders give meshes of the same layout and tag semantics (module
-:mod:`morphofold.mesh.extrude`). Compartments use the same element-centre rule
-(:mod:`morphofold.mesh.compartments`).
+extruded prism), so they are topological. Nodes are then renumbered level by level (node
+``p + level * P`` above basal node ``p``, P planar nodes) and elements ordered row by row
+(element ``t + row * T`` is planar triangle ``t`` in row ``row``), the layout
+``morphofold.physics.prism`` and the analysis expect. Compartments use the element-centre rule
+of :mod:`morphofold.mesh.compartments`.
 
 Orientation, measured on gmsh 4.8: an extruded prism's nodes are the basal triangle 0-2
 (counter-clockwise seen from +z when the outline is) and the apical triangle 3-5, node k + 3
@@ -38,19 +38,63 @@ gives the same mesh, node for node.
 
 from __future__ import annotations
 
+import signal
+import sys
+import threading
 from collections.abc import Sequence
 
-import gmsh
 import numpy as np
 
 from morphofold.mesh.compartments import CompartmentRule, assign_compartments, compartment_rule
 from morphofold.mesh.errors import MeshInputError
-from morphofold.mesh.extrude import normalize_layers  # extrude imports this module lazily
+from morphofold.mesh.layers import normalize_layers
 from morphofold.mesh.outline import Outline, find_self_intersections, resample_outline
 from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh, element_placement_from_nodes
-from morphofold.mesh.triangulate import check_target_side
 
-__all__ = ["ALGORITHMS", "DEFAULT_ALGORITHM", "GMSH_PRISM", "build_gmsh_prism_mesh"]
+__all__ = [
+    "ALGORITHMS",
+    "DEFAULT_ALGORITHM",
+    "GMSH_PRISM",
+    "MAX_TRIANGLES",
+    "MIN_EXTENT_UM",
+    "build_gmsh_prism_mesh",
+    "check_target_side",
+]
+
+
+def _load_gmsh():
+    """``import gmsh``, made safe off the main thread and for Ctrl-C.
+
+    gmsh 4.8's module sets SIGINT to SIG_DFL when imported (while libgmsh loads) and puts the
+    old handler back only in ``finalize()``. Python allows ``signal.signal`` in the main thread
+    only, so a sweep's dask worker, which meshes in a worker thread, failed with "signal only
+    works in main thread" on the import and on every finalize; and until the first finalize a
+    Ctrl-C killed the process instead of raising KeyboardInterrupt. Here the import sees a
+    ``signal.signal`` that does nothing off the main thread, the handler is put back at once,
+    and gmsh's ``oldsig`` is cleared so that ``finalize()`` leaves the handlers alone.
+    """
+    first_import = "gmsh" not in sys.modules
+    real_signal = signal.signal
+
+    def main_thread_only(signalnum, handler):
+        if threading.current_thread() is threading.main_thread():
+            return real_signal(signalnum, handler)
+        return signal.getsignal(signalnum)  # what gmsh keeps as "old"; a worker thread gets no signals
+
+    signal.signal = main_thread_only
+    try:
+        import gmsh as module
+    finally:
+        signal.signal = real_signal
+    if first_import and module.oldsig is not None and threading.current_thread() is threading.main_thread():
+        real_signal(signal.SIGINT, module.oldsig)
+    module.oldsig = None
+    return module
+
+
+gmsh = _load_gmsh()
+_GMSH_LOCK = threading.Lock()
+
 
 #: gmsh element type of the 6-node prism.
 GMSH_PRISM = 6
@@ -63,6 +107,34 @@ ALGORITHMS = {1: "MeshAdapt", 5: "Delaunay", 6: "Frontal-Delaunay"}
 DEFAULT_ALGORITHM = 6
 
 _BASAL, _APICAL, _SYMMETRY, _CIRCUMFERENCE = "basal", "apical", "symmetry_line", "circumference"
+
+#: Below this outline extent (µm) nothing is a tissue; refusing it keeps subnormal coordinates
+#: (an outline of 1e-300 µm) away from the mesh generator, which may crash the process on them.
+MIN_EXTENT_UM = 1e-6
+#: More triangles than this would exhaust a laptop's memory long before the solve.
+MAX_TRIANGLES = 20_000_000
+
+
+def check_target_side(outline: Outline, target_side_um: float) -> None:
+    """MeshInputError unless ``target_side_um`` is positive, shorter than the outline and gives
+    a mesh of at most :data:`MAX_TRIANGLES` triangles (estimated as the outline's area over that
+    of the equilateral triangle of side ``target_side_um``)."""
+    lo, hi = outline.bounding_box()
+    extent = float(np.max(hi - lo))
+    if not (np.isfinite(target_side_um) and target_side_um > 0):
+        raise MeshInputError(f"{outline.source}: target_side_um must be a positive number, got {target_side_um!r}")
+    if not extent >= MIN_EXTENT_UM:
+        raise MeshInputError(f"{outline.source}: outline extent {extent:g} µm is below {MIN_EXTENT_UM:g} µm")
+    if target_side_um > extent:
+        raise MeshInputError(
+            f"{outline.source}: target_side_um = {target_side_um:g} µm is longer than the outline ({extent:g} µm)"
+        )
+    estimate = abs(outline.area()) / (np.sqrt(3.0) / 4.0 * target_side_um * target_side_um)
+    if not estimate <= MAX_TRIANGLES:
+        raise MeshInputError(
+            f"{outline.source}: target_side_um = {target_side_um:g} µm gives about {estimate:.3g} "
+            f"triangles (more than {MAX_TRIANGLES:,}): raise target_side_um"
+        )
 
 
 def _checked_outline(outline: Outline) -> Outline:
@@ -102,7 +174,7 @@ def build_gmsh_prism_mesh(
     target_side_um:
         Target triangle side, µm (boundary spacing and gmsh's mesh size).
     layers:
-        ``(name, thickness_um, rows)`` or :class:`morphofold.mesh.extrude.Layer`, basal to apical.
+        ``(name, thickness_um, rows)`` or :class:`morphofold.mesh.layers.Layer`, basal to apical.
     compartments:
         ``(name, x_rel_upper_bound)`` rule; default one compartment "tissue".
     algorithm:
@@ -121,23 +193,24 @@ def build_gmsh_prism_mesh(
         )
     layer_list = normalize_layers(layers)
     rule = compartment_rule(compartments)
+    check_target_side(outline, target_side_um)  # sizes first: a 1e-300 µm outline is "too small"
     shape = _checked_outline(outline)
-    check_target_side(shape, target_side_um)
     boundary = resample_outline(shape, target_side_um)
     description = source or f"{outline.source}, h = {target_side_um:g} µm, gmsh"
 
-    gmsh.initialize(readConfigFiles=False)
-    try:
-        gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.option.setNumber("General.NumThreads", 1)  # one thread: the same mesh every run
-        gmsh.option.setNumber("Mesh.Algorithm", int(algorithm))
-        gmsh.model.add("morphofold")
+    with _GMSH_LOCK:  # one gmsh model per process: threads of one process mesh in turn
+        gmsh.initialize(readConfigFiles=False)
         try:
-            raw = _mesh_with_gmsh(boundary, layer_list, float(target_side_um))
-        except Exception as exc:  # gmsh reports failures as plain Exceptions with its log text
-            raise MeshInputError(f"{description}: gmsh could not mesh mesh.outline: {exc}") from None
-    finally:
-        gmsh.finalize()
+            gmsh.option.setNumber("General.Terminal", 0)
+            gmsh.option.setNumber("General.NumThreads", 1)  # one thread: the same mesh every run
+            gmsh.option.setNumber("Mesh.Algorithm", int(algorithm))
+            gmsh.model.add("morphofold")
+            try:
+                raw = _mesh_with_gmsh(boundary, layer_list, float(target_side_um))
+            except Exception as exc:  # gmsh reports failures as plain Exceptions with its log text
+                raise MeshInputError(f"{description}: gmsh could not mesh mesh.outline: {exc}") from None
+        finally:
+            gmsh.finalize()
 
     return _to_prism_mesh(raw, layer_list, rule, description)
 
@@ -237,7 +310,7 @@ def _to_prism_mesh(raw: dict, layer_list, rule: CompartmentRule, source: str) ->
     if np.any(columns_gmsh < 0) or np.unique(columns_gmsh).size != n or n_levels * n_planar != n:
         raise RuntimeError(f"{source}: gmsh's extrusion is not a structured stack of {n_levels} levels")
 
-    # New index: level * P + column (the Triangle path's numbering).
+    # New index: level * P + column.
     new_index = np.empty(n, dtype=np.int64)
     new_index[columns_gmsh] = np.arange(n_planar)[:, None] + (np.arange(n_levels) * n_planar)[None, :]
     positions = np.empty((n, 3), dtype=np.float64)

@@ -239,4 +239,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "7e553bfd2a5d10ed4a14aede290d9750748027077823de3bd42a6c658e273585"
+EXPECTED_MINIMAL_HASH = "3264a87d7e4f2d922009b7a667df74cf0854097987c56386fde7d9beec5ae513"

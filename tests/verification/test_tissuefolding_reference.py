@@ -12,18 +12,35 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from morphofold.analysis.tissuefolding_cases import (
-    impose_growth_rates,
-    import_reference_case,
-    reference_growth_rates,
-    run_reference_case,
-)
+from morphofold.analysis import tissuefolding_cases
+from morphofold.analysis.tissuefolding_cases import impose_growth_rates, reference_growth_rates
 from morphofold.analysis.tissuefolding_compare import compare_positions, read_reference_positions
 from morphofold.config.loader import scenario_from_dict
 from morphofold.growth.gridmap import ANISOTROPY_THRESHOLD, interpolate_growth_map
 from morphofold.simulation.simulation import Simulation
 
 pytestmark = pytest.mark.data
+
+
+# This file verifies the bespoke engine: every case is imported with [solver] engine = "bespoke"
+# (FEniCSx, the default engine, has tests/fenicsx/test_tissuefolding_reference_fenicsx.py).
+def _on_bespoke(scenario: dict) -> None:
+    scenario["solver"] = {**scenario.get("solver", {}), "engine": "bespoke"}
+
+
+def import_reference_case(case_dir, **kwargs):
+    scenario, warnings = tissuefolding_cases.import_reference_case(case_dir, **kwargs)
+    _on_bespoke(scenario)
+    return scenario, warnings
+
+
+def run_reference_case(case_dir, *, edit=None, **kwargs):
+    def on_bespoke(scenario):
+        _on_bespoke(scenario)
+        if edit is not None:
+            edit(scenario)
+
+    return tissuefolding_cases.run_reference_case(case_dir, edit=on_bespoke, **kwargs)
 
 
 @pytest.fixture(scope="module")
