@@ -85,13 +85,17 @@ def test_case_b_wing_disc_uniform_growth(reference_dir):
 def test_case_b_growth_tensors_follow_the_rotation_rules(reference_dir):
     """Fg after each step equals TF's to its float storage: the rigid-rotation correction acts only
     above 0.974 deg of rotation about z, measured in TF's tissue frame (basal axis onto +x)."""
-    case = reference_dir / "caseB_wing04_uniform"
+    _assert_growth_gradients_follow_tf(reference_dir / "caseB_wing04_uniform", atol=1e-8)
+
+
+def _assert_growth_gradients_follow_tf(case, *, atol: float) -> None:
+    """Import ``case``, step it as TissueFolding did and check Fg against its Fg.csv after every step."""
     d, _ = import_reference_case(case)
     sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
     tf = _tf_growth_gradients(case)
     for step in sorted(tf):
         sim.step()
-        np.testing.assert_allclose(sim.state.growth_gradients, tf[step], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(sim.state.growth_gradients, tf[step], rtol=0, atol=atol)
 
 
 def _case_c_oriented_corners(sim):
@@ -160,13 +164,8 @@ def test_case_c_grid_map(reference_dir):
     """Grid map on the columnar layer, pinned, linear: Fg equals TissueFolding's at every step to
     its float storage, the node positions to 7e-9 of its shape change (measured, steps 1-5)."""
     case = reference_dir / "caseC_wing04_grid"
-    d, _ = import_reference_case(case)
-    sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
-    tf = _tf_growth_gradients(case)
-    for step in sorted(tf):
-        sim.step()
-        # measured 1.0e-9 (step 1) to 5.9e-9 (step 5): TF's float rates, one rounding per step
-        np.testing.assert_allclose(sim.state.growth_gradients, tf[step], rtol=0, atol=1e-8)
+    # Fg measured 1.0e-9 (step 1) to 5.9e-9 (step 5) off: TF's float rates, one rounding per step
+    _assert_growth_gradients_follow_tf(case, atol=1e-8)
     _, cmp = _compare(case)
     assert len(cmp.rows) == 6
     # measured max / change 7.9e-9, 7.4e-9, 7.1e-9, 6.9e-9, 6.8e-9 (shape change 0.73-4.74 um);
