@@ -305,15 +305,19 @@ TRIANGLE_ON_THE_HALF_DISC = {2.0: (30.09, 45.72, 2.144, 1.143, 1246), 1.0: (30.0
 TRIANGLE_ON_A_30_BY_16_ELLIPSE = {1.0: (30.11, 46.74, 2.094, 1.129, 1355), 0.5: (30.02, 46.95, 1.995, 1.124, 5478)}
 
 
-def _at_least_triangles_quality(quality, recorded, h):
+def _triangles_bar(quality, recorded, h) -> list[str]:
+    """The ways ``quality`` falls short of Triangle's recorded numbers (empty: it clears them all)."""
     min_angle, mean_min_angle, max_ratio, mean_ratio, triangles = recorded
-    assert quality.min_angle_deg >= max(min_angle, 30.0)
-    assert quality.mean_min_angle_deg >= mean_min_angle
-    assert quality.max_radius_ratio <= max_ratio
-    assert quality.mean_radius_ratio <= mean_ratio
-    # fewer triangles: gmsh's sides come nearer h (Triangle's area bound made them smaller)
-    assert quality.num_triangles < triangles
-    assert 0.85 * h < quality.mean_side_um < 1.05 * h
+    checks = {
+        f"min angle {quality.min_angle_deg:.2f} < {max(min_angle, 30.0)}": quality.min_angle_deg >= max(min_angle, 30.0),
+        f"mean min angle {quality.mean_min_angle_deg:.2f} < {mean_min_angle}": quality.mean_min_angle_deg >= mean_min_angle,
+        f"max R/2r {quality.max_radius_ratio:.3f} > {max_ratio}": quality.max_radius_ratio <= max_ratio,
+        f"mean R/2r {quality.mean_radius_ratio:.3f} > {mean_ratio}": quality.mean_radius_ratio <= mean_ratio,
+        # fewer triangles: gmsh's sides come nearer h (Triangle's area bound made them smaller)
+        f"{quality.num_triangles} triangles, not fewer than {triangles}": quality.num_triangles < triangles,
+        f"mean side {quality.mean_side_um:.3f} outside (0.85, 1.05) x {h}": 0.85 * h < quality.mean_side_um < 1.05 * h,
+    }
+    return [what for what, ok in checks.items() if not ok]
 
 
 @pytest.mark.data
@@ -321,14 +325,28 @@ def _at_least_triangles_quality(quality, recorded, h):
 def test_gmsh_quality_at_least_that_of_triangle_on_the_half_disc(data_dir, h):
     # measured (gmsh 4.8, Frontal-Delaunay): h = 2: min angle 33.7 deg, max R/2r 1.71, 910
     # triangles; h = 1: 36.2 deg, 1.30, 3618 (27 % fewer than Triangle's)
-    _at_least_triangles_quality(footprint_quality(_disc(h, data_dir=data_dir)), TRIANGLE_ON_THE_HALF_DISC[h], h)
+    quality = footprint_quality(_disc(h, data_dir=data_dir))
+    assert quality.min_angle_deg > 33.0 and quality.max_radius_ratio < 1.8
+    assert _triangles_bar(quality, TRIANGLE_ON_THE_HALF_DISC[h], h) == []
 
 
 @pytest.mark.parametrize("h", [1.0, 0.5])
 def test_gmsh_quality_at_least_that_of_triangle_on_an_ellipse(h):
     # measured: h = 1: min angle 44.8 deg, max R/2r 1.13, 860 triangles; h = 0.5: 40.1, 1.19, 3558
     kw = dict(length_x_um=30.0, width_y_um=16.0, target_side_um=h, layers=[("t", 1.0, 1)])
-    _at_least_triangles_quality(footprint_quality(build_outline_mesh("ellipse", **kw)), TRIANGLE_ON_A_30_BY_16_ELLIPSE[h], h)
+    quality = footprint_quality(build_outline_mesh("ellipse", **kw))
+    assert quality.min_angle_deg > 40.0 and quality.max_radius_ratio < 1.25
+    assert _triangles_bar(quality, TRIANGLE_ON_A_30_BY_16_ELLIPSE[h], h) == []
+
+
+def test_the_triangle_bar_rejects_a_mesh_worse_than_triangle():
+    """The bar can fail: Triangle's own numbers nudged below its record fall short on every count."""
+    import types
+
+    recorded = TRIANGLE_ON_THE_HALF_DISC[1.0]
+    worse = types.SimpleNamespace(min_angle_deg=29.0, mean_min_angle_deg=40.0, max_radius_ratio=2.5,
+                                  mean_radius_ratio=1.2, num_triangles=5000, mean_side_um=0.7)
+    assert len(_triangles_bar(worse, recorded, 1.0)) == 6
 
 
 # --- the pipeline runs on gmsh meshes ------------------------------------------------------
