@@ -512,11 +512,10 @@ class SubstepSystem:
     def _jacobian(self, x_r):
         e = self.engine
         self._set_u(x_r)
-        e._solver(self.rl)
-        e.assemble_reduced_jacobian(self.drag_owned)  # K_r = Pᵀ (K + c/dt I) P, eq. 11-14
+        _, _, K_el, _ = e._solver(self.rl)  # builds K_r's pattern for this layout if it is new
+        e.assemble_reduced_jacobian(self.drag_owned)  # K_el = K_r = Pᵀ (K + c/dt I) P, eq. 11-14
         if self._packing_matrices is not None:  # K_step = Pᵀ K P + Pᵀ C P, C the pair blocks of eq. (26)
             C_r, K_step = self._packing_matrices
-            _, _, K_el, _ = e._solver(self.rl)
             _, B = self.packing.forces(self._positions_full(x_r))
             values = self.packing.residual_blocks(B).ravel()[self._pair_keep]
             indptr, indices, data = self._pair_csr(values)
