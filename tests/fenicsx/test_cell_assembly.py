@@ -10,6 +10,7 @@ import pytest
 
 from morphofold.fenicsx import dolfinx_compat as compat  # noqa: F401  (DOLFINx through the compat module)
 from petsc4py import PETSc  # noqa: E402
+from jacobian_checks import reduced_jacobian_errors  # noqa: E402
 from slab import slab_mesh  # noqa: E402
 
 from morphofold.constraints import DofConstraints  # noqa: E402
@@ -106,11 +107,6 @@ def test_tangent_equals_finite_differences_for_the_other_rules(options):
     fg = np.eye(3) + 0.05 * rng.normal(size=(mesh.num_elements, 3, 3))
     system = engine.substep_system(mesh.positions_um, fg, 100.0)
     x = red.enforce(mesh.positions_um.ravel() + 0.05 * rng.normal(size=mesh.num_dofs))
-    K = system.reduced_jacobian(x)
-    assert abs(K - K.T).max() <= 1e-10 * abs(K).max()
-    h = 1e-6
-    for _ in range(2):
-        d = rng.normal(size=red.num_reduced)
-        step = red.expand_increment(d)
-        fd = (system.reduced_residual(x + h * step) - system.reduced_residual(x - h * step)) / (2 * h)
-        assert np.abs(K @ d - fd).max() <= 1e-7 * np.abs(K @ d).max()
+    _, asymmetry, fd_error = reduced_jacobian_errors(system, red, x, rng, directions=2)
+    assert asymmetry <= 1e-10  # the Hessian of the stored energy + drag
+    assert fd_error <= 1e-7

@@ -9,6 +9,7 @@ import pytest
 from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module: it keeps VTK working)
 
 from scipy.optimize import brentq  # noqa: E402
+from jacobian_checks import reduced_jacobian_errors  # noqa: E402
 from slab import SuperLUSolver, slab_mesh  # noqa: E402
 
 from morphofold.bespoke.model import TissueModel  # noqa: E402
@@ -77,15 +78,9 @@ def test_reduced_jacobian_equals_finite_differences_of_the_reduced_residual():
     system = engine.substep_system(x_prev, fg, 100.0)
     red = engine.reduced
     x = red.enforce(x_prev.ravel() + 0.05 * rng.normal(size=mesh.num_dofs))
-    K = system.reduced_jacobian(x)
-    assert K.shape == (red.num_reduced, red.num_reduced)
-    assert abs(K - K.T).max() <= 1e-10 * abs(K).max()  # the Hessian of the stored energy + drag
-    h = 1e-6
-    for _ in range(3):
-        d = rng.normal(size=red.num_reduced)
-        step = red.expand_increment(d)
-        fd = (system.reduced_residual(x + h * step) - system.reduced_residual(x - h * step)) / (2 * h)
-        assert np.abs(K @ d - fd).max() <= 1e-7 * np.abs(K @ d).max()
+    _, asymmetry, fd_error = reduced_jacobian_errors(system, red, x, rng, directions=3)
+    assert asymmetry <= 1e-10  # the Hessian of the stored energy + drag
+    assert fd_error <= 1e-7
 
 
 def test_free_growing_slab_equals_fg_x_and_the_bespoke_engine():
