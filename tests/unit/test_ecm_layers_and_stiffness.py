@@ -245,13 +245,21 @@ def test_importer_maps_the_mechanics_of_morphogenesis_36h(tf_data):
     assert "LateralECMThickness(microns) = 0.2" in "\n".join(w2)
 
 
+def _with_stiffness_line_edited(tf_data, out, old: str, new: str):
+    """morphogenesis_36h.modelinput written to ``out`` with ``old`` -> ``new`` on its stiffness line
+    (the one holding YoungsModulusApical)."""
+    text = (tf_data / "modelinputs" / "morphogenesis_36h.modelinput").read_text()
+    line = next(ln for ln in text.splitlines() if "YoungsModulusApical" in ln)
+    assert old in line
+    out.write_text(text.replace(line, line.replace(old, new)))
+    return out
+
+
 def test_importer_warns_where_the_actin_modulus_rule_is_not_known(tf_data, tmp_path):
     """Case D fixes TissueFolding's actin modulus at 25 Pa = YoungsModulusMid = -Basal = -Apical/4;
     with other moduli the importer still takes the mid one, and says that it may be wrong."""
-    text = (tf_data / "modelinputs" / "morphogenesis_36h.modelinput").read_text()
-    line = next(ln for ln in text.splitlines() if "YoungsModulusApical" in ln)
-    f = tmp_path / "stiff_apical.modelinput"
-    f.write_text(text.replace(line, line.replace("YoungsModulusApical: 100.0", "YoungsModulusApical: 200.0")))
+    f = _with_stiffness_line_edited(tf_data, tmp_path / "stiff_apical.modelinput",
+                                    "YoungsModulusApical: 100.0", "YoungsModulusApical: 200.0")
     d, warnings = convert_modelinput(f, mesh_file=MESH_08)
     assert d["actin"] == {"youngs_modulus_pa": 25.0, "poisson_ratio": 0.29}
     approx = next(w for w in warnings if "only approximated" in w)
@@ -259,10 +267,7 @@ def test_importer_warns_where_the_actin_modulus_rule_is_not_known(tf_data, tmp_p
 
 
 def test_importer_maps_youngs_modulus_noise(tf_data, tmp_path):
-    text = (tf_data / "modelinputs" / "morphogenesis_36h.modelinput").read_text()
-    line = next(ln for ln in text.splitlines() if "YoungsModulusApical" in ln)
-    f = tmp_path / "noisy.modelinput"
-    f.write_text(text.replace(line, line.replace("Noise(%-int): 0", "Noise(%-int): 5")))
+    f = _with_stiffness_line_edited(tf_data, tmp_path / "noisy.modelinput", "Noise(%-int): 0", "Noise(%-int): 5")
     d, warnings = convert_modelinput(f, mesh_file=MESH_08)
     assert d["stiffness"] == {"noise_percent": 5.0, "noise_seed": 0}
     assert "noise_seed 0" in "\n".join(warnings)
