@@ -206,16 +206,27 @@ def test_killed_worker_has_its_case_resumed_elsewhere(client, tmp_path):
 
 
 def test_interrupted_sweep_restarts_without_rerunning_finished_cases(client, tmp_path):
-    # one short case, three long ones: when the short one is done, the others are running or queued
+    # One short case, three long ones: when the short one is done, the others are running or
+    # queued. A long case is 600 steps (~7 s on FEniCSx; 60 steps took 0.7 s and could end
+    # before the stop reached it), and the interrupt waits until one has entered its time loop
+    # (its summary.json is written at step 0): a worker restarted by the test before this one
+    # imports the stack for seconds, and the short case can be done before the long one starts.
+    long_steps = 600
     cases = [{"time.end_s": 4 * 900.0, "drag.apical_pa_s_per_um": 16000.0}] + [
-        {"time.end_s": 60 * 900.0, "drag.apical_pa_s_per_um": d} for d in (8000.0, 12000.0, 16000.0)
+        {"time.end_s": long_steps * 900.0, "drag.apical_pa_s_per_um": d} for d in (8000.0, 12000.0, 16000.0)
     ]
-    file = write_sweep(tmp_path, cases=cases, rate_per_h=0.01)
+    file = write_sweep(tmp_path, cases=cases, rate_per_h=0.002)
     spec = load_sweep(file)
     out = tmp_path / "out"
 
+    def a_long_case_is_in_its_time_loop() -> bool:
+        return any((out / c.folder / "summary.json").exists() for c in spec.cases[1:])
+
     def interrupt(p):
         if p.event == "case" and p.done >= 1:
+            deadline = time.monotonic() + 120.0
+            while not a_long_case_is_in_its_time_loop() and time.monotonic() < deadline:
+                time.sleep(0.05)
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
@@ -238,8 +249,8 @@ def test_interrupted_sweep_restarts_without_rerunning_finished_cases(client, tmp
         assert "resumed from step_" in (out / c.folder / "log.txt").read_text()
     rows = read_rows(out)
     assert [r["case"] for r in rows] == [c.id for c in spec.cases]
-    assert [int(r["steps"]) for r in rows] == [4, 60, 60, 60]
-    assert [float(r["time.end_s"]) for r in rows] == [3600.0, 54000.0, 54000.0, 54000.0]
+    assert [int(r["steps"]) for r in rows] == [4, long_steps, long_steps, long_steps]
+    assert [float(r["time.end_s"]) for r in rows] == [3600.0] + [long_steps * 900.0] * 3
 
 
 def test_failed_cases_are_reported_and_the_others_finish(client, tmp_path):
