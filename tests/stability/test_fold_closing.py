@@ -4,16 +4,16 @@ The case: a U-fold (tests/folded_sheet.py: a 3 µm sheet, 6 µm walls whose apic
 2 µm apart) taken as the reference shape, its flat ends held, the two walls pushed towards each
 other by nodal forces (1 pN per node, drag 10 Pa·s/µm on both surfaces), 16 steps of 0.5 s.
 The gap is the mean x distance between the two walls' apical nodes (2 µm at the start, < 0 once
-they crossed). Measured (bespoke), step 1, 4, 8, 9, 12, 16:
+they crossed). Measured, step 1, 4, 8, 9, 12, 16 (the two engines agree to the digits shown):
 
-    packing on    1.71  1.04  0.48  0.45  0.06  -0.23 µm   (50-127 packing pairs, 2 halvings)
+    packing on    1.71  1.04  0.48  0.45  0.17  -0.23 µm   (50-127 packing pairs, 2 halvings)
     contact off   1.71  1.05  0.42  0.29  -0.03 -0.37 µm   (no halving)
 
 - Contact off (both engines): nothing stops the walls; they pass through each other and the run
   still completes: each element stays valid, the engine simply does not see the other wall. The
   result is a tissue through itself, a state without physical meaning that no element check
   flags: the reason contact is on wherever folds close (demos/wing_disc_ecm.toml).
-- Contact on (the bespoke engine only: the FEniCSx engine has no contact yet): packing engages
+- Contact on (both engines: the FEniCSx engine calls the same packing terms): packing engages
   and stalls the walls at ~0.45 µm (about 2 Δpack) for two steps, then lets them through, two
   steps behind the run without contact. A defect, recorded by the strict xfail below: node-based
   packing (2.6.1) with a saturating force does not hold a fold pushed shut with 1 pN per node.
@@ -73,19 +73,15 @@ def _closing_fold(engine_class, *, packing: bool | None):
 
 
 @pytest.fixture(scope="module")
-def with_packing():
-    from morphofold.bespoke.model import TissueModel
-
-    return _closing_fold(TissueModel, packing=True)
+def with_packing(engine_class):
+    return _closing_fold(engine_class, packing=True)
 
 
-def test_closing_fold_with_packing_completes_and_packing_resists(with_packing):
+def test_closing_fold_with_packing_completes_and_packing_resists(engine_class, with_packing):
     model, state, gaps, halvings = with_packing
     assert_healthy(model, state)
     assert halvings <= 3  # measured 2
-    from morphofold.bespoke.model import TissueModel
-
-    _, _, free, _ = _closing_fold(TissueModel, packing=False)
+    _, _, free, _ = _closing_fold(engine_class, packing=False)
     # packing stalls the closure near 0.45 µm: at step 9 the walls are 0.16 µm further apart
     # than without contact (measured 0.45 against 0.29)
     assert gaps[8] - free[8] > 0.1
@@ -100,7 +96,7 @@ def test_closing_fold_with_packing_never_crosses(with_packing):
 
 
 def test_closing_fold_without_contact_passes_through_itself(engine_class):
-    model, state, gaps, halvings = _closing_fold(engine_class, packing=False if engine_class.__name__ == "TissueModel" else None)
+    model, state, gaps, halvings = _closing_fold(engine_class, packing=False)
     assert_healthy(model, state)
     assert halvings == 0
     assert gaps[0] == pytest.approx(1.71, abs=0.02)
