@@ -498,8 +498,12 @@ class TissueRenderer:
         b = np.asarray(self.spec.bounds)
         size = "camera framing a box of {:.0f} x {:.0f} x {:.0f} µm (x, y, z)".format(*(b[1::2] - b[0::2]))
         p.add_text(f"{view_title}\n{size}", position="lower_left", font_size=self._font(9), color="black")
-        p.add_axes(color="black", xlabel="x DV", ylabel="y AP", zlabel="z", line_width=3,
-                   viewport=(0.0, 0.05, 0.17, 0.32), label_size=(0.4, 0.16))
+        axes = p.add_axes(color="black", xlabel="x DV", ylabel="y AP", zlabel="z", line_width=3,
+                          viewport=(0.0, 0.05, 0.25, 0.32), label_size=(0.4, 0.16))
+        # every view looks along y (the folds' grooves), so the y arrow points into the screen,
+        # near the z arrow, and their labels overlapped ("yzAP"): y's label goes left of its tip
+        k = self.spec.window_size[1] / 600
+        axes.GetYAxisCaptionActor2D().SetPosition(-48 * k, -6 * k)
 
     # --- the views -----------------------------------------------------------------------------
     def image(self, view: str, positions_um: np.ndarray, cell_data: Mapping[str, np.ndarray] | None = None, *,
