@@ -101,6 +101,12 @@ def draw_indentation_map(ax, mesh: PrismMesh, positions: np.ndarray, detection: 
         ax.set_ylabel("y, AP axis (µm)")
     if legend and artists:
         ax.legend(handles=artists, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    if labels and detection.num_folds == 0:
+        # an empty map says why: a fold is where surface faces face each other (Fig. S1G), and a
+        # shallow valley has none, however deep its indentation
+        surfaces = " or ".join(detection.surfaces)
+        ax.text(0.5, 0.5, f"no fold: no facing {surfaces} faces\nwithin {detection.threshold_um:.3g} µm",
+                transform=ax.transAxes, ha="center", va="center", fontsize=8, color=_OUTLINE, zorder=5)
     return artists
 
 

@@ -39,6 +39,8 @@ def test_indentation_map_has_one_colour_per_fold(n_folds, half, tmp_path):
     ax = fig.axes[0]
     assert fold_colours_drawn(ax) == {fold_colour(k) for k in range(n_folds)}
     assert len(fold_colours_drawn(ax)) == n_folds
+    notes = [t.get_text() for t in ax.texts]  # an empty map says why it is empty, and only then
+    assert notes == ([f"no fold: no facing apical faces\nwithin {det.threshold_um:.3g} µm"] if n_folds == 0 else [])
     assert "µm" in ax.get_xlabel() and "µm" in ax.get_ylabel()
     # the half domain is drawn with its mirror image: y spans both signs
     assert ax.get_ylim()[0] < 0 < ax.get_ylim()[1]
