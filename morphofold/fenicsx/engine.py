@@ -120,6 +120,8 @@ class FenicsxEngine:
                  reduced_volumetric: bool = False, linear_solver: str = "auto"):
         E = mesh.num_elements
         self.mesh = mesh
+        self.quadrature_degree = None if quadrature_degree is None else int(quadrature_degree)
+        self.reduced_volumetric = bool(reduced_volumetric)
         self.youngs_modulus_pa, self.poisson_ratio = element_moduli(youngs_modulus_pa, poisson_ratio, E)
         self.apical_viscosity = np.broadcast_to(np.asarray(apical_viscosity_pa_s_per_um, float), (E,)).copy()
         self.basal_viscosity = np.broadcast_to(np.asarray(basal_viscosity_pa_s_per_um, float), (E,)).copy()

@@ -194,7 +194,9 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
         from morphofold.fenicsx.engine import FenicsxEngine  # DOLFINx, PETSc and MPI load here only
 
         return FenicsxEngine(mesh, **common, contact=contact, petsc_options=dict(scenario.solver.petsc_options),
-                             linear_solver=scenario.solver.fenicsx_linear_solver)
+                             linear_solver=scenario.solver.fenicsx_linear_solver,
+                             quadrature_degree=scenario.solver.quadrature_degree,
+                             reduced_volumetric=scenario.solver.volumetric_integration == "reduced")
     return TissueModel(mesh, **common, contact=contact)
 
 

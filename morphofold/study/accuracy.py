@@ -16,9 +16,8 @@ A *ladder* (TOML, bench/accuracy/*.toml) names a scene, a quantity of interest
     expected_order = 2                 # used for a Richardson limit from two runs only
     set = { "solver.engine" = "fenicsx" }   # optional extra overrides for this knob's runs
 
-Special keys: ``mpi_ranks`` (mpirun -n k, FEniCSx engine) and ``quadrature_degree`` (the FEniCSx
-form's quadrature degree instead of the spec's 6-point rule; the bespoke engine has the 6-point
-rule only).
+Special key: ``mpi_ranks`` (mpirun -n k, FEniCSx engine). The quadrature is a scene key
+(``solver.quadrature_degree``, ``solver.volumetric_integration``; FEniCSx engine only).
 
 Each knob is varied alone from the base scene (the others at the base). Every run is measured:
 wall time (s; building the mesh and the model included), Newton iterations, step halvings, peak
@@ -178,13 +177,12 @@ def default_ladder(scene: str | os.PathLike[str]) -> Ladder:
 def apply_overrides(scene: dict, overrides: dict, source: str = "ladder") -> dict:
     """A copy of the scene dict with dotted keys set (``mesh.layers.1.rows``; a ``*_s`` key
     replaces its ``*_h`` sibling and the other way round: the sweeps' rules,
-    ``morphofold.sweep.spec.assign_dotted``). Special keys (mpi_ranks, quadrature_degree) are
-    left out."""
+    ``morphofold.sweep.spec.assign_dotted``). The special key mpi_ranks is left out."""
     from morphofold.sweep.spec import assign_dotted
 
     out = copy.deepcopy(scene)
     for dotted, value in overrides.items():
-        if dotted not in ("mpi_ranks", "quadrature_degree"):
+        if dotted != "mpi_ranks":
             assign_dotted(out, dotted, value, source)
     return out
 
@@ -224,7 +222,6 @@ def _peak_rss_mib() -> float:
 
 def run_one(scene_dict: dict, overrides: dict, quantity: str, *, source: str, base_dir: str) -> dict:
     """Run the scene with the overrides in this process; the measured numbers as a dict."""
-    import unittest.mock
 
     from morphofold.config.loader import scenario_from_dict
     from morphofold.simulation.simulation import Simulation
@@ -233,20 +230,7 @@ def run_one(scene_dict: dict, overrides: dict, quantity: str, *, source: str, ba
 
     t0 = time.perf_counter()
     scenario = scenario_from_dict(apply_overrides(scene_dict, overrides), source, base_dir=base_dir)
-    degree = overrides.get("quadrature_degree")
-    patch = None
-    if degree is not None:
-        if scenario.solver.engine != "fenicsx":
-            raise LadderError("quadrature_degree is a knob of the FEniCSx engine (the bespoke one has the spec's rule only)")
-        import functools
-
-        import morphofold.fenicsx.engine as fe
-        from morphofold.fenicsx.forms import grown_neo_hookean_forms
-
-        patch = unittest.mock.patch.object(fe, "grown_neo_hookean_forms",
-                                           functools.partial(grown_neo_hookean_forms, quadrature_degree=int(degree)))
-    with patch if patch is not None else _nothing():
-        sim = Simulation(scenario, source=source)
+    sim = Simulation(scenario, source=source)
     out: dict[str, Any] = {"engine": scenario.solver.engine, "num_elements": int(sim.mesh.num_elements),
                            "num_nodes": int(sim.mesh.num_nodes), "status": "ok", "message": ""}
     t_steps = time.perf_counter()
@@ -263,14 +247,6 @@ def run_one(scene_dict: dict, overrides: dict, quantity: str, *, source: str, ba
         quantity=QUANTITIES[quantity](scenario, sim.mesh, sim.positions_um) if out["status"] == "ok" else {},
     )
     return out
-
-
-class _nothing:
-    def __enter__(self):
-        return None
-
-    def __exit__(self, *a):
-        return False
 
 
 def run_isolated(scene_dict: dict, overrides: dict, quantity: str, *, source: str, base_dir: str,
@@ -473,7 +449,7 @@ def run_study(ladder: Ladder, out_dir: str | os.PathLike[str] | None = None, *, 
         resolved = scenario_from_dict(apply_overrides(scene_dict, overrides), source, base_dir=base_dir,
                                       check_files=False)
         return _key({"scene": dump_scenario_toml(resolved),
-                     "special": {s: overrides.get(s) for s in ("mpi_ranks", "quadrature_degree")}})
+                     "special": {"mpi_ranks": overrides.get("mpi_ranks")}})
 
     def measured(overrides: dict) -> dict:
         k = canonical(overrides)

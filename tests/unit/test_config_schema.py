@@ -189,6 +189,10 @@ def test_hash_is_stable_and_sensitive():
     # Any change of a value changes it.
     assert scenario_hash(scenario_from_dict(minimal(time={"step_s": 450.0}))) != h
     assert scenario_hash(scenario_from_dict(minimal(drag={"basal_pa_s_per_um": 11.0}))) != h
+    # the quadrature changes the answer (the engine alone does not: both have the spec's rule)
+    assert scenario_hash(scenario_from_dict(minimal(solver={"quadrature_degree": 3}))) != h
+    assert scenario_hash(scenario_from_dict(minimal(solver={"volumetric_integration": "reduced"}))) != h
+    assert scenario_hash(scenario_from_dict(minimal(solver={"engine": "bespoke"}))) == h
     # The data directory says where inputs are, not what is simulated.
     with_dir = scenario_from_dict(minimal(scenario={"name": "t", "data_dir": "/"}))
     assert with_dir.scenario.data_dir == "/" and scenario_hash(with_dir) == h
@@ -239,4 +243,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "3264a87d7e4f2d922009b7a667df74cf0854097987c56386fde7d9beec5ae513"
+EXPECTED_MINIMAL_HASH = "eeecab8f2005cc6921ee6acc6c581c33ae220b3a4f53144377c23a38507726de"

@@ -145,6 +145,34 @@ class SolverSettings(_Model):
             "{ksp_type = \"preonly\", pc_type = \"cholesky\"} (default: newtonls, basic line search; the KSP/PC options of fenicsx_linear_solver)."
         ),
     )
+    quadrature_degree: int | None = Field(
+        default=None, ge=1, le=8,
+        description=(
+            "engine = 'fenicsx' only: FFCx's prism rule of this degree for the elastic energy "
+            "instead of the specification's 6-point rule (omitted: the spec's rule, as the bespoke "
+            "engine has). Degree 1 under-integrates (hourglass modes), degree 4 costs 3.7x for "
+            "nothing (docs/accuracy.md)."
+        ),
+    )
+    volumetric_integration: Literal["full", "reduced"] = Field(
+        default="full",
+        description=(
+            "engine = 'fenicsx' only: 'reduced' integrates the volumetric (λ) terms of eq. 8 at the "
+            "cell centre, the rest at every point: it removes the locking of linear prisms at "
+            "ν ≥ 0.45 (docs/accuracy.md) but is not the specification's rule; 'full' (default) is."
+        ),
+    )
+
+    @model_validator(mode="after")
+    def _check_fenicsx_only(self) -> SolverSettings:
+        if self.engine != "fenicsx":
+            if self.quadrature_degree is not None:
+                raise scenario_error("quadrature_degree", "needs engine = 'fenicsx' (the bespoke engine has the "
+                                     "specification's 6-point rule only)")
+            if self.volumetric_integration != "full":
+                raise scenario_error("volumetric_integration", "'reduced' needs engine = 'fenicsx' (the bespoke "
+                                     "engine integrates every term at the 6 points)")
+        return self
 
 
 class OutputSettings(_Model):
