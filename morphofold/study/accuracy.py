@@ -57,7 +57,7 @@ from morphofold.mpi_launch import mpirun_command, mpirun_environment
 
 __all__ = [
     "Knob", "Ladder", "RunRecord", "StudyResult", "load_ladder", "default_ladder", "run_study",
-    "apply_overrides", "richardson_limit", "fitted_order", "TARGETS", "regenerate_docs",
+    "apply_overrides", "richardson_limit", "solved_order", "fitted_order", "TARGETS", "regenerate_docs",
 ]
 
 #: the three recommendation targets: relative error of the primary quantity (for fold positions:
@@ -294,27 +294,48 @@ def _run_one_main(job_path: str, result_path: str) -> None:
 # References, errors, orders
 
 
+#: A Richardson order solved from three runs is trusted within this factor of the knob's expected
+#: order; outside it the runs are not yet in the asymptotic range (or the quantity jumps between
+#: meshes, as a fold depth does when the fold's elements change), and the expected order is used.
+PLAUSIBLE_ORDER_FACTOR = 2.0
+
+
+def solved_order(h: np.ndarray, q: np.ndarray) -> float:
+    """The order p of q(h) = q_inf + C h^p through the three finest runs (h decreasing):
+    (q1 - q2)/(q2 - q3) = (h1^p - h2^p)/(h2^p - h3^p), searched in [0.05, 8]; NaN with fewer than
+    three runs, when they are not monotone, or when no p in the range fits."""
+    h, q = np.asarray(h, float), np.asarray(q, float)
+    if h.size < 3:
+        return math.nan
+    (h1, h2, h3), (q1, q2, q3) = h[-3:], q[-3:]
+    ratio = (q1 - q2) / (q2 - q3) if q2 != q3 else math.inf
+    if not (ratio > 0 and math.isfinite(ratio)):
+        return math.nan
+
+    def f(pp):
+        return (h1**pp - h2**pp) / (h2**pp - h3**pp) - ratio
+
+    lo, hi = 0.05, 8.0
+    if f(lo) * f(hi) >= 0:
+        return math.nan
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(lo) * f(mid) > 0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 def richardson_limit(h: np.ndarray, q: np.ndarray, expected_order: float) -> tuple[float, float]:
-    """(limit, order) of q(h) = q_inf + C h^p from the runs (h decreasing): the order solved from
-    the three finest, (q1 - q2)/(q2 - q3) = (h1^p - h2^p)/(h2^p - h3^p); from two runs, or when
-    the three are not monotone, ``expected_order``; one run: itself, NaN."""
+    """(limit, order) of q(h) = q_inf + C h^p from the runs (h decreasing), extrapolated from the
+    two finest with the order :func:`solved_order` gives when it lies within
+    :data:`PLAUSIBLE_ORDER_FACTOR` of ``expected_order``, else with ``expected_order`` (two runs;
+    runs not monotone; an order such as 5.8 for linear prisms, whose error is O(h^2), would
+    shrink the error bar to nothing); one run: itself, NaN."""
     h, q = np.asarray(h, float), np.asarray(q, float)
     if h.size == 1:
         return float(q[-1]), math.nan
-    p = expected_order
-    if h.size >= 3:
-        (h1, h2, h3), (q1, q2, q3) = h[-3:], q[-3:]
-        ratio = (q1 - q2) / (q2 - q3) if q2 != q3 else math.inf
-        if ratio > 0 and math.isfinite(ratio):
-            def f(pp):
-                return (h1**pp - h2**pp) / (h2**pp - h3**pp) - ratio
-
-            lo, hi = 0.05, 8.0
-            if f(lo) * f(hi) < 0:
-                for _ in range(200):
-                    mid = 0.5 * (lo + hi)
-                    lo, hi = (mid, hi) if f(lo) * f(mid) > 0 else (lo, mid)
-                p = 0.5 * (lo + hi)
+    p = solved_order(h, q)
+    if not (expected_order / PLAUSIBLE_ORDER_FACTOR <= p <= expected_order * PLAUSIBLE_ORDER_FACTOR):
+        p = expected_order
     h2, h3 = h[-2], h[-1]
     q2, q3 = q[-2], q[-1]
     limit = q3 - (q2 - q3) * h3**p / (h2**p - h3**p)
@@ -347,7 +368,7 @@ class StudyResult:
     records: list[RunRecord]
     reference: dict  # name -> value
     reference_kind: str  # "analytic" | "richardson"
-    orders: dict  # knob name -> {"observed": p from the errors, "richardson": p from the runs}
+    orders: dict  # knob name -> {"observed": p from the errors, "richardson": p used, "solved": p the runs give}
     out_dir: Path | None = None
 
     @property
@@ -390,7 +411,7 @@ def _analyse(ladder: Ladder, records: list[RunRecord], scenario) -> tuple[dict, 
                 limit, p = richardson_limit(hs[order], qs, knob.expected_order)
                 reference[name] += limit - base.quantity[name]
                 if name == primary:
-                    orders.setdefault(knob.name, {})["richardson"] = p
+                    orders.setdefault(knob.name, {}).update(richardson=p, solved=solved_order(hs[order], qs))
                     knob_limits[knob.name] = limit
     for r in records:
         r.error = _primary_error(kind, r.quantity, reference, primary)
@@ -614,7 +635,12 @@ def markdown(result: StudyResult) -> str:
         if not knob.refines or knob.name not in eff:
             continue
         o, e = result.orders.get(knob.name, {}), eff[knob.name]
-        lines.append(f"| {knob.name} | {_fmt(o.get('observed', math.nan))} | {_fmt(o.get('richardson', math.nan))} | "
+        used, solved = o.get("richardson", math.nan), o.get("solved", math.nan)
+        richardson = _fmt(used)
+        if math.isfinite(used) and math.isfinite(solved) and abs(solved - used) > 1e-9:
+            richardson += (f" (solved {_fmt(solved)}: outside {_fmt(knob.expected_order / PLAUSIBLE_ORDER_FACTOR)}-"
+                           f"{_fmt(knob.expected_order * PLAUSIBLE_ORDER_FACTOR)}, the expected order used)")
+        lines.append(f"| {knob.name} | {_fmt(o.get('observed', math.nan))} | {richardson} | "
                      f"{_fmt(e['error_from'])} → {_fmt(e['error_to'])} | {_fmt(e['wall_from_s'])} → "
                      f"{_fmt(e['wall_to_s'])} | {_fmt(e['slope'], 2)} |")
     lines += ["", "| target (error ≤) | cheapest run measured | error | wall s |", "|---|---|---|---|"]

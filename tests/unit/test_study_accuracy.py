@@ -4,6 +4,7 @@ and the Richardson estimate on a known sequence."""
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from morphofold.cli.main import app
-from morphofold.study.accuracy import CSV_COLUMNS, fitted_order, richardson_limit
+from morphofold.study.accuracy import CSV_COLUMNS, fitted_order, richardson_limit, solved_order
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -34,7 +35,7 @@ values = [1e-3, 1e-10]
 
 def test_richardson_recovers_limit_and_order_of_a_known_sequence():
     h = np.array([0.4, 0.2, 0.1])
-    limit, p = richardson_limit(h, 3.0 + 0.7 * h**2, expected_order=1.0)
+    limit, p = richardson_limit(h, 3.0 + 0.7 * h**2, expected_order=1.5)
     assert limit == pytest.approx(3.0, rel=1e-10) and p == pytest.approx(2.0, rel=1e-6)
     h = np.array([0.5, 0.3, 0.2])  # unequal ratios
     limit, p = richardson_limit(h, 1.0 - 0.2 * h**1.5, expected_order=2.0)
@@ -42,6 +43,19 @@ def test_richardson_recovers_limit_and_order_of_a_known_sequence():
     limit, p = richardson_limit(h[:2], (1.0 + h**2)[:2], expected_order=2.0)  # two runs: the given order
     assert limit == pytest.approx(1.0) and p == 2.0
     assert fitted_order(h, 0.3 * h**2) == pytest.approx(2.0)
+
+
+def test_an_implausible_solved_order_gives_way_to_the_expected_one():
+    # the wing-disc fold depth on gmsh meshes of side 4, 2.83, 2 µm: 6.79496, 7.39271, 7.47297 µm
+    # solve to order 5.81, where linear prisms converge at order 2
+    h, q = np.array([4.0, 2.83, 2.0]), np.array([6.79496, 7.39271, 7.47297])
+    assert solved_order(h, q) == pytest.approx(5.81, abs=0.01)
+    limit, p = richardson_limit(h, q, expected_order=2.0)
+    assert p == 2.0 and limit == pytest.approx(7.47297 + (7.47297 - 7.39271) * 4.0 / (2.83**2 - 4.0), rel=1e-12)
+    # within a factor 2 of the expected order the solved one is kept (true order 3, expected 2)
+    h = np.array([0.4, 0.2, 0.1])
+    assert richardson_limit(h, 1.0 + h**3, expected_order=2.0) == pytest.approx((1.0, 3.0), rel=1e-6)
+    assert math.isnan(solved_order(h, np.array([1.0, 2.0, 1.5])))  # not monotone
 
 
 def test_tiny_bilayer_ladder_writes_csv_plot_and_converges_at_second_order(tmp_path):
