@@ -114,7 +114,8 @@ def test_interrupt_exits_130_and_resume_finishes(tmp_path, monkeypatch):
 
 
 def test_sigterm_stops_like_ctrl_c(tmp_path):
-    text = TINY.replace("PICTURES", "false").replace("end_s = 1800.0", "end_s = 90000.0")
+    # 1000 steps (~10 s): the signal comes at step 3, long before the end, however loaded the machine
+    text = TINY.replace("PICTURES", "false").replace("end_s = 1800.0", "end_s = 900000.0")
     file = tmp_path / "long.toml"
     file.write_text(text)
     out = tmp_path / "out"

@@ -157,8 +157,10 @@ def test_killed_worker_has_its_case_resumed_elsewhere(client, tmp_path):
     """SIGKILL of the worker running a case: the case is rescheduled, resumes from its checkpoint,
     and the sweep ends with every row exactly once, equal to a direct run."""
     client.wait_for_workers(2)
-    # slow growth so that 40 steps stay easy
-    file = write_sweep(tmp_path, steps=40, grid={"drag.apical_pa_s_per_um": [8000.0, 12000.0, 16000.0, 20000.0]},
+    # Slow growth so that the steps stay easy; 200 of them (~2.5 s a case on FEniCSx) leave time
+    # to kill a worker between a case's step-6 checkpoint and its end (40 steps took 0.5 s)
+    steps = 200
+    file = write_sweep(tmp_path, steps=steps, grid={"drag.apical_pa_s_per_um": [8000.0, 12000.0, 16000.0, 20000.0]},
                        rate_per_h=0.01)
     spec = load_sweep(file)
     out = tmp_path / "out"
@@ -195,13 +197,13 @@ def test_killed_worker_has_its_case_resumed_elsewhere(client, tmp_path):
     assert 1 <= max(running_seen) <= 2  # cases executing, never more than the 2 worker threads
     rows = read_rows(out)
     assert sorted(r["case"] for r in rows) == sorted(c.id for c in spec.cases)  # none lost, none twice
-    assert all(r["status"] == "done" and int(r["steps"]) == 40 for r in rows)
+    assert all(r["status"] == "done" and int(r["steps"]) == steps for r in rows)
     log = (out / victim.folder / "log.txt").read_text()
     assert "resumed from step_" in log  # continued, not restarted
     ref = run_to_directory(victim.scenario, tmp_path / "direct")
     np.testing.assert_allclose(read_vtu(out / victim.folder / "final.vtu")[0], ref.positions_um, rtol=0, atol=1e-10)
     doc = json.loads((out / victim.folder / "summary.json").read_text())
-    assert [s["step"] for s in doc["steps"]] == list(range(1, 41)) and len(doc["segments"]) == 2
+    assert [s["step"] for s in doc["steps"]] == list(range(1, steps + 1)) and len(doc["segments"]) == 2
     client.wait_for_workers(2)
 
 
