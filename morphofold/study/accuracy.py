@@ -617,10 +617,20 @@ def cheapest(result: StudyResult) -> list[dict]:
     return out
 
 
+def _shown_path(path: str) -> str:
+    """A ladder inside this repository as a path from its root (the tables go into docs/, where
+    a path of one machine means nothing); others as given."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        return Path(path).resolve().relative_to(root).as_posix()
+    except (ValueError, OSError):
+        return path
+
+
 def markdown(result: StudyResult) -> str:
     lines = [f"### {result.ladder.scene.stem} ({result.ladder.quantity})", ""]
     ref = ", ".join(f"{k} = {_fmt(v, 6)}" for k, v in result.reference.items())
-    lines += [f"Reference ({result.reference_kind}): {ref}. Ladder: `{result.ladder.source}`.", ""]
+    lines += [f"Reference ({result.reference_kind}): {ref}. Ladder: `{_shown_path(result.ladder.source)}`.", ""]
     lines += ["| knob | value | engine | ranks | status | wall s | Newton | halvings | peak MiB | elements | "
               f"{result.primary} | error | knob's own error |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in result.records:
