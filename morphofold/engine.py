@@ -68,5 +68,5 @@ class Engine(Protocol):
         ...
 
     def fields(self, positions_um: np.ndarray, growth_gradients: np.ndarray) -> Any:
-        """Per-element stress and strain (``morphofold.bespoke.elasticity.ElementFields``)."""
+        """Per-element stress and strain (``morphofold.physics.element_fields.ElementFields``)."""
         ...

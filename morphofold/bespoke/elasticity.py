@@ -24,6 +24,7 @@ import numpy as np
 
 from morphofold.bespoke._jax import det3, enable_x64, float64, inv3
 from morphofold.bespoke.neohookean import cauchy_stress, strain_energy_density, von_mises
+from morphofold.physics.element_fields import ElementFields  # noqa: F401  (re-exported: the fields' type)
 from morphofold.physics.prism import GAUSS_POINTS, GAUSS_WEIGHTS, shape_function_gradients_np
 
 __all__ = ["ReferenceGeometry", "reference_geometry", "ElasticModel", "ElementFields"]
@@ -151,17 +152,6 @@ _batched_residual_tangent = jax.jit(jax.vmap(_element_residual_tangent))
 _batched_residual_tangent_autodiff = jax.jit(jax.vmap(_element_residual_tangent_autodiff))
 _batched_fields = jax.jit(jax.vmap(_element_fields))
 _batched_residual = jax.jit(jax.vmap(_element_residual))
-
-
-@dataclass(frozen=True)
-class ElementFields:
-    """Per-element output fields (volume averages over the Gauss points)."""
-
-    cauchy_stress_pa: np.ndarray  # (E, 3, 3)
-    elastic_strain: np.ndarray  # (E, 3, 3) Green-Lagrange Ee = (Fe^T Fe - I)/2
-    von_mises_pa: np.ndarray  # (E,)
-    min_det_f: np.ndarray  # (E,)
-    min_det_fe: np.ndarray  # (E,)
 
 
 class ElasticModel:

@@ -55,7 +55,7 @@ from morphofold.fenicsx.linear_solvers import linear_solver_options, rigid_body_
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
 from morphofold.physics.elastic_constants import element_moduli, lame_parameters
-from morphofold.physics.prism import shape_function_gradients_np
+from morphofold.physics.element_fields import ElementFields, element_fields, reference_quadrature
 from morphofold.growth.rules import GrowthRules
 from morphofold.physics.tissue_growth import TissueGrowth
 from morphofold.state import StateUpdater
@@ -120,6 +120,7 @@ class FenicsxEngine:
                  reduced_volumetric: bool = False, linear_solver: str = "auto"):
         E = mesh.num_elements
         self.mesh = mesh
+        self._quadrature = None  # (vol_q, dN_dX) of the input mesh, see _reference_quadrature
         self.quadrature_degree = None if quadrature_degree is None else int(quadrature_degree)
         self.reduced_volumetric = bool(reduced_volumetric)
         self.youngs_modulus_pa, self.poisson_ratio = element_moduli(youngs_modulus_pa, poisson_ratio, E)
@@ -135,13 +136,12 @@ class FenicsxEngine:
         if contact is not None and contact.any:
             from morphofold.contact.model import ContactModel
 
-            vol_q, dN_dX = _reference_quadrature(mesh.positions_um[mesh.elements])  # input order
+            vol_q, dN_dX = self._reference_quadrature()
             self.contact = ContactModel(mesh, contact, self.reduced, dN_dX, vol_q.sum(axis=1))
             if contact.adhesion or contact.collapse:
                 self.state_updaters = self.state_updaters + (self.contact,)
         #: seconds of each rebuild of P and the reduced system after the binding set changed
         self.binding_rebuild_s: list[float] = []
-        self._elastic_fields = None
 
         # --- DOLFINx mesh, spaces, per-cell data --------------------------------------------
         self.comm = comm
@@ -221,14 +221,20 @@ class FenicsxEngine:
                                        self.mesh.element_has_exposed_basal_face, self.apical_viscosity,
                                        self.basal_viscosity)
 
-    def fields(self, positions_um, growth_gradients):
-        """Per-element stress and strain (the bespoke kernels on the same 6-point rule)."""
-        if self._elastic_fields is None:
-            from morphofold.bespoke.elasticity import ElasticModel
+    def _reference_quadrature(self) -> tuple[np.ndarray, np.ndarray]:
+        """(vol_q (E, 6) µm³, dN_dX (E, 6, 6, 3) 1/µm) of the 6-point rule on the input mesh
+        (input element order), computed once (contact and the output fields share it)."""
+        if self._quadrature is None:
+            self._quadrature = reference_quadrature(self.mesh.positions_um[self.mesh.elements])
+        return self._quadrature
 
-            self._elastic_fields = ElasticModel(self.mesh.positions_um, self.mesh.elements,
-                                                *lame_parameters(self.youngs_modulus_pa, self.poisson_ratio))
-        return self._elastic_fields.fields(positions_um, growth_gradients)
+    def fields(self, positions_um, growth_gradients) -> ElementFields:
+        """Per-element stress and strain on the 6-point rule, for every input element (NumPy:
+        morphofold.physics.element_fields; equal to the bespoke engine's JAX kernels)."""
+        vol_q, dN_dX = self._reference_quadrature()
+        x = np.asarray(positions_um, float).reshape(-1, 3)[self.mesh.elements]
+        mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)
+        return element_fields(x, dN_dX, vol_q, np.asarray(growth_gradients, float), mu, lam)
 
     # --- one sub-step ----------------------------------------------------------------------------
     def set_growth_gradients(self, growth_gradients: np.ndarray) -> None:
@@ -364,17 +370,6 @@ def _reason_name(reason: int) -> str:
     names = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if k.isupper()}
     name = names.get(reason, str(reason))
     return {"DIVERGED_FNORM_NAN": "non-finite residual (NaN/inf)"}.get(name, name)
-
-
-def _reference_quadrature(X_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-cell quadrature volumes (cells, 6) µm³ and dN_a/dX (cells, 6, 6, 3) of the 6-point rule
-    for cells with vertex positions (cells, 6, 3) (morphofold.physics.prism, DOLFINx's vertex order)."""
-    from morphofold.physics.prism import GAUSS_POINTS, GAUSS_WEIGHTS
-
-    dN = shape_function_gradients_np(GAUSS_POINTS)  # (Q, 6, 3) d/d(xi, eta, zeta)
-    J = np.einsum("qai,eaj->eqji", dN, X_cells)  # (cells, Q, 3, 3)
-    dN_dX = np.einsum("qai,eqij->eqaj", dN, np.linalg.inv(J))  # (cells, Q, 6, 3)
-    return np.linalg.det(J) * GAUSS_WEIGHTS, dN_dX
 
 
 class SubstepSystem:

@@ -1,7 +1,7 @@
 """State updaters for the basement membrane: ECM remodelling and force-relaxation events.
 
-Both change Fg between nominal steps through the StateUpdater hooks of
-:class:`morphofold.bespoke.model.TissueModel`; the physics is in
+Both change Fg between nominal steps through the StateUpdater hooks of either engine
+(:class:`morphofold.engine.Engine`); the physics is in
 :mod:`morphofold.physics.remodelling`.
 """
 
@@ -17,7 +17,7 @@ from morphofold.physics.remodelling import (
     relaxation_factor,
     remodelling_increment,
 )
-from morphofold.bespoke.model import TissueModel
+from morphofold.engine import Engine
 from morphofold.state import TissueState
 
 __all__ = ["ECMRemodelling", "ForceRelaxation"]
@@ -41,7 +41,7 @@ class ECMRemodelling:
     def __post_init__(self) -> None:
         relaxation_factor(1.0, self.half_life_s)  # validates the half-life
 
-    def before_step(self, model: TissueModel, state: TissueState, dt_s: float) -> TissueState:
+    def before_step(self, model: Engine, state: TissueState, dt_s: float) -> TissueState:
         ids = np.flatnonzero(self.element_mask)
         if ids.size == 0:
             return state
@@ -55,7 +55,7 @@ class ECMRemodelling:
         new[ids] = fr @ fg[ids]  # eq. 23
         return TissueState(state.time_s, state.step_index, state.positions_um, new, state.extras)
 
-    def after_step(self, model: TissueModel, previous: TissueState, state: TissueState) -> TissueState:
+    def after_step(self, model: Engine, previous: TissueState, state: TissueState) -> TissueState:
         return state
 
 
@@ -75,7 +75,7 @@ class ForceRelaxation:
 
     EXTRA_KEY = "force_relaxation.applied"
 
-    def before_step(self, model: TissueModel, state: TissueState, dt_s: float) -> TissueState:
+    def before_step(self, model: Engine, state: TissueState, dt_s: float) -> TissueState:
         times = np.asarray(self.times_s, float)
         applied = state.extras.get(self.EXTRA_KEY)
         if applied is None or applied.shape != times.shape:
@@ -90,5 +90,5 @@ class ForceRelaxation:
         relaxed = TissueState(state.time_s, state.step_index, state.positions_um, fg, state.extras)
         return relaxed.with_extras(**{self.EXTRA_KEY: applied | due})
 
-    def after_step(self, model: TissueModel, previous: TissueState, state: TissueState) -> TissueState:
+    def after_step(self, model: Engine, previous: TissueState, state: TissueState) -> TissueState:
         return state

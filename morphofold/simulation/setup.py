@@ -22,7 +22,6 @@ from morphofold.mesh import build_outline_mesh
 from morphofold.mesh.prism_mesh import ElementPlacement, NodeSurface, PrismMesh
 from morphofold.mesh.explicit_layers import APICAL_ACTIN, ECM_LAYERS, assign_explicit_layers
 from morphofold.mesh.tissuefolding import read_tissuefolding_mesh
-from morphofold.bespoke.model import TissueModel
 from morphofold.constraints import standard_constraints
 from morphofold.engine import Engine
 from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
@@ -197,6 +196,8 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
                              linear_solver=scenario.solver.fenicsx_linear_solver,
                              quadrature_degree=scenario.solver.quadrature_degree,
                              reduced_volumetric=scenario.solver.volumetric_integration == "reduced")
+    from morphofold.bespoke.model import TissueModel  # JAX loads here only (the bespoke engine)
+
     return TissueModel(mesh, **common, contact=contact)
 
 

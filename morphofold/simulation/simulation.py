@@ -16,7 +16,7 @@ import numpy as np
 
 from morphofold.config.schema import Scenario
 from morphofold.mesh.prism_mesh import PrismMesh
-from morphofold.bespoke.elasticity import ElementFields
+from morphofold.physics.element_fields import ElementFields
 from morphofold.simulation.setup import build_mesh, build_model
 from morphofold.state import TissueState
 from morphofold.simulation.stepper import StepReport, advance

@@ -67,6 +67,24 @@ def test_residual_equals_the_bespoke_one_at_a_random_state():
     assert np.abs(g_fx - g_bs).max() <= 1e-12 * np.abs(g_bs).max()
 
 
+def test_output_fields_equal_the_bespoke_ones_at_a_random_state():
+    """The FEniCSx engine's NumPy fields (morphofold.physics.element_fields) and the bespoke JAX
+    kernels: the same stress, strain, von Mises and det at a random x and Fg, to round-off."""
+    mesh = slab_mesh(3, 2, 2, lx=3.0, ly=2.0, lz=1.0, jitter=0.2)
+    kw = dict(youngs_modulus_pa=np.linspace(50, 150, mesh.num_elements), poisson_ratio=np.linspace(0.0, 0.45, mesh.num_elements),
+              constraints=DofConstraints(mesh.num_dofs))
+    fx, bs = FenicsxEngine(mesh, **kw), TissueModel(mesh, **kw)
+    rng = np.random.default_rng(2)
+    x = mesh.positions_um + 0.1 * rng.normal(size=mesh.positions_um.shape)
+    fg = np.eye(3) + 0.1 * rng.normal(size=(mesh.num_elements, 3, 3))
+    a, b = fx.fields(x, fg), bs.fields(x, fg)
+    assert np.abs(b.cauchy_stress_pa).max() > 1.0 and np.ptp(b.min_det_fe) > 0.05  # a state that is stressed
+    for name in ("cauchy_stress_pa", "elastic_strain", "von_mises_pa", "min_det_f", "min_det_fe"):
+        va, vb = getattr(a, name), getattr(b, name)
+        assert va.shape == vb.shape
+        assert np.abs(va - vb).max() <= 1e-12 * max(np.abs(vb).max(), 1.0), name
+
+
 def test_reduced_jacobian_equals_finite_differences_of_the_reduced_residual():
     mesh = build_outline_mesh("ellipse", length_x_um=20.0, width_y_um=12.0, target_side_um=4.0,
                               layers=[("columnar", 4.0, 2)], half_domain=True)

@@ -12,6 +12,7 @@ from tiny_scenario import tiny_scenario_toml  # noqa: E402
 
 from morphofold.cli.main import app  # noqa: E402
 from morphofold.config.loader import load_scenario  # noqa: E402
+from morphofold.io.vtk import read_vtu  # noqa: E402
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.simulation.simulation import Simulation  # noqa: E402
 
@@ -147,3 +148,21 @@ def _scene_text(tmp_path, text: str):
     path = tmp_path / "default_engine.toml"
     path.write_text(text)
     return path
+
+
+def test_a_fenicsx_run_loads_no_jax(tmp_path):
+    """JAX is the bespoke engine's: a FEniCSx run, its output fields included, never imports it
+    (it cost the import and the fields' JIT compilation in every run)."""
+    import subprocess
+    import sys
+
+    scene = _scene(tmp_path, "fenicsx")
+    code = ("import sys; from morphofold.config.loader import load_scenario; "
+            "from morphofold.simulation.runner import run_to_directory; "
+            f"run_to_directory(load_scenario({scene!r}), {str(tmp_path / 'out')!r}); "
+            "print(sorted(m for m in sys.modules if m == 'jax' or m.startswith('jax.')))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+    cell = read_vtu(tmp_path / "out" / "final.vtu")[3]
+    assert np.abs(cell["cauchy_stress"]).max() > 0  # the fields were written
