@@ -8,6 +8,7 @@ from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx throu
 
 from typer.testing import CliRunner  # noqa: E402
 
+from ctrl_c import ctrl_c_after_step  # noqa: E402
 from tiny_scenario import tiny_scenario_toml  # noqa: E402
 
 from morphofold.cli.main import app  # noqa: E402
@@ -103,14 +104,8 @@ def test_the_bespoke_engine_through_run_interrupt_resume_and_a_sweep(tmp_path, m
         original_init(self, *args, **kwargs)
         engines.append(type(self.model).__name__)
 
-    def step_then_interrupt(self):
-        report = original_step(self)
-        if self.state.step_index == 1:
-            raise KeyboardInterrupt
-        return report
-
     monkeypatch.setattr(Simulation, "__init__", recording_init)
-    monkeypatch.setattr(Simulation, "step", step_then_interrupt)
+    ctrl_c_after_step(monkeypatch)
     out = tmp_path / "run"
     cli = CliRunner()
     assert cli.invoke(app, ["run", str(bespoke_file), "--out", str(out), "--quiet"]).exit_code == 130

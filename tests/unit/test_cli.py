@@ -17,6 +17,7 @@ from morphofold.cli.main import app
 from morphofold.datadir import ENV_VAR
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from ctrl_c import ctrl_c_after_step  # noqa: E402
 from tiny_scenario import tiny_scenario_toml  # noqa: E402
 
 TINY = tiny_scenario_toml(end_s=1800.0, interval_s=900.0, checkpoint_every=1, pictures=True).replace(
@@ -93,14 +94,7 @@ def test_interrupt_exits_130_and_resume_finishes(tmp_path, monkeypatch):
     from morphofold.simulation.simulation import Simulation
 
     original = Simulation.step
-
-    def step_then_interrupt(self):
-        report = original(self)
-        if self.state.step_index == 1:
-            raise KeyboardInterrupt
-        return report
-
-    monkeypatch.setattr(Simulation, "step", step_then_interrupt)
+    ctrl_c_after_step(monkeypatch)
     out = tmp_path / "out"
     result = invoke("run", str(tiny_file(tmp_path)), "--out", str(out), "--quiet")
     assert result.exit_code == 130
