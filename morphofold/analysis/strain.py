@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphofold.physics.prism import GAUSS_POINTS, GAUSS_WEIGHTS, shape_function_gradients_np
+from morphofold.physics.prism import reference_quadrature
 
 __all__ = [
     "StrainMaps",
@@ -53,17 +53,13 @@ def element_elastic_strain(
     ``growth_gradients`` (E, 3, 3) F_g per element (constant over the element, as morphofold
     stores it); None: no growth (F_e = F).
     """
-    ref = np.asarray(reference_positions_um, float)[elements]  # (E, 6, 3)
+    w, dN_dX = reference_quadrature(np.asarray(reference_positions_um, float)[elements])  # (E, Q), (E, Q, 6, 3)
     cur = np.asarray(positions_um, float)[elements]  # (E, 6, 3)
-    dN = shape_function_gradients_np(GAUSS_POINTS)  # (Q, 6, 3) d N_a / d xi_i
-    J = np.einsum("qai,eaj->eqji", dN, ref)  # (E, Q, 3, 3) dX_j / dxi_i
-    Jc = np.einsum("qai,eaj->eqji", dN, cur)  # (E, Q, 3, 3) dx_j / dxi_i
-    F = Jc @ np.linalg.inv(J)  # (E, Q, 3, 3) dx/dX
+    F = np.einsum("eai,eqaj->eqij", cur, dN_dX)  # (E, Q, 3, 3) dx/dX
     if growth_gradients is not None:
         F = F @ np.linalg.inv(np.asarray(growth_gradients, float))[:, None]  # F_e = F F_g^-1 (eq. 7)
     E = 0.5 * (np.swapaxes(F, -1, -2) @ F - np.eye(3))  # (E, Q, 3, 3)
-    w = GAUSS_WEIGHTS[None, :] * np.linalg.det(J)  # (E, Q) reference volume weights
-    return np.einsum("eq,eqij->eij", w, E) / w.sum(axis=1)[:, None, None]
+    return np.einsum("eq,eqij->eij", w, E) / w.sum(axis=1)[:, None, None]  # w: reference volume weights
 
 
 def strain_maps(elastic_strain: np.ndarray) -> StrainMaps:

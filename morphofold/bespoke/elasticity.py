@@ -25,7 +25,7 @@ import numpy as np
 from morphofold.bespoke._jax import det3, enable_x64, float64, inv3
 from morphofold.bespoke.neohookean import cauchy_stress, strain_energy_density, von_mises
 from morphofold.physics.element_fields import ElementFields  # noqa: F401  (re-exported: the fields' type)
-from morphofold.physics.prism import GAUSS_POINTS, GAUSS_WEIGHTS, shape_function_gradients_np
+from morphofold.physics.prism import GAUSS_WEIGHTS, reference_quadrature
 
 __all__ = ["ReferenceGeometry", "reference_geometry", "ElasticModel", "ElementFields"]
 
@@ -45,16 +45,11 @@ class ReferenceGeometry:
 
 def reference_geometry(positions_um: np.ndarray, elements: np.ndarray) -> ReferenceGeometry:
     """Shape-function gradients in reference coordinates (eq. 31-33) and Gauss volumes."""
-    dN_dxi = shape_function_gradients_np(GAUSS_POINTS)  # (Q, 6, 3)
-    X = positions_um[elements]  # (E, 6, 3)
-    J = np.einsum("qai,eaj->eqji", dN_dxi, X)  # (E, Q, 3, 3) J[j, i] = dX_j/dxi_i
-    det_j = np.linalg.det(J)  # (E, Q)
-    j_inv = np.linalg.inv(J)  # (E, Q, 3, 3) [i, j] = dxi_i/dX_j
-    dN_dX = np.einsum("qai,eqij->eqaj", dN_dxi, j_inv)  # (E, Q, 6, 3)
+    vol_q, dN_dX = reference_quadrature(positions_um[elements])  # (E, Q), (E, Q, 6, 3)
     return ReferenceGeometry(
         shape_gradients_ref=dN_dX,
-        quadrature_volumes_um3=det_j * GAUSS_WEIGHTS[None, :],
-        min_reference_jacobian=det_j.min(axis=1),
+        quadrature_volumes_um3=vol_q,
+        min_reference_jacobian=(vol_q / GAUSS_WEIGHTS).min(axis=1),  # det(dX/dxi); the weights are > 0
     )
 
 

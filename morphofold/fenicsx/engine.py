@@ -55,7 +55,8 @@ from morphofold.fenicsx.linear_solvers import linear_solver_options, rigid_body_
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.drag import nodal_drag_coefficients
 from morphofold.physics.elastic_constants import element_moduli, lame_parameters
-from morphofold.physics.element_fields import ElementFields, element_fields, reference_quadrature
+from morphofold.physics.element_fields import ElementFields, element_fields
+from morphofold.physics.prism import reference_quadrature
 from morphofold.growth.rules import GrowthRules
 from morphofold.physics.tissue_growth import TissueGrowth
 from morphofold.state import StateUpdater
@@ -158,7 +159,7 @@ class FenicsxEngine:
         self.local_cells = compat.original_cell_indices(self.dolfinx_mesh)[: compat.cell_dofs(mu_fn.function_space).shape[0]]
         self._tensor_dofs = compat.cell_dofs(self.growth_inverse_fn.function_space)[:, 0]  # (cells,) DG0 block
         self._scalar_dofs = scalar_dofs = compat.cell_dofs(mu_fn.function_space)[:, 0]
-        mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)
+        self._lame_pa = mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)  # (E,) each
         mu_fn.x.array[scalar_dofs] = mu[self.local_cells]
         lam_fn.x.array[scalar_dofs] = lam[self.local_cells]
         self.forms = grown_neo_hookean_forms(self.u, self.growth_inverse_fn, self.growth_det_fn, mu_fn, lam_fn,
@@ -233,8 +234,7 @@ class FenicsxEngine:
         morphofold.physics.element_fields; equal to the bespoke engine's JAX kernels)."""
         vol_q, dN_dX = self._reference_quadrature()
         x = np.asarray(positions_um, float).reshape(-1, 3)[self.mesh.elements]
-        mu, lam = lame_parameters(self.youngs_modulus_pa, self.poisson_ratio)
-        return element_fields(x, dN_dX, vol_q, np.asarray(growth_gradients, float), mu, lam)
+        return element_fields(x, dN_dX, vol_q, np.asarray(growth_gradients, float), *self._lame_pa)
 
     # --- one sub-step ----------------------------------------------------------------------------
     def set_growth_gradients(self, growth_gradients: np.ndarray) -> None:

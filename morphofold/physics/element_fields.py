@@ -13,9 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphofold.physics.prism import GAUSS_POINTS, GAUSS_WEIGHTS, shape_function_gradients_np
-
-__all__ = ["ElementFields", "reference_quadrature", "element_fields"]
+__all__ = ["ElementFields", "element_fields"]
 
 #: Elements per NumPy batch: bounds the (batch, 6, 3, 3) temporaries on large meshes.
 _BATCH = 65536
@@ -32,19 +30,10 @@ class ElementFields:
     min_det_fe: np.ndarray  # (E,)
 
 
-def reference_quadrature(X_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Quadrature volumes (E, 6) µm³ and dN_a/dX (E, 6, 6, 3) 1/µm of the 6-point rule for
-    prisms with reference vertex positions (E, 6, 3) µm (morphofold's node order)."""
-    dN = shape_function_gradients_np(GAUSS_POINTS)  # (Q, 6, 3) d/d(xi, eta, zeta)
-    J = np.einsum("qai,eaj->eqji", dN, X_cells)  # (E, Q, 3, 3) dX/dxi
-    dN_dX = np.einsum("qai,eqij->eqaj", dN, np.linalg.inv(J))  # (E, Q, 6, 3)
-    return np.linalg.det(J) * GAUSS_WEIGHTS, dN_dX
-
-
 def element_fields(x_cells: np.ndarray, dN_dX: np.ndarray, vol_q: np.ndarray, growth_gradients: np.ndarray,
                    mu_pa: np.ndarray, lam_pa: np.ndarray) -> ElementFields:
     """The fields of prisms at current vertex positions ``x_cells`` (E, 6, 3) µm, with
-    :func:`reference_quadrature`'s ``dN_dX`` and ``vol_q``, Fg (E, 3, 3) and Lamé parameters
+    ``dN_dX`` and ``vol_q`` of :func:`morphofold.physics.prism.reference_quadrature`, Fg (E, 3, 3) and Lamé parameters
     (E,) Pa."""
     parts = [_fields(x_cells[s], dN_dX[s], vol_q[s], growth_gradients[s], mu_pa[s], lam_pa[s])
              for s in (slice(i, i + _BATCH) for i in range(0, max(len(x_cells), 1), _BATCH))]

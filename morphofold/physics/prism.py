@@ -22,6 +22,7 @@ __all__ = [
     "NODE_PARAMETRIC_COORDINATES",
     "shape_functions_np",
     "shape_function_gradients_np",
+    "reference_quadrature",
 ]
 
 _G = 1.0 / np.sqrt(3.0)
@@ -57,3 +58,12 @@ def shape_function_gradients_np(points: np.ndarray) -> np.ndarray:
     d_eta = np.stack([-a, zero, a, -b, zero, b], axis=-1)
     d_zeta = 0.5 * np.stack([-lam, -xi, -eta, lam, xi, eta], axis=-1)
     return np.stack([d_xi, d_eta, d_zeta], axis=-1)
+
+
+def reference_quadrature(X_cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Quadrature volumes (E, 6) µm³ and dN_a/dX (E, 6, 6, 3) 1/µm of the 6-point rule for
+    prisms with reference vertex positions (E, 6, 3) µm (morphofold's node order)."""
+    dN = shape_function_gradients_np(GAUSS_POINTS)  # (Q, 6, 3) d/d(xi, eta, zeta)
+    J = np.einsum("qai,eaj->eqji", dN, X_cells)  # (E, Q, 3, 3) dX/dxi
+    dN_dX = np.einsum("qai,eqij->eqaj", dN, np.linalg.inv(J))  # (E, Q, 6, 3)
+    return np.linalg.det(J) * GAUSS_WEIGHTS, dN_dX

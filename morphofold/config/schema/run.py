@@ -150,7 +150,7 @@ class SolverSettings(_Model):
         description=(
             "engine = 'fenicsx' only: FFCx's prism rule of this degree for the elastic energy "
             "instead of the specification's 6-point rule (omitted: the spec's rule, as the bespoke "
-            "engine has). Degree 1 under-integrates (hourglass modes), degree 4 costs 3.7x for "
+            "engine has). Degree 1 under-integrates (hourglass modes), degree 4 costs 1.7x for "
             "nothing (docs/accuracy.md)."
         ),
     )
