@@ -315,13 +315,12 @@ def solved_order(h: np.ndarray, q: np.ndarray) -> float:
     def f(pp):
         return (h1**pp - h2**pp) / (h2**pp - h3**pp) - ratio
 
+    from scipy.optimize import brentq
+
     lo, hi = 0.05, 8.0
     if f(lo) * f(hi) >= 0:
         return math.nan
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if f(lo) * f(mid) > 0 else (lo, mid)
-    return 0.5 * (lo + hi)
+    return float(brentq(f, lo, hi, xtol=1e-12))
 
 
 def richardson_limit(h: np.ndarray, q: np.ndarray, expected_order: float) -> tuple[float, float]:
