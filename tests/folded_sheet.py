@@ -26,14 +26,21 @@ FOLD_WIDTH = 2 * RC + 2 * R  # its extent along x
 FOLD_DEPTH = RC + WALL + R
 
 
-def _curvature_pieces(n_folds: int, sign: float, formed: int):
-    pieces = [(FLAT, 0.0)]
+def _curvature_pieces(n_folds: int, sign: float, formed: int, radii=None, flats=None):
+    radii = [R] * n_folds if radii is None else list(radii)
+    flats = [FLAT] * (n_folds + 1) if flats is None else list(flats)
+    # the last flat piece takes up what the others gave, so the arc length (the mesh) stays
+    flats[-1] += FLAT * (n_folds + 1) - sum(flats)
+    pieces = [(flats[0], 0.0)]
     for k in range(n_folds):
         if k >= formed:  # not formed yet: flat, the same arc length
-            pieces += [(FOLD_ARC, 0.0), (FLAT, 0.0)]
+            pieces += [(FOLD_ARC, 0.0), (flats[k + 1], 0.0)]
             continue
-        pieces += [(np.pi * RC / 2, -sign / RC), (WALL, 0.0), (np.pi * R, sign / R), (WALL, 0.0),
-                   (np.pi * RC / 2, -sign / RC), (FLAT, 0.0)]
+        # a wider bottom (radius r) with shorter walls: the same arc length as a default fold
+        r = radii[k]
+        wall = WALL - np.pi * (r - R) / 2
+        pieces += [(np.pi * RC / 2, -sign / RC), (wall, 0.0), (np.pi * r, sign / r), (wall, 0.0),
+                   (np.pi * RC / 2, -sign / RC), (flats[k + 1], 0.0)]
     return pieces
 
 
@@ -46,12 +53,17 @@ def fold_centres_x(n_folds: int) -> np.ndarray:
     return np.array([FLAT * (k + 1) + k * FOLD_WIDTH + RC + R for k in range(n_folds)])
 
 
-def folded_sheet(n_folds: int, *, apical_inside: bool = True, half: bool = True, formed: int | None = None):
+def folded_sheet(n_folds: int, *, apical_inside: bool = True, half: bool = True, formed: int | None = None,
+                 radii_um=None, flats_um=None):
     """(mesh, positions): the reference slab and its folded positions.
 
     ``apical_inside=False`` bends the other way (ridges of the apical surface, folds of the
     basal one). ``half=False`` centres the slab on y = 0 (a whole domain).
     ``formed``: only the first ``formed`` folds are made, the others stay flat (default: all).
+    ``radii_um``: the bottom radius of each fold (default R; walls shortened to keep the arc
+    length): the apical walls face each other 2 (r - T/2) apart. ``flats_um``: the n_folds + 1
+    flat lengths before, between and after the folds (default FLAT each; the last one takes up
+    the difference, so the mesh is the same for every choice).
     """
     length = sheet_length(n_folds)
     nx = int(round(length / H))
@@ -63,7 +75,7 @@ def folded_sheet(n_folds: int, *, apical_inside: bool = True, half: bool = True,
         p[:, 1] -= W / 2
         mesh = replace(mesh, positions_um=p, node_on_symmetry_line=np.zeros(mesh.num_nodes, bool))
     sign = 1.0 if apical_inside else -1.0
-    pieces = _curvature_pieces(n_folds, sign, n_folds if formed is None else formed)
+    pieces = _curvature_pieces(n_folds, sign, n_folds if formed is None else formed, radii_um, flats_um)
     # heading theta(s) piecewise linear (piecewise-constant curvature), the centre line by
     # integrating (cos, sin) exactly on each piece
     s_nodes = np.unique(mesh.positions_um[:, 0])

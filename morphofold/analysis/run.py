@@ -3,8 +3,9 @@
 :func:`open_run` reads a folder written by ``morphofold run`` (finished or still running: the
 frames listed in ``series.pvd`` are used), :func:`analyze_run` detects the folds at the chosen
 frames, places them on the midline and scores them (``morphofold.analysis.folds`` and ``.score``),
-and :func:`write_analysis` writes ``folds.csv`` and the ``"analysis"`` entry of
-``summary.json``, both atomically.
+tracks them from frame to frame (``morphofold.analysis.fold_tracks``, over the analysed frames
+in time order), and :func:`write_analysis` writes ``folds.csv`` and the ``"analysis"`` entry
+of ``summary.json``, both atomically.
 
 Times are simulation times in hours (the frames store seconds; h = s / 3600). A requested time
 takes the nearest frame; a time further than half a frame interval outside the frames is an
@@ -30,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from morphofold.analysis.fold_tracks import DETECTED, FoldTracker, FoldTracks, TrackingParameters
 from morphofold.analysis.folds import DEFAULT_THRESHOLD_UM, FoldDetection, MidlineFold, detect_folds, midline_folds
 from morphofold.analysis.score import FoldScore, fold_position_score
 from morphofold.analysis.topology import mesh_from_frame
@@ -48,6 +50,7 @@ __all__ = [
     "open_run",
     "analyze_run",
     "kymograph",
+    "track_run",
     "write_analysis",
     "folds_csv_text",
 ]
@@ -207,6 +210,7 @@ class RunAnalysis:
     threshold_um: float
     experimental_positions: tuple[float, ...] | None
     times: list[TimeAnalysis]
+    tracks: FoldTracks | None = None
 
     @property
     def times_h(self) -> list[float]:
@@ -220,9 +224,21 @@ class RunAnalysis:
         """JSON-serialisable record (the ``"analysis"`` entry of summary.json).
 
         ``fold_count`` counts the folds that reach the midline (those scored);
-        ``fold_regions`` every detected region.
+        ``fold_regions`` every detected region. With tracks, each fold has its ``track_id``,
+        each time its ``tracked_count`` and the ``matched_track_ids`` of the experimental folds,
+        and ``fold_tracks`` lists the tracks (``FoldTracks.to_dict``) with, per track, the
+        experimental fold it is matched to at the last time it was detected and its deviation.
         """
         per_time = [t.to_dict() for t in self.times]
+        if self.tracks is not None:
+            counts = self.tracks.alive_counts
+            for i, (t, entry) in enumerate(zip(self.times, per_time)):
+                ids = [self.tracks.track_id_of(i, f.fold_id) for f in t.folds]
+                for fold, tid in zip(entry["folds"], ids):
+                    fold["track_id"] = tid
+                entry["tracked_count"] = counts[i]
+                if t.score is not None:
+                    entry["matched_track_ids"] = [None if m < 0 else ids[m] for m in t.score.matched]
         final = {k: per_time[-1][k] for k in ("time_h", "fold_count", "fold_regions", "fold_relative_positions",
                                               "score_percent", "folds", "deviations_percent", "extra_fold_ids")}
         return {
@@ -233,7 +249,30 @@ class RunAnalysis:
             "score": "sum over experimental folds of 100*|r_sim - r_exp| (%), 100 % per missing fold; extra folds not penalised",
             "per_time": per_time,
             "final": final,
+            **({} if self.tracks is None else {"fold_tracks": self._tracks_dict()}),
         }
+
+    def _tracks_dict(self) -> dict[str, Any]:
+        doc = self.tracks.to_dict()
+        for entry, tr in zip(doc["tracks"], self.tracks.tracks):
+            entry["experimental_fold"] = entry["deviation_percent"] = None
+            detected = [k for k, o in zip(tr.frames, tr.observations) if o.kind == DETECTED]
+            if detected and self.times[detected[-1]].score is not None:
+                exp, dev = _score_of_fold(self.times[detected[-1]], tr.observations[tr.frames.index(detected[-1])].fold_id)
+                entry["experimental_fold"], entry["deviation_percent"] = exp, dev
+        return doc
+
+
+def _score_of_fold(t: TimeAnalysis, fold_id: int) -> tuple[int | None, float | None]:
+    """(experimental fold index, deviation %) of midline fold ``fold_id`` in ``t``'s score,
+    (None, None) when it is unmatched (an extra fold) or there is no score."""
+    if t.score is None:
+        return None, None
+    j = next(k for k, f in enumerate(t.folds) if f.fold_id == fold_id)
+    if j not in t.score.matched:
+        return None, None
+    i = t.score.matched.index(j)
+    return i, t.score.deviations_percent[i]
 
 
 def _check_experimental(values: Sequence[float] | None) -> tuple[float, ...] | None:
@@ -264,8 +303,9 @@ def analyze_run(
     experimental_positions: Sequence[float] | None = None,
     threshold_um: float = DEFAULT_THRESHOLD_UM,
     times_h: Sequence[float] | None = None,
+    tracking: TrackingParameters | None = None,
 ) -> RunAnalysis:
-    """Detect, place and score the folds of a run at ``times_h`` (default: every frame).
+    """Detect, place, score and track the folds of a run at ``times_h`` (default: every frame).
 
     Parameters
     ----------
@@ -277,6 +317,9 @@ def analyze_run(
         Pair distance of the fold detection (µm; 3 in the paper, 6 for loose folds).
     times_h:
         Simulation times (h); each takes the nearest frame.
+    tracking:
+        The fold tracker's settings (``morphofold.analysis.fold_tracks``; its threshold_um is
+        replaced by ``threshold_um``); default: its defaults.
 
     Raises
     ------
@@ -296,7 +339,26 @@ def analyze_run(
         if not picks:
             raise ValueError("times: give at least one time in hours")
     times = [analyze_time(run, k, threshold_um=float(threshold_um), experimental=experimental) for k in picks]
-    return RunAnalysis(run.path, float(threshold_um), experimental, times)
+    tracks = track_run(run, picks, threshold_um=float(threshold_um), detections=[t.detection for t in times],
+                       parameters=tracking)
+    return RunAnalysis(run.path, float(threshold_um), experimental, times, tracks)
+
+
+def track_run(run: RunFolder, frames: Sequence[int], *, threshold_um: float,
+              detections: Sequence[FoldDetection] | None = None,
+              parameters: TrackingParameters | None = None) -> FoldTracks:
+    """Track the folds over frame numbers ``frames`` (in time order) of ``run``; ``detections``
+    (one per frame, at ``threshold_um``) are used when given, else detected here."""
+    from dataclasses import replace
+
+    params = TrackingParameters(threshold_um) if parameters is None else replace(parameters, threshold_um=threshold_um)
+    tracker = FoldTracker(params)
+    times_h = run.times_h
+    for i, k in enumerate(frames):
+        positions, _ = run.read(k)
+        detection = detections[i] if detections is not None else detect_folds(run.mesh, positions, threshold_um=threshold_um)
+        tracker.add_detection(float(times_h[k]), run.mesh, positions, detection)
+    return tracker.finish()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -352,14 +414,34 @@ def kymograph(run: RunFolder, reference: TimeAnalysis, *, last_frame: int | None
 # Writing
 
 
+FOLDS_CSV_COLUMNS = ("time_h", "fold_id", "x_um", "relative_position", "depth_um", "track_id", "detection",
+                     "experimental_fold", "deviation_percent")
+
+
 def folds_csv_text(analysis: RunAnalysis) -> str:
-    """``folds.csv``: one row per midline fold per analysed time."""
+    """``folds.csv``: one row per midline fold per analysed time, by x: the detected folds
+    (``detection`` = "detected") with their track and, when scored, the experimental fold each
+    is matched to and its deviation (%; empty for an extra fold); with tracks, also the folds a
+    track is kept by at the keep distance (``detection`` = "kept", ``fold_id`` then the region
+    id of that wider detection, not scored)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["time_h", "fold_id", "x_um", "relative_position", "depth_um"])
-    for t in analysis.times:
+    w.writerow(FOLDS_CSV_COLUMNS)
+    tracks = analysis.tracks
+    for i, t in enumerate(analysis.times):
+        rows = []
         for f in t.folds:
-            w.writerow([f"{t.time_h:.6g}", f.fold_id, f"{f.x_um:.6g}", f"{f.relative_position:.6g}", f"{f.depth_um:.6g}"])
+            tid = None if tracks is None else tracks.track_id_of(i, f.fold_id)
+            exp, dev = _score_of_fold(t, f.fold_id)
+            rows.append((f.x_um, [f.fold_id, f"{f.x_um:.6g}", f"{f.relative_position:.6g}", f"{f.depth_um:.6g}",
+                                  "" if tid is None else tid, DETECTED, "" if exp is None else exp,
+                                  "" if dev is None else f"{dev:.6g}"]))
+        for tid, o in ([] if tracks is None else tracks.observations_at(i)):
+            if o.kind != DETECTED:
+                rows.append((o.x_um, [o.fold_id, f"{o.x_um:.6g}", f"{o.relative_position:.6g}", f"{o.depth_um:.6g}",
+                                      tid, o.kind, "", ""]))
+        for _, row in sorted(rows, key=lambda r: r[0]):
+            w.writerow([f"{t.time_h:.6g}", *row])
     return buf.getvalue()
 
 

@@ -11,7 +11,8 @@ For each chosen time (default: the first, middle and last frames):
 * ``strain_at_<t>h.png``: elastic strain along DV and AP (Fig. S6B), when the frames have
   ``elastic_strain``;
 
-and once: ``kymograph.png`` (the folds of the last chosen time, Fig. S4E) and ``summary.png``
+and once: ``kymograph.png`` (the folds tracked over every frame, Fig. S4E,
+``morphofold.plot.fold_tracks``) and ``summary.png``
 (three times side by side: top view, cross-section, indentation map; the fold count and the
 score in the titles); on request (``animation``) a GIF of the apical surface over every frame.
 The indentation and strain maps, the kymograph and the summary sheet stay matplotlib charts.
@@ -26,9 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from morphofold.analysis.folds import DEFAULT_THRESHOLD_UM
-from morphofold.analysis.run import RunFolder, TimeAnalysis, analyze_time, kymograph, open_run
+from morphofold.analysis.run import RunFolder, TimeAnalysis, analyze_time, open_run, track_run
 from morphofold.analysis.strain import strain_maps_from_cell_data
-from morphofold.plot.folds import draw_indentation_map, plot_indentation_map, plot_kymograph, plot_strain_maps
+from morphofold.plot.fold_tracks import plot_track_kymograph
+from morphofold.plot.folds import draw_indentation_map, plot_indentation_map, plot_strain_maps
 from morphofold.plot.tissue import (
     _add_axes,
     _draw_section,
@@ -179,8 +181,8 @@ def plot_run(
             fig = plot_strain_maps(run.mesh, positions, maps, title=f"{run.name} — t = {t.time_h:.2f} h: "
                                                                     "accumulated elastic strain")
             written.append(save_figure(fig, out / f"strain_at_{stamp}.png", dpi=dpi))
-    kymo = kymograph(run, analyses[-1])
-    written.append(save_figure(plot_kymograph(kymo), out / "kymograph.png", dpi=dpi))
+    tracks = track_run(run, range(len(run.frames)), threshold_um=threshold_um)
+    written.append(save_figure(plot_track_kymograph(tracks, name=run.name), out / "kymograph.png", dpi=dpi))
     written.append(save_figure(plot_summary_sheet(run, analyses), out / "summary.png", dpi=dpi))
     renderer.close()
     if animation is not None:
