@@ -5,11 +5,19 @@ Detection (``morphofold.analysis.folds``, specification section 3.1) works on on
 time; near the detection distance a fold can drop out for one frame and come back, and two
 folds can join. The tracker reads the analysed frames in time order and, at each frame:
 
-1. **Observations.** The folds of the frame's detection (distance ``threshold_um``) that reach
-   the midline, each with its relative DV position r (as in section 3.2), its x (µm), depth
-   (µm) and the set of apical midline points it holds. The midline points are material (nodes,
-   or crossings of reference apical edges with the midline plane), numbered alike in every
-   frame, so two observations that share points hold the same piece of tissue.
+1. **Observations: the troughs of the midline.** The apical midline line (material points:
+   nodes, or crossings of reference apical edges with the midline plane, numbered alike in
+   every frame, in reference-x order) is cut into troughs at its ridges, a ridge counting when
+   it rises at least ``ridge_um`` above the higher of the two trough bottoms beside it
+   (:func:`midline_troughs`). Every trough holding points of the frame's detected folds
+   (distance ``threshold_um``) is one observation: its fold points, and at the deepest of them
+   the position (x, µm; relative DV position r, as in section 3.2) and the depth (µm); the
+   crest point of a ridge belongs to no trough (a fold marked up to the top of its wall does
+   not make the trough beyond a fold; a region lying only on a crest has no track). A fold
+   region that spans two troughs (two folds joined somewhere off the midline, or by a bounding
+   box over the ridge) thus gives two observations, and two regions in one trough (a fold's
+   flank detected apart from its bottom) one. The score of section 3.2 still counts the
+   regions; each region belongs to the trough holding its deepest midline point.
 2. **Matching by position.** Each live track is matched one to one with an observation so that
    the summed |r_track - r_obs| is smallest (``scipy.optimize.linear_sum_assignment``), r_track
    the track's last observed position; a pair further apart than ``gate`` (a fraction of the
@@ -19,8 +27,8 @@ folds can join. The tracker reads the analysed frames in time order and, at each
    otherwise has *merged*: it ends, ``merged_into`` the track that continues in that
    observation (the survivor keeps its id; of several, the nearest in r continues).
 4. **Hysteresis.** A track still unmatched is looked for in a second detection of the frame at
-   the larger distance ``keep_threshold_um``: its folds that hold no midline point of a fold of
-   step 1 are *kept* observations, matched as in step 2. They continue tracks but never start
+   the larger distance ``keep_threshold_um``: its troughs that hold no fold point of step 1 are
+   *kept* observations, matched as in step 2. They continue tracks but never start
    one, so a fold whose facing faces are between ``threshold_um`` and ``keep_threshold_um``
    apart lives on (hysteresis, as in an edge detector's two thresholds). The second detection
    is run only on frames where a track is unmatched.
@@ -32,7 +40,8 @@ folds can join. The tracker reads the analysed frames in time order and, at each
 
 Track ids are 0, 1, 2, ... in order of birth, folds born at one frame by r. A track is *alive*
 at a frame where it is observed (detected or kept) or bridged; ``alive_counts`` per frame is
-the tracked fold count, ``detected_counts`` the frame-by-frame one.
+the tracked fold count, ``trough_counts`` the number of troughs observed frame by frame (the
+analysis' ``fold_count`` is the number of regions at the midline, as section 3.2 counts).
 
 The fold-position score (section 3.2) stays a per-frame score of the detected folds; with the
 tracks, the experimental fold each track is matched to and its deviation can be read per
@@ -50,13 +59,14 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from morphofold.analysis.folds import FoldDetection, detect_folds, midline_apical_points, midline_folds
+from morphofold.analysis.folds import FoldDetection, detect_folds, midline_apical_points
 from morphofold.mesh.prism_mesh import PrismMesh
 
 __all__ = [
     "DEFAULT_GATE",
     "DEFAULT_KEEP_FACTOR",
     "DEFAULT_MAX_GAP_FRAMES",
+    "DEFAULT_RIDGE_UM",
     "DETECTED",
     "KEPT",
     "FoldObservation",
@@ -65,11 +75,13 @@ __all__ = [
     "FoldTracks",
     "TrackingParameters",
     "midline_observations",
+    "midline_troughs",
 ]
 
 DEFAULT_GATE = 0.08  # largest jump of a fold between analysed frames, fraction of the DV length
 DEFAULT_KEEP_FACTOR = 1.5  # keep_threshold_um = 1.5 x threshold_um unless given (4.5 µm at 3 µm)
 DEFAULT_MAX_GAP_FRAMES = 1
+DEFAULT_RIDGE_UM = 2.0  # a ridge lower than this above the trough bottoms beside it joins them
 DETECTED = "detected"  # an observation of the detection at threshold_um
 KEPT = "kept"  # an observation of the detection at keep_threshold_um only (hysteresis)
 
@@ -89,12 +101,16 @@ class TrackingParameters:
         Largest |r_track - r_obs| of a match, as a fraction of the DV length (dimensionless).
     max_gap_frames:
         Analysed frames a track may be missing in and still continue (0: none).
+    ridge_um:
+        Height (µm) a ridge of the apical midline must rise above the higher of the two trough
+        bottoms beside it to keep them two troughs.
     """
 
     threshold_um: float
     keep_threshold_um: float | None = None
     gate: float = DEFAULT_GATE
     max_gap_frames: int = DEFAULT_MAX_GAP_FRAMES
+    ridge_um: float = DEFAULT_RIDGE_UM
 
     def __post_init__(self):
         if not (np.isfinite(self.threshold_um) and self.threshold_um > 0):
@@ -107,6 +123,8 @@ class TrackingParameters:
             raise ValueError(f"fold tracking gate must be a fraction of the DV length in (0, 1], got {self.gate!r}")
         if not (isinstance(self.max_gap_frames, int) and self.max_gap_frames >= 0):
             raise ValueError(f"fold tracking max_gap_frames must be a whole number >= 0, got {self.max_gap_frames!r}")
+        if not (np.isfinite(self.ridge_um) and self.ridge_um >= 0):
+            raise ValueError(f"fold tracking ridge_um must be a height in µm >= 0, got {self.ridge_um!r}")
 
     @property
     def keep(self) -> float:
@@ -115,17 +133,19 @@ class TrackingParameters:
 
     def to_dict(self) -> dict[str, Any]:
         return {"threshold_um": self.threshold_um, "keep_threshold_um": self.keep, "gate": self.gate,
-                "max_gap_frames": self.max_gap_frames}
+                "max_gap_frames": self.max_gap_frames, "ridge_um": self.ridge_um}
 
 
 @dataclass(frozen=True)
 class FoldObservation:
-    """One fold at the midline in one frame.
+    """One fold (a trough of the apical midline holding fold points) in one frame.
 
-    ``fold_id`` is its region id in the detection it comes from (``kind`` DETECTED: the
-    frame's detection at threshold_um; KEPT: the one at keep_threshold_um); ``points`` the
-    indices of its apical midline points (material, the same in every frame) and ``points_x_um``
-    their current x (µm).
+    ``fold_id`` is the region id, in the detection it comes from (``kind`` DETECTED: the
+    frame's detection at threshold_um; KEPT: the one at keep_threshold_um), of its deepest
+    point; ``regions`` the regions whose deepest midline point lies in this trough (those the
+    score of section 3.2 counts; empty for a second trough of a region); ``points`` the indices
+    of its fold points on the midline line (material, the same in every frame) and
+    ``points_x_um`` their current x (µm).
     """
 
     fold_id: int
@@ -135,21 +155,75 @@ class FoldObservation:
     points: np.ndarray
     points_x_um: np.ndarray
     kind: str = DETECTED
+    regions: tuple[int, ...] = ()
+
+
+def midline_troughs(z_um: np.ndarray, ridge_um: float = DEFAULT_RIDGE_UM) -> np.ndarray:
+    """(P,) trough number (0, 1, ... along the line) of each point of a line of heights z (µm).
+
+    The line is first cut at every local maximum; then, while the lowest-standing ridge rises
+    less than ``ridge_um`` above the higher of the two bottoms beside it, those two troughs
+    are joined (a topographic-prominence rule: wiggles of a trough's wall make no trough)."""
+    z = np.asarray(z_um, dtype=np.float64)
+    if z.size == 0:
+        return np.zeros(0, np.int64)
+    inner = np.arange(1, z.size - 1)
+    peaks = inner[(z[inner] > z[inner - 1]) & (z[inner] >= z[inner + 1])]
+    # segments [start_i, start_{i+1}); the peak itself ends the trough on its left
+    starts = [0] + [int(p) + 1 for p in peaks]
+    ends = starts[1:] + [z.size]
+    bottoms = [float(z[a:b].min()) for a, b in zip(starts, ends)]
+    ridges = [float(z[p]) for p in peaks]  # ridges[i] between segment i and i + 1
+    while ridges:
+        rise = [r - max(bottoms[i], bottoms[i + 1]) for i, r in enumerate(ridges)]
+        i = int(np.argmin(rise))
+        if rise[i] >= ridge_um:
+            break
+        bottoms[i] = min(bottoms[i], bottoms[i + 1])
+        del bottoms[i + 1], starts[i + 1], ridges[i]
+    label = np.zeros(z.size, np.int64)
+    for k, a in enumerate(starts[1:], start=1):
+        label[a:] = k
+    return label
 
 
 def midline_observations(mesh: PrismMesh, positions_um: np.ndarray, detection: FoldDetection, *,
-                         kind: str = DETECTED, exclude_points: np.ndarray | None = None) -> list[FoldObservation]:
-    """The folds of ``detection`` that reach the midline as observations, ordered by x; those
-    holding any of ``exclude_points`` (midline point indices) are left out."""
+                         kind: str = DETECTED, ridge_um: float = DEFAULT_RIDGE_UM,
+                         exclude_points: np.ndarray | None = None) -> list[FoldObservation]:
+    """The troughs of the apical midline holding points of ``detection``'s folds as
+    observations, ordered by x (module docstring, step 1); troughs holding any of the midline
+    points ``exclude_points`` are left out."""
     line = midline_apical_points(mesh, positions_um, detection.element_fold)
+    if line.x_um.size == 0:
+        return []
+    x0, x1 = float(line.x_um.min()), float(line.x_um.max())
+    span = x1 - x0 if x1 > x0 else 1.0
+    z = line.z_um
+    # the water depth, as morphofold.analysis.folds.midline_folds
+    water = np.minimum(np.maximum.accumulate(z), np.maximum.accumulate(z[::-1])[::-1]) - z
+    trough = midline_troughs(z, ridge_um)
+    # the top of a ridge between two troughs belongs to neither: a fold marked up to the top of
+    # its wall does not make the trough beyond the ridge a fold
+    crest = np.zeros(z.size, bool)
+    crest[:-1] = trough[1:] != trough[:-1]
+    in_fold = (line.fold >= 0) & ~crest
+    skip = set() if exclude_points is None else set(trough[np.asarray(exclude_points, np.int64)].tolist())
+    region_trough = {}
+    for fid in np.unique(line.fold[line.fold >= 0]):  # each region's deepest point, as midline_folds
+        idx = np.flatnonzero(line.fold == fid)
+        k = idx[np.argmin(z[idx])]
+        if not crest[k]:
+            region_trough[int(fid)] = int(trough[k])
     out = []
-    for f in midline_folds(mesh, positions_um, detection):
-        points = np.flatnonzero(line.fold == f.fold_id)
-        if exclude_points is not None and np.intersect1d(points, exclude_points).size:
+    for lab in np.unique(trough[in_fold]):
+        if int(lab) in skip:
             continue
-        out.append(FoldObservation(f.fold_id, f.relative_position, f.x_um, f.depth_um, points,
-                                   line.x_um[points], kind))
-    return out
+        points = np.flatnonzero((trough == lab) & in_fold)
+        k = points[np.argmin(z[points])]
+        regions = tuple(sorted(f for f, t in region_trough.items() if t == lab))
+        out.append(FoldObservation(int(line.fold[k]), float((line.x_um[k] - x0) / span), float(line.x_um[k]),
+                                   float(water[k]), points, line.x_um[points], kind, regions))
+    return sorted(out, key=lambda o: o.x_um)
 
 
 @dataclass
@@ -199,13 +273,14 @@ class FoldTracks:
     times_h: np.ndarray
     tracks: list[FoldTrack]
     parameters: TrackingParameters
-    detected_counts: list[int]
+    trough_counts: list[int]
 
-    def track_id_of(self, frame: int, fold_id: int, kind: str = DETECTED) -> int | None:
-        """The track of the fold ``fold_id`` of frame number ``frame`` (into times_h), or None."""
+    def track_id_of(self, frame: int, region_id: int) -> int | None:
+        """The track of the detected fold region ``region_id`` of frame number ``frame`` (into
+        times_h): the one observed in the trough of the region's deepest midline point."""
         for tr in self.tracks:
             for k, o in zip(tr.frames, tr.observations):
-                if k == frame and o.fold_id == fold_id and o.kind == kind:
+                if k == frame and o.kind == DETECTED and region_id in o.regions:
                     return tr.track_id
         return None
 
@@ -228,7 +303,7 @@ class FoldTracks:
         t = self.times_h
         return {
             "parameters": self.parameters.to_dict(),
-            "detected_counts": self.detected_counts,
+            "trough_counts": self.trough_counts,
             "tracked_counts": self.alive_counts,
             "tracks": [
                 {
@@ -272,9 +347,9 @@ class FoldTracker:
 
     def add_frame(self, time_h: float, observations: Sequence[FoldObservation],
                   kept: Callable[[np.ndarray], Sequence[FoldObservation]] | None = None) -> None:
-        """Add one frame: ``observations`` its detected midline folds; ``kept(points)`` the
-        folds of the detection at the keep distance that hold none of the midline points
-        ``points`` (called only when a track is left unmatched; None: no hysteresis)."""
+        """Add one frame: ``observations`` its detected troughs; ``kept(points)`` the troughs
+        of the detection at the keep distance that hold none of the midline points ``points``
+        (called only when a track is left unmatched; None: no hysteresis)."""
         if self._times and not time_h > self._times[-1]:
             raise ValueError(f"fold tracking: frames must come in time order ({time_h:g} h after {self._times[-1]:g} h)")
         frame = len(self._times)
@@ -322,12 +397,13 @@ class FoldTracker:
     def add_detection(self, time_h: float, mesh: PrismMesh, positions_um: np.ndarray, detection: FoldDetection) -> None:
         """:meth:`add_frame` from a frame's detection at ``parameters.threshold_um``; the keep
         detection is run on the same positions when it is needed."""
-        observations = midline_observations(mesh, positions_um, detection)
+        ridge = self.parameters.ridge_um
+        observations = midline_observations(mesh, positions_um, detection, ridge_um=ridge)
         keep = self.parameters.keep
 
         def kept(points: np.ndarray) -> list[FoldObservation]:
             wide = detect_folds(mesh, positions_um, threshold_um=keep, surfaces=detection.surfaces)
-            return midline_observations(mesh, positions_um, wide, kind=KEPT, exclude_points=points)
+            return midline_observations(mesh, positions_um, wide, kind=KEPT, ridge_um=ridge, exclude_points=points)
 
         self.add_frame(time_h, observations, kept if keep > detection.threshold_um else None)
 

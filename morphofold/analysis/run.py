@@ -252,13 +252,34 @@ class RunAnalysis:
             **({} if self.tracks is None else {"fold_tracks": self._tracks_dict()}),
         }
 
+    def tracks_text(self) -> list[str]:
+        """One line per fold track: id, birth and end (h), mean relative position, merge,
+        the frames it was kept or bridged in (what ``morphofold analyze`` prints)."""
+        if self.tracks is None:
+            return []
+        out = []
+        for tr in self._tracks_dict()["tracks"]:
+            text = (f"fold track {tr['id']}: {tr['birth_h']:g}-{tr['end_h']:g} h at r = "
+                    f"{tr['mean_relative_position']:.3f} (mean)")
+            if tr["merged_into"] is not None:
+                text += f", merged into track {tr['merged_into']} at {tr['merged_h']:g} h"
+            if tr["kept_h"]:
+                text += f", kept at {', '.join(f'{h:g}' for h in tr['kept_h'])} h"
+            if tr["bridged_h"]:
+                text += f", bridged at {', '.join(f'{h:g}' for h in tr['bridged_h'])} h"
+            if tr["deviation_percent"] is not None:
+                text += f"; experimental fold {tr['experimental_fold']}, {tr['deviation_percent']:.1f} %"
+            out.append(text)
+        return out
+
     def _tracks_dict(self) -> dict[str, Any]:
         doc = self.tracks.to_dict()
         for entry, tr in zip(doc["tracks"], self.tracks.tracks):
             entry["experimental_fold"] = entry["deviation_percent"] = None
-            detected = [k for k, o in zip(tr.frames, tr.observations) if o.kind == DETECTED]
-            if detected and self.times[detected[-1]].score is not None:
-                exp, dev = _score_of_fold(self.times[detected[-1]], tr.observations[tr.frames.index(detected[-1])].fold_id)
+            scored = [(k, o) for k, o in zip(tr.frames, tr.observations) if o.kind == DETECTED and o.regions]
+            if scored:  # the region it holds at the last frame it holds one
+                k, o = scored[-1]
+                exp, dev = _score_of_fold(self.times[k], o.fold_id if o.fold_id in o.regions else o.regions[0])
                 entry["experimental_fold"], entry["deviation_percent"] = exp, dev
         return doc
 
@@ -419,11 +440,12 @@ FOLDS_CSV_COLUMNS = ("time_h", "fold_id", "x_um", "relative_position", "depth_um
 
 
 def folds_csv_text(analysis: RunAnalysis) -> str:
-    """``folds.csv``: one row per midline fold per analysed time, by x: the detected folds
-    (``detection`` = "detected") with their track and, when scored, the experimental fold each
-    is matched to and its deviation (%; empty for an extra fold); with tracks, also the folds a
-    track is kept by at the keep distance (``detection`` = "kept", ``fold_id`` then the region
-    id of that wider detection, not scored)."""
+    """``folds.csv``: one row per midline fold per analysed time, by x: the detected fold
+    regions (``detection`` = "detected", as section 3.2 counts them) with their track and, when
+    scored, the experimental fold each is matched to and its deviation (%; empty for an extra
+    fold); with tracks, also the tracked folds no region stands for: a second trough of a
+    region ("trough", ``fold_id`` that region) and a trough found at the keep distance only
+    ("kept", ``fold_id`` a region of that wider detection); those are not scored."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(FOLDS_CSV_COLUMNS)
@@ -437,9 +459,9 @@ def folds_csv_text(analysis: RunAnalysis) -> str:
                                   "" if tid is None else tid, DETECTED, "" if exp is None else exp,
                                   "" if dev is None else f"{dev:.6g}"]))
         for tid, o in ([] if tracks is None else tracks.observations_at(i)):
-            if o.kind != DETECTED:
+            if o.kind != DETECTED or not o.regions:
                 rows.append((o.x_um, [o.fold_id, f"{o.x_um:.6g}", f"{o.relative_position:.6g}", f"{o.depth_um:.6g}",
-                                      tid, o.kind, "", ""]))
+                                      tid, "trough" if o.kind == DETECTED else o.kind, "", ""]))
         for _, row in sorted(rows, key=lambda r: r[0]):
             w.writerow([f"{t.time_h:.6g}", *row])
     return buf.getvalue()

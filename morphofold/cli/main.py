@@ -526,11 +526,14 @@ def analyze(
     result = _guard(lambda: analyze_run(directory, experimental_positions=exp, threshold_um=threshold, times_h=at),
                     debug=debug)
     csv_path, _ = _guard(lambda: write_analysis(result), debug=debug)
-    for t in result.times:
+    tracked = result.tracks.alive_counts
+    for i, t in enumerate(result.times):
         where = ", ".join(f"{f.relative_position:.3f}" for f in t.folds) or "-"
         score = "" if t.score is None else f"; score {t.score.score_percent:.1f} %"
         typer.echo(f"t = {t.time_h:7.2f} h: {t.detection.num_folds} fold region(s), {len(t.folds)} at the midline "
-                   f"(relative DV positions {where}){score}")
+                   f"(relative DV positions {where}){score}; {tracked[i]} tracked")
+    for line in result.tracks_text():
+        typer.echo(line)
     typer.echo(f"wrote {csv_path} and the 'analysis' entry of {directory / 'summary.json'}")
 
 

@@ -15,13 +15,14 @@ from matplotlib.colors import to_hex
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from folded_sheet import H, R, T, fold_centres_x, folded_sheet  # noqa: E402
 
-from morphofold.analysis import detect_folds  # noqa: E402
+from morphofold.analysis import detect_folds, midline_folds  # noqa: E402
 from morphofold.analysis.fold_tracks import (  # noqa: E402
     KEPT,
     FoldObservation,
     FoldTracker,
     TrackingParameters,
     midline_observations,
+    midline_troughs,
 )
 from morphofold.plot.fold_tracks import plot_track_kymograph  # noqa: E402
 from morphofold.plot.folds import fold_colour  # noqa: E402
@@ -52,7 +53,7 @@ def test_folds_that_appear_one_after_the_other_are_born_at_their_frames_with_sta
     sheets = [folded_sheet(3, formed=min(k, 3)) for k in range(6)]
     tracks = track_sheets(sheets, [float(k) for k in range(6)])
     doc = tracks.to_dict()
-    assert doc["detected_counts"] == [0, 1, 2, 3, 3, 3] == doc["tracked_counts"]
+    assert doc["trough_counts"] == [0, 1, 2, 3, 3, 3] == doc["tracked_counts"]
     assert [(t["id"], t["birth_h"], t["end_h"], t["merged_into"]) for t in doc["tracks"]] == [
         (0, 1.0, 5.0, None), (1, 2.0, 5.0, None), (2, 3.0, 5.0, None)]
     # the ids follow the folds: track k is fold k (by x) at every frame it lives in
@@ -70,7 +71,7 @@ def test_a_fold_under_the_detection_distance_for_one_frame_is_kept_by_hysteresis
     times = [60.0, 62.0, 64.0, 66.0, 68.0]
     tracks = track_sheets(sheets, times)
     doc = tracks.to_dict()
-    assert doc["detected_counts"] == [3, 3, 2, 3, 3]
+    assert doc["trough_counts"] == [3, 3, 2, 3, 3]
     assert doc["tracked_counts"] == [3, 3, 3, 3, 3]
     assert [t["id"] for t in doc["tracks"]] == [0, 1, 2]
     middle = doc["tracks"][1]
@@ -96,6 +97,49 @@ def test_the_keep_observations_leave_out_folds_already_detected():
     kept = midline_observations(mesh, pos, wide, kind=KEPT, exclude_points=held)
     assert len(strong) == 2 and len(kept) == 1
     assert abs(kept[0].x_um - fold_centres_x(3)[1]) < WIDE_R - R + H
+
+
+def test_troughs_are_cut_at_ridges_higher_than_ridge_um():
+    # two troughs 10 µm deep: the crest (index 2) ends the left one
+    np.testing.assert_array_equal(midline_troughs([10, 0, 10, 0, 10], 2.0), [0, 0, 0, 1, 1])
+    # a ridge 1.5 µm above the higher bottom is two troughs at 1 µm, one at 2 µm
+    z = [10, 0, 2.0, 0.5, 10]
+    np.testing.assert_array_equal(midline_troughs(z, 1.0), [0, 0, 0, 1, 1])
+    np.testing.assert_array_equal(midline_troughs(z, 2.0), [0] * 5)
+    # a wiggle on a wall (0.5 µm) is no trough; the lowest ridge is joined first, so the real
+    # trough beyond the 10 µm ridge stays apart
+    np.testing.assert_array_equal(midline_troughs([12, 8, 8.5, 5, 0, 5, 10, 1, 10], 2.0),
+                                  [0, 0, 0, 0, 0, 0, 0, 1, 1])
+    assert midline_troughs([], 2.0).size == 0
+
+
+def joined(detection, a: int, b: int):
+    """The detection with region b relabelled a: two folds joined into one region off the midline."""
+    from dataclasses import replace
+
+    fold = detection.element_fold.copy()
+    fold[fold == b] = a
+    return replace(detection, element_fold=fold, num_folds=detection.num_folds - 1)
+
+
+def test_two_folds_in_one_region_stay_two_tracks():
+    mesh, pos = folded_sheet(3)
+    det = detect_folds(mesh, pos, threshold_um=3.0)
+    one = joined(det, 0, 1)
+    assert len(midline_folds(mesh, pos, one)) == 2  # the score counts regions: 2 at the midline
+    observed = midline_observations(mesh, pos, one)
+    assert [o.fold_id for o in observed] == [0, 0, 2]  # ... the midline has three troughs
+    np.testing.assert_allclose([o.x_um for o in observed], fold_centres_x(3), atol=H / 2)
+    assert sorted(o.regions for o in observed[:2]) == [(), (0,)] and observed[2].regions == (2,)
+    tracker = FoldTracker(TrackingParameters(3.0))
+    for t, d in enumerate([det, det, one, det]):
+        tracker.add_detection(float(t), mesh, pos, d)
+    tracks = tracker.finish()
+    doc = tracks.to_dict()
+    assert doc["tracked_counts"] == [3, 3, 3, 3] and len(doc["tracks"]) == 3
+    assert all(t["merged_into"] is None and t["bridged_h"] == [] and t["kept_h"] == [] for t in doc["tracks"])
+    # region 0 of the joined frame belongs to the track of its deepest trough, one of 0 and 1
+    assert tracks.track_id_of(2, 0) in (0, 1) and tracks.track_id_of(2, 2) == 2
 
 
 def obs(r: float, first: int, last: int) -> FoldObservation:

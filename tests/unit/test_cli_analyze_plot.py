@@ -54,7 +54,9 @@ def test_analyze_a_real_tiny_run(tiny_run):
     final = doc["analysis"]["final"]
     assert final == {**final, "time_h": 0.5, "fold_count": 0, "fold_relative_positions": [], "score_percent": 300.0}
     rows = list(csv.reader(open(tiny_run / "folds.csv")))
-    assert rows == [["time_h", "fold_id", "x_um", "relative_position", "depth_um"]]
+    assert rows == [["time_h", "fold_id", "x_um", "relative_position", "depth_um", "track_id", "detection",
+                     "experimental_fold", "deviation_percent"]]
+    assert doc["analysis"]["fold_tracks"]["tracks"] == [] and "; 0 tracked" in result.stdout
 
 
 def test_plot_a_real_tiny_run(tiny_run, tmp_path):
@@ -93,7 +95,22 @@ def test_analyze_and_plot_a_folding_run_still_running(tmp_path):
     assert "3 fold region(s), 3 at the midline (relative DV positions 0.216, 0.499, 0.784); score 3.3 %" in result.stdout
     rows = list(csv.DictReader(open(out / "folds.csv")))
     assert [int(r["fold_id"]) for r in rows if r["time_h"] == "3"] == [0, 1, 2]
-    assert json.loads((out / "summary.json").read_text())["analysis"]["final"]["score_percent"] == pytest.approx(3.3, abs=0.05)
+    analysis = json.loads((out / "summary.json").read_text())["analysis"]
+    assert analysis["final"]["score_percent"] == pytest.approx(3.3, abs=0.05)
+    # frame k has the first k folds: track k is born at k + 1 h and keeps its id; the score
+    # can be read per track (its experimental fold and deviation, in folds.csv at every time)
+    tracks = analysis["fold_tracks"]["tracks"]
+    assert [(t["id"], t["birth_h"], t["end_h"], t["merged_into"], t["experimental_fold"]) for t in tracks] == [
+        (0, 1.0, 3.0, None, 0), (1, 2.0, 3.0, None, 1), (2, 3.0, 3.0, None, 2)]
+    assert [(r["time_h"], r["track_id"]) for r in rows] == [("1", "0"), ("2", "0"), ("2", "1"), ("3", "0"), ("3", "1"),
+                                                            ("3", "2")]
+    final = [r for r in rows if r["time_h"] == "3"]
+    deviations = [100 * abs(float(r["relative_position"]) - e) for r, e in zip(final, (0.2, 0.5, 0.8))]
+    assert [float(r["deviation_percent"]) for r in final] == pytest.approx(deviations, abs=1e-4)
+    assert sum(deviations) == pytest.approx(analysis["final"]["score_percent"], abs=1e-4)
+    assert [t["deviation_percent"] for t in tracks] == pytest.approx(deviations, abs=1e-4)
+    assert analysis["per_time"][-1]["matched_track_ids"] == [0, 1, 2]
+    assert "fold track 1: 2-3 h at r = " in result.stdout
     result = invoke("plot", str(out), "--times", "3", "--experimental", "0.2,0.5,0.8")
     assert result.exit_code == 0, result.stderr
     assert (out / "pictures" / "indentation_at_3.00h.png").is_file()
