@@ -129,7 +129,9 @@ class TrackingParameters:
     @property
     def keep(self) -> float:
         """The keep (hysteresis) distance in µm."""
-        return DEFAULT_KEEP_FACTOR * self.threshold_um if self.keep_threshold_um is None else float(self.keep_threshold_um)
+        if self.keep_threshold_um is None:
+            return DEFAULT_KEEP_FACTOR * self.threshold_um
+        return float(self.keep_threshold_um)
 
     def to_dict(self) -> dict[str, Any]:
         return {"threshold_um": self.threshold_um, "keep_threshold_um": self.keep, "gate": self.gate,
@@ -226,7 +228,7 @@ def midline_observations(mesh: PrismMesh, positions_um: np.ndarray, detection: F
     return sorted(out, key=lambda o: o.x_um)
 
 
-@dataclass
+@dataclass(eq=False)  # tracks are compared by identity
 class FoldTrack:
     """One fold in time.
 
@@ -351,7 +353,8 @@ class FoldTracker:
         of the detection at the keep distance that hold none of the midline points ``points``
         (called only when a track is left unmatched; None: no hysteresis)."""
         if self._times and not time_h > self._times[-1]:
-            raise ValueError(f"fold tracking: frames must come in time order ({time_h:g} h after {self._times[-1]:g} h)")
+            raise ValueError(f"fold tracking: frames must come in time order "
+                             f"({time_h:g} h after {self._times[-1]:g} h)")
         frame = len(self._times)
         self._times.append(float(time_h))
         self._detected.append(len(observations))

@@ -377,7 +377,10 @@ def track_run(run: RunFolder, frames: Sequence[int], *, threshold_um: float,
     times_h = run.times_h
     for i, k in enumerate(frames):
         positions, _ = run.read(k)
-        detection = detections[i] if detections is not None else detect_folds(run.mesh, positions, threshold_um=threshold_um)
+        if detections is not None:
+            detection = detections[i]
+        else:
+            detection = detect_folds(run.mesh, positions, threshold_um=threshold_um)
         tracker.add_detection(float(times_h[k]), run.mesh, positions, detection)
     return tracker.finish()
 

@@ -49,7 +49,7 @@ def draw_track_kymograph(ax, tracks: FoldTracks) -> list:
         # joins its neighbours there
         seen = dict(zip(tr.frames, tr.observations))
         xs = [(t[k], seen[k].x_um) for k in alive if k in seen]
-        (line,) = ax.plot([p[0] for p in xs], [p[1] for p in xs], color=colour, lw=1.4, zorder=3,
+        (line,) = ax.plot([p[0] for p in xs], [p[1] for p in xs], color=colour, lw=1.4, marker="o", ms=2.5, zorder=3,
                           label=track_label(tracks, tr.track_id))
         lines.append(line)
         if tr.merged_into is not None and tr.merged_at is not None:
