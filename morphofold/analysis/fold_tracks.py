@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from morphofold.analysis.folds import FoldDetection, detect_folds, midline_apical_points
+from morphofold.analysis.folds import FoldDetection, MidlineApical, detect_folds, midline_apical_points
 from morphofold.mesh.prism_mesh import PrismMesh
 
 __all__ = [
@@ -74,6 +74,7 @@ __all__ = [
     "FoldTracker",
     "FoldTracks",
     "TrackingParameters",
+    "line_observations",
     "midline_observations",
     "midline_troughs",
 ]
@@ -196,6 +197,13 @@ def midline_observations(mesh: PrismMesh, positions_um: np.ndarray, detection: F
     observations, ordered by x (module docstring, step 1); troughs holding any of the midline
     points ``exclude_points`` are left out."""
     line = midline_apical_points(mesh, positions_um, detection.element_fold)
+    return line_observations(line, kind=kind, ridge_um=ridge_um, exclude_points=exclude_points)
+
+
+def line_observations(line: MidlineApical, *, kind: str = DETECTED, ridge_um: float = DEFAULT_RIDGE_UM,
+                      exclude_points: np.ndarray | None = None) -> list[FoldObservation]:
+    """:func:`midline_observations` of a midline line given as its points' current x, z (µm)
+    and fold ids (-1: none), in material order."""
     if line.x_um.size == 0:
         return []
     x0, x1 = float(line.x_um.min()), float(line.x_um.max())

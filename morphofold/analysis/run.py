@@ -25,7 +25,7 @@ import os
 import re
 import tomllib
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -370,8 +370,6 @@ def track_run(run: RunFolder, frames: Sequence[int], *, threshold_um: float,
               parameters: TrackingParameters | None = None) -> FoldTracks:
     """Track the folds over frame numbers ``frames`` (in time order) of ``run``; ``detections``
     (one per frame, at ``threshold_um``) are used when given, else detected here."""
-    from dataclasses import replace
-
     params = TrackingParameters(threshold_um) if parameters is None else replace(parameters, threshold_um=threshold_um)
     tracker = FoldTracker(params)
     times_h = run.times_h

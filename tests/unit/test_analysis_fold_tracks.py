@@ -21,6 +21,7 @@ from morphofold.analysis.fold_tracks import (  # noqa: E402
     FoldObservation,
     FoldTracker,
     TrackingParameters,
+    line_observations,
     midline_observations,
     midline_troughs,
 )
@@ -140,6 +141,40 @@ def test_two_folds_in_one_region_stay_two_tracks():
     assert all(t["merged_into"] is None and t["bridged_h"] == [] and t["kept_h"] == [] for t in doc["tracks"])
     # region 0 of the joined frame belongs to the track of its deepest trough, one of 0 and 1
     assert tracks.track_id_of(2, 0) in (0, 1) and tracks.track_id_of(2, 2) == 2
+
+
+def w_profile(ridge_um: float):
+    """A synthetic apical midline (x 0..100 µm, 201 points, flat at z = 0): a W of two
+    parabolic troughs 10 µm deep at x = 40 and 60 µm, the ridge between them cut flat at
+    ``ridge_um`` above their bottoms; points deeper than 2 µm are fold points, of region 0 left
+    of x = 50 and of region 1 right of it."""
+    from morphofold.analysis.folds import MidlineApical
+
+    x = np.linspace(0.0, 100.0, 201)
+    z = np.minimum(np.minimum(-10.0 + 0.1 * (x - 40.0) ** 2, -10.0 + 0.1 * (x - 60.0) ** 2), 0.0)
+    z = np.where((x > 40.0) & (x < 60.0), np.minimum(z, -10.0 + ridge_um), z)
+    fold = np.where(z < -2.0, np.where(x < 50.0, 0, 1), -1)
+    return MidlineApical(x, z, fold)
+
+
+def test_two_troughs_whose_ridge_sinks_merge_into_the_survivor():
+    # the ridge of a W sinks from 8 to 0.5 µm above the bottoms: two troughs while it rises at
+    # least ridge_um = 2 µm, then one, whose deepest point (the first of the two equal bottoms)
+    # is the left fold's: the left track survives, the right one merges into it
+    tracker = FoldTracker(TrackingParameters(3.0, ridge_um=2.0))
+    counts = []
+    for k, ridge in enumerate([8.0, 5.0, 2.5, 1.5, 0.5]):
+        observed = line_observations(w_profile(ridge), ridge_um=2.0)
+        counts.append(len(observed))
+        tracker.add_frame(float(k), observed)
+    assert counts == [2, 2, 2, 1, 1]
+    doc = tracker.finish().to_dict()
+    assert [(t["id"], t["birth_h"], t["end_h"], t["merged_into"], t["merged_h"]) for t in doc["tracks"]] == [
+        (0, 0.0, 4.0, None, None), (1, 0.0, 2.0, 0, 3.0)]
+    assert doc["tracked_counts"] == [2, 2, 2, 1, 1]
+    np.testing.assert_allclose(doc["tracks"][1]["mean_relative_position"], 0.6)
+    # the merged trough holds both regions' deepest points
+    assert line_observations(w_profile(0.5), ridge_um=2.0)[0].regions == (0, 1)
 
 
 def obs(r: float, first: int, last: int) -> FoldObservation:

@@ -106,7 +106,11 @@ def test_write_analysis_folds_csv_and_summary(fake_run):
     csv_path, summary_path = write_analysis(res)
     rows = list(csv.DictReader(open(csv_path)))
     assert [r["time_h"] for r in rows] == ["2", "2", "3", "3", "3"]
-    assert set(rows[0]) == {"time_h", "fold_id", "x_um", "relative_position", "depth_um"}
+    assert list(rows[0]) == ["time_h", "fold_id", "x_um", "relative_position", "depth_um", "track_id", "detection",
+                             "experimental_fold", "deviation_percent"]
+    # tracked over the two analysed frames (2 and 3 h): folds 0, 1 from the first, 2 born at 3 h
+    assert [(r["track_id"], r["detection"]) for r in rows] == [("0", "detected"), ("1", "detected"),
+                                                              ("0", "detected"), ("1", "detected"), ("2", "detected")]
     last = [r for r in rows if r["time_h"] == "3"]
     np.testing.assert_allclose([float(r["x_um"]) for r in last], fold_centres_x(3), atol=H / 2)
     doc = json.loads(summary_path.read_text())
