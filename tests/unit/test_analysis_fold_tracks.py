@@ -63,6 +63,13 @@ def test_folds_that_appear_one_after_the_other_are_born_at_their_frames_with_sta
         assert tr.bridged == [] and all(o.kind == "detected" for o in tr.observations)
     final = [o.x_um for _, o in tracks.observations_at(5)]
     np.testing.assert_allclose(final, fold_centres_x(3), atol=H / 2)
+    # the kymograph: one line per track, from its birth to the end, through its deepest point
+    ax = plot_track_kymograph(tracks).axes[0]
+    lines = [ln for ln in ax.lines if ln.get_label().startswith("track ")]
+    assert [ln.get_label() for ln in lines] == ["track 0: 1-5 h", "track 1: 2-5 h", "track 2: 3-5 h"]
+    assert [list(ln.get_xdata()) for ln in lines] == [[1, 2, 3, 4, 5], [2, 3, 4, 5], [3, 4, 5]]
+    np.testing.assert_allclose([ln.get_ydata()[-1] for ln in lines], fold_centres_x(3), atol=H / 2)
+    assert [t.get_text() for t in ax.texts] == ["0", "1", "2"]
 
 
 @pytest.mark.parametrize("half", [True, False], ids=["half", "whole"])
