@@ -129,7 +129,7 @@ def _guard(fn: Callable[[], T], *, debug: bool, context: str | None = None) -> T
 def _resolve_data_dir(option: Path | None) -> Path | None:
     """The data directory the command passes on: ``--data-dir``, else MORPHOFOLD_DATA_DIR; both
     override the scenario's ``scenario.data_dir`` key; with neither, the key, then
-    ``../shared/data`` apply (``morphofold.datadir``). A folder that does not exist: exit 2."""
+    ``../shared/data`` apply (``morphofold.datadir``). A ``--data-dir`` that does not exist: exit 2."""
     from morphofold.datadir import ENV_VAR
 
     env = os.environ.get(ENV_VAR)
@@ -137,6 +137,8 @@ def _resolve_data_dir(option: Path | None) -> Path | None:
         folder, named = option.expanduser(), f"--data-dir {option}"
     elif env:
         folder, named = Path(env).expanduser(), f"{ENV_VAR}={env}"
+        if not folder.is_dir():
+            return None  # matters only to a scene that reads data: the loader says what to mount
     else:
         return None
     if not folder.is_dir():

@@ -24,7 +24,7 @@ from morphofold.config.errors import ScenarioError
 from morphofold.config.schema import DataPathMarker, Scenario, format_value
 from morphofold.config.toml_io import format_toml, read_toml_file
 from morphofold.config.validation_errors import scenario_error_from_validation
-from morphofold.datadir import ENV_VAR, candidate_data_dirs, resolve_data_path
+from morphofold.datadir import ENV_VAR, candidate_data_dirs, missing_data_message, resolve_data_path
 
 __all__ = [
     "load_scenario",
@@ -178,6 +178,15 @@ def _effective_data_dir_unchecked(
     # key > ../shared/data. The environment variable overrides the key so that one scenario
     # file runs on every machine that has the data somewhere else.
     if explicit is None and os.environ.get(ENV_VAR):
+        folder = Path(os.environ[ENV_VAR]).expanduser()
+        if not folder.is_dir():
+            # The container sets MORPHOFOLD_DATA_DIR=/data whether or not data is mounted there:
+            # a missing folder only matters to a scene that reads data files.
+            needs = next(iter(_iter_data_paths(scenario, "")), None)
+            if needs is None:
+                return None
+            what = f"scenario {format_value(scenario.scenario.name)}: key '{needs[0]}' ({format_value(needs[1])})"
+            raise ScenarioError(source, missing_data_message(what, f"{ENV_VAR}={os.environ[ENV_VAR]}"))
         explicit = os.environ[ENV_VAR]
     if explicit is not None:
         folder = Path(explicit).expanduser()
