@@ -116,6 +116,9 @@ def _input_failure(exc: BaseException, *, debug: bool, context: str | None = Non
 def _guard(fn: Callable[[], T], *, debug: bool, context: str | None = None) -> T:
     """Call ``fn``; bad input becomes one line on stderr and exit code 2. Anything else
     propagates (a bug: Python prints the traceback, exit code 1)."""
+    if debug:  # --debug: the JIT compiler's lines on the console too
+        from morphofold.compiler_output import show_details
+        show_details()
     try:
         return fn()
     except (typer.Exit, KeyboardInterrupt):

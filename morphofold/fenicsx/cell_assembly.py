@@ -84,7 +84,7 @@ def cell_loop_library():
         ffi = cffi.FFI()
         ffi.cdef(_C_DECLARATIONS)
         ffi.set_source(name, _C_SOURCE, extra_compile_args=_COMPILE_ARGS)
-        with tempfile.TemporaryDirectory(dir=cache) as build:
+        with tempfile.TemporaryDirectory(dir=cache) as build, compat.quiet_jit():
             built = ffi.compile(tmpdir=build)
             os.replace(built, target)
     spec = importlib.util.spec_from_file_location(name, target)

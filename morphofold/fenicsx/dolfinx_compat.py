@@ -38,6 +38,15 @@ later releases is wrapped here, with what was measured on this version:
   ctypes on the libpetsc that petsc4py loaded. Measured: entries with a negative row or
   column are dropped, repeated entries summed, off-process rows sent to their owner
   (tests/fenicsx/test_cell_assembly.py).
+- JIT output: FFCx 0.5's ``__init__`` calls ``logging.basicConfig()`` (a stderr handler on the
+  root logger), and its ``_compile_objects`` builds with cffi ``verbose=True``, so setuptools'
+  distutils logger (the root logger, lowered to INFO for the build) prints every compiler
+  command (``INFO:root:running build_ext``, ``x86_64-linux-gnu-gcc ...``, about 24 lines for a
+  first run). Every call here that compiles (spaces, forms, expressions) runs inside
+  ``_quiet_jit``: one console line, the compiler lines into the run's log
+  (:mod:`morphofold.compiler_output`). The JIT cache is ``dolfinx.jit.get_parameters()
+  ["cache_dir"]``: ``$XDG_CACHE_HOME/fenics`` (``~/.cache/fenics``), read when ``dolfinx.jit``
+  is imported (0.5's ``DOLFINX_DEFAULT_JIT_PARAMETERS``), or a ``dolfinx_jit_parameters.json``.
 """
 
 from __future__ import annotations
@@ -73,6 +82,8 @@ finally:
     sys.setdlopenflags(_dlopen_flags)
 from petsc4py import PETSc  # noqa: E402  (after DOLFINx, which initialises it)
 
+from morphofold import compiler_output  # noqa: E402
+
 __all__ = [
     "DOLFINX_VERSION",
     "REQUIRED_DOLFINX",
@@ -107,6 +118,7 @@ __all__ = [
     "cell_kernel_of_form",
     "cell_kernel_of_expression",
     "jit_cache_dir",
+    "quiet_jit",
     "set_preallocation_coo",
     "set_values_coo",
 ]
@@ -150,9 +162,16 @@ def create_prism_mesh(
     return dolfinx.mesh.Mesh(cpp_mesh, domain)
 
 
+def quiet_jit(comm: MPI.Comm = MPI.COMM_WORLD):
+    """Context of a JIT compilation: the compiler's log lines are captured, and the first
+    compilation of the process prints one line on rank 0 (see the module docstring)."""
+    return compiler_output.capturing("the FEniCSx forms", announce=comm.rank == 0)
+
+
 def vector_p1_space(mesh: dolfinx.mesh.Mesh) -> dolfinx.fem.FunctionSpace:
     """The P1 vector (displacement/position) space on a mesh."""
-    return dolfinx.fem.FunctionSpace(mesh, ufl.VectorElement("Lagrange", mesh.ufl_cell(), 1))
+    with quiet_jit(mesh.comm):
+        return dolfinx.fem.FunctionSpace(mesh, ufl.VectorElement("Lagrange", mesh.ufl_cell(), 1))
 
 
 def input_node_indices(mesh: dolfinx.mesh.Mesh) -> np.ndarray:
@@ -171,7 +190,8 @@ def cell_dg0_space(mesh: dolfinx.mesh.Mesh, shape: tuple[int, ...] = ()) -> dolf
         element = ufl.TensorElement("DG", mesh.ufl_cell(), 0, shape=shape)
     else:
         element = ufl.FiniteElement("DG", mesh.ufl_cell(), 0)
-    return dolfinx.fem.FunctionSpace(mesh, element)
+    with quiet_jit(mesh.comm):
+        return dolfinx.fem.FunctionSpace(mesh, element)
 
 
 def cell_dofs(space: dolfinx.fem.FunctionSpace) -> np.ndarray:
@@ -223,12 +243,14 @@ def quadrature_measure(mesh: dolfinx.mesh.Mesh, points: np.ndarray, weights: np.
 
 def compile_form(form):
     """A compiled (JIT) DOLFINx form of a UFL form."""
-    return dolfinx.fem.form(form)
+    with quiet_jit():
+        return dolfinx.fem.form(form)
 
 
 def compile_expression(expr, points: np.ndarray):
     """A compiled expression evaluated at reference points (``evaluate_expression``)."""
-    return dolfinx.fem.Expression(expr, np.asarray(points, float))
+    with quiet_jit():
+        return dolfinx.fem.Expression(expr, np.asarray(points, float))
 
 
 def evaluate_expression(expression, cells: np.ndarray) -> np.ndarray:

@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from morphofold.compiler_output import write_details as write_compiler_details
 from morphofold.config.errors import ScenarioError
 from morphofold.config.loader import dump_scenario_toml, load_scenario, scenario_hash
 from morphofold.config.schema import OutlineMesh, Scenario
@@ -684,6 +685,7 @@ def run_to_directory(
                   + "; compartments: " + ", ".join(f"{k} = {n}" for k, n in enumerate(m.compartment_names))
                   + "; placement: 0 = basal, 1 = apical, 2 = middle")
         log.write(effects_line(effects))
+        write_compiler_details(log)
         run = _Run(sim, out, summary=summary, series=series, store=store, log=log, digest=digest, progress=progress)
         run.loop()
         return run.result()
@@ -746,6 +748,7 @@ def resume_directory(
             f"resumed from {path.name} (step {sim.state.step_index}, t = {sim.state.time_s:.6g} s)"
             + (f"; dropped {len(dropped)} later frame(s)" if dropped else "")
         )
+        write_compiler_details(log)
         run = _Run(sim, out, summary=summary, series=series, store=store, log=log, digest=digest, progress=progress)
         run.last_checkpoint_step = sim.state.step_index
         run.loop()
