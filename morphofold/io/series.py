@@ -40,7 +40,7 @@ import meshio.xdmf
 import numpy as np
 
 from morphofold.io.atomic import _fsync_dir, _fsync_file, atomic_write_bytes
-from morphofold.io.vtk import VTK_WEDGE_ORDER, read_vtu, write_vtu
+from morphofold.io.vtk import file_wedge_order, read_vtu, write_vtu
 
 __all__ = [
     "Frame",
@@ -381,10 +381,12 @@ def export_xdmf(out_dir: str | os.PathLike[str]) -> tuple[Path, Path]:
     deformed positions), one shared topology, and the frames' node and element data; the node
     data also holds ``positions_um`` (for meshio readers, which see only the first geometry).
 
-    Node order: the topology is stored in **VTK wedge order**, ``elements[:, VTK_WEDGE_ORDER]``,
-    because ParaView's XDMF reader passes wedge connectivity to VTK unchanged (meshio permutes
-    wedges for VTU but not for XDMF). Apply ``VTK_WEDGE_ORDER`` (its own inverse) to cells read
-    back with meshio to get morphofold's order.
+    Node order: the topology is stored in the **VTK wedge order** of
+    :func:`morphofold.io.vtk.file_wedge_order` (``$MORPHOFOLD_VTK_WEDGE_ORDER``; default
+    ``elements[:, VTK_WEDGE_ORDER]``, ParaView 5.11-6.1's), because ParaView's XDMF reader passes
+    wedge connectivity to VTK unchanged (meshio permutes wedges for VTU but not for XDMF). XDMF
+    has no place for the permutation: cells read back with meshio are ``elements[:, order]``
+    (the default order is its own inverse).
 
     Both files are written under a temporary folder in ``out_dir`` and then moved in with
     ``os.replace`` (HDF5 first), so an interrupted export never leaves a truncated file under the
@@ -415,7 +417,7 @@ def export_xdmf(out_dir: str | os.PathLike[str]) -> tuple[Path, Path]:
                 points, elements, point_data, cell_data = read_vtu(out_dir / frame.file)
                 if elements0 is None:
                     elements0 = elements
-                    writer.write_points_cells(points, [("wedge", elements[:, VTK_WEDGE_ORDER])])
+                    writer.write_points_cells(points, [("wedge", elements[:, file_wedge_order()])])
                 elif elements.shape != elements0.shape or not np.array_equal(elements, elements0):
                     raise ValueError(
                         f"{frame.file}: connectivity differs from {frames[0].file}; an XDMF "

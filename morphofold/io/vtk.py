@@ -5,22 +5,34 @@ counter-clockwise seen from the apical side, and nodes 3-5 above them. That is e
 ``"wedge"`` order, which meshio takes from gmsh's prism (nodes 0-2 at parametric zeta = -1 at
 (0,0), (1,0), (0,1), nodes 3-5 above them), so the connectivity goes into meshio unchanged.
 
-VTK's linear wedge (``VTK_WEDGE`` = 13) wants the opposite turn: the right-hand normal of its
-triangle (0, 1, 2) points *away* from triangle (3, 4, 5). meshio's VTU/VTK writers apply the
-permutation :data:`VTK_WEDGE_ORDER` = [0, 2, 1, 3, 5, 4] on write and undo it on read
-(nschloe/meshio#863; morphofold requires meshio >= 5.3), so ParaView's Cell Size filter gives
-positive volumes for positive morphofold prisms (``tests/unit/test_io_vtk.py`` checks this on the
-raw VTU connectivity with VTK's face orientation).
+VTK's linear wedge (``VTK_WEDGE`` = 13) changed its node order in VTK 9.7.0 (Kitware's merge
+request 12988, March 2026): up to VTK 9.6 its triangle (0, 1, 2) turns *away* from (3, 4, 5) (the
+order of the old VTK documentation), from 9.7 on it turns towards it, as in gmsh, DOLFINx and
+morphofold. The two orders are mirror images, so no connectivity is positive in both, and VTK
+reads no flag or file version that would tell them apart (its XML and XDMF readers were not
+changed; checked on VTK's repository). Files are therefore written for one convention, chosen by
+the environment variable ``MORPHOFOLD_VTK_WEDGE_ORDER`` (:func:`file_wedge_order`):
+
+``vtk9.6`` (default)
+    The order of every released ParaView: 5.11 (VTK 9.2), 5.12 (9.3), 5.13 (9.3/9.4), 6.0 (9.5)
+    and 6.1 (9.6), checked on the VTK commit each ParaView tag pins. meshio's VTU writer applies
+    :data:`VTK_WEDGE_ORDER` = [0, 2, 1, 3, 5, 4] on write and undoes it on read
+    (nschloe/meshio#863; morphofold requires meshio >= 5.3).
+``vtk9.7``
+    VTK >= 9.7 (the ``vtk`` wheel that pip installs beside pyvista, 9.7.x; ParaView built from
+    its master branch after March 2026): morphofold's own order.
+``installed``
+    Whichever the ``vtk`` installed here uses (:func:`installed_vtk_wedge_order`).
+
+Each VTU records the permutation it was written with as the field data array
+``wedge_node_order`` (file connectivity = morphofold connectivity ``[:, wedge_node_order]``), so
+:func:`read_vtu` returns morphofold's order for either (a file without it is ``vtk9.6``). The
+pictures (``morphofold.plot.views3d``) build their grids in memory with the installed VTK's
+order.
 
 Formats that meshio does *not* permute (XDMF: ParaView's XDMF reader copies wedge connectivity
-verbatim into VTK_WEDGE) must be given ``elements[:, VTK_WEDGE_ORDER]``: see
+verbatim into VTK_WEDGE) are written as ``elements[:, file_wedge_order()]``: see
 ``morphofold.io.series.export_xdmf``.
-
-VTK itself changed: VTK 9.7 (and the ParaView built on it) numbers its linear wedge like gmsh
-and morphofold (its ``vtkWedge`` face 0 is (0, 2, 1), outward for a triangle (0, 1, 2) that
-turns towards (3, 4, 5); Kitware's VTK merge request 12988, 2026). In memory, pyvista grids
-for the pictures therefore take the order the *installed* VTK wants,
-:func:`installed_vtk_wedge_order`, found by asking VTK; VTU files keep meshio's permutation.
 
 All lengths are in micrometres (µm).
 """
@@ -37,6 +49,10 @@ from morphofold.io.atomic import atomic_path
 
 __all__ = [
     "VTK_WEDGE_ORDER",
+    "WEDGE_ORDER_ENV",
+    "WEDGE_ORDERS",
+    "WEDGE_ORDER_FIELD",
+    "file_wedge_order",
     "installed_vtk_wedge_order",
     "prism_mesh_to_meshio",
     "write_vtu",
@@ -46,6 +62,13 @@ __all__ = [
 #: Permutation from morphofold / meshio / gmsh wedge order to VTK_WEDGE order (its own inverse).
 VTK_WEDGE_ORDER = np.array([0, 2, 1, 3, 5, 4], dtype=np.intp)
 _SAME_ORDER = np.arange(6, dtype=np.intp)
+
+#: Environment variable choosing the wedge order of written files (see the module docstring).
+WEDGE_ORDER_ENV = "MORPHOFOLD_VTK_WEDGE_ORDER"
+#: Convention name -> permutation from morphofold's prism order to the file's wedge order.
+WEDGE_ORDERS = {"vtk9.6": VTK_WEDGE_ORDER, "vtk9.7": _SAME_ORDER}
+#: Name of the VTU field data array recording the permutation a file was written with.
+WEDGE_ORDER_FIELD = "wedge_node_order"
 
 
 def installed_vtk_wedge_order() -> np.ndarray:
@@ -60,6 +83,31 @@ def installed_vtk_wedge_order() -> np.ndarray:
     face = wedge.GetFace(0)
     base = [face.GetPointId(k) for k in range(face.GetNumberOfPoints())]
     return _SAME_ORDER.copy() if base == [0, 2, 1] else VTK_WEDGE_ORDER.copy()
+
+
+def file_wedge_order(choice: str | None = None) -> np.ndarray:
+    """The permutation from morphofold's prism order to the wedge order files are written in:
+    ``choice`` (``"vtk9.6"``, ``"vtk9.7"`` or ``"installed"``), else ``$MORPHOFOLD_VTK_WEDGE_ORDER``,
+    else ``"vtk9.6"`` (every released ParaView, 5.11 to 6.1). ValueError for another value."""
+    named = choice if choice is not None else os.environ.get(WEDGE_ORDER_ENV, "").strip() or "vtk9.6"
+    if named == "installed":
+        return installed_vtk_wedge_order()
+    if named not in WEDGE_ORDERS:
+        source = "wedge order" if choice is not None else WEDGE_ORDER_ENV
+        raise ValueError(f"{source}={named!r}: must be one of vtk9.6 (ParaView 5.11-6.1), vtk9.7 (VTK >= 9.7), installed")
+    return WEDGE_ORDERS[named].copy()
+
+
+def _add_wedge_order_field(path: Path, order: np.ndarray) -> None:
+    # meshio 5.3's VTU writer writes no FieldData; the one small array goes in by hand, as the
+    # first child of <UnstructuredGrid> (where VTK's reader looks for it).
+    text = path.read_text(encoding="utf-8")
+    tag = "<UnstructuredGrid>"
+    at = text.index(tag) + len(tag)
+    values = " ".join(str(int(i)) for i in order)
+    field = (f'\n<FieldData>\n<DataArray type="Int32" Name="{WEDGE_ORDER_FIELD}" NumberOfTuples="6" '
+             f'format="ascii">\n{values}\n</DataArray>\n</FieldData>')
+    path.write_text(text[:at] + field + text[at:], encoding="utf-8")
 
 
 def _as_vtk_array(name: str, data: np.ndarray, rows: int, what: str) -> np.ndarray:
@@ -138,6 +186,7 @@ def write_vtu(
     cell_data: dict[str, np.ndarray] | None = None,
     *,
     binary: bool = True,
+    wedge_order: np.ndarray | None = None,
 ) -> Path:
     """Write a prism mesh as a VTU file, atomically (see ``morphofold.io.atomic.atomic_path``).
 
@@ -150,18 +199,29 @@ def write_vtu(
     binary:
         zlib-compressed base64 arrays (default; bit-exact floats) or ASCII (11 significant
         digits, for reading by eye).
+    wedge_order:
+        Permutation from morphofold's order to the file's wedge order; None:
+        :func:`file_wedge_order` (``$MORPHOFOLD_VTK_WEDGE_ORDER``, default ParaView 5.11-6.1's).
+        Recorded in the file as field data ``wedge_node_order``.
 
     Returns
     -------
     Path
         ``Path(path)``.
     """
+    order = file_wedge_order() if wedge_order is None else np.asarray(wedge_order, dtype=np.intp)
+    if sorted(order.tolist()) != list(range(6)):
+        raise ValueError(f"wedge_order must be a permutation of 0..5, got {order.tolist()}")
     mesh = prism_mesh_to_meshio(positions_um, elements, point_data, cell_data)
+    # meshio permutes wedges by VTK_WEDGE_ORDER (its own inverse) on write: hand it the
+    # connectivity that this permutation turns into elements[:, order].
+    mesh.cells[0] = meshio.CellBlock("wedge", mesh.cells[0].data[:, order][:, VTK_WEDGE_ORDER])
     with atomic_path(path) as tmp:
         if binary:
             meshio.write(tmp, mesh, file_format="vtu", binary=True, compression="zlib")
         else:
             meshio.write(tmp, mesh, file_format="vtu", binary=False)
+        _add_wedge_order_field(Path(tmp), order)
     return Path(path)
 
 
@@ -175,7 +235,8 @@ def read_vtu(
     positions_um:
         (N, 3) float64.
     elements:
-        (E, 6) int64 in morphofold order (meshio undoes the VTK permutation on read).
+        (E, 6) int64 in morphofold order, whichever wedge order the file was written in (its
+        ``wedge_node_order`` field data; none: VTK <= 9.6's).
     point_data, cell_data:
         Name -> array (tensors come back as 9 components; booleans as uint8).
     """
@@ -185,4 +246,10 @@ def read_vtu(
         kinds = ", ".join(b.type for b in mesh.cells) or "none"
         raise ValueError(f"{path}: expected one block of wedge cells, found: {kinds}")
     cell_data = {name: arrays[0] for name, arrays in mesh.cell_data.items()}
-    return np.asarray(mesh.points), np.asarray(blocks[0].data), dict(mesh.point_data), cell_data
+    order = np.asarray(mesh.field_data.get(WEDGE_ORDER_FIELD, VTK_WEDGE_ORDER), dtype=np.intp).ravel()
+    if sorted(order.tolist()) != list(range(6)):
+        raise ValueError(f"{path}: field data {WEDGE_ORDER_FIELD} is not a permutation of 0..5: {order.tolist()}")
+    in_file = np.asarray(blocks[0].data)[:, VTK_WEDGE_ORDER]  # meshio's un-permutation undone
+    elements = np.empty_like(in_file)
+    elements[:, order] = in_file  # in_file = elements[:, order]
+    return np.asarray(mesh.points), elements, dict(mesh.point_data), cell_data
