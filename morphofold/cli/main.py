@@ -536,6 +536,10 @@ def analyze(
         score = "" if t.score is None else f"; score {t.score.score_percent:.1f} %"
         typer.echo(f"t = {t.time_h:7.2f} h: {t.detection.num_folds} fold region(s), {len(t.folds)} at the midline "
                    f"(relative DV positions {where}){score}")
+    from morphofold.io.provenance import provenance_caption, read_provenance
+
+    if caption := provenance_caption(read_provenance(directory)):  # engine, ranks, versions
+        typer.echo(caption)
     typer.echo(f"wrote {csv_path} and the 'analysis' entry of {directory / 'summary.json'}")
 
 

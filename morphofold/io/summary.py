@@ -126,6 +126,8 @@ class RunSummary:
         self.segments: list[dict[str, Any]] = []
         #: the effects the run simulates (``morphofold.simulation.effects.RunEffect.as_dict``)
         self.effects: list[dict[str, Any]] = []
+        #: what computes the run (``morphofold.io.provenance.collect_provenance``)
+        self.provenance: dict[str, Any] = {}
         self.status = "running"
         self._start_segment(resumed_from_time_s=None)
 
@@ -150,6 +152,12 @@ class RunSummary:
         seg["wall_s"] = time.perf_counter() - self._t0
         seg["peak_memory_mib"] = max(seg["peak_memory_mib"], peak_memory_mib())
         seg["ended_at"] = _utc_now()
+
+    def set_provenance(self, record: dict[str, Any]) -> None:
+        """Record what computes the current segment (engine, solver, ranks, versions): in the
+        segment, and as the summary's ``provenance`` (the latest segment's)."""
+        self.provenance = dict(record)
+        self.segments[-1]["provenance"] = dict(record)
 
     @property
     def started_at(self) -> str:
@@ -250,6 +258,7 @@ class RunSummary:
                 "timestamps": "ISO 8601, UTC",
             },
             "totals": totals,
+            "provenance": self.provenance,
             "effects": self.effects,
             "segments": self.segments,
             # an empty ``counts`` is left out, so runs without counted events keep the old records
@@ -304,6 +313,7 @@ class RunSummary:
         self.records = [StepRecord(**r) for r in doc["steps"]]
         self.segments = list(doc["segments"])
         self.effects = list(doc.get("effects", []))
+        self.provenance = dict(doc.get("provenance", {}))
         self.status = doc["status"]
         # Reloaded segments are history; timing only runs in a new (resumed) segment.
         self._t0 = None

@@ -14,6 +14,8 @@ For each chosen time (default: the first, middle and last frames):
 and once: ``kymograph.png`` (the folds of the last chosen time, Fig. S4E) and ``summary.png``
 (three times side by side: top view, cross-section, indentation map; the fold count and the
 score in the titles); on request (``animation``) a GIF of the apical surface over every frame.
+Each picture carries a small line saying what computed the run (engine, linear solver, MPI
+ranks, versions: ``morphofold.plot.caption``), from the run's ``summary.json``.
 The indentation and strain maps, the kymograph and the summary sheet stay matplotlib charts.
 """
 
@@ -28,6 +30,8 @@ import numpy as np
 from morphofold.analysis.folds import DEFAULT_THRESHOLD_UM
 from morphofold.analysis.run import RunFolder, TimeAnalysis, analyze_time, kymograph, open_run
 from morphofold.analysis.strain import strain_maps_from_cell_data
+from morphofold.io.provenance import provenance_caption, read_provenance
+from morphofold.plot.caption import caption_figure, caption_image
 from morphofold.plot.folds import draw_indentation_map, plot_indentation_map, plot_kymograph, plot_strain_maps
 from morphofold.plot.tissue import (
     _add_axes,
@@ -151,6 +155,7 @@ def plot_run(
     from morphofold.analysis.run import _check_experimental
 
     run = open_run(run_dir)
+    caption = provenance_caption(read_provenance(run.path))  # engine, ranks, versions
     experimental = _check_experimental(experimental_positions)
     out = Path(out_dir) if out_dir is not None else run.path / "pictures"
     if field not in FIELDS:
@@ -170,18 +175,18 @@ def plot_run(
         stamp = _stamp(t.time_h)
         image = renderer.sheet(positions, cell, time_s=t.time_h * 3600.0, name=run.name,
                                element_fold=t.detection.element_fold, fold_threshold_um=threshold_um)
-        written.append(save_png(image, out / f"tissue_at_{stamp}.png"))
+        written.append(save_png(caption_image(image, caption), out / f"tissue_at_{stamp}.png"))
         fig = plot_indentation_map(run.mesh, positions, t.detection)
         fig.suptitle(f"{run.name} — t = {t.time_h:.2f} h: {_score_text(t)}", fontsize=11)
-        written.append(save_figure(fig, out / f"indentation_at_{stamp}.png", dpi=dpi))
+        written.append(save_figure(caption_figure(fig, caption), out / f"indentation_at_{stamp}.png", dpi=dpi))
         maps = strain_maps_from_cell_data(cell)
         if maps is not None:
             fig = plot_strain_maps(run.mesh, positions, maps, title=f"{run.name} — t = {t.time_h:.2f} h: "
                                                                     "accumulated elastic strain")
-            written.append(save_figure(fig, out / f"strain_at_{stamp}.png", dpi=dpi))
+            written.append(save_figure(caption_figure(fig, caption), out / f"strain_at_{stamp}.png", dpi=dpi))
     kymo = kymograph(run, analyses[-1])
-    written.append(save_figure(plot_kymograph(kymo), out / "kymograph.png", dpi=dpi))
-    written.append(save_figure(plot_summary_sheet(run, analyses), out / "summary.png", dpi=dpi))
+    written.append(save_figure(caption_figure(plot_kymograph(kymo), caption), out / "kymograph.png", dpi=dpi))
+    written.append(save_figure(caption_figure(plot_summary_sheet(run, analyses), caption), out / "summary.png", dpi=dpi))
     renderer.close()
     if animation is not None:
         written.append(save_run_animation(run.path, animation, field=field))

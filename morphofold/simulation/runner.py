@@ -50,6 +50,7 @@ from morphofold.io.checkpoint import CHECKPOINTS_DIR, CheckpointError, Checkpoin
 from morphofold.io.series import SeriesWriter, export_xdmf, with_input_numbering
 from morphofold.simulation.effects import effects_line, scenario_effects
 from morphofold.io.summary import LOG_NAME, SUMMARY_NAME, RunLog, RunSummary, package_version
+from morphofold.io.provenance import provenance_line, provenance_of
 from morphofold.io.vtk import read_vtu, write_vtu
 from morphofold.mesh.prism_mesh import PrismMesh
 
@@ -672,6 +673,7 @@ def run_to_directory(
     atomic_write_text(out / SCENARIO_NAME, dump_scenario_toml(scenario))
     store = CheckpointStore(out / CHECKPOINTS_DIR, keep=CHECKPOINTS_KEPT)
     summary = RunSummary(scenario_hash=digest)
+    summary.set_provenance(provenance_of(sim))
     effects = scenario_effects(scenario, sim.mesh, sim.model)
     summary.effects = [e.as_dict() for e in effects]
     with RunLog(out / LOG_NAME) as log, SeriesWriter(out, resume=False) as series:
@@ -679,7 +681,8 @@ def run_to_directory(
         log.write(
             f"started {scenario.scenario.name!r} (morphofold {package_version()}, scenario {source}, "
             f"hash {digest[:12]}): {m.num_nodes} nodes, {m.num_elements} prisms, "
-            f"{scenario.time.num_steps} steps of {scenario.time.step_s:g} s to t = {scenario.time.end_s:g} s"
+            f"{scenario.time.num_steps} steps of {scenario.time.step_s:g} s to t = {scenario.time.end_s:g} s; "
+            + provenance_line(summary.provenance)
         )
         log.write("layers (cell data 'layer'): " + ", ".join(f"{k} = {n}" for k, n in enumerate(m.layer_names))
                   + "; compartments: " + ", ".join(f"{k} = {n}" for k, n in enumerate(m.compartment_names))
@@ -742,11 +745,12 @@ def resume_directory(
         extras=extras,
     )
     summary = RunSummary.from_json(out / SUMMARY_NAME, scenario_hash=digest, resume_from_time_s=sim.state.time_s)
+    summary.set_provenance(provenance_of(sim))
     with RunLog(out / LOG_NAME) as log, SeriesWriter(out, resume=True) as series:
         dropped = series.truncate_after(sim.state.time_s)
         log.write(
             f"resumed from {path.name} (step {sim.state.step_index}, t = {sim.state.time_s:.6g} s)"
-            + (f"; dropped {len(dropped)} later frame(s)" if dropped else "")
+            + (f"; dropped {len(dropped)} later frame(s)" if dropped else "") + "; " + provenance_line(summary.provenance)
         )
         write_compiler_details(log)
         run = _Run(sim, out, summary=summary, series=series, store=store, log=log, digest=digest, progress=progress)

@@ -49,6 +49,11 @@ def test_mpirun_morphofold_run_writes_the_serial_outputs_once(tmp_path):
     parallel, serial = (read_vtu(tmp_path / name / "final.vtu")[0] for name in ("mpi", "serial"))
     assert np.abs(np.asarray(parallel) - np.asarray(serial)).max() <= 1e-12
     assert sorted(p.name for p in (tmp_path / "mpi").iterdir()) == sorted(p.name for p in (tmp_path / "serial").iterdir())
+    # the summaries and logs say how many ranks computed them (issue 23)
+    ranks = {name: json.loads((tmp_path / name / "summary.json").read_text())["provenance"]["mpi_ranks"]
+             for name in ("mpi", "serial")}
+    assert ranks == {"mpi": 2, "serial": 1}
+    assert "; 2 MPI ranks;" in (tmp_path / "mpi" / "log.txt").read_text().splitlines()[0]
 
 
 def _tiny_fenicsx_scene(tmp_path: Path, steps: int) -> Path:
@@ -101,5 +106,9 @@ def test_checkpoints_resume_on_another_rank_count(tmp_path):
         # the state is kept in input order on every rank: the input numbering is the identity
         assert np.array_equal(point_data["input_node_id"], np.arange(mesh.num_nodes))
         assert np.array_equal(cell_data["input_cell_id"], np.arange(mesh.num_elements))
-        assert json.loads((tmp_path / name / "summary.json").read_text())["status"] == "completed"
+        summary = json.loads((tmp_path / name / "summary.json").read_text())
+        assert summary["status"] == "completed"
         assert sorted(p.name for p in (tmp_path / name).iterdir()) == serial_files
+        # each segment records the ranks it ran on
+        assert [s["provenance"]["mpi_ranks"] for s in summary["segments"]] == (
+            [2, 1] if name == "two_then_one" else [1, 2])
