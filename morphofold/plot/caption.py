@@ -34,7 +34,10 @@ def caption_image(image: np.ndarray, text: str) -> np.ndarray:
 
     picture = Image.fromarray(np.ascontiguousarray(image))
     draw = ImageDraw.Draw(picture)
-    font = ImageFont.load_default(size=_FONT_PX)
+    try:
+        font = ImageFont.load_default(size=_FONT_PX)  # Pillow >= 10.1: a scalable font
+    except TypeError:  # older Pillow (pyproject allows >= 9): its fixed bitmap font
+        font = ImageFont.load_default()
     lines = "\n".join(part.strip() for part in text.split("; ", 1))
     left, top, right, bottom = draw.multiline_textbbox((0, 0), lines, font=font, align="right")
     w, h = right - left, bottom - top
