@@ -116,6 +116,9 @@ def _input_failure(exc: BaseException, *, debug: bool, context: str | None = Non
 def _guard(fn: Callable[[], T], *, debug: bool, context: str | None = None) -> T:
     """Call ``fn``; bad input becomes one line on stderr and exit code 2. Anything else
     propagates (a bug: Python prints the traceback, exit code 1)."""
+    if debug:  # --debug: the JIT compiler's lines on the console too
+        from morphofold.compiler_output import show_details
+        show_details()
     try:
         return fn()
     except (typer.Exit, KeyboardInterrupt):
@@ -129,7 +132,7 @@ def _guard(fn: Callable[[], T], *, debug: bool, context: str | None = None) -> T
 def _resolve_data_dir(option: Path | None) -> Path | None:
     """The data directory the command passes on: ``--data-dir``, else MORPHOFOLD_DATA_DIR; both
     override the scenario's ``scenario.data_dir`` key; with neither, the key, then
-    ``../shared/data`` apply (``morphofold.datadir``). A folder that does not exist: exit 2."""
+    ``../shared/data`` apply (``morphofold.datadir``). A ``--data-dir`` that does not exist: exit 2."""
     from morphofold.datadir import ENV_VAR
 
     env = os.environ.get(ENV_VAR)
@@ -137,6 +140,8 @@ def _resolve_data_dir(option: Path | None) -> Path | None:
         folder, named = option.expanduser(), f"--data-dir {option}"
     elif env:
         folder, named = Path(env).expanduser(), f"{ENV_VAR}={env}"
+        if not folder.is_dir():
+            return None  # matters only to a scene that reads data: the loader says what to mount
     else:
         return None
     if not folder.is_dir():
@@ -534,6 +539,10 @@ def analyze(
                    f"(relative DV positions {where}){score}; {tracked[i]} tracked")
     for line in result.tracks_text():
         typer.echo(line)
+    from morphofold.io.provenance import provenance_caption, read_provenance
+
+    if caption := provenance_caption(read_provenance(directory)):  # engine, ranks, versions
+        typer.echo(caption)
     typer.echo(f"wrote {csv_path} and the 'analysis' entry of {directory / 'summary.json'}")
 
 
