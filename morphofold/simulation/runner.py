@@ -23,14 +23,16 @@ message, and the error is re-raised. A run killed outright (``kill -9``, power l
 complete files only (every file is written atomically); :func:`resume_directory` continues from
 the newest checkpoint and reproduces the uninterrupted run exactly: frames written after that
 checkpoint are dropped and written again, the summary's later steps likewise.
+
+The parts: the frame and checkpoint schedule (``simulation.schedule``), the checks before a run
+(``simulation.scenario_check``), checkpoints of the state (``simulation.checkpointing``), the log
+lines and progress (``simulation.run_log``), the pictures (``plot.run_pictures``).
 """
 
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
-import math
 import os
 import signal
 import threading
@@ -41,19 +43,27 @@ from pathlib import Path
 
 import numpy as np
 
-from morphofold.config.errors import ScenarioError
 from morphofold.config.loader import dump_scenario_toml, load_scenario, scenario_hash
-from morphofold.config.schema import OutlineMesh, Scenario
+from morphofold.config.schema import Scenario
 from morphofold.io.atomic import OutputDirError, atomic_write_text, prepare_output_dir
-from morphofold.io.checkpoint import CHECKPOINTS_DIR, CheckpointError, CheckpointStore
+from morphofold.io.checkpoint import CHECKPOINTS_DIR, CheckpointStore
 from morphofold.io.series import SeriesWriter, export_xdmf, with_input_numbering
-from morphofold.simulation.effects import effects_line, scenario_effects
 from morphofold.io.summary import LOG_NAME, SUMMARY_NAME, RunLog, RunSummary, package_version
-from morphofold.io.vtk import read_vtu, write_vtu
-from morphofold.mesh.prism_mesh import PrismMesh
-
-# checkpoint member names of TissueState.extras: "extra.<owner>.<name>"
-EXTRA_PREFIX = "extra."
+from morphofold.io.vtk import write_vtu
+from morphofold.plot.run_pictures import RunPictures
+from morphofold.simulation import run_log
+from morphofold.simulation.checkpointing import (
+    CHECKPOINTS_KEPT,
+    EXTRA_PREFIX,
+    checkpoint_to_resume,
+    mesh_hash,
+    restored_state,
+    save_state,
+)
+from morphofold.simulation.effects import effects_line, scenario_effects
+from morphofold.simulation.run_log import ProgressCallback, RunProgress
+from morphofold.simulation.scenario_check import MAX_PRISMS, ScenarioCheck, check_mesh_size, check_scenario
+from morphofold.simulation.schedule import checkpoint_due, frame_due
 
 __all__ = [
     "MAX_PRISMS",
@@ -68,55 +78,16 @@ __all__ = [
     "run_to_directory",
     "resume_directory",
     "run_scenario",
+    "EXTRA_PREFIX",
 ]
 
 SCENARIO_NAME = "scenario.toml"
 FINAL_NAME = "final.vtu"
 PICTURES_DIR = "pictures"
-CHECKPOINTS_KEPT = 3
-#: Generated meshes estimated larger than this are refused before meshing (a mistyped
-#: target_side_um or length would otherwise exhaust the memory of the machine).
-MAX_PRISMS = 5_000_000
-#: Smallest outline extent or triangle side meshed (µm).
-MIN_LENGTH_UM = 1e-6
-# Snapshots in the timeline picture; resolution of the final pictures and of those per frame.
-_TIMELINE_SNAPSHOTS = 5
-_FINAL_DPI = 120
-_FINAL_VIEW_PIXELS = (960, 600)  # one view of tissue_final.png (four views, two per row)
-_FRAME_VIEW_PIXELS = (800, 500)  # tissue_NNNNNN.png
-# The frames' pictures are drawn while the run goes, before the later states are known: their
-# camera frames the first state's box widened by this fraction of its largest side (room for
-# growth), and their height colours span the first state's range widened by this fraction of
-# the tissue's thickness on either side; a state outside widens the part it leaves (a line in
-# the log), so frames before and after that line differ in framing or colour scale.
-_FRAME_BOX_MARGIN = 0.2
-_FRAME_HEIGHT_MARGIN = 0.5
-
-ProgressCallback = Callable[["RunProgress"], None]
 
 
 # ---------------------------------------------------------------------------------------------
-# Results and progress
-
-
-@dataclass(frozen=True)
-class RunProgress:
-    """What a progress display needs, sent at the start, after every step and at the end.
-
-    ``event`` is "start", "step" or "end"; times in s; ``wall_s`` is the wall time of this
-    process's part of the run (a resumed run counts from its resume).
-    """
-
-    event: str
-    time_s: float
-    start_s: float
-    end_s: float
-    step_index: int
-    num_steps: int
-    newton_iterations: int | None  # of the last step
-    halvings: int | None  # of the last step
-    wall_s: float
-    segment_start_time_s: float  # simulated time at which this process started (for an ETA)
+# Results
 
 
 @dataclass(frozen=True)
@@ -137,142 +108,6 @@ class RunResult:
     wall_s: float
     newton_iterations: int  # over all steps of the run (all segments)
     warnings: tuple[str, ...] = field(default=())
-
-
-@dataclass(frozen=True)
-class ScenarioCheck:
-    """What ``morphofold validate`` reports about a scenario that loads and builds."""
-
-    name: str
-    mesh_source: str
-    num_nodes: int
-    num_elements: int
-    num_dofs: int
-    num_free_dofs: int
-    num_steps: int
-    start_s: float
-    end_s: float
-    step_s: float
-    num_frames: int
-    half_domain: bool
-    layers: dict[str, int]  # name -> elements
-    compartments: dict[str, int]  # name -> elements
-    effects: tuple = ()  # morphofold.simulation.effects.RunEffect, in the order a step meets them
-
-
-# ---------------------------------------------------------------------------------------------
-# Checks before building
-
-
-def check_mesh_size(scenario: Scenario, source: str = "scenario") -> None:
-    """Refuse a generated mesh estimated above :data:`MAX_PRISMS` prisms, before meshing.
-
-    The estimate is an upper bound from the bounding box: 2 × box area / area of the
-    equilateral triangle of side target_side_um, times the rows (gmsh makes about 0.8 × box
-    area / that area triangles on an ellipse: sides near target_side_um).
-    """
-    spec = scenario.mesh
-    if not isinstance(spec, OutlineMesh):
-        return
-    # Subnormal sizes (outlines of ~1e-300 µm) once crashed the mesh generator (Triangle, with
-    # a segmentation fault); nothing below a picometre is a tissue dimension anyway.
-    for key, value in (("length_x_um", spec.length_x_um), ("width_y_um", spec.width_y_um),
-                       ("target_side_um", spec.target_side_um)):
-        if value < MIN_LENGTH_UM:
-            raise ScenarioError(source, f"must be >= {MIN_LENGTH_UM:g} µm to mesh (got {value!r})", key=f"mesh.{key}")
-    if spec.target_side_um > max(spec.length_x_um, spec.width_y_um):
-        raise ScenarioError(
-            source,
-            f"a triangle side of {spec.target_side_um:g} µm is longer than the tissue "
-            f"({spec.length_x_um:g} × {spec.width_y_um:g} µm): lower target_side_um",
-            key="mesh.target_side_um",
-        )
-    area = spec.length_x_um * spec.width_y_um * (0.5 if spec.half_domain else 1.0)
-    rows = sum(layer.rows for layer in spec.layers)
-    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-        side = np.float64(spec.target_side_um)
-        estimate = float(2.0 * np.float64(area) / (math.sqrt(3.0) / 4.0 * side * side) * rows)
-    if not estimate <= MAX_PRISMS:
-        shown = "more than 10^300" if not math.isfinite(estimate) else f"about {estimate:.3g}"
-        raise ScenarioError(
-            source,
-            f"the mesh would have {shown} prisms (length_x_um × width_y_um = "
-            f"{spec.length_x_um:g} × {spec.width_y_um:g} µm, target_side_um = {spec.target_side_um:g} µm, "
-            f"{rows} rows); morphofold refuses more than {MAX_PRISMS:,}: raise target_side_um",
-            key="mesh.target_side_um",
-        )
-
-
-def _is_finished(scenario: Scenario, time_s: float) -> bool:
-    # the tolerance of Simulation.finished
-    return time_s >= scenario.time.end_s - 1e-9 * scenario.time.step_s
-
-
-def _frame_due(scenario: Scenario, step_index: int, time_s: float) -> bool:
-    """Frames at the start, at the first step end in each output interval, and at the end.
-
-    A function of the step alone (the step before it ended at time_s - step_s: only the last
-    step can be shorter, and it always gets a frame), so a resumed run writes the same frames.
-    """
-    t = scenario.time
-    if step_index == 0 or _is_finished(scenario, time_s):
-        return True
-
-    def slot(x: float) -> int:
-        return math.floor((x - t.start_s) / scenario.output.interval_s + 1e-9)
-
-    return slot(time_s) > slot(max(t.start_s, time_s - t.step_s))
-
-
-def _frame_count(scenario: Scenario) -> int:
-    """Frames a run of the scenario writes (estimated for more than a million steps)."""
-    t = scenario.time
-    n = t.num_steps
-    if n > 1_000_000:
-        return min(n, math.floor((t.end_s - t.start_s) / scenario.output.interval_s)) + 2
-    times = [min(t.start_s + k * t.step_s, t.end_s) for k in range(n + 1)]
-    return sum(_frame_due(scenario, k, time) for k, time in enumerate(times))
-
-
-def check_scenario(
-    scenario: Scenario, *, data_dir: str | os.PathLike[str] | None = None, source: str | None = None
-) -> ScenarioCheck:
-    """Build the mesh and the model of a scenario without running it (``morphofold validate``).
-
-    Raises the same errors a run would: ScenarioError (e.g. an element no material rule
-    covers), MeshInputError / InvertedElementError / FileNotFoundError for bad data files.
-    """
-    from morphofold.simulation.setup import build_mesh, build_model
-
-    source = source or scenario.scenario.name
-    check_mesh_size(scenario, source)
-    mesh = build_mesh(scenario, data_dir=data_dir)
-    model = build_model(scenario, mesh, source)
-    t = scenario.time
-    return ScenarioCheck(
-        name=scenario.scenario.name,
-        mesh_source=mesh.source,
-        num_nodes=mesh.num_nodes,
-        num_elements=mesh.num_elements,
-        num_dofs=mesh.num_dofs,
-        num_free_dofs=int(model.reduced.num_reduced),
-        num_steps=t.num_steps,
-        start_s=t.start_s,
-        end_s=t.end_s,
-        step_s=t.step_s,
-        num_frames=_frame_count(scenario),
-        half_domain=scenario.mesh.is_half,
-        layers={n: int(np.sum(mesh.element_layer == k)) for k, n in enumerate(mesh.layer_names)},
-        compartments={n: int(np.sum(mesh.element_compartment == k)) for k, n in enumerate(mesh.compartment_names)},
-        effects=scenario_effects(scenario, mesh, model),
-    )
-
-
-def _mesh_hash(mesh: PrismMesh) -> str:
-    h = hashlib.sha256()
-    h.update(np.ascontiguousarray(mesh.positions_um, dtype="<f8").tobytes())
-    h.update(np.ascontiguousarray(mesh.elements, dtype="<i8").tobytes())
-    return h.hexdigest()
 
 
 def _refuse_non_empty(out_dir: Path, overwrite: bool) -> None:
@@ -313,25 +148,21 @@ class _Run:
         self.store = store
         self.log = log
         self.digest = digest
-        self.mesh_hash = _mesh_hash(sim.mesh)
+        self.mesh_hash = mesh_hash(sim.mesh)
         self.progress = progress
         self.t_wall0 = time.perf_counter()
         self.t_sim0 = sim.state.time_s
-        self.pictures: list[Path] = []
-        self._renderer = None  # one pyvista plotter for all the run's 3D pictures
-        self._frame_spec = None  # camera and colour range of the frames' pictures
-        self._states_spec = None  # the box and ranges of every state pictured so far
-        self.warnings: list[str] = []
+        self.pictures = RunPictures(out, sim.mesh, name=self.scenario.scenario.name,
+                                    fold_threshold_um=self.scenario.analysis.fold_distance_um, log=log)
         self.last_checkpoint_step: int | None = None
         self.num_steps = self.scenario.time.num_steps
 
     # --- schedule ------------------------------------------------------------------------------
     def frame_due(self, step_index: int, time_s: float) -> bool:
-        return _frame_due(self.scenario, step_index, time_s)
+        return frame_due(self.scenario, step_index, time_s)
 
     def checkpoint_due(self, step_index: int) -> bool:
-        n = self.scenario.output.checkpoint_interval_steps
-        return n > 0 and (step_index % n == 0 or self.sim.finished)
+        return checkpoint_due(self.scenario, step_index, self.sim.finished)
 
     # --- outputs -------------------------------------------------------------------------------
     def frame_data(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
@@ -367,96 +198,14 @@ class _Run:
             self.picture(Path(PICTURES_DIR) / f"tissue_{frame.index:06d}.png", kind="frame")
 
     def picture(self, relative: Path, *, kind: str) -> None:
-        """Draw one picture: ``kind`` "frame" (the apical surface, 3D), "final" (the 3D views and
-        the fold regions (``analysis.fold_distance_um``) of the last state, framed and coloured
-        over every state pictured) or "timeline"."""
-        path = self.out / relative
-        try:
-            if kind == "timeline":
-                from morphofold.plot.tissue import plot_timeline, save_figure
-
-                fig = plot_timeline(self.sim.mesh, self._snapshots(), name=self.scenario.scenario.name)
-                save_figure(fig, path, dpi=_FINAL_DPI)
-            else:
-                self._picture_3d(path, final=kind == "final")
-        except Exception as exc:  # a picture never costs the run
-            message = f"picture {relative} not made: {type(exc).__name__}: {exc}"
-            self.warnings.append(message)
-            self.log.warning(message)
-            return
-        if path not in self.pictures:
-            self.pictures.append(path)
-
-    def _picture_3d(self, path: Path, *, final: bool) -> None:
-        from dataclasses import replace
-
-        from morphofold.plot.views3d import TissueRenderer, ViewSpec, save_png
-
-        mesh, state, name = self.sim.mesh, self.sim.state, self.scenario.scenario.name
-        this = ViewSpec.from_states(mesh, [(state.positions_um, None)])
-        self._states_spec = this if self._states_spec is None else self._states_spec.union(this)
-        if final:
-            spec = replace(self._states_spec, window_size=_FINAL_VIEW_PIXELS)
-        else:
-            if self._frame_spec is None or not self._frame_spec.covers(mesh, state.positions_um):
-                wide = ViewSpec.from_states(mesh, [(state.positions_um, None)], margin=_FRAME_BOX_MARGIN,
-                                            window_size=_FRAME_VIEW_PIXELS)
-                pad = _FRAME_HEIGHT_MARGIN * float(np.ptp(mesh.positions_um[:, 2]))  # of the thickness
-                wide = replace(wide, clim=(this.clim[0] - pad, this.clim[1] + pad),
-                               basal_clim=(this.basal_clim[0] - pad, this.basal_clim[1] + pad))
-                if self._frame_spec is None:
-                    self._frame_spec = wide
-                else:
-                    self._frame_spec = self._frame_spec.widened_to(wide)
-                    self.log.write(f"t = {state.time_s:.6g} s: the tissue left the frame pictures' box or "
-                                   "colour range; widened from this frame on")
-            spec = self._frame_spec
-        if self._renderer is None:
-            self._renderer = TissueRenderer(mesh, spec)
-        self._renderer.spec = spec
-        if final:
-            from morphofold.analysis.folds import detect_folds
-
-            threshold = self.scenario.analysis.fold_distance_um
-            folds = detect_folds(mesh, state.positions_um, threshold_um=threshold)
-            image = self._renderer.sheet(state.positions_um, time_s=state.time_s, name=name,
-                                         element_fold=folds.element_fold, fold_threshold_um=threshold)
-        else:
-            image = self._renderer.image("apical", state.positions_um, time_s=state.time_s, name=name)
-        save_png(image, path)
-
-    def close_pictures(self) -> None:
-        """Free the plotter (its OpenGL context) of the 3D pictures."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    def _snapshots(self) -> list[tuple[float, np.ndarray]]:
-        frames = self.series.frames
-        if len(frames) > _TIMELINE_SNAPSHOTS:
-            pick = np.unique(np.round(np.linspace(0, len(frames) - 1, _TIMELINE_SNAPSHOTS)).astype(int))
-            frames = [frames[i] for i in pick]
-        return [(f.time_s, read_vtu(self.out / f.file)[0]) for f in frames]
+        """Draw one picture of the current state (``kind``: "frame", "final" or "timeline")."""
+        self.pictures.draw(relative, kind=kind, state=self.sim.state, frames=self.series.frames)
 
     def save_checkpoint(self) -> None:
         state = self.sim.state
         if self.last_checkpoint_step == state.step_index:
             return
-        self.store.save(
-            state.step_index,
-            arrays={
-                "positions_um": state.positions_um,
-                "growth_gradients": state.growth_gradients,
-                **{EXTRA_PREFIX + k: v for k, v in state.extras.items()},
-            },
-            metadata={
-                "time_s": state.time_s,
-                "step_index": state.step_index,
-                "scenario_hash": self.digest,
-                "mesh_hash": self.mesh_hash,
-                "version": package_version(),
-            },
-        )
+        save_state(self.store, state, scenario_hash=self.digest, mesh_digest=self.mesh_hash)
         self.last_checkpoint_step = state.step_index
 
     def write_summary(self, message: str | None = None) -> None:
@@ -490,13 +239,7 @@ class _Run:
                 step=r.step_index, time_s=r.time_s, dt_s=r.dt_s, newton_iterations=r.newton_iterations,
                 final_residual=r.final_residual, wall_s=r.wall_s, halvings=r.halvings, counts=r.counts,
             )
-            self.log.write(
-                f"step {r.step_index}/{self.num_steps}: t = {r.time_s:.6g} s ({r.time_s / 3600:.4g} h), "
-                f"dt = {r.dt_s:g} s, {r.newton_iterations} Newton iterations in {r.substeps} sub-step(s), "
-                f"{r.halvings} halving(s), residual {r.final_residual:.3g} pN, {r.wall_s:.3f} s"
-                + (f", {r.damped_updates} damped update(s)" if r.damped_updates else "")
-                + (f"; halved because: {'; '.join(r.halving_reasons)}" if r.halving_reasons else "")
-            )
+            self.log.write(run_log.step_line(r, self.num_steps))
         last_frame = self.series.last_time_s
         if self.frame_due(state.step_index, state.time_s) and (last_frame is None or last_frame < state.time_s):
             self.write_frame()
@@ -546,7 +289,7 @@ class _Run:
         self.summary.finish(status)
         self.write_summary(message)
         self.log.write(
-            f"{status} at step {state.step_index}/{self.num_steps}, t = {state.time_s:.6g} s: {message}",
+            run_log.stopped_line(status, state, self.num_steps, message),
             level="ERROR" if status == "failed" else "INFO",
         )
         self.notify("end")
@@ -564,7 +307,7 @@ class _Run:
         if self.scenario.output.pictures:
             self.picture(Path(PICTURES_DIR) / "tissue_final.png", kind="final")
             self.picture(Path(PICTURES_DIR) / "tissue_timeline.png", kind="timeline")
-            self.close_pictures()
+            self.pictures.close()
 
     def finish(self) -> None:
         self._final_frame()
@@ -572,11 +315,7 @@ class _Run:
         self.summary.finish("completed")
         self.write_summary()
         totals = self.summary.totals()
-        self.log.write(
-            f"completed: {totals['steps']} steps to t = {self.sim.state.time_s:.6g} s, "
-            f"{totals['newton_iterations']} Newton iterations, {totals['halvings']} halvings, "
-            f"wall {totals['wall_s']:.1f} s, peak memory {totals['peak_memory_mib']:.0f} MiB"
-        )
+        self.log.write(run_log.completed_line(totals, self.sim.state.time_s))
         self.notify("end")
 
     def result(self) -> RunResult:
@@ -586,10 +325,10 @@ class _Run:
             out_dir=self.out, status=self.summary.status, time_s=state.time_s, step_index=state.step_index,
             num_steps=self.num_steps, positions_um=state.positions_um, frames=len(self.series.frames),
             final_vtu=self.out / FINAL_NAME, xdmf=xdmf if xdmf.exists() else None,
-            summary=self.out / SUMMARY_NAME, pictures=tuple(self.pictures),
+            summary=self.out / SUMMARY_NAME, pictures=tuple(self.pictures.paths),
             wall_s=time.perf_counter() - self.t_wall0,
             newton_iterations=sum(r.newton_iterations for r in self.summary.records),
-            warnings=tuple(self.warnings),
+            warnings=tuple(self.pictures.warnings),
         )
 
 
@@ -674,15 +413,8 @@ def run_to_directory(
     effects = scenario_effects(scenario, sim.mesh, sim.model)
     summary.effects = [e.as_dict() for e in effects]
     with RunLog(out / LOG_NAME) as log, SeriesWriter(out, resume=False) as series:
-        m = sim.mesh
-        log.write(
-            f"started {scenario.scenario.name!r} (morphofold {package_version()}, scenario {source}, "
-            f"hash {digest[:12]}): {m.num_nodes} nodes, {m.num_elements} prisms, "
-            f"{scenario.time.num_steps} steps of {scenario.time.step_s:g} s to t = {scenario.time.end_s:g} s"
-        )
-        log.write("layers (cell data 'layer'): " + ", ".join(f"{k} = {n}" for k, n in enumerate(m.layer_names))
-                  + "; compartments: " + ", ".join(f"{k} = {n}" for k, n in enumerate(m.compartment_names))
-                  + "; placement: 0 = basal, 1 = apical, 2 = middle")
+        log.write(run_log.started_line(scenario, version=package_version(), source=source, digest=digest, mesh=sim.mesh))
+        log.write(run_log.numbering_line(sim.mesh))
         log.write(effects_line(effects))
         run = _Run(sim, out, summary=summary, series=series, store=store, log=log, digest=digest, progress=progress)
         run.loop()
@@ -709,7 +441,6 @@ def resume_directory(
         No readable checkpoint, or one of another scenario or mesh.
     """
     from morphofold.simulation.simulation import Simulation
-    from morphofold.state import TissueState
 
     out = Path(out_dir).expanduser().absolute()
     if not out.is_dir():
@@ -719,33 +450,13 @@ def resume_directory(
     scenario = load_scenario(out / SCENARIO_NAME, data_dir=data_dir)
     digest = scenario_hash(scenario)
     store = CheckpointStore(out / CHECKPOINTS_DIR, keep=CHECKPOINTS_KEPT)
-    found = store.load_latest()
-    if found is None:
-        raise CheckpointError(f"{out / CHECKPOINTS_DIR}: no readable checkpoint to resume from; start the run again with --overwrite")
-    path, arrays, meta = found
-    if meta.get("scenario_hash") != digest:
-        raise CheckpointError(f"{path}: written for another scenario than {out / SCENARIO_NAME} (hash differs)")
+    path, arrays, meta = checkpoint_to_resume(store, scenario_file=out / SCENARIO_NAME, scenario_hash=digest)
     sim = Simulation(scenario, data_dir=data_dir, source=str(out / SCENARIO_NAME))
-    if meta.get("mesh_hash") != _mesh_hash(sim.mesh):
-        raise CheckpointError(
-            f"{path}: written for another mesh than the one {out / SCENARIO_NAME} builds now "
-            "(changed mesh file or mesh generator?)"
-        )
-    positions, fg = arrays.get("positions_um"), arrays.get("growth_gradients")
-    if positions is None or fg is None or positions.shape != sim.mesh.positions_um.shape or fg.shape != (sim.mesh.num_elements, 3, 3):
-        raise CheckpointError(f"{path}: arrays positions_um / growth_gradients missing or of the wrong shape")
-    extras = {k[len(EXTRA_PREFIX):]: v for k, v in arrays.items() if k.startswith(EXTRA_PREFIX)}
-    sim.state = TissueState(
-        time_s=float(meta["time_s"]), step_index=int(meta["step_index"]), positions_um=positions, growth_gradients=fg,
-        extras=extras,
-    )
+    sim.state = restored_state(path, arrays, meta, sim.mesh, scenario_file=out / SCENARIO_NAME)
     summary = RunSummary.from_json(out / SUMMARY_NAME, scenario_hash=digest, resume_from_time_s=sim.state.time_s)
     with RunLog(out / LOG_NAME) as log, SeriesWriter(out, resume=True) as series:
         dropped = series.truncate_after(sim.state.time_s)
-        log.write(
-            f"resumed from {path.name} (step {sim.state.step_index}, t = {sim.state.time_s:.6g} s)"
-            + (f"; dropped {len(dropped)} later frame(s)" if dropped else "")
-        )
+        log.write(run_log.resumed_line(path, sim.state, dropped))
         run = _Run(sim, out, summary=summary, series=series, store=store, log=log, digest=digest, progress=progress)
         run.last_checkpoint_step = sim.state.step_index
         run.loop()
