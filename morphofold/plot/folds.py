@@ -15,7 +15,7 @@ from morphofold.analysis.run import Kymograph
 from morphofold.analysis.strain import StrainMaps
 from morphofold.analysis.topology import element_columns
 from morphofold.mesh.prism_mesh import PrismMesh
-from morphofold.plot.tissue import _add_axes, _cut_y, _fit_box, _is_half, _limits, _new_figure
+from morphofold.plot.common import add_axes, data_limits, fit_box, is_half_mesh, midline_y_um, new_figure
 
 __all__ = [
     "fold_colour",
@@ -76,7 +76,7 @@ def draw_indentation_map(ax, mesh: PrismMesh, positions: np.ndarray, detection: 
     """Draw the apical indentation map on ``ax``; returns the fold artists (one per fold)."""
     from matplotlib.collections import LineCollection, PolyCollection
 
-    mirror = _is_half(mesh) if mirror is None else mirror
+    mirror = is_half_mesh(mesh) if mirror is None else mirror
     ids, tri = _apical_polygons(mesh, positions, mirror)
     fold = detection.element_fold[ids]
     # edges in the face colour hide the hairline seams between neighbouring triangles
@@ -92,10 +92,10 @@ def draw_indentation_map(ax, mesh: PrismMesh, positions: np.ndarray, detection: 
         artists.append(art)
     ax.add_collection(LineCollection(_outline_segments(mesh, positions, mirror), colors=_OUTLINE, linewidths=0.8,
                                      zorder=3))
-    x0, x1, y0, y1 = _fit_box(_limits(tri.reshape(-1, 2)), ax)
+    x0, x1, y0, y1 = fit_box(data_limits(tri.reshape(-1, 2)), ax)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
-    ax.axhline(_cut_y(mesh), color="black", lw=0.6, ls="--", alpha=0.6, zorder=4)
+    ax.axhline(midline_y_um(mesh), color="black", lw=0.6, ls="--", alpha=0.6, zorder=4)
     if labels:
         ax.set_xlabel("x, DV axis (µm)")
         ax.set_ylabel("y, AP axis (µm)")
@@ -113,14 +113,14 @@ def draw_indentation_map(ax, mesh: PrismMesh, positions: np.ndarray, detection: 
 def plot_indentation_map(mesh: PrismMesh, positions: np.ndarray, detection: FoldDetection, *,
                          title: str | None = None, width_in: float = 7.0):
     """The tissue outline seen from above, each fold region in its own colour (Fig. 3Aii)."""
-    mirror = _is_half(mesh)
+    mirror = is_half_mesh(mesh)
     xy = positions[:, :2] if not mirror else np.concatenate([positions[:, :2], positions[:, :2] * [1, -1]])
-    x0, x1, y0, y1 = _limits(xy)
+    x0, x1, y0, y1 = data_limits(xy)
     left, right, bottom, top = 0.8, 1.1, 0.6, 0.75
     plot_w = width_in - left - right
     plot_h = float(np.clip(plot_w * (y1 - y0) / (x1 - x0), 1.0, 2.0 * plot_w))
-    fig = _new_figure(width_in, bottom + plot_h + top)
-    ax = _add_axes(fig, left, bottom, plot_w, plot_h)
+    fig = new_figure(width_in, bottom + plot_h + top)
+    ax = add_axes(fig, left, bottom, plot_w, plot_h)
     draw_indentation_map(ax, mesh, positions, detection, mirror=mirror)
     n = detection.num_folds
     ax.set_title(title or f"apical indentation map: {n} fold region{'s' if n != 1 else ''}"
@@ -142,7 +142,7 @@ def plot_strain_maps(mesh: PrismMesh, positions: np.ndarray, maps: StrainMaps, *
     from matplotlib.collections import PolyCollection
     from matplotlib.colors import Normalize
 
-    mirror = _is_half(mesh)
+    mirror = is_half_mesh(mesh)
     ids, tri = _apical_polygons(mesh, positions, mirror)
     dv, ap = column_mean(mesh, maps.dv)[ids], column_mean(mesh, maps.ap)[ids]
     # a symmetric range over the 99th percentile of |strain|: a few distorted elements (at a
@@ -151,24 +151,24 @@ def plot_strain_maps(mesh: PrismMesh, positions: np.ndarray, maps: StrainMaps, *
     lim = float(max(np.percentile(magnitude, STRAIN_PERCENTILE), 1e-6))
     clipped = bool(magnitude.max() > lim)
     norm = Normalize(-lim, lim)
-    x0, x1, y0, y1 = _limits(tri.reshape(-1, 2))
+    x0, x1, y0, y1 = data_limits(tri.reshape(-1, 2))
     left, right, bottom, top, gap = 0.8, 1.25, 0.6, 0.6, 0.75
     plot_w = width_in - left - right
     plot_h = float(np.clip(plot_w * (y1 - y0) / (x1 - x0), 0.9, 2.0 * plot_w))
     height = bottom + 2 * plot_h + gap + top
-    fig = _new_figure(width_in, height)
+    fig = new_figure(width_in, height)
     art = None
     for k, (vals, what) in enumerate(((dv, "DV (x)"), (ap, "AP (y)"))):
-        ax = _add_axes(fig, left, bottom + (1 - k) * (plot_h + gap), plot_w, plot_h)
+        ax = add_axes(fig, left, bottom + (1 - k) * (plot_h + gap), plot_w, plot_h)
         art = PolyCollection(tri, array=vals, cmap="RdBu_r", norm=norm, edgecolors="face", linewidths=0.1)
         ax.add_collection(art)
-        xa, xb, ya, yb = _fit_box((x0, x1, y0, y1), ax)
+        xa, xb, ya, yb = fit_box((x0, x1, y0, y1), ax)
         ax.set_xlim(xa, xb)
         ax.set_ylim(ya, yb)
         ax.set_xlabel("x, DV axis (µm)")
         ax.set_ylabel("y, AP axis (µm)")
         ax.set_title(f"elastic strain along {what}", fontsize=10)
-    cax = _add_axes(fig, left + plot_w + 0.2, bottom, 0.18, 2 * plot_h + gap)
+    cax = add_axes(fig, left + plot_w + 0.2, bottom, 0.18, 2 * plot_h + gap)
     fig.colorbar(art, cax=cax, label="Green-Lagrange elastic strain (–), column mean",
                  extend="both" if clipped else "neither")
     fig.suptitle(title or "accumulated elastic strain", fontsize=11, y=1.0 - 0.1 / height)
@@ -177,8 +177,8 @@ def plot_strain_maps(mesh: PrismMesh, positions: np.ndarray, maps: StrainMaps, *
 
 def plot_kymograph(kymo: Kymograph, *, title: str | None = None, width_in: float = 6.0, height_in: float = 4.0):
     """x (DV) positions of the apical nodes of each fold over time (Fig. S4E)."""
-    fig = _new_figure(width_in, height_in)
-    ax = _add_axes(fig, 0.8, 0.6, width_in - 2.0, height_in - 1.05)
+    fig = new_figure(width_in, height_in)
+    ax = add_axes(fig, 0.8, 0.6, width_in - 2.0, height_in - 1.05)
     handles = []
     for fid, x in zip(kymo.fold_ids, kymo.x_um):
         if x.size == 0:

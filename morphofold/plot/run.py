@@ -29,17 +29,8 @@ from morphofold.analysis.folds import DEFAULT_THRESHOLD_UM
 from morphofold.analysis.run import RunFolder, TimeAnalysis, analyze_time, kymograph, open_run
 from morphofold.analysis.strain import strain_maps_from_cell_data
 from morphofold.plot.folds import draw_indentation_map, plot_indentation_map, plot_kymograph, plot_strain_maps
-from morphofold.plot.tissue import (
-    _add_axes,
-    _draw_section,
-    _is_half,
-    _limits,
-    _new_figure,
-    _section_points,
-    _top_view,
-    midline_profile,
-    save_figure,
-)
+from morphofold.plot.common import add_axes, data_limits, is_half_mesh, new_figure
+from morphofold.plot.tissue import draw_section, draw_top_view, midline_profile, save_figure, section_points
 
 __all__ = ["default_frames", "plot_run", "plot_summary_sheet", "run_view_spec", "save_run_animation"]
 
@@ -63,14 +54,14 @@ def plot_summary_sheet(run: RunFolder, analyses: Sequence[TimeAnalysis], *, widt
     """Top view (height), midline section and indentation map at (up to) three times."""
     analyses = list(analyses)[-3:] if len(analyses) > 3 else list(analyses)
     mesh = run.mesh
-    mirror = _is_half(mesh)
+    mirror = is_half_mesh(mesh)
     pos = [run.read(t.frame)[0] for t in analyses]
     xy = np.concatenate([p[:, :2] for p in pos])
     if mirror:
         xy = np.concatenate([xy, xy * [1, -1]])
-    tx0, tx1, ty0, ty1 = _limits(xy)
+    tx0, tx1, ty0, ty1 = data_limits(xy)
     profiles = [midline_profile(mesh, p) for p in pos]
-    sec = _limits(np.concatenate([_section_points(pr) for pr in profiles]))
+    sec = data_limits(np.concatenate([section_points(pr) for pr in profiles]))
     ncol = len(analyses)
     left, gap_x, right = 0.8, 1.25, 0.9
     col_w = (width_in - left - right - (ncol - 1) * gap_x) / ncol
@@ -78,22 +69,22 @@ def plot_summary_sheet(run: RunFolder, analyses: Sequence[TimeAnalysis], *, widt
     h_sec = float(np.clip(col_w * (sec[3] - sec[2]) / (sec[1] - sec[0]), 0.6, col_w))
     bottom, gap_y, top = 0.55, 0.75, 0.95
     height = bottom + 2 * h_top + h_sec + 2 * gap_y + top
-    fig = _new_figure(width_in, height)
+    fig = new_figure(width_in, height)
     for c, (t, p, pr) in enumerate(zip(analyses, pos, profiles)):
         x_left = left + c * (col_w + gap_x)
-        ax_top = _add_axes(fig, x_left, bottom + h_top + h_sec + 2 * gap_y, col_w, h_top)
-        cax = _add_axes(fig, x_left + col_w + 0.05, bottom + h_top + h_sec + 2 * gap_y, 0.1, h_top)
-        _top_view(fig, ax_top, cax, mesh, p, mirror=mirror, cell_values=None, cell_label=None)
+        ax_top = add_axes(fig, x_left, bottom + h_top + h_sec + 2 * gap_y, col_w, h_top)
+        cax = add_axes(fig, x_left + col_w + 0.05, bottom + h_top + h_sec + 2 * gap_y, 0.1, h_top)
+        draw_top_view(fig, ax_top, cax, mesh, p, mirror=mirror, cell_values=None, cell_label=None)
         cax.tick_params(labelsize=7)
         cax.yaxis.label.set_fontsize(7)
         ax_top.set_title(f"t = {t.time_h:.2f} h: from above", fontsize=9)
-        ax_sec = _add_axes(fig, x_left, bottom + h_top + gap_y, col_w, h_sec)
-        _draw_section(ax_sec, mesh, pr, sec)
+        ax_sec = add_axes(fig, x_left, bottom + h_top + gap_y, col_w, h_sec)
+        draw_section(ax_sec, mesh, pr, sec)
         for f in t.folds:
             ax_sec.axvline(f.x_um, color="black", lw=0.5, ls=":")
         ax_sec.set_xlabel("x, DV axis (µm)", fontsize=8)
         ax_sec.set_title("midline cross-section", fontsize=9)
-        ax_map = _add_axes(fig, x_left, bottom, col_w, h_top)
+        ax_map = add_axes(fig, x_left, bottom, col_w, h_top)
         draw_indentation_map(ax_map, mesh, p, t.detection, mirror=mirror, legend=False)
         ax_map.set_title(f"indentation map: {_score_text(t)}", fontsize=9)
         for ax in (ax_top, ax_sec, ax_map):

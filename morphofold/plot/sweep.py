@@ -90,7 +90,7 @@ def plot_sweep(table: SweepTable, *, thumbnails: bool = True, thumbnail_limit: i
     """The score heat map of a sweep (module docstring)."""
     from matplotlib.colors import LinearSegmentedColormap, Normalize
 
-    from morphofold.plot.tissue import _add_axes, _new_figure
+    from morphofold.plot.common import add_axes, new_figure
 
     px = table.parameters[0]
     py = table.parameters[1] if len(table.parameters) > 1 else None
@@ -113,8 +113,8 @@ def plot_sweep(table: SweepTable, *, thumbnails: bool = True, thumbnail_limit: i
                           width=max(30, int(12 * width)))
     top += 0.2 * title.count("\n")
     height = bottom + cell_in * len(ys) + top
-    fig = _new_figure(width, height)
-    ax = _add_axes(fig, left, bottom, cell_in * len(xs), cell_in * len(ys))
+    fig = new_figure(width, height)
+    ax = add_axes(fig, left, bottom, cell_in * len(xs), cell_in * len(ys))
     cmap = LinearSegmentedColormap.from_list("score", ["#1a9850", "#fee08b", "#d73027"]).with_extremes(bad="#bdbdbd")
     norm = Normalize(0.0, MAX_SCORE_PERCENT)
     ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, norm=norm, origin="lower",
@@ -140,7 +140,7 @@ def plot_sweep(table: SweepTable, *, thumbnails: bool = True, thumbnail_limit: i
         ax.axvline(k - 0.5, color="white", lw=1.5)
     for k in range(1, len(ys)):
         ax.axhline(k - 0.5, color="white", lw=1.5)
-    cax = _add_axes(fig, left + cell_in * len(xs) + 0.25, bottom, 0.2, cell_in * len(ys))
+    cax = add_axes(fig, left + cell_in * len(xs) + 0.25, bottom, 0.2, cell_in * len(ys))
     from matplotlib.cm import ScalarMappable
 
     # an opaque bar even when the cells are drawn translucent under thumbnails

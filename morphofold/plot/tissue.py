@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
+from morphofold.plot.common import add_axes, data_limits, fit_box, is_half_mesh, layer_colours, midline_y_um, new_figure
 
 __all__ = [
     "MidlineProfile",
@@ -34,35 +35,18 @@ __all__ = [
     "plot_timeline",
     "save_figure",
     "save_tissue_picture",
+    "draw_top_view",
+    "draw_section",
+    "section_points",
 ]
 
 SECONDS_PER_HOUR = 3600.0
-# Layer fill colours: the wing-disc layers by name, other layers from a palette in order.
-_NAMED_LAYER_COLOURS = {
-    "basal_ecm": "#9e9e9e", "lateral_ecm": "#6f6f6f", "ecm": "#9e9e9e", "columnar": "#a8d5a2", "apical_actin": "#e07b6a", "actin": "#e07b6a",
-}
-_LAYER_PALETTE = ("#a8d5a2", "#8fb3de", "#e2c36b", "#c39bd3", "#f4a582", "#80cdc1")
 _APICAL_LINE = "#b2182b"
 _BASAL_LINE = "#2166ac"
 # Quad faces of a prism's lateral sides: basal edge (a, b) and the apical nodes above them.
 _LATERAL_EDGES = ((0, 1), (1, 2), (2, 0))
 # The nine edges of a prism: basal triangle, apical triangle, vertical edges.
 _PRISM_EDGES = ((0, 1), (1, 2), (2, 0), (3, 4), (4, 5), (5, 3), (0, 3), (1, 4), (2, 5))
-
-
-def _layer_colours(mesh: PrismMesh) -> list[str]:
-    out, k = [], 0
-    for name in mesh.layer_names:
-        if name in _NAMED_LAYER_COLOURS:
-            out.append(_NAMED_LAYER_COLOURS[name])
-        else:
-            out.append(_LAYER_PALETTE[k % len(_LAYER_PALETTE)])
-            k += 1
-    return out
-
-
-def _is_half(mesh: PrismMesh) -> bool:
-    return bool(np.any(mesh.node_on_symmetry_line))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -87,17 +71,10 @@ class MidlineProfile:
     polygon_layers: np.ndarray  # (len(polygons),) layer index of each piece
 
 
-def _cut_y(mesh: PrismMesh) -> float:
-    if _is_half(mesh):
-        return 0.0
-    y = mesh.positions_um[:, 1]
-    return 0.5 * (float(y.min()) + float(y.max()))
-
-
 def _surface_line_on_plane(mesh: PrismMesh, positions: np.ndarray, surface: NodeSurface, y_cut: float):
     """(x, z) of the surface's material line at reference y = y_cut, ordered by reference x."""
     ref = mesh.positions_um
-    if _is_half(mesh):
+    if is_half_mesh(mesh):
         nodes = np.flatnonzero(mesh.node_on_symmetry_line & (mesh.node_surface == surface))
         order = np.argsort(ref[nodes, 0], kind="stable")
         nodes = nodes[order]
@@ -124,7 +101,7 @@ def _section_polygons(mesh: PrismMesh, positions: np.ndarray, y_cut: float):
     ref = mesh.positions_um
     polygons: list[np.ndarray] = []
     layers: list[int] = []
-    if _is_half(mesh):
+    if is_half_mesh(mesh):
         on = mesh.node_on_symmetry_line
         for a, b in _LATERAL_EDGES:
             quad = mesh.elements[:, [a, b, b + 3, a + 3]]  # (E, 4)
@@ -161,7 +138,7 @@ def midline_profile(mesh: PrismMesh, positions_um: np.ndarray | None = None) -> 
     mesh it is the material plane through the middle of the reference y range.
     """
     positions = mesh.positions_um if positions_um is None else np.asarray(positions_um, dtype=float)
-    y_cut = _cut_y(mesh)
+    y_cut = midline_y_um(mesh)
     ax, az = _surface_line_on_plane(mesh, positions, NodeSurface.APICAL, y_cut)
     bx, bz = _surface_line_on_plane(mesh, positions, NodeSurface.BASAL, y_cut)
     polygons, layers = _section_polygons(mesh, positions, y_cut)
@@ -186,26 +163,11 @@ def fold_depth_um(profile: MidlineProfile | np.ndarray) -> float:
 # ---------------------------------------------------------------------------------------------
 # Figures
 #
-# The layout is computed here in inches (no constrained layout: it doubles the drawing time):
-# fixed margins for labels, colour bar and legend, and axes boxes whose sides follow the data's
-# aspect so that x and z are drawn to the same scale.
+# The layout in inches (morphofold.plot.common): fixed margins for labels, colour bar and
+# legend, and axes boxes whose sides follow the data's aspect.
 
 _LEFT_IN, _RIGHT_IN, _TOP_IN, _BOTTOM_IN = 0.85, 1.25, 0.55, 0.95
 _GAP_IN = 0.8  # between the top view and the section: x label and title
-
-
-def _new_figure(width_in: float, height_in: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width_in, height_in))
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _add_axes(fig, left_in: float, bottom_in: float, width_in: float, height_in: float):
-    w, h = fig.get_size_inches()
-    return fig.add_axes((left_in / w, bottom_in / h, width_in / w, height_in / h))
 
 
 def _time_label(time_s: float | None) -> str:
@@ -216,30 +178,10 @@ def _title(name: str | None, time_s: float | None) -> str:
     return "  —  ".join(p for p in (name, _time_label(time_s)) if p)
 
 
-def _limits(points: np.ndarray, pad_fraction: float = 0.03) -> tuple[float, float, float, float]:
-    (x0, y0), (x1, y1) = points.min(axis=0), points.max(axis=0)
-    pad = pad_fraction * max(x1 - x0, y1 - y0, 1e-9)
-    return x0 - pad, x1 + pad, y0 - pad, y1 + pad
-
-
-def _fit_box(limits: tuple[float, float, float, float], ax) -> tuple[float, float, float, float]:
-    """Widen the x or the y range of ``limits`` so that one µm is as long along x as along y in
-    the axes box (equal scale without letting matplotlib move the box or drop limits)."""
-    x0, x1, y0, y1 = limits
-    bbox = ax.get_position()
-    w_in, h_in = ax.figure.get_size_inches()
-    box_ratio = (bbox.height * h_in) / (bbox.width * w_in)  # height / width of the box
-    dx, dy = x1 - x0, y1 - y0
-    if dy < dx * box_ratio:
-        c, dy = 0.5 * (y0 + y1), dx * box_ratio
-        y0, y1 = c - dy / 2, c + dy / 2
-    else:
-        c, dx = 0.5 * (x0 + x1), dy / box_ratio
-        x0, x1 = c - dx / 2, c + dx / 2
-    return x0, x1, y0, y1
-
-
-def _top_view(fig, ax, cax, mesh: PrismMesh, positions: np.ndarray, *, mirror: bool, cell_values, cell_label):
+def draw_top_view(fig, ax, cax, mesh: PrismMesh, positions: np.ndarray, *, mirror: bool, cell_values, cell_label):
+    """Draw the apical surface at ``positions`` (µm) from above into ``ax`` (colour bar in
+    ``cax``): coloured by height z, or by ``cell_values`` (E,) labelled ``cell_label``; with its
+    mirror image about y = 0 if ``mirror``; the midline section marked by a dashed line."""
     from matplotlib.tri import Triangulation
 
     exposed = mesh.element_has_exposed_apical_face
@@ -269,17 +211,18 @@ def _top_view(fig, ax, cax, mesh: PrismMesh, positions: np.ndarray, *, mirror: b
         label = cell_label or "value"
     bar = fig.colorbar(art, cax=cax, label=label)
     bar.formatter.set_useOffset(False)
-    x0, x1, y0, y1 = _fit_box(_limits(points[np.unique(tris)][:, :2]), ax)
+    x0, x1, y0, y1 = fit_box(data_limits(points[np.unique(tris)][:, :2]), ax)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_xlabel("x, DV axis (µm)")
     ax.set_ylabel("y, AP axis (µm)")
-    ax.axhline(_cut_y(mesh), color="white", lw=0.8, ls="--", alpha=0.8)
+    ax.axhline(midline_y_um(mesh), color="white", lw=0.8, ls="--", alpha=0.8)
     ax.set_title("apical surface from above" + (" (simulated half and its mirror image)" if mirror else ""),
                  fontsize=10)
 
 
-def _section_points(profile: MidlineProfile) -> np.ndarray:
+def section_points(profile: MidlineProfile) -> np.ndarray:
+    """All (x, z) points (µm) of a midline section, for its axis limits."""
     parts = [np.column_stack([profile.apical_x_um, profile.apical_z_um]),
              np.column_stack([profile.basal_x_um, profile.basal_z_um]), *profile.polygons_xz_um]
     parts = [p for p in parts if p.size]
@@ -291,7 +234,7 @@ def _section_legend(fig, mesh: PrismMesh, profiles: Sequence[MidlineProfile]) ->
     from matplotlib.patches import Patch
 
     shown = np.unique(np.concatenate([p.polygon_layers for p in profiles]))
-    colours = _layer_colours(mesh)
+    colours = layer_colours(mesh)
     handles = [Patch(facecolor=colours[k], label=mesh.layer_names[k]) for k in shown]
     handles += [
         Line2D([], [], color=_APICAL_LINE, lw=1.4, label="apical surface"),
@@ -301,11 +244,13 @@ def _section_legend(fig, mesh: PrismMesh, profiles: Sequence[MidlineProfile]) ->
                fontsize=8, frameon=False)
 
 
-def _draw_section(ax, mesh: PrismMesh, profile: MidlineProfile, limits: tuple[float, float, float, float]) -> None:
+def draw_section(ax, mesh: PrismMesh, profile: MidlineProfile, limits: tuple[float, float, float, float]) -> None:
+    """Draw a midline section into ``ax``: layers filled in their colours, the basal and apical
+    lines on top, within ``limits`` (x0, x1, z0, z1; µm) widened to equal scale."""
     from matplotlib.collections import PolyCollection
 
     if profile.polygons_xz_um:
-        palette = _layer_colours(mesh)
+        palette = layer_colours(mesh)
         colours = [palette[k] for k in profile.polygon_layers]
         # edges in the face colour hide the hairline seams between neighbouring pieces
         ax.add_collection(
@@ -313,7 +258,7 @@ def _draw_section(ax, mesh: PrismMesh, profile: MidlineProfile, limits: tuple[fl
         )
     ax.plot(profile.basal_x_um, profile.basal_z_um, color=_BASAL_LINE, lw=1.0)
     ax.plot(profile.apical_x_um, profile.apical_z_um, color=_APICAL_LINE, lw=1.4)
-    x0, x1, z0, z1 = _fit_box(limits, ax)
+    x0, x1, z0, z1 = fit_box(limits, ax)
     ax.set_xlim(x0, x1)
     ax.set_ylim(z0, z1)
     ax.set_ylabel("z (µm)")
@@ -356,23 +301,23 @@ def plot_tissue(
         Save it with :func:`save_figure`.
     """
     positions = mesh.positions_um if positions_um is None else np.asarray(positions_um, dtype=float)
-    mirror = _is_half(mesh) if mirror is None else bool(mirror)
+    mirror = is_half_mesh(mesh) if mirror is None else bool(mirror)
     profile = midline_profile(mesh, positions)
     top_xy = positions[:, :2] if not mirror else np.concatenate([positions[:, :2], positions[:, :2] * [1, -1]])
-    tx0, tx1, ty0, ty1 = _limits(top_xy)
-    sec = _limits(_section_points(profile))
+    tx0, tx1, ty0, ty1 = data_limits(top_xy)
+    sec = data_limits(section_points(profile))
     plot_w = width_in - _LEFT_IN - _RIGHT_IN
     h_top = float(np.clip(plot_w * (ty1 - ty0) / (tx1 - tx0), 1.0, 2.0 * plot_w))
     h_sec = float(np.clip(plot_w * (sec[3] - sec[2]) / (sec[1] - sec[0]), 0.9, 2.0 * plot_w))
     height = _BOTTOM_IN + h_sec + _GAP_IN + h_top + _TOP_IN
-    fig = _new_figure(width_in, height)
+    fig = new_figure(width_in, height)
     # fig.axes: [top view, section, colour bar]
-    ax_top = _add_axes(fig, _LEFT_IN, _BOTTOM_IN + h_sec + _GAP_IN, plot_w, h_top)
-    ax_sec = _add_axes(fig, _LEFT_IN, _BOTTOM_IN, plot_w, h_sec)
-    cax = _add_axes(fig, _LEFT_IN + plot_w + 0.15, _BOTTOM_IN + h_sec + _GAP_IN, 0.18, h_top)
-    _top_view(fig, ax_top, cax, mesh, positions, mirror=mirror, cell_values=cell_values, cell_label=cell_label)
-    _draw_section(ax_sec, mesh, profile, sec)
-    where = "y = 0, the symmetry line" if _is_half(mesh) else f"y = {profile.y_um:.3g} µm"
+    ax_top = add_axes(fig, _LEFT_IN, _BOTTOM_IN + h_sec + _GAP_IN, plot_w, h_top)
+    ax_sec = add_axes(fig, _LEFT_IN, _BOTTOM_IN, plot_w, h_sec)
+    cax = add_axes(fig, _LEFT_IN + plot_w + 0.15, _BOTTOM_IN + h_sec + _GAP_IN, 0.18, h_top)
+    draw_top_view(fig, ax_top, cax, mesh, positions, mirror=mirror, cell_values=cell_values, cell_label=cell_label)
+    draw_section(ax_sec, mesh, profile, sec)
+    where = "y = 0, the symmetry line" if is_half_mesh(mesh) else f"y = {profile.y_um:.3g} µm"
     ax_sec.set_title(f"cross-section along the midline ({where})", fontsize=10)
     ax_sec.set_xlabel("x, DV axis (µm)")
     _section_legend(fig, mesh, [profile])
@@ -394,15 +339,15 @@ def plot_timeline(
     if not snapshots:
         raise ValueError("plot_timeline needs at least one snapshot")
     profiles = [(t, midline_profile(mesh, p)) for t, p in snapshots]
-    x0, x1, z0, z1 = _limits(np.concatenate([_section_points(pr) for _, pr in profiles]))
+    x0, x1, z0, z1 = data_limits(np.concatenate([section_points(pr) for _, pr in profiles]))
     plot_w = width_in - _LEFT_IN - 0.3
     row_h = float(np.clip(plot_w * (z1 - z0) / (x1 - x0), 0.8, plot_w))
     gap = 0.2
     height = _BOTTOM_IN + len(profiles) * row_h + (len(profiles) - 1) * gap + _TOP_IN
-    fig = _new_figure(width_in, height)
+    fig = new_figure(width_in, height)
     for k, (t, pr) in enumerate(profiles):
-        ax = _add_axes(fig, _LEFT_IN, _BOTTOM_IN + (len(profiles) - 1 - k) * (row_h + gap), plot_w, row_h)
-        _draw_section(ax, mesh, pr, (x0, x1, z0, z1))
+        ax = add_axes(fig, _LEFT_IN, _BOTTOM_IN + (len(profiles) - 1 - k) * (row_h + gap), plot_w, row_h)
+        draw_section(ax, mesh, pr, (x0, x1, z0, z1))
         ax.text(0.01, 0.95, _time_label(t), transform=ax.transAxes, va="top", fontsize=9,
                 bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 1.5})
         if k == len(profiles) - 1:
