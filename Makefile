@@ -1,6 +1,6 @@
 # morphofold: two commands, `make run` and `make test`, from a fresh Debian 12 machine.
 # 1. install/install-system-packages.sh: the Debian packages of install/debian-packages.txt
-#    (the FEniCSx stack: DOLFINx 0.5.2, dolfinx_mpc, gmsh, PETSc, OpenMPI), only those missing;
+#    (the FEniCSx stack: DOLFINx 0.5.2, gmsh, PETSc, OpenMPI), only those missing;
 #    the Dockerfile runs the same script.
 # 2. a venv from Debian's own interpreter with --system-site-packages (so dolfinx, petsc4py,
 #    gmsh and mpi4py are importable), PyPI packages pinned by install/constraints.txt.

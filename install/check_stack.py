@@ -12,7 +12,6 @@ import sys
 # module -> where it comes from
 REQUIRED = {
     "dolfinx": "Debian package python3-dolfinx-real",
-    "dolfinx_mpc": "Debian package python3-dolfinx-mpc",
     "gmsh": "Debian package python3-gmsh",
     "petsc4py": "Debian package python3-petsc4py-real (with python3-dolfinx-real)",
     "mpi4py": "Debian package python3-mpi4py",

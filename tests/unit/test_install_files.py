@@ -24,7 +24,7 @@ def _packages() -> list[str]:
 
 def test_package_list_has_the_fenicsx_stack_of_debian_12():
     pkgs = _packages()
-    for needed in ("python3-dolfinx-real", "python3-dolfinx-mpc", "python3-gmsh", "python3-mpi4py",
+    for needed in ("python3-dolfinx-real", "python3-gmsh", "python3-mpi4py",
                    "python3-venv", "python3-h5py"):
         assert needed in pkgs
     assert len(pkgs) == len(set(pkgs))
