@@ -34,8 +34,9 @@ __all__ = [
     "data_path_keys",
 ]
 
-# Bump when the meaning of a resolved scenario changes, so old hashes stop matching.
-_HASH_VERSION = "morphofold-scenario/13"  # 2: solver.update_criterion, 3: mesh.on_reference_mismatch, 4: ecm, actin, stiffness, force_relaxation, 5: contact, 6: solver.inversion_backtracks, 7: the project renamed (epifold -> morphofold), 8: mesh.generator, 9: tissuefolding_compat, 10: effects opt-in (contact tables, off by default; no-bending rim only when named), 11: tissuefolding_compat.grid_isotropic_corners, 12: mesh.generator removed (gmsh meshes every outline; the engine default, fenicsx, is not hashed), 13: solver.quadrature_degree, solver.volumetric_integration
+# Bump when the meaning of a resolved scenario changes, so old hashes stop matching (and add a
+# row to the version history in docs/scenario-hash.md).
+_HASH_VERSION = "morphofold-scenario/13"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -135,7 +136,7 @@ def scenario_hash(scenario: Scenario) -> str:
     engine, its PETSc options and linear solver (``[solver] engine``, ``petsc_options``,
     ``fenicsx_linear_solver``): both engines solve the
     same equations with the same quadrature and convergence test (tests/fenicsx), so a checkpoint
-    of one resumes on the other.
+    of one resumes on the other. The version prefix and its history: docs/scenario-hash.md.
     """
     data = scenario.model_dump(mode="json", exclude={"scenario": {"data_dir"}, "solver": {"engine", "petsc_options", "fenicsx_linear_solver"}})
     text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
@@ -174,7 +175,7 @@ def _effective_data_dir_unchecked(
     explicit: str | os.PathLike[str] | None,
     base_dir: str | os.PathLike[str] | None,
 ) -> str | None:
-    # Precedence (issue 3): an explicit folder (--data-dir) > MORPHOFOLD_DATA_DIR > the scenario
+    # Precedence: an explicit folder (--data-dir) > MORPHOFOLD_DATA_DIR > the scenario
     # key > ../shared/data. The environment variable overrides the key so that one scenario
     # file runs on every machine that has the data somewhere else.
     if explicit is None and os.environ.get(ENV_VAR):

@@ -1,7 +1,6 @@
 """The one-call builder of a prism mesh from an outline: shape -> scaled -> (half) -> gmsh.
 
-gmsh is the only mesh generator for contours (issue 12: it was measured better than Triangle
-plus a hand-written extrusion, which are gone; tests/unit/test_mesh_gmsh.py). TissueFolding
+gmsh meshes every contour (its meshes are checked by tests/unit/test_mesh_gmsh.py). TissueFolding
 ``.mesh`` files are read by :mod:`morphofold.mesh.tissuefolding` instead.
 """
 

@@ -54,8 +54,8 @@ def check_mesh_size(scenario: Scenario, source: str = "scenario") -> None:
     spec = scenario.mesh
     if not isinstance(spec, OutlineMesh):
         return
-    # Subnormal sizes (outlines of ~1e-300 µm) once crashed the mesh generator (Triangle, with
-    # a segmentation fault); nothing below a picometre is a tissue dimension anyway.
+    # Subnormal sizes (outlines of ~1e-300 µm) can crash a mesh generator outright (a
+    # segmentation fault, not an error); nothing below a picometre is a tissue dimension anyway.
     for key, value in (("length_x_um", spec.length_x_um), ("width_y_um", spec.width_y_um),
                        ("target_side_um", spec.target_side_um)):
         if value < MIN_LENGTH_UM:

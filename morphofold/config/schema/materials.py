@@ -45,7 +45,7 @@ _DEFAULT_MATERIALS = (
 
 
 # ---------------------------------------------------------------------------------------------
-# [ecm], [actin], [stiffness], [[force_relaxation]]: tissue structure and mechanics (issue 4)
+# [ecm], [actin], [stiffness], [[force_relaxation]]: tissue structure and mechanics
 
 # Layer names of the explicit layers (contract between branches; see morphofold.mesh.explicit_layers).
 BASAL_ECM_LAYER, LATERAL_ECM_LAYER, APICAL_ACTIN_LAYER = "basal_ecm", "lateral_ecm", "apical_actin"

@@ -160,7 +160,7 @@ class OutlineMesh(_MeshBase):
     @model_validator(mode="before")
     @classmethod
     def _removed_generator(cls, data: Any) -> Any:
-        # mesh.generator ("triangle" | "gmsh") was removed with Triangle (issue 12): gmsh meshes
+        # mesh.generator ("triangle" | "gmsh") was removed with Triangle: gmsh meshes
         # every outline. An old scenario naming it gets this line instead of "unknown key".
         if isinstance(data, dict) and "generator" in data:
             value = data["generator"]

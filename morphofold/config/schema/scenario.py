@@ -25,7 +25,7 @@ from morphofold.config.schema.materials import (
 )
 from morphofold.config.schema.mesh import MeshSpec, OutlineMesh, ScenarioInfo, _MeshBase
 from morphofold.config.schema.run import AnalysisSettings, OutputSettings, SolverSettings, TimeSettings
-from morphofold.config.schema.tissuefolding_compat import TissueFoldingCompat  # issue 14
+from morphofold.config.schema.tissuefolding_compat import TissueFoldingCompat
 from morphofold.datadir import resolve_data_path
 
 
@@ -63,7 +63,7 @@ class Scenario(_Model):
         default=ContactSection(),
         description="Self-contact: [contact.packing], [contact.adhesion], [contact.collapse], each on when given (omitted: no contact).",
     )
-    # --- tissuefolding_compat (issue 14): the one field of schema/tissuefolding_compat.py
+    # --- tissuefolding_compat: the one field of schema/tissuefolding_compat.py
     tissuefolding_compat: TissueFoldingCompat = Field(
         default=TissueFoldingCompat(),
         description="TissueFolding's own rules beyond the specification (all off; set by the modelinput importer).",
