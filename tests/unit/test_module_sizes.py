@@ -1,5 +1,5 @@
 """No module of morphofold/ over 600 lines: a module that grows past it holds more than one
-responsibility and is split (docs/architecture.md, the style of the project)."""
+responsibility and is split."""
 
 from __future__ import annotations
 
