@@ -13,10 +13,10 @@ from typing import Annotated, Optional
 
 import typer
 
-__all__ = ["compare_tissuefolding", "EXIT_ABOVE_TOLERANCE", "EXIT_INPUT"]
+from morphofold.cli.common import fail
+from morphofold.cli.exit_codes import EXIT_ABOVE_TOLERANCE, EXIT_INPUT
 
-EXIT_ABOVE_TOLERANCE = 1
-EXIT_INPUT = 2
+__all__ = ["compare_tissuefolding", "EXIT_ABOVE_TOLERANCE", "EXIT_INPUT"]
 
 
 def compare_tissuefolding(
@@ -45,8 +45,7 @@ def compare_tissuefolding(
     try:
         comparison = compare_run_with_reference(run_dir, reference_dir, fraction=tolerance_fraction)
     except (ComparisonInputError, OSError, ValueError) as exc:
-        typer.echo("error: " + " ".join(str(exc).split()), err=True)
-        raise typer.Exit(EXIT_INPUT) from None
+        fail(str(exc))
     table = Table(title=f"{run_dir} vs TissueFolding {reference_dir}")
     for name in ("step", "time (h)", "max error (µm)", "RMS error (µm)", "TF shape change (µm)", "max / change"):
         table.add_column(name, justify="right")
@@ -66,8 +65,7 @@ def compare_tissuefolding(
         try:
             plot_comparison(comparison, plot)
         except OSError as exc:
-            typer.echo(f"error: {plot}: cannot write ({exc.strerror or exc})", err=True)
-            raise typer.Exit(EXIT_INPUT) from None
+            fail(f"{plot}: cannot write ({exc.strerror or exc})")
         console.print(f"wrote {plot}")
     if not comparison.passed:
         raise typer.Exit(EXIT_ABOVE_TOLERANCE)

@@ -14,16 +14,10 @@ from typing import Annotated, Optional
 
 import typer
 
+from morphofold.cli.common import error_message, fail, guard, resolve_data_dir
+from morphofold.cli.exit_codes import EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED
+
 __all__ = ["demo"]
-
-EXIT_INPUT = 2
-EXIT_FAILED = 1
-EXIT_INTERRUPTED = 130
-
-
-def _fail(message: str, code: int) -> None:
-    typer.echo("error: " + " ".join(str(message).split()), err=True)
-    raise typer.Exit(code)
 
 
 def demo(
@@ -47,23 +41,22 @@ def demo(
                 typer.echo(f"{d.name:<{width}}  {d.summary}")
             return
         if name is None:
-            _fail("give a demo NAME (morphofold demo --list shows them)", EXIT_INPUT)
+            fail("give a demo NAME (morphofold demo --list shows them)", EXIT_INPUT)
         module = load_demo(name)
     except DemoNotFoundError as exc:
-        _fail(str(exc), EXIT_INPUT)
+        fail(str(exc), EXIT_INPUT)
 
-    from morphofold.cli.main import _guard, _message, _resolve_data_dir
     from morphofold.simulation.stepper import StepFailedError
 
     argv = ["--out", str(out if out is not None else Path("outputs") / name)]
     if small:
         argv.append("--small")
-    data = _resolve_data_dir(data_dir)
+    data = resolve_data_dir(data_dir)
     if data is not None:
         argv += ["--data-dir", str(data)]
     try:
-        _guard(lambda: module.main(argv), debug=debug, context=f"demo {name}")
+        guard(lambda: module.main(argv), debug=debug, context=f"demo {name}")
     except KeyboardInterrupt:
-        _fail(f"demo {name} interrupted; run it again to start it afresh", EXIT_INTERRUPTED)
+        fail(f"demo {name} interrupted; run it again to start it afresh", EXIT_INTERRUPTED)
     except StepFailedError as exc:
-        _fail(f"demo {name}: {_message(exc)}", EXIT_FAILED)
+        fail(f"demo {name}: {error_message(exc)}", EXIT_FAILED)

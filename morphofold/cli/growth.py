@@ -11,16 +11,11 @@ from typing import Annotated, Optional
 
 import typer
 
+from morphofold.cli.common import fail
+
 __all__ = ["app"]
 
 app = typer.Typer(name="growth-map", help="Build and inspect TissueFolding-format growth maps.", no_args_is_help=True)
-
-EXIT_INPUT = 2
-
-
-def _fail(exc: BaseException) -> None:
-    typer.echo("error: " + " ".join(str(exc).split()), err=True)
-    raise typer.Exit(EXIT_INPUT)
 
 
 @app.command("build")
@@ -38,11 +33,11 @@ def build(
     from morphofold.growth.mapbuild import build_growth_map_file
 
     if out.exists() and not overwrite:
-        _fail(FileExistsError(f"{out} already exists; pass --overwrite to replace it"))
+        fail(f"{out} already exists; pass --overwrite to replace it")
     try:
         filled = build_growth_map_file(measurements, out, grid=grid, box_um=box)
     except (ValueError, OSError) as exc:
-        _fail(exc)
+        fail(str(exc))
     gx, gy = filled.growth_map.shape
     typer.echo(f"wrote {out}: {gx} x {gy} grid, {int(filled.had_data.sum())} points from data, {len(filled.visit_order)} filled")
 
@@ -55,7 +50,7 @@ def info(path: Annotated[Path, typer.Argument(help="Growth map file.", show_defa
     try:
         gm = read_growth_map(path)
     except ValueError as exc:
-        _fail(exc)
+        fail(str(exc))
     r, a = gm.rates_per_h, gm.angles_deg
     typer.echo(f"{path}: {gm.shape[0]} x {gm.shape[1]} grid")
     for k, axis in enumerate("xyz"):

@@ -11,11 +11,11 @@ from typing import Annotated, Optional
 
 import typer
 
+from morphofold.cli.common import fail
+
 __all__ = ["app"]
 
 app = typer.Typer(name="study", help="Studies of one scene over many settings.", no_args_is_help=True)
-
-EXIT_INPUT = 2
 
 
 @app.command("accuracy")
@@ -36,10 +36,9 @@ def accuracy(
 
     try:
         spec = load_ladder(ladder, scene) if ladder is not None else default_ladder(scene)
-        result = run_study(spec, out, quick=quick, in_process=quick, progress=None if quiet else typer.echo)
+        run_study(spec, out, quick=quick, in_process=quick, progress=None if quiet else typer.echo)
     except (ScenarioError, LadderError, OSError) as exc:
-        typer.echo("error: " + " ".join(str(exc).split()), err=True)
-        raise typer.Exit(EXIT_INPUT) from None
+        fail(str(exc))
     if not quiet:
         typer.echo((out / "study.md").read_text(encoding="utf-8"))
         typer.echo(f"wrote {out / 'study.csv'}, {out / 'pareto.png'}, {out / 'study.md'}")

@@ -23,6 +23,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from morphofold.cli.exit_codes import EXIT_INPUT
 from morphofold.study.ladder import Knob, Ladder, LadderError, apply_overrides, default_ladder, load_ladder
 from morphofold.study.reference import StudyResult, analyse
 from morphofold.study.richardson import fitted_order, richardson_limit, solved_order
@@ -194,8 +195,8 @@ def main(argv: list[str] | None = None) -> None:
         try:
             print(regenerate_docs(a.results, a.docs))
         except LadderError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            raise SystemExit(2) from None
+            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+            raise SystemExit(EXIT_INPUT) from None
         return
     ap.print_help()
 

@@ -1,5 +1,5 @@
 """``morphofold sweep FILE --out DIR``: the command's display (one rich bar for the cases) and
-its summary; the command itself is registered in morphofold.cli.main."""
+its summary; the command itself is morphofold.cli.sweep."""
 
 from __future__ import annotations
 

@@ -392,7 +392,7 @@ def _validate_case(
     resolved: dict[str, Any], source: str, cid: str, keys: list[str], base_folder: Path,
     data_dir: str | os.PathLike[str] | None, where: str,
 ) -> tuple[Scenario | None, str | None]:
-    from morphofold.simulation.runner import check_mesh_size
+    from morphofold.simulation.scenario_check import check_mesh_size
 
     name = f"{source} case {cid}"
     try:
