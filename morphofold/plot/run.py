@@ -28,8 +28,8 @@ import numpy as np
 from morphofold.analysis.folds import DEFAULT_THRESHOLD_UM
 from morphofold.analysis.run import RunFolder, TimeAnalysis, analyze_time, kymograph, open_run
 from morphofold.analysis.strain import strain_maps_from_cell_data
-from morphofold.plot.folds import draw_indentation_map, plot_indentation_map, plot_kymograph, plot_strain_maps
 from morphofold.plot.common import add_axes, data_limits, is_half_mesh, new_figure
+from morphofold.plot.folds import draw_indentation_map, plot_indentation_map, plot_kymograph, plot_strain_maps
 from morphofold.plot.tissue import draw_section, draw_top_view, midline_profile, save_figure, section_points
 
 __all__ = ["default_frames", "plot_run", "plot_summary_sheet", "run_view_spec", "save_run_animation"]

@@ -26,6 +26,10 @@ not set it), which renders with the GPU's EGL or with Mesa's software renderer; 
 needed. :class:`TissueRenderer` keeps one plotter (one OpenGL context) for all its pictures:
 building a render window costs more than drawing a small mesh in it.
 
+The tissue's pyvista geometry (prism grid, boundary faces, midline cut) is
+:mod:`morphofold.plot.mesh3d`; the fields, the :class:`ViewSpec` and the cameras are
+:mod:`morphofold.plot.view_spec`; this module draws the views and writes the files.
+
 Lengths in µm, times in s (shown in h), stresses in Pa.
 """
 
