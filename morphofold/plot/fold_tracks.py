@@ -17,7 +17,7 @@ import numpy as np
 
 from morphofold.analysis.fold_tracks import DETECTED, FoldTracks
 from morphofold.plot.folds import fold_colour
-from morphofold.plot.tissue import _add_axes, _new_figure
+from morphofold.plot.common import add_axes, new_figure
 
 __all__ = ["draw_track_kymograph", "plot_track_kymograph", "track_label"]
 
@@ -67,8 +67,8 @@ def plot_track_kymograph(tracks: FoldTracks, *, name: str | None = None, title: 
                          width_in: float = 7.5, height_in: float = 4.4):
     """The figure: the tracks over time with a legend (module docstring); ``name`` (the run's)
     heads the default title."""
-    fig = _new_figure(width_in, height_in)
-    ax = _add_axes(fig, 0.8, 0.6, width_in - 3.3, height_in - 1.3)
+    fig = new_figure(width_in, height_in)
+    ax = add_axes(fig, 0.8, 0.6, width_in - 3.3, height_in - 1.3)
     lines = draw_track_kymograph(ax, tracks)
     ax.set_xlabel("time (h)")
     ax.set_ylabel("x, DV position of fold midline nodes (µm)")
