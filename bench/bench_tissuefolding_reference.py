@@ -33,6 +33,7 @@ CASES = {
     "B": "caseB_wing04_uniform",
     "C": "caseC_wing04_grid",
     "D": "caseD_morphogenesis_full_04",
+    "F": "caseF_full_06",
 }
 # Cases whose growth map (same file, mesh, pinning and interpolation) another case's Fg.csv records.
 REFERENCE_RATES_FROM = {"D": "C"}

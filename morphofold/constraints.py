@@ -62,9 +62,19 @@ class ReducedDofs:
 
     def enforce(self, positions_flat: np.ndarray) -> np.ndarray:
         """Copy of the (n_full,) positions with fixed values set and slaves on their masters."""
+        x = self.with_fixed_values(positions_flat)
+        x[self.slave_dofs] = x[self.master_dofs]
+        return x
+
+    def with_fixed_values(self, positions_flat: np.ndarray) -> np.ndarray:
+        """Copy of the (n_full,) positions with fixed values set; slaves keep their offsets from
+        their masters. A step starts from this: the binding acts on the increments ("the
+        displacement of the slave node is updated with the displacement of the master node",
+        spec 2.6.2), which is x_slave = x_master for nodes that coincide (adhesion, collapse,
+        the columns of an unturned mesh) and keeps a column's tilt where the whole tissue was
+        turned between steps ([tissuefolding_compat] tissue_realignment)."""
         x = np.array(positions_flat, dtype=float).reshape(-1)
         x[self.fixed_dofs] = self.fixed_values_um
-        x[self.slave_dofs] = x[self.master_dofs]
         return x
 
 

@@ -102,7 +102,7 @@ def newton_solve(
     problem: NonlinearProblem, x0_flat: np.ndarray, *, linear_solver, options: NewtonOptions
 ) -> NewtonResult:
     red = problem.reduced
-    x = red.enforce(x0_flat)
+    x = red.with_fixed_values(x0_flat)  # slaves keep their offsets: the binding acts on increments
     residual_norms: list[float] = []
     update_norms: list[float] = []
     timing = {"assembly": 0.0, "factorization": 0.0, "solve": 0.0}

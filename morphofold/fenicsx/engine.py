@@ -387,6 +387,14 @@ class SubstepSystem:
         self.u_prev_owned = layout.owned(x_prev_flat) - X_owned
         self.f_owned = None if engine.applied_forces_pn is None else layout.owned(engine.applied_forces_pn)
         self.x_prev_flat = x_prev_flat
+        # the binding acts on increments (spec 2.6.2): a slave keeps its offset from its master
+        # at x_{n-1} (zero unless the tissue was turned between steps: tissue_realignment)
+        red = rl.reduced
+        offset = np.zeros(red.num_full)
+        x_prev = np.asarray(x_prev_flat, float).reshape(-1)
+        offset[red.slave_dofs] = x_prev[red.slave_dofs] - x_prev[red.master_dofs]
+        self.slave_offset_flat = offset  # (3 N,) µm, morphofold order
+        self.slave_offset_owned = layout.owned(offset)
         self.timing = {k: 0.0 for k in ("assembly", "factorization", "solve", "assembly_cpu", "factorization_cpu",
                                         "solve_cpu")}
         self.residual_norms: list[float] = []
@@ -434,7 +442,7 @@ class SubstepSystem:
 
     def _positions_full(self, x_r: PETSc.Vec) -> np.ndarray:
         """(N, 3) the iterate on every rank (packing pairs may join nodes of two ranks)."""
-        return self.rl.positions_from_reduced(x_r).reshape(-1, 3)
+        return (self.rl.positions_from_reduced(x_r) + self.slave_offset_flat).reshape(-1, 3)
 
     def reduced_residual(self, positions_flat: np.ndarray) -> np.ndarray:
         """g_r (pN) at (3 N,) positions (serial)."""
@@ -457,10 +465,10 @@ class SubstepSystem:
         indptr, indices, data = K_r.getValuesCSR()
         return scipy.sparse.csr_matrix((data, indices, indptr), shape=K_r.getSize())
 
-    # positions: u = P x_r + (x_fixed - X)
+    # positions: u = P x_r + (x_fixed - X) + the slaves' offsets
     def _set_u(self, x_r: PETSc.Vec) -> None:
         self.rl.prolongation.mult(x_r, self.u_full)
-        self.engine._set_positions_owned(self.u_full.array + self.rl.fixed_offset_um)
+        self.engine._set_positions_owned(self.u_full.array + self.rl.fixed_offset_um + self.slave_offset_owned)
 
     def _bad_cells(self) -> np.ndarray:
         return self.engine.bad_cells_local()
@@ -613,9 +621,9 @@ class SubstepSystem:
             bad = np.unique(np.concatenate(e.comm.allgather(e.local_cells[self.bad_local]))).astype(np.int64)
             if not (self.failure or error):
                 self.failure = f"SNES diverged ({_reason_name(reason)})"
-        positions = rl.positions_from_reduced(x_r)
+        positions = rl.positions_from_reduced(x_r) + self.slave_offset_flat
         if not converged and not np.all(np.isfinite(positions)):
-            positions = rl.reduced.enforce(self.x_prev_flat)  # never hand back NaN
+            positions = rl.reduced.with_fixed_values(self.x_prev_flat)  # never hand back NaN
         return SnesResult(bool(converged), int(snes.getIterationNumber()), positions, self.residual_norms,
                           self.update_norms, "" if converged else (self.failure or error), bad, dict(self.timing),
                           self.damped, int(reason))

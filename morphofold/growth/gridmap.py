@@ -43,8 +43,8 @@ ANISOTROPY_THRESHOLD = 1.1
 
 #: How near-isotropic corners (aspect < ANISOTROPY_THRESHOLD) enter a cell's orientation:
 #: "dropped" (README: their weight is dropped from the angle mean, they are not turned);
-#: "zero_angle_in_sum" (TissueFolding, found from its outputs of case C, docs/verification.md):
-#: they have angle 0, all angles are taken in [0, 180), corners after the reference corner are
+#: "zero_angle_in_sum" (TissueFolding, found from its outputs of cases C and F, docs/verification.md):
+#: they have angle 0, all angles are taken in [0, 180] (180 kept), corners after the reference corner are
 #: quarter-turned as oriented ones are (rates swapped), corners before it are left alone, and the
 #: turned angle (0, 90 or 180) of an isotropic corner is in the weighted sum while its weight is
 #: not in the normalising sum. Only with the quarter-turn rule.
@@ -173,6 +173,13 @@ def _oriented(corner_rates: np.ndarray) -> np.ndarray:
     return (big >= ANISOTROPY_THRESHOLD * small) & (big > 0.0)
 
 
+def _axis_in_closed_half_turn(angles_deg: np.ndarray) -> np.ndarray:
+    """Angles (degrees) as axes in [0, 180]: shifted by a multiple of 180° into [0, 180),
+    except that 180° itself is kept (TissueFolding's range of corner angles)."""
+    angles_deg = np.asarray(angles_deg, float)
+    return np.where(angles_deg == 180.0, 180.0, angles_deg % 180.0)
+
+
 def quarter_turn_corners(
     corner_rates: np.ndarray, corner_angles: np.ndarray, *, isotropic_corners: str = "dropped"
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -185,20 +192,21 @@ def quarter_turn_corners(
     The reference is the first corner in that order whose aspect ratio is at least
     ANISOTROPY_THRESHOLD (the first one if none is). ``isotropic_corners`` (ISOTROPIC_CORNER_RULES)
     says what happens to the others: "dropped", they are left as they are; "zero_angle_in_sum"
-    (TissueFolding), their angle becomes 0, every angle is taken in [0, 180), and every corner
-    after the reference, isotropic or not, is turned, the ones before it are not. With either
-    rule TissueFolding's growth tensors of cells with four oriented corners are reproduced; only
-    "zero_angle_in_sum" reproduces those of cells with a near-isotropic corner (case C, all 204
-    elements to its float storage, docs/verification.md)."""
+    (TissueFolding), their angle becomes 0, every angle is taken in [0, 180] (180 itself kept),
+    and every corner after the reference, isotropic or not, is turned, the ones before it are
+    not. With either rule TissueFolding's growth tensors of cells with four oriented corners are
+    reproduced; only "zero_angle_in_sum" reproduces those of cells with a near-isotropic corner
+    (cases C and F, every element to its float storage, docs/verification.md)."""
     if isotropic_corners not in ISOTROPIC_CORNER_RULES:
         raise ValueError(f"isotropic_corners must be one of {ISOTROPIC_CORNER_RULES}, got {isotropic_corners!r}")
     oriented = _oriented(corner_rates)  # (E, 4)
     first = np.argmax(oriented, axis=1)  # (E,), 0 if none
     if isotropic_corners == "zero_angle_in_sum":
         # TissueFolding keeps no orientation for a near-isotropic corner (angle 0) and holds
-        # angles as axes in [0, 180): a map angle of -29° is 151°, which decides how a 0°
-        # corner is turned (to 180°, not 0°) and so the angle sum of interpolate_growth_map.
-        corner_angles = np.where(oriented, corner_angles, 0.0) % 180.0  # (E, 4)
+        # angles as axes in [0, 180]: a map angle of -29° is 151°, 183.4° is 3.4°, but 180° stays
+        # 180°. That decides how a 0° corner is turned (to 180°, not 0°) and so the angle sum of
+        # interpolate_growth_map (cases C and F, docs/verification.md).
+        corner_angles = np.where(oriented, _axis_in_closed_half_turn(corner_angles), 0.0)  # (E, 4)
         turnable = np.arange(4)[None, :] >= first[:, None]  # (E, 4): the reference and after
     else:
         turnable = oriented  # near-isotropic corners carry no orientation to turn

@@ -19,6 +19,13 @@ actomyosin layer)"). The layer names are a contract between branches:
 Precedence is basal_ecm > lateral_ecm > apical_actin > the element's own layer. Geometry is
 never changed: the ECM is as thick as the mesh's basal row (0.5 µm in the wing-disc layer
 list, 2.5 µm in the shipped ``Exp48hr-noPeri`` meshes, whose five rows are equal).
+
+``placement_above_ecm`` (TissueFolding's rule, ``[tissuefolding_compat] placement_above_ecm``)
+re-places the cell elements within the cell layer that sits on the basal ECM, for the material
+rules that select by placement: the middle nodes of the ECM's apical faces count as basal nodes
+of the cell layer, so the cell row on the ECM is basal (middle if it also reaches the apical
+surface: one cell row spans the cell layer) and the apical row stays apical. The layers
+themselves are chosen from the mesh's own placement first.
 """
 
 from __future__ import annotations
@@ -27,9 +34,9 @@ import dataclasses
 
 import numpy as np
 
-from morphofold.mesh.prism_mesh import ElementPlacement, PrismMesh
+from morphofold.mesh.prism_mesh import ElementPlacement, NodeSurface, PrismMesh, element_placement_from_nodes
 
-__all__ = ["BASAL_ECM", "LATERAL_ECM", "APICAL_ACTIN", "ECM_LAYERS", "assign_explicit_layers"]
+__all__ = ["BASAL_ECM", "LATERAL_ECM", "APICAL_ACTIN", "ECM_LAYERS", "assign_explicit_layers", "placement_in_cell_layer"]
 
 BASAL_ECM = "basal_ecm"
 LATERAL_ECM = "lateral_ecm"
@@ -43,13 +50,26 @@ def _layer_elements(mesh: PrismMesh, name: str) -> np.ndarray:
     return mesh.element_layer == mesh.layer_names.index(name)
 
 
+def placement_in_cell_layer(mesh: PrismMesh, ecm: np.ndarray) -> np.ndarray:
+    """(E,) element placements with the middle nodes of the ``ecm`` elements' apical faces taken
+    as basal (the cell layer's basal surface); the ``ecm`` elements keep their own placement."""
+    surface = mesh.node_surface.copy()
+    top = np.unique(mesh.elements[ecm, 3:])
+    surface[top[surface[top] == NodeSurface.MID]] = NodeSurface.BASAL
+    placement = element_placement_from_nodes(mesh.elements, surface)
+    return np.where(ecm, mesh.element_placement, placement).astype(mesh.element_placement.dtype)
+
+
 def assign_explicit_layers(
-    mesh: PrismMesh, *, basal_ecm: bool, lateral_ecm: bool = False, apical_actin: bool = False
+    mesh: PrismMesh, *, basal_ecm: bool, lateral_ecm: bool = False, apical_actin: bool = False,
+    placement_above_ecm: bool = False,
 ) -> PrismMesh:
     """A copy of ``mesh`` with the explicit layers relabelled (rules in the module docstring).
 
     The new names are added to ``layer_names`` (basal_ecm first, lateral_ecm after it,
-    apical_actin last) unless present; a layer left without elements keeps its name.
+    apical_actin last) unless present; a layer left without elements keeps its name. With
+    ``placement_above_ecm`` (and the basal ECM) the copy's ``element_placement`` is
+    :func:`placement_in_cell_layer`'s.
 
     Raises
     ------
@@ -93,4 +113,5 @@ def assign_explicit_layers(
     for flag, name in ((is_actin, APICAL_ACTIN), (is_lateral, LATERAL_ECM), (is_basal, BASAL_ECM)):
         if flag.any():
             layer[flag] = names.index(name)
-    return dataclasses.replace(mesh, element_layer=layer, layer_names=tuple(names))
+    placement = placement_in_cell_layer(mesh, is_basal) if placement_above_ecm and basal_ecm else mesh.element_placement
+    return dataclasses.replace(mesh, element_layer=layer, layer_names=tuple(names), element_placement=placement)

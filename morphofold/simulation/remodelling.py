@@ -18,6 +18,7 @@ from morphofold.physics.remodelling import (
     remodelling_increment,
 )
 from morphofold.engine import Engine
+from morphofold.physics.prism import reference_quadrature
 from morphofold.state import TissueState
 
 __all__ = ["ECMRemodelling", "ForceRelaxation"]
@@ -37,16 +38,30 @@ class ECMRemodelling:
     element_mask: np.ndarray  # (E,) bool
     half_life_s: float
     name: str = "ecm_remodelling"
+    #: where F is taken: "centre" (the element's centre), or "first_gauss_point" (the first point
+    #: of the 6-point rule, spec Table 2: ξ = η = 1/6, ζ = −1/√3; TissueFolding's choice,
+    #: [tissuefolding_compat] remodelling_strain_point)
+    strain_point: str = "centre"
 
     def __post_init__(self) -> None:
         relaxation_factor(1.0, self.half_life_s)  # validates the half-life
+        if self.strain_point not in ("centre", "first_gauss_point"):
+            raise ValueError(f"strain_point must be 'centre' or 'first_gauss_point', got {self.strain_point!r}")
+
+    def _deformation_gradients(self, model: Engine, positions_um: np.ndarray, ids: np.ndarray) -> np.ndarray:
+        """(M, 3, 3) total F = dx/dX of the elements ``ids`` at the strain point."""
+        if self.strain_point == "centre":
+            return model.deformation_gradient_at_centres(positions_um)[ids]
+        elements = model.mesh.elements[ids]  # (M, 6)
+        _, dN_dX = reference_quadrature(model.mesh.positions_um[elements])  # (M, Q, 6, 3)
+        return np.einsum("mai,maj->mij", np.asarray(positions_um, float)[elements], dN_dX[:, 0])
 
     def before_step(self, model: Engine, state: TissueState, dt_s: float) -> TissueState:
         ids = np.flatnonzero(self.element_mask)
         if ids.size == 0:
             return state
         fg = state.growth_gradients
-        F = model.deformation_gradient_at_centres(state.positions_um)[ids]  # (M, 3, 3)
+        F = self._deformation_gradients(model, state.positions_um, ids)  # (M, 3, 3)
         fe = F @ np.linalg.inv(fg[ids])  # (M, 3, 3) Fe = F Fg^-1 (eq. 7)
         N = reference_normals(model.mesh.positions_um, model.mesh.elements[ids])  # (M, 3)
         n = intermediate_normals(fg[ids], N)  # (M, 3)

@@ -25,6 +25,7 @@ from morphofold.mesh.tissuefolding import read_tissuefolding_mesh
 from morphofold.constraints import standard_constraints
 from morphofold.engine import Engine
 from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
+from morphofold.simulation.realignment import TissueRealignment
 
 __all__ = [
     "build_mesh", "build_model", "element_materials", "element_drag", "growth_sources",
@@ -46,6 +47,7 @@ def build_mesh(scenario: Scenario, *, data_dir: str | os.PathLike | None = None)
             basal_ecm=scenario.ecm.enabled,
             lateral_ecm=scenario.ecm.enabled and scenario.ecm.lateral,
             apical_actin=scenario.actin.enabled,
+            placement_above_ecm=scenario.tissuefolding_compat.placement_above_ecm,
         )
     except ValueError as exc:
         raise ScenarioError(mesh.source, str(exc), key="ecm" if scenario.ecm.enabled else "actin") from None
@@ -283,11 +285,16 @@ def growth_state_updaters(scenario: Scenario) -> list:
 
 
 def state_updaters(scenario: Scenario, mesh: PrismMesh) -> list:
-    """Growth pinning, then force relaxation events, then ECM remodelling (all before each step's solve)."""
-    out: list = list(growth_state_updaters(scenario))
+    """The tissue's realignment (TissueFolding's, if asked), growth pinning, force relaxation
+    events, then ECM remodelling (all before each step's solve)."""
+    out: list = []
+    if scenario.tissuefolding_compat.tissue_realignment:
+        out.append(TissueRealignment(_basal_axis_nodes(mesh)))
+    out.extend(growth_state_updaters(scenario))
     if scenario.force_relaxation:
         out.append(ForceRelaxation(tuple(sorted(r.time_s for r in scenario.force_relaxation))))
     if scenario.ecm.enabled and scenario.ecm.remodelling_half_life_s is not None:
         mask = np.isin(mesh.element_layer, [k for k, n in enumerate(mesh.layer_names) if n in ECM_LAYERS])
-        out.append(ECMRemodelling(mask, scenario.ecm.remodelling_half_life_s))
+        out.append(ECMRemodelling(mask, scenario.ecm.remodelling_half_life_s,
+                                  strain_point=scenario.tissuefolding_compat.remodelling_strain_point))
     return out

@@ -243,4 +243,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "eeecab8f2005cc6921ee6acc6c581c33ae220b3a4f53144377c23a38507726de"
+EXPECTED_MINIMAL_HASH = "590f8d2c4ffb37c0be52d223d837254c747df7601baece930664b1a7bec82aa2"

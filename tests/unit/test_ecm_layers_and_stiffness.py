@@ -232,9 +232,11 @@ def test_importer_maps_the_mechanics_of_morphogenesis_36h(tf_data):
         {"placements": ["apical"], "youngs_modulus_pa": 100.0, "poisson_ratio": 0.29},
     ]
     # no AddLateralECM: TissueFolding marks no element lateral ECM; its ECM has Poisson ratio 0 and
-    # its actin row the mid-layer modulus with PoissonsRatio (case D, docs/verification.md)
+    # its actin row no modulus of its own: the rules by placement in the cell layer give it
+    # (placement_above_ecm; cases D and F, docs/verification.md)
     assert d["ecm"] == {"youngs_modulus_pa": 1600.0, "remodelling_half_life_s": 8 * 3600.0, "lateral": False, "poisson_ratio": 0.0}
-    assert d["actin"] == {"youngs_modulus_pa": 25.0, "poisson_ratio": 0.29}
+    assert d["actin"] == {"enabled": True}
+    assert d["tissuefolding_compat"]["placement_above_ecm"] is True
     assert "stiffness" not in d  # Noise 0
     joined = "\n".join(warnings)
     assert "ExplicitECMOptions" not in joined and "ExplicitActinOptions" not in joined
@@ -255,15 +257,20 @@ def _with_stiffness_line_edited(tf_data, out, old: str, new: str):
     return out
 
 
-def test_importer_warns_where_the_actin_modulus_rule_is_not_known(tf_data, tmp_path):
-    """Case D fixes TissueFolding's actin modulus at 25 Pa = YoungsModulusMid = -Basal = -Apical/4;
-    with other moduli the importer still takes the mid one, and says that it may be wrong."""
+def test_importer_warns_where_the_cell_row_moduli_are_not_known(tf_data, tmp_path):
+    """Cases D and F fix TissueFolding's moduli of the cell rows on its ECM where YoungsModulusBasal
+    = -Mid (25 Pa); where they differ, which rows take the basal one is not known: the import says
+    so. A stiffer apical modulus alone is fixed by case F (the actin row takes it) and not warned."""
     f = _with_stiffness_line_edited(tf_data, tmp_path / "stiff_apical.modelinput",
                                     "YoungsModulusApical: 100.0", "YoungsModulusApical: 200.0")
     d, warnings = convert_modelinput(f, mesh_file=MESH_08)
-    assert d["actin"] == {"youngs_modulus_pa": 25.0, "poisson_ratio": 0.29}
+    assert d["actin"] == {"enabled": True}
+    assert not any("only approximated" in w for w in warnings)
+    f = _with_stiffness_line_edited(tf_data, tmp_path / "stiff_basal.modelinput",
+                                    "YoungsModulusBasal: 25.0", "YoungsModulusBasal: 50.0")
+    d, warnings = convert_modelinput(f, mesh_file=MESH_08)
     approx = next(w for w in warnings if "only approximated" in w)
-    assert "ThereIsExplicitActin = 1" in approx and "(25, 25, 50 Pa)" in approx
+    assert "ThereIsExplicitECM = 1" in approx and "(25, 50 Pa)" in approx
 
 
 def test_importer_maps_youngs_modulus_noise(tf_data, tmp_path):

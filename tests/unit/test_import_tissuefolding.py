@@ -193,9 +193,9 @@ def test_morphogenesis_36h_warning_lists_the_unmapped_options(modelinputs):
         assert f"../GrowthMaps/{name}" in w
     assert w.count("its layers (lateral_ecm) are not in this mesh") == 2
     assert any("AddLateralECM absent: ecm.lateral = false" in x for x in warnings)
-    # Nothing mapped is only approximated: linear grid maps (case C's corner rules) and the explicit
-    # actin row (YoungsModulusMid = -Basal = -Apical/4 = 25 Pa here, the value case D fixes) are
-    # TissueFolding's.
+    # Nothing mapped is only approximated: linear grid maps (cases C and F's corner rules) and the
+    # moduli of the cell rows on the ECM (by placement in the cell layer, with YoungsModulusMid =
+    # -Basal as in cases D and F) are TissueFolding's.
     assert not any("only approximated" in x for x in warnings)
     assert "GridGrowthsInterpolationType" not in w and "PinningUpdateTimes" not in w
     # Explicit ECM and actin are mapped: [ecm], [actin].
@@ -385,7 +385,7 @@ def test_no_entry_silently_dropped_in_any_modelinput(tf_data):
     from morphofold.io.tissuefolding.converter import _Converter
 
     files = sorted((tf_data / "modelinputs").glob("*.modelinput")) + sorted((tf_data / "reference").glob("*/modelinput"))
-    assert len(files) == 7
+    assert len(files) == 8  # 3 shipped, reference cases A-D and F
     for path in files:
         converter = _Converter(parse_modelinput(path), mesh_file=None, data_dir=None)
         _, warnings = converter.run()

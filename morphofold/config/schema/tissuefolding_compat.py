@@ -65,7 +65,7 @@ class TissueFoldingCompat(_Model):
             "How near-isotropic corners of a grid cell (aspect < 1.1) enter the interpolated "
             "orientation: 'dropped', their weight is left out of the angle mean (the data README); "
             "'zero_angle_in_sum' (TissueFolding, needs grid_corner_quarter_turns), their angle is 0, "
-            "all angles are taken in [0, 180), the corners after the cell's first oriented one are "
+            "all angles are taken in [0, 180] (180 stays 180), the corners after the cell's first oriented one are "
             "quarter-turned to it (rates swapped), isotropic ones too, and an isotropic corner's "
             "turned angle (0, 90 or 180) is in the weighted angle sum while its weight is not in "
             "the normalising sum."
@@ -84,6 +84,37 @@ class TissueFoldingCompat(_Model):
         description=(
             "Growth of the columnar layer also grows the explicit apical actin row along z. "
             "TissueFolding: false (the actin row grows in plane only)."
+        ),
+    )
+
+    placement_above_ecm: bool = Field(
+        default=False,
+        description=(
+            "With the explicit basal ECM, material rules that select apical / middle / basal "
+            "elements place them within the cell layer on the ECM: the ECM's top (middle) nodes "
+            "count as basal, so one cell row on the ECM spans the cell layer and is middle, and "
+            "the row on the ECM under thicker cell layers is basal (TissueFolding). false: the "
+            "mesh's own placement (the row on the ECM is middle, or apical on a two-row mesh)."
+        ),
+    )
+
+    remodelling_strain_point: Literal["centre", "first_gauss_point"] = Field(
+        default="centre",
+        description=(
+            "Where ECM remodelling (eq. 20-22) measures an element's elastic strain: 'centre', "
+            "the element's centre; 'first_gauss_point', the first point of the 6-point rule "
+            "(Table 2: xi = eta = 1/6, zeta = -1/sqrt(3), the basal half; TissueFolding)."
+        ),
+    )
+
+    tissue_realignment: bool = Field(
+        default=False,
+        description=(
+            "At the start of every step turn the whole tissue about node 0 so that the basal "
+            "vector from the basal node of least x to the one of greatest x (of the mesh as read) "
+            "lies along +x (TissueFolding). Only the circumference binding sees the turn: it binds "
+            "x and y increments in the turned frame, so its columns keep the tilt of earlier turns. "
+            "Output positions are in the turned frame. false: the tissue is not turned (specification)."
         ),
     )
 
@@ -107,4 +138,7 @@ TISSUEFOLDING_COMPATIBLE: dict[str, object] = {
     "grid_isotropic_corners": "zero_angle_in_sum",
     "growth_map_box_mirrored_y": True,
     "actin_z_growth": False,
+    "placement_above_ecm": True,
+    "remodelling_strain_point": "first_gauss_point",
+    "tissue_realignment": True,
 }

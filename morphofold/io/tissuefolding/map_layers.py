@@ -14,8 +14,8 @@ class LayersAndContactMapping(ConverterBase):
     def map_ecm_and_actin(self) -> None:
         """ExplicitECMOptions -> [ecm], ExplicitActinOptions -> [actin] (layers by element
         placement, as ThereIsExplicitECM / ThereIsExplicitActin select them), with TissueFolding's
-        materials of the two layers: the ECM's Poisson ratio 0, the actin's modulus
-        YoungsModulusMid (:meth:`_actin_material`)."""
+        materials of the two layers: the ECM's Poisson ratio 0, the actin's modulus by its
+        placement in the cell layer (:meth:`_warn_cell_layer_placement`)."""
         s = self.section("ExplicitECMOptions")
         on = self.take(s.get("ThereIsExplicitECM")) if s else None
         if on is not None and on.bool():
@@ -40,8 +40,8 @@ class LayersAndContactMapping(ConverterBase):
                 self.take(s.get("ECMPeripodialYoungsModulus"))  # no peripodial membrane: no effect
             # TissueFolding's explicit ECM has Poisson ratio 0, whatever PoissonsRatio says: in case D
             # its ECM row keeps its thickness (mean change 0 to 1e-6 um while it is stretched in
-            # plane), and nu = 0 with the actin rule below makes the first growth step exact
-            # (docs/verification.md, rules table).
+            # plane), and nu = 0 with the cell-layer placement rule makes the first growth step
+            # exact in cases D and F (docs/verification.md, rules table).
             ecm["poisson_ratio"] = 0.0
             self.scenario["ecm"] = ecm
         elif on is not None:
@@ -49,32 +49,40 @@ class LayersAndContactMapping(ConverterBase):
                 self.take(e)
         a = self.section("ExplicitActinOptions")
         actin = self.take(a.get("ThereIsExplicitActin")) if a else None
-        if actin is not None and actin.bool():
-            self.scenario["actin"] = self._actin_material(actin.line)
+        actin_on = actin is not None and actin.bool()
+        if actin_on:
+            # no modulus of its own: the placement rules give it (_warn_cell_layer_placement)
+            self.scenario["actin"] = {"enabled": True}
+        if "ecm" in self.scenario:
+            self._warn_cell_layer_placement(on.line, actin_on)
 
-    def _actin_material(self, line: int) -> dict[str, Any]:
-        """[actin]: TissueFolding's explicit actin row does not take YoungsModulusApical.
+    def _warn_cell_layer_placement(self, ecm_line: int, actin_on: bool) -> None:
+        """Where the data do not fix TissueFolding's moduli of the cell rows on its explicit ECM.
 
-        In case D (apical 100, basal 25, mid 25 Pa) its actin row behaves as a 25 Pa layer with
-        the tissue's PoissonsRatio: with the ECM's nu = 0 the first growth step then agrees to
-        TissueFolding's float-rate floor, 2e-8 of the shape change (100 Pa: 63 %; 24 or 26 Pa:
-        0.9 %; docs/verification.md). 25 Pa is YoungsModulusMid,
-        YoungsModulusBasal and YoungsModulusApical / 4 alike there; the modulus is taken from
-        YoungsModulusMid (the cell body's) and the import warns where the three differ.
+        With the ECM its rows take YoungsModulusApical / -Mid / -Basal by their placement within
+        the cell layer on the ECM (``[tissuefolding_compat] placement_above_ecm``): with the
+        explicit actin the actin row of a mesh with a columnar row is apical (case F: 100 Pa
+        exact, 25 Pa 35 % at the first growth step) and on a two-row mesh, where it is the whole
+        cell layer, middle (case D: 25 Pa exact, 100 Pa 63 %; docs/verification.md). Both cases
+        have YoungsModulusBasal = -Mid and the actin on; elsewhere the import warns.
         """
         by_placement = {tuple(m.get("placements", ())): m for m in self.scenario.get("materials", [])}
-        mid = by_placement.get((), {"youngs_modulus_pa": 25.0, "poisson_ratio": 0.29})
-        basal = by_placement.get(("basal",), mid)["youngs_modulus_pa"]
-        apical = by_placement.get(("apical",), {"youngs_modulus_pa": 100.0})["youngs_modulus_pa"]
-        e_mid = mid["youngs_modulus_pa"]
-        if not (e_mid == basal == apical / 4.0):
+        mid = by_placement.get((), {"youngs_modulus_pa": 25.0})["youngs_modulus_pa"]
+        basal = by_placement.get(("basal",), {"youngs_modulus_pa": mid})["youngs_modulus_pa"]
+        apical = by_placement.get(("apical",), {"youngs_modulus_pa": mid})["youngs_modulus_pa"]
+        rule = ("the cell rows take YoungsModulusApical, -Mid and -Basal by their placement in the cell layer on "
+                "the ECM (the row on the ECM basal, a single cell row middle); TissueFolding's cases D and F fix it "
+                "with the explicit actin and -Mid = -Basal")
+        if basal != mid:
             self.approximated.append(
-                f"ThereIsExplicitActin = 1 (line {line}): the actin row's modulus is taken as YoungsModulusMid "
-                f"({e_mid:g} Pa); TissueFolding's case D fixes it at 25 Pa, where YoungsModulusMid, -Basal and "
-                f"-Apical/4 coincide; here they differ ({e_mid:g}, {basal:g}, {apical / 4.0:g} Pa), so which one "
-                "TissueFolding uses is not known"
+                f"ThereIsExplicitECM = 1 (line {ecm_line}): {rule}; here -Mid and -Basal differ ({mid:g}, {basal:g} "
+                "Pa), so which rows take the basal modulus is not known"
             )
-        return {"youngs_modulus_pa": e_mid, "poisson_ratio": mid["poisson_ratio"]}
+        if not actin_on and apical != mid:
+            self.approximated.append(
+                f"ThereIsExplicitECM = 1 (line {ecm_line}) without the explicit actin: {rule}; without it, whether "
+                "the apical row of a two-row mesh is middle is not known"
+            )
 
     def _peripodial_on(self) -> bool:
         p = self.section("PeripodialMembraneParameters")
