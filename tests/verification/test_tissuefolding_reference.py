@@ -186,10 +186,11 @@ def _compare_d(reference_dir, *, rates=None, edit=None, steps=None):
 
 def test_case_d_first_growth_step_fixes_the_layer_materials(reference_dir):
     """Step 2, the first growth step (contact and remodelling act only on a deformed tissue): the
-    importer's layer materials (ECM Poisson ratio 0, actin row at YoungsModulusMid = 25 Pa)
-    reproduce it to TissueFolding's float rates; the specification-like materials (ECM with
-    PoissonsRatio 0.29, actin with YoungsModulusApical 100 Pa) do not. Grown instead with the
-    rates TissueFolding's case C wrote for the same map, mesh and pinning, it is exact."""
+    importer's layer materials (ECM Poisson ratio 0; the actin row, the whole cell layer on this
+    two-row mesh, is middle in the cell layer and takes YoungsModulusMid = 25 Pa) reproduce it to
+    TissueFolding's float rates; the specification-like materials (ECM with PoissonsRatio 0.29,
+    actin with YoungsModulusApical 100 Pa) do not. Grown instead with the rates TissueFolding's
+    case C wrote for the same map, mesh and pinning, it is exact."""
     ref = read_reference_positions(reference_dir / CASE_D)
     # TissueFolding's ECM row (the basal row, 6.25 um) keeps its thickness while stretched in plane
     z0 = ref.positions_um[0, :, 2]
@@ -221,7 +222,8 @@ def test_case_d_first_growth_step_fixes_the_layer_materials(reference_dir):
 def test_case_d_full_morphogenesis_example(reference_dir):
     """All 41 steps of the full example (explicit ECM with remodelling, actin, adhesion, node
     collapse, circumference binding, 5 grid maps) within the issue's 1 % at every step: measured
-    at most 0.54 % (8.7e-5 at step 3, growing to 5.4e-3 at step 41; the remainder is not explained,
+    6.2e-8 of the shape change at most (TissueFolding's float rates), with the remodelling strain
+    at the first Gauss point and the tissue turned back every step (without them 0.54 %,
     docs/verification.md). Remodelling matters (off: 10 %); contact does not act in these 10 h."""
     times, _, cmp = _compare_d(reference_dir)
     assert len(times) == 42 and cmp.rows[-1].step == 41  # 36000 s at 900 s: 41 steps
@@ -229,7 +231,131 @@ def test_case_d_full_morphogenesis_example(reference_dir):
     assert cmp.rows[1].max_error_um < 1e-12 and cmp.rows[1].shape_change_um < 1e-12
     ratios = np.array([r.ratio(cmp.floor_um) for r in cmp.rows[1:]])
     assert ratios.max() < 0.01  # the issue's target
-    assert ratios.max() < 0.0065  # what was measured (0.0054 at step 41)
+    assert ratios.max() < 9e-8  # what was measured (6.2e-8 at step 41)
     assert cmp.rows[-1].shape_change_um == pytest.approx(2.0, abs=0.05)
     _, _, without = _compare_d(reference_dir, edit=lambda d: d["ecm"].pop("remodelling_half_life_s"))
     assert without.worst_ratio == pytest.approx(0.104, rel=0.02)
+
+
+CASE_F = "caseF_full_06"
+
+
+@pytest.fixture(scope="module")
+def case_f_run(reference_dir):
+    """Case F imported and run as TissueFolding ran it: (times, positions, {step: Fg}, mesh)."""
+    case = reference_dir / CASE_F
+    d, _ = import_reference_case(case)
+    sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
+    times, positions, fg = [sim.time_s], [sim.positions_um.copy()], {}
+    while not sim.finished:
+        sim.step()
+        times.append(sim.time_s)
+        positions.append(sim.positions_um.copy())
+        fg[len(times) - 1] = sim.state.growth_gradients.copy()
+    return np.array(times), np.stack(positions), fg, sim.mesh
+
+
+def test_case_f_three_rows_at_every_step(reference_dir, case_f_run):
+    """Case D's modelinput on the 3-row mesh _06 (ECM row, one columnar row, actin row), 12 steps:
+    Fg equals TissueFolding's after every step (measured 6.6e-9 at most: its float rates) and the
+    positions within 3.3e-8 of its shape change at every step (the issue's target is 1 %).
+    Before this case's rules it was 35 % at step 2 rising to 46 % at step 12."""
+    case = reference_dir / CASE_F
+    times, positions, fg, mesh = case_f_run
+    assert mesh.layer_names == ("basal_ecm", "columnar", "apical_actin")
+    assert np.bincount(mesh.element_layer).tolist() == [270, 270, 270]
+    tf = _tf_growth_gradients(case)
+    assert sorted(tf) == sorted(fg) == list(range(1, 13))
+    worst_fg = max(np.abs(fg[step] - tf[step]).max() for step in tf)
+    assert worst_fg < 1e-8  # the issue asks 1e-6; measured 6.6e-9
+    cmp = compare_positions(times, positions, read_reference_positions(case))
+    assert len(cmp.rows) == 13 and cmp.rows[1].shape_change_um < 1e-12  # step 1: no growth yet
+    ratios = np.array([r.ratio(cmp.floor_um) for r in cmp.rows[1:]])
+    assert ratios.max() < 0.01  # the issue's target
+    assert ratios.max() < 4.6e-8  # measured 3.3e-8
+    assert cmp.rows[-1].shape_change_um == pytest.approx(0.717, abs=1e-3)
+
+
+def test_case_f_first_growth_step_fixes_the_actin_modulus(reference_dir):
+    """On a mesh with a columnar row TissueFolding's actin row takes YoungsModulusApical (100 Pa),
+    the columnar row 25 Pa: step 2 (the first growth step) is at its float-rate floor (3.3e-8 of
+    the shape change); the actin row at YoungsModulusMid, the rule case D alone suggested, is 35 %
+    off, and the ECM with PoissonsRatio 0.29 instead of 0 12 %. With the placement rule off
+    (the mesh's own placement) nothing changes here: the actin row is apical either way."""
+    case = reference_dir / CASE_F
+    ref = read_reference_positions(case)
+
+    def step2(edit=None):
+        times, positions = run_reference_case(case, steps=2, edit=edit)
+        return compare_positions(times, positions, ref).rows[2].ratio(1e-12)
+
+    def actin_mid(d):
+        d["actin"]["youngs_modulus_pa"] = d["materials"][0]["youngs_modulus_pa"]
+
+    def ecm_nu(d):
+        d["ecm"]["poisson_ratio"] = d["materials"][0]["poisson_ratio"]
+
+    def placement_off(d):
+        d["tissuefolding_compat"]["placement_above_ecm"] = False
+
+    assert step2() < 5e-8  # measured 3.3e-8
+    assert step2(placement_off) < 5e-8
+    assert step2(actin_mid) == pytest.approx(0.350, rel=0.02)
+    assert step2(ecm_nu) == pytest.approx(0.120, rel=0.02)
+
+
+def test_case_f_remodelling_strain_at_the_first_gauss_point(reference_dir):
+    """TissueFolding's ECM Fg after step 3 is the remodelling increment of the strain after step 2
+    (eq. 20-22; the ECM does not grow): from its own positions after step 2, the strain at the
+    first Gauss point (xi = eta = 1/6, zeta = -1/sqrt(3)) reproduces it to 5.6e-12, the element
+    centre's is 2.8e-6 off (21 % of the increment), the upper Gauss points' 5.6e-6."""
+    from morphofold.physics.prism import reference_quadrature
+    from morphofold.physics.remodelling import relaxation_factor, remodelling_increment
+
+    case = reference_dir / CASE_F
+    d, _ = import_reference_case(case)
+    sim = Simulation(scenario_from_dict(d, str(case / "modelinput")))
+    ecm = np.flatnonzero(sim.mesh.element_layer == sim.mesh.layer_names.index("basal_ecm"))
+    x2 = read_reference_positions(case).positions_um[2]
+    tf = _tf_growth_gradients(case)
+    np.testing.assert_allclose(tf[2][ecm], np.broadcast_to(np.eye(3), (ecm.size, 3, 3)), atol=1e-15)
+    elements = sim.mesh.elements[ecm]
+    _, dN_dX = reference_quadrature(sim.mesh.positions_um[elements])  # (M, 6, 6, 3)
+    factor = relaxation_factor(900.0, 8 * 3600.0)
+    normals = np.tile([0.0, 0.0, 1.0], (ecm.size, 1))
+
+    def error(F):
+        return np.abs(remodelling_increment(F, normals, factor) - tf[3][ecm]).max()
+
+    at_gauss = [error(np.einsum("mai,maj->mij", x2[elements], dN_dX[:, q])) for q in range(6)]
+    centre = error(sim.model.deformation_gradient_at_centres(x2)[ecm])
+    assert at_gauss[0] < 2e-11  # measured 5.6e-12
+    assert 2.5e-6 < centre < 3.1e-6 and min(at_gauss[3:]) > 5e-6
+    # the imported scene's own run gives the same after step 3
+    for _ in range(3):
+        sim.step()
+    assert np.abs(sim.state.growth_gradients[ecm] - tf[3][ecm]).max() < 2e-11
+
+
+def test_case_f_tissue_realignment_and_incremental_binding(reference_dir, case_f_run):
+    """TissueFolding's positions after each step carry that step's tilt about y (its basal axis at
+    -1.6e-4 rad after every step), so it turns the tissue back at each step start; its
+    circumference columns then keep the tilt, their x-y binding acting on increments in the turned
+    frame. Without the turn F is 3.4e-3 off at step 12 (at the circumference), with it 3.3e-8."""
+    case = reference_dir / CASE_F
+    ref = read_reference_positions(case).positions_um
+    basal = np.flatnonzero(np.isclose(ref[0, :, 2], 0.0))
+    i, j = basal[np.argmin(ref[0, basal, 0])], basal[np.argmax(ref[0, basal, 0])]
+    def tilt(x):
+        axis = x[j] - x[i]
+        return axis[2] / np.linalg.norm(axis)
+
+    # one step's tilt (1.59e-4 to 1.65e-4 rad), not 11 of them at step 12
+    assert all(-1.7e-4 < tilt(ref[k]) < -1.5e-4 for k in range(2, 13))
+    positions = case_f_run[1]  # imported: turned back at every step start, as TF
+    assert all(abs(tilt(positions[k]) - tilt(ref[k])) < 1e-9 for k in range(2, 13))
+    times, positions = run_reference_case(
+        case, edit=lambda d: d["tissuefolding_compat"].__setitem__("tissue_realignment", False))
+    assert tilt(positions[12]) < 10 * tilt(ref[12])  # never turned back: the tilts add up
+    off = compare_positions(times, positions, read_reference_positions(case))
+    assert off.worst_ratio == pytest.approx(3.38e-3, rel=0.03)
