@@ -1,8 +1,8 @@
 """TissueFolding's own outputs (reference cases of data/tissuefolding/reference/README.md)
 reproduced by the FEniCSx engine, from the cases' modelinputs: A-C each to about 1e-8 of the shape
 change at every step (as the bespoke engine: the same growth rules, [tissuefolding_compat]); D, the
-full example with contact, at every step: 0.54 % at most,
-as imported and with TissueFolding's own per-element growth rates, as on the bespoke engine."""
+full example with contact, and F, the same on a 3-row mesh, to 6e-8 and 3.3e-8 at every step
+(TissueFolding's float rates), as on the bespoke engine; F's Fg after every step to 1e-8."""
 
 from __future__ import annotations
 
@@ -60,7 +60,8 @@ def test_case_d_on_the_fenicsx_engine_at_every_step(tf_data, data_dir, rates_fro
     binding, grid maps) on the FEniCSx engine, contact included, within the issue's 1 % at every
     step: as imported, and grown with TissueFolding's own rates of every element (case C's Fg:
     the same map, mesh and pinning), which separates the mechanics from the grid-map rules.
-    Measured 0.54 % at most either way (the bespoke engine's ratios to 1e-13)."""
+    Measured 6.2e-8 at most as imported (TissueFolding's float rates), 1.1e-10 with case C's
+    rates (the bespoke engine's ratios to 1e-13)."""
     folder = tf_data / "reference" / "caseD_morphogenesis_full_04"
     rates = None if rates_from is None else reference_growth_rates(tf_data / "reference" / rates_from)
     engines = []
@@ -80,4 +81,40 @@ def test_case_d_on_the_fenicsx_engine_at_every_step(tf_data, data_dir, rates_fro
     ratios = np.array([r.ratio(cmp.floor_um) for r in cmp.rows[1:]])
     assert ratios[1] < (1e-7 if rates is None else 1e-10)  # step 2, measured 2.0e-8 / 3.6e-12
     assert ratios.max() < 0.01  # the issue's target
-    assert ratios.max() < 0.0065  # what was measured (0.0054 at step 41)
+    # what was measured over steps 2-41: 6.2e-8 as imported (TF's float rates), 1.1e-10 with them
+    assert ratios[1:].max() < (9e-8 if rates is None else 1.6e-10)
+
+
+def test_case_f_on_the_fenicsx_engine_at_every_step(tf_data, data_dir):
+    """Case F (case D's modelinput on the 3-row mesh _06: ECM row, one columnar row, actin row;
+    12 steps) on the FEniCSx engine: Fg equals TissueFolding's after every step (measured 6.6e-9)
+    and the positions are within 3.3e-8 of its shape change at every step (the issue: 1 %)."""
+    folder = tf_data / "reference" / "caseF_full_06"
+    fg = {}
+
+    def on_fenicsx(d):
+        d["solver"] = {**d.get("solver", {}), "engine": "fenicsx"}
+
+    def prepare(sim):
+        assert type(sim.model).__name__ == "FenicsxEngine"
+        step = sim.step
+
+        def step_and_keep_fg():
+            report = step()
+            fg[report.step_index] = sim.state.growth_gradients.copy()
+            return report
+
+        sim.step = step_and_keep_fg
+
+    times, positions = run_reference_case(folder, edit=on_fenicsx, prepare=prepare, data_dir=data_dir)
+    table = np.loadtxt(folder / "Fg.csv", delimiter=",", skiprows=1)  # frame,time_s,element_id,Fg00..Fg22
+    assert sorted(fg) == list(range(1, 13))
+    for frame, ours in fg.items():
+        rows = table[table[:, 0] == frame]
+        tf = rows[np.argsort(rows[:, 2]), 3:].reshape(-1, 3, 3)
+        assert np.abs(ours - tf).max() < 1e-8, frame  # the issue asks 1e-6
+    cmp = compare_positions(times, positions, read_reference_positions(folder))
+    assert len(cmp.rows) == 13
+    ratios = np.array([r.ratio(cmp.floor_um) for r in cmp.rows[1:]])
+    assert ratios.max() < 0.01  # the issue's target
+    assert ratios.max() < 4.6e-8  # measured 3.3e-8
