@@ -189,3 +189,114 @@ def test_no_z_growth_elements():
     np.testing.assert_allclose(fg[top, 2, 2], 1.0)
     np.testing.assert_allclose(fg[~top, 2, 2], np.exp(0.2))
     np.testing.assert_allclose(fg[:, 0, 0], np.exp(0.1))
+
+
+def test_corner_angle_of_180_degrees_is_kept():
+    """TissueFolding takes corner angles in [0, 180]: a map angle of 180 stays 180 (case F, one
+    column of elements off by 5.7e-4 on Fg with [0, 180)). By hand: corners (i,j), (i,j+1)
+    near-isotropic, (i+1,j) oriented at 180 (the reference), (i+1,j+1) at -170 (10, turned by two
+    quarter turns to 190, rates not swapped); the isotropic one after the reference turns from 0
+    to 180. At fx = 0.8, fy = 0.6 the weights are 0.08, 0.32, 0.12, 0.48, the oriented ones 0.8:
+    (0.32 x 180 + 0.12 x 180 + 0.48 x 190) / 0.8 = 213, the axis 33 deg. With 180 read as 0
+    it would be 0.48 x 10 / 0.8 = 6 deg."""
+    iso, oriented = [0.030, 0.031, 0.0], [0.05, 0.03, 0.0]
+    rates = np.zeros((2, 2, 3))
+    rates[0, 0], rates[1, 0], rates[0, 1], rates[1, 1] = iso, oriented, iso, oriented
+    angles = np.array([[0.0, 0.0], [180.0, -170.0]])  # angles[i, j]
+    gm = GrowthMap(rates_per_h=rates, angles_deg=angles)
+    r, a = interpolate_growth_map(gm, np.array([[0.8, 0.6]]), corner_quarter_turns=True,
+                                  isotropic_corners="zero_angle_in_sum")
+    assert a[0] == pytest.approx(213.0, abs=1e-12)
+    w = np.array([0.08, 0.32, 0.12, 0.48])
+    expected = w @ np.array([iso, oriented, iso, oriented])  # no corner swapped: even turns only
+    np.testing.assert_allclose(r[0], expected, atol=1e-15)
+
+
+@pytest.mark.parametrize(("rows", "expected"), [
+    # rows from basal to apical: ECM, then the cell rows by the mesh's placement / in the cell layer
+    (2, (["basal", "apical"], ["basal", "middle"])),
+    (3, (["basal", "middle", "apical"], ["basal", "basal", "apical"])),
+    (5, (["basal", "middle", "middle", "middle", "apical"], ["basal", "basal", "middle", "middle", "apical"])),
+])
+def test_placement_in_the_cell_layer_on_the_ecm(rows, expected):
+    """placement_above_ecm: the ECM's top nodes are the cell layer's basal surface, so the row on
+    the ECM is basal and one cell row alone (two-row mesh) spans the cell layer: middle. The
+    layers themselves come from the mesh's own placement (the actin row is the apical row)."""
+    from morphofold.mesh.explicit_layers import assign_explicit_layers
+    from morphofold.mesh.prism_mesh import ElementPlacement
+
+    names = {ElementPlacement.BASAL: "basal", ElementPlacement.MIDDLE: "middle", ElementPlacement.APICAL: "apical"}
+    mesh = slab_mesh(1, 1, rows, lz=float(rows))
+    row = np.repeat(np.arange(rows), 2)
+    for on, placements in zip((False, True), expected):
+        out = assign_explicit_layers(mesh, basal_ecm=True, apical_actin=True, placement_above_ecm=on)
+        assert [names[ElementPlacement(p)] for p in out.element_placement[::2]] == placements
+        assert [out.layer_names[k] for k in out.element_layer[row == 0]] == ["basal_ecm"] * 2
+        assert [out.layer_names[k] for k in out.element_layer[row == rows - 1]] == ["apical_actin"] * 2
+    # without the ECM nothing changes
+    out = assign_explicit_layers(mesh, basal_ecm=False, apical_actin=True, placement_above_ecm=True)
+    np.testing.assert_array_equal(out.element_placement, mesh.element_placement)
+
+
+def test_remodelling_strain_at_the_first_gauss_point():
+    """A membrane stretched in x by 1 + a + b (z/h - 1/2) (1 + a at the centre, linear through the
+    thickness): remodelling_strain_point 'first_gauss_point' relaxes the stretch at zeta = -1/sqrt(3),
+    s = 1 + a - b / (2 sqrt(3)), so Fr_xx = s / (1 + (s - 1) f) (eq. 20-22), where 'centre' uses 1 + a."""
+    from morphofold.simulation.remodelling import ECMRemodelling
+
+    a, b, half_life, dt = 0.02, 0.01, 8 * H, 900.0
+    mesh = slab_mesh(2, 1, 1, lx=4.0, ly=2.0, lz=1.0)
+    X = mesh.positions_um
+    x = X.copy()
+    x[:, 0] *= 1.0 + a + b * (X[:, 2] - 0.5)
+    model = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.0)
+    from morphofold.state import TissueState
+
+    state = TissueState(0.0, 0, x, np.tile(np.eye(3), (mesh.num_elements, 1, 1)))
+    f = 0.5 ** (dt / half_life)
+    for point, s in (("centre", 1.0 + a), ("first_gauss_point", 1.0 + a - b / (2.0 * np.sqrt(3.0)))):
+        updater = ECMRemodelling(np.ones(mesh.num_elements, bool), half_life, strain_point=point)
+        fg = updater.before_step(model, state, dt).growth_gradients
+        expected = np.diag([s / (1.0 + (s - 1.0) * f), 1.0, 1.0])
+        np.testing.assert_allclose(fg, np.broadcast_to(expected, fg.shape), atol=1e-14)
+    with pytest.raises(ValueError, match="strain_point"):
+        ECMRemodelling(np.ones(mesh.num_elements, bool), half_life, strain_point="last")
+
+
+def test_realignment_turns_the_basal_axis_onto_x():
+    from morphofold.simulation.realignment import TissueRealignment, rotation_onto_x
+    from morphofold.state import TissueState
+
+    mesh = slab_mesh(3, 2, 2, lx=6.0, ly=4.0, lz=2.0)
+    tilt = np.array([[np.cos(0.01), 0.0, np.sin(0.01)], [0.0, 1.0, 0.0], [-np.sin(0.01), 0.0, np.cos(0.01)]])
+    x = mesh.positions_um @ tilt.T + [1.0, 0.0, 0.5]
+    state = TissueState(0.0, 0, x, np.tile(np.eye(3), (mesh.num_elements, 1, 1)))
+    i, j = 0, 3  # basal nodes (0, 0, 0) and (6, 0, 0)
+    turned = TissueRealignment((i, j), pivot_node=0).before_step(None, state, 900.0).positions_um
+    axis = turned[j] - turned[i]
+    np.testing.assert_allclose(axis / np.linalg.norm(axis), [1.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(turned[0], x[0], atol=1e-15)
+    np.testing.assert_allclose(turned, (mesh.positions_um + [1.0, 0.0, 0.5]), atol=1e-13)  # the tilt undone
+    np.testing.assert_allclose(rotation_onto_x([2.0, 0.0, 0.0]), np.eye(3))
+    with pytest.raises(ValueError, match="-x"):
+        rotation_onto_x([-1.0, 0.0, 0.0])
+
+
+def test_circumference_binding_acts_on_increments(engine_class):
+    """A tissue turned rigidly (stress free, at rest) with its circumference columns bound in x, y
+    to their basal nodes: a step does not move it, on both engines. The columns are tilted by the
+    turn; a binding of positions (x_slave = x_master) would set them upright and strain the rim."""
+    from morphofold.constraints import standard_constraints
+    from morphofold.simulation.stepper import advance
+    from morphofold.state import TissueState
+    from slab import SuperLUSolver
+
+    mesh = slab_mesh(3, 2, 2, lx=6.0, ly=4.0, lz=2.0)
+    model = engine_class(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.29, apical_viscosity_pa_s_per_um=1e3,
+                         basal_viscosity_pa_s_per_um=10.0,
+                         constraints=standard_constraints(mesh, symmetry_y_fixed=False, circumference_no_bending=True))
+    tilt = np.array([[np.cos(0.02), 0.0, np.sin(0.02)], [0.0, 1.0, 0.0], [-np.sin(0.02), 0.0, np.cos(0.02)]])
+    x = mesh.positions_um @ tilt.T
+    state = TissueState(0.0, 0, x, np.tile(np.eye(3), (mesh.num_elements, 1, 1)))
+    new, _ = advance(model, state, 900.0, linear_solver=SuperLUSolver())
+    assert np.abs(new.positions_um - x).max() < 1e-9

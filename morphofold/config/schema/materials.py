@@ -92,8 +92,9 @@ class ActinSettings(_Model):
 
     The section switches it on: the apical-most element row (outside the ECM) becomes layer
     'apical_actin'. Without ``youngs_modulus_pa`` it keeps what the material rules give its
-    apical elements. (An imported TissueFolding modelinput sets it: TissueFolding's actin row
-    has the mid-layer modulus, not YoungsModulusApical; docs/verification.md, case D.)
+    apical elements. (An imported TissueFolding modelinput leaves it out: its rows take the
+    moduli by placement within the cell layer on the ECM, [tissuefolding_compat]
+    placement_above_ecm; docs/verification.md, cases D and F.)
     """
 
     enabled: bool = Field(
