@@ -1,9 +1,10 @@
-"""The four TissueFolding reference cases rerun with the bespoke engine: per-step error tables.
+"""The TissueFolding reference cases A-D and F rerun with the bespoke engine: per-step error tables.
 
     PYTHONPATH=. python bench/bench_tissuefolding_reference.py            # all cases, all steps
     PYTHONPATH=. python bench/bench_tissuefolding_reference.py D --off actin_z_growth
     PYTHONPATH=. python bench/bench_tissuefolding_reference.py --ablation # each rule off in turn
     PYTHONPATH=. python bench/bench_tissuefolding_reference.py D --reference-rates --engine fenicsx
+    PYTHONPATH=. python bench/bench_tissuefolding_reference.py F --off tissue_realignment
 
 Each case's modelinput is imported as a user would (its [tissuefolding_compat] options on), run
 to its last step (TissueFolding's: t <= SimulationLength), and compared node by node with
@@ -13,7 +14,8 @@ their ratio. ``--off NAME`` sets one compat option to its specification default 
 the options that are part of it: grid_isotropic_corners goes off with grid_corner_quarter_turns);
 ``--ablation`` prints the last-step ratio with each option off in turn. ``--reference-rates``
 grows case D's elements with TissueFolding's own rates (read back from case C's Fg.csv: the same
-map, mesh and pinning), which separates D's mechanics from the grid-map interpolation; ``--engine``
+map, mesh and pinning) and case F's with its own (its step 2, the first that grows), which
+separates the mechanics from the grid-map interpolation; ``--engine``
 picks the engine (default: the scenario's). Reads the data in place (the data directory:
 --data-dir, MORPHOFOLD_DATA_DIR or ../shared/data).
 """
@@ -36,7 +38,7 @@ CASES = {
     "F": "caseF_full_06",
 }
 # Cases whose growth map (same file, mesh, pinning and interpolation) another case's Fg.csv records.
-REFERENCE_RATES_FROM = {"D": "C"}
+REFERENCE_RATES_FROM = {"D": "C", "F": "F"}
 
 
 #: Options that are part of another and go off with it (the scene rejects them alone).
@@ -78,7 +80,7 @@ def table(case: str, comparison, wall_s: float) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("cases", nargs="*", metavar="CASE", help="A, B, C and/or D (default: all)")
+    parser.add_argument("cases", nargs="*", metavar="CASE", help="A, B, C, D and/or F (default: all)")
     parser.add_argument("--off", action="append", default=[], choices=list(TISSUEFOLDING_COMPATIBLE))
     parser.add_argument("--ablation", action="store_true")
     parser.add_argument("--reference-rates", action="store_true",

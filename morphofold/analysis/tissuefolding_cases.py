@@ -89,19 +89,29 @@ class ReferenceGrowthRates:
 
 
 def reference_growth_rates(case_dir: str | os.PathLike[str]) -> ReferenceGrowthRates:
-    """The rates TissueFolding grew each element with in the first step of a reference case.
+    """The rates TissueFolding grew each element with in the first growth step of a reference case.
 
-    The case's ``Fg.csv`` holds Fg after every step; after the first step, from Fg = I on the
-    undeformed mesh (no rotation to correct), Fg = R(θg) diag(exp(r Δt)) R(θg)ᵀ (eq. 15) with
-    rotations about z only, so r and θg follow from the eigen-decomposition of its x-y block
-    and from Fg_zz. Used to run a case whose growth map equals this case's with TissueFolding's
-    own per-element growth, which separates the mechanics from the grid-map interpolation
-    (case D with case C's Fg: docs/verification.md).
+    The case's ``Fg.csv`` holds Fg after every step (frames 1, 2, ...); its first frame with any
+    growth must follow frames of Fg = I on the undeformed mesh (no rotation to correct, no
+    remodelling yet), so there Fg = R(θg) diag(exp(r Δt)) R(θg)ᵀ (eq. 15) with rotations about z
+    only, and r and θg follow from the eigen-decomposition of its x-y block and from Fg_zz (Δt:
+    that frame's time minus the previous frame's). Used to run a case with TissueFolding's own
+    per-element growth, which separates the mechanics from the grid-map interpolation (case D
+    with case C's Fg, case F with its own: docs/verification.md).
     """
     table = np.loadtxt(Path(case_dir) / FG_CSV_NAME, delimiter=",", skiprows=1)  # frame,time_s,element_id,Fg00..Fg22
-    first = table[table[:, 0] == 1]
-    first = first[np.argsort(first[:, 2])]
-    dt_s = float(first[0, 1])  # the first frame ends at t = Δt
+    frames = np.unique(table[:, 0]).astype(int)
+    previous_s, first = 0.0, None
+    for frame in frames:
+        rows = table[table[:, 0] == frame]
+        rows = rows[np.argsort(rows[:, 2])]
+        if np.abs(rows[:, 3:] - np.eye(3).ravel()).max() > 1e-12:
+            first = rows
+            break
+        previous_s = float(rows[0, 1])
+    if first is None:
+        raise ValueError(f"{case_dir}: no frame of {FG_CSV_NAME} has any growth")
+    dt_s = float(first[0, 1]) - previous_s
     fg = first[:, 3:].reshape(-1, 3, 3)  # (E, 3, 3)
     if np.abs(fg[:, :2, 2]).max() > 1e-12 or np.abs(fg[:, 2, :2]).max() > 1e-12:
         raise ValueError(f"{case_dir}: the first step's Fg is not a rotation about z of a diagonal growth")

@@ -34,9 +34,21 @@ import dataclasses
 
 import numpy as np
 
-from morphofold.mesh.prism_mesh import ElementPlacement, NodeSurface, PrismMesh, element_placement_from_nodes
+from morphofold.mesh.prism_mesh import (
+    ElementPlacement,
+    NodeSurface,
+    PrismMesh,
+    element_placement_from_nodes,
+)
 
-__all__ = ["BASAL_ECM", "LATERAL_ECM", "APICAL_ACTIN", "ECM_LAYERS", "assign_explicit_layers", "placement_in_cell_layer"]
+__all__ = [
+    "APICAL_ACTIN",
+    "BASAL_ECM",
+    "ECM_LAYERS",
+    "LATERAL_ECM",
+    "assign_explicit_layers",
+    "placement_in_cell_layer",
+]
 
 BASAL_ECM = "basal_ecm"
 LATERAL_ECM = "lateral_ecm"

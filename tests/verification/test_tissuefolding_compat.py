@@ -286,10 +286,11 @@ def test_circumference_binding_acts_on_increments(engine_class):
     """A tissue turned rigidly (stress free, at rest) with its circumference columns bound in x, y
     to their basal nodes: a step does not move it, on both engines. The columns are tilted by the
     turn; a binding of positions (x_slave = x_master) would set them upright and strain the rim."""
+    from slab import SuperLUSolver
+
     from morphofold.constraints import standard_constraints
     from morphofold.simulation.stepper import advance
     from morphofold.state import TissueState
-    from slab import SuperLUSolver
 
     mesh = slab_mesh(3, 2, 2, lx=6.0, ly=4.0, lz=2.0)
     model = engine_class(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.29, apical_viscosity_pa_s_per_um=1e3,

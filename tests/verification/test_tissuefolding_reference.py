@@ -279,9 +279,10 @@ def test_case_f_three_rows_at_every_step(reference_dir, case_f_run):
 def test_case_f_first_growth_step_fixes_the_actin_modulus(reference_dir):
     """On a mesh with a columnar row TissueFolding's actin row takes YoungsModulusApical (100 Pa),
     the columnar row 25 Pa: step 2 (the first growth step) is at its float-rate floor (3.3e-8 of
-    the shape change); the actin row at YoungsModulusMid, the rule case D alone suggested, is 35 %
-    off, and the ECM with PoissonsRatio 0.29 instead of 0 12 %. With the placement rule off
-    (the mesh's own placement) nothing changes here: the actin row is apical either way."""
+    the shape change; 1.6e-13 grown with its own rates); the actin row at YoungsModulusMid, the
+    rule case D alone suggested, is 35 % off, and the ECM with PoissonsRatio 0.29 instead of 0
+    12 %. With the placement rule off (the mesh's own placement) nothing changes here: the actin
+    row is apical either way."""
     case = reference_dir / CASE_F
     ref = read_reference_positions(case)
 
@@ -299,6 +300,9 @@ def test_case_f_first_growth_step_fixes_the_actin_modulus(reference_dir):
         d["tissuefolding_compat"]["placement_above_ecm"] = False
 
     assert step2() < 5e-8  # measured 3.3e-8
+    times, positions = run_reference_case(case, steps=2, prepare=lambda sim: impose_growth_rates(
+        sim, reference_growth_rates(case)))  # TissueFolding's own rates, read back from its step 2
+    assert compare_positions(times, positions, ref).rows[2].ratio(1e-12) < 1e-12  # measured 1.6e-13
     assert step2(placement_off) < 5e-8
     assert step2(actin_mid) == pytest.approx(0.350, rel=0.02)
     assert step2(ecm_nu) == pytest.approx(0.120, rel=0.02)
