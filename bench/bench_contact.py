@@ -39,13 +39,13 @@ def _squeezed_wing_disc(side_um: float, settings):
     from morphofold.growth import UniformGrowth
     from morphofold.mesh import build_outline_mesh
     from morphofold.mesh.prism_mesh import ElementPlacement, NodeSurface
-    from morphofold.bespoke.model import TissueModel
+    from morphofold.bespoke.engine import BespokeEngine
 
     mesh = build_outline_mesh("ellipse", length_x_um=84.0, width_y_um=46.0, target_side_um=side_um,
                               layers=LAYERS, half_domain=True)
     E = np.where(mesh.element_placement == ElementPlacement.APICAL, 100.0, 25.0)
     growth = UniformGrowth((0.05, 0.05, 0.0), 0.0, 0.0, 1e12, np.ones(mesh.num_elements, bool))
-    model = TissueModel(mesh, youngs_modulus_pa=E, poisson_ratio=0.29, apical_viscosity_pa_s_per_um=16000.0,
+    model = BespokeEngine(mesh, youngs_modulus_pa=E, poisson_ratio=0.29, apical_viscosity_pa_s_per_um=16000.0,
                         basal_viscosity_pa_s_per_um=10.0, growth_sources=[growth], contact=settings)
     # squeeze the apical nodes radially in three discs of radius w around c:
     # r' = r - s w/pi sin(pi r/w), monotone (dr'/dr >= 1 - s > 0) and r'/r > 0, so no element
@@ -69,12 +69,12 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--backend", default="auto")
     args = ap.parse_args()
-    from morphofold.contact.model import ContactSettings
+    from morphofold.config.schema.contact import ContactSection
     from morphofold.state import TissueState
     from morphofold.simulation.stepper import advance
     from morphofold.bespoke.linear import make_solver
 
-    packing_only = ContactSettings(packing=True, adhesion=False, collapse=False)
+    packing_only = ContactSection(packing=True, adhesion=False, collapse=False)
     mesh, model, x = _squeezed_wing_disc(SIDES_UM[1], packing_only)
     state = TissueState.initial(x, mesh.num_elements)
     fg = model.grown(x, state.growth_gradients, 0.0, 900.0)
@@ -83,12 +83,12 @@ def main():
 
     def detect():
         contact._side_cache = None  # time the side-length grid too (it is cached per positions)
-        return contact.packing_terms(x, fg, no_bindings, model.assembler)
+        return contact.packing_terms(x, fg, no_bindings)
 
     detect_s, terms = _median_time(detect, args.repeats)
     assert terms is not None and terms.num_pairs > 0, "the squeezed disc should have packing pairs"
 
-    binder = ContactSettings(packing=False, adhesion=True, collapse=True)
+    binder = ContactSection(packing=False, adhesion=True, collapse=True)
     from morphofold.contact.model import ContactModel
 
     bind_model = ContactModel(mesh, binder, model.reduced, model.elastic.geometry.shape_gradients_ref,

@@ -127,7 +127,7 @@ def contact_share(checkpoint: Path, engine: str, steps: int) -> str:
     else:
         from morphofold.bespoke import assembly, model
 
-        timed(model.TissueModel, "reduced_for", "binding set: P and K_r rebuilt")
+        timed(model.BespokeEngine, "reduced_for", "binding set: P and K_r rebuilt")
         # the bespoke engine assembles the whole K through PairScatter when there are pairs: shown,
         # but not counted as contact (the elastic scatter is most of it)
         timed(assembly.PairScatter, "matrix", WHOLE_K)

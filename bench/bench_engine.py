@@ -43,13 +43,13 @@ def _wing_disc_model(side_um):
     from morphofold.growth import UniformGrowth
     from morphofold.mesh import build_outline_mesh
     from morphofold.mesh.prism_mesh import ElementPlacement
-    from morphofold.bespoke.model import TissueModel
+    from morphofold.bespoke.engine import BespokeEngine
 
     mesh = build_outline_mesh("ellipse", length_x_um=84.0, width_y_um=46.0, target_side_um=side_um,
                               layers=LAYERS, half_domain=True)
     E = np.where(mesh.element_placement == ElementPlacement.APICAL, 100.0, 25.0)
     growth = UniformGrowth((0.05, 0.05, 0.0), 0.0, 0.0, 1e12, np.ones(mesh.num_elements, bool))
-    return mesh, TissueModel(mesh, youngs_modulus_pa=E, poisson_ratio=0.29, apical_viscosity_pa_s_per_um=16000.0,
+    return mesh, BespokeEngine(mesh, youngs_modulus_pa=E, poisson_ratio=0.29, apical_viscosity_pa_s_per_um=16000.0,
                              basal_viscosity_pa_s_per_um=10.0, growth_sources=[growth])
 
 
@@ -57,14 +57,14 @@ def _tf_model():
     from morphofold.growth import UniformGrowth
     from morphofold.mesh.prism_mesh import ElementPlacement
     from morphofold.mesh.tissuefolding import read_tissuefolding_mesh
-    from morphofold.bespoke.model import TissueModel
+    from morphofold.bespoke.engine import BespokeEngine
 
     mesh = read_tissuefolding_mesh("tissuefolding/meshes/Exp48hr-noPeri_08.mesh", symmetric_y=True)
     # morphogenesis_36h.modelinput: E apical 100, basal 25, mid 25 Pa; nu 0.29;
     # external viscosity apical 16000, basal 10 Pa s/µm; uniform growth instead of the grid maps
     E = np.where(mesh.element_placement == ElementPlacement.APICAL, 100.0, 25.0)
     growth = UniformGrowth((0.05, 0.05, 0.0), 0.0, 0.0, 1e12, np.ones(mesh.num_elements, bool))
-    return mesh, TissueModel(mesh, youngs_modulus_pa=E, poisson_ratio=0.29, apical_viscosity_pa_s_per_um=16000.0,
+    return mesh, BespokeEngine(mesh, youngs_modulus_pa=E, poisson_ratio=0.29, apical_viscosity_pa_s_per_um=16000.0,
                              basal_viscosity_pa_s_per_um=10.0, growth_sources=[growth])
 
 
@@ -103,7 +103,7 @@ def run_case(kind: str, size: int, backends: list[str], repeats: int) -> dict:
         # one full time step (Newton from x_{n-1}); the first step of the run
         step_s, (new, report) = _median_time(
             lambda: advance(model, state, 900.0, linear_solver=solver, options=__import__(
-                "morphofold.bespoke.newton", fromlist=["NewtonOptions"]).NewtonOptions()), repeats)
+                "morphofold.convergence", fromlist=["NewtonOptions"]).NewtonOptions()), repeats)
         iters = report.newton_iterations
         out["backends"][name] = {
             "first_factorization_s": first_s, "factorization_s": refac_s, "solve_s": solve_s,

@@ -75,15 +75,15 @@ def _scenario(data_dir, engine: str, petsc: dict, linear_solver: str = "auto"):
 
 def _bench(engine_name: str, data_dir, repeats: int, petsc: dict, linear_solver: str = "auto"):
     from morphofold.bespoke.linear import make_solver
-    from morphofold.bespoke.newton import NewtonOptions
-    from morphofold.simulation.setup import build_mesh, build_model
+    from morphofold.convergence import NewtonOptions
+    from morphofold.simulation.setup import build_engine, build_mesh
     from morphofold.simulation.stepper import advance
     from morphofold.state import TissueState
 
     sc = _scenario(data_dir, engine_name, petsc, linear_solver)
     mesh = build_mesh(sc, data_dir=data_dir)
     t = time.perf_counter()
-    model = build_model(sc, mesh)
+    model = build_engine(sc, mesh)
     build_s = time.perf_counter() - t
     s = sc.solver
     options = NewtonOptions(update_tolerance_um=s.update_tolerance_um, residual_rtol=s.residual_tolerance,
@@ -142,9 +142,9 @@ def _jit_build_times(data_dir) -> tuple[float, float]:
     import tempfile
 
     code = (f"import time, sys; sys.argv = ['x']; import bench_fenicsx_engine as b; "
-            f"from morphofold.simulation.setup import build_mesh, build_model; "
+            f"from morphofold.simulation.setup import build_engine, build_mesh; "
             f"sc = b._scenario({str(data_dir)!r}, 'fenicsx', {{}}); mesh = build_mesh(sc, data_dir={str(data_dir)!r}); "
-            f"t = time.perf_counter(); build_model(sc, mesh); print('BUILD', time.perf_counter() - t)")
+            f"t = time.perf_counter(); build_engine(sc, mesh); print('BUILD', time.perf_counter() - t)")
     times = []
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "XDG_CACHE_HOME": cache,

@@ -163,7 +163,7 @@ def matrix_case(case: str, configs: list[str], repeats: int) -> list[dict]:
     x0, fg, dt = _first_step_inputs(mesh, engine)
     system = engine.substep_system(x0, fg, dt)
     rl = system.rl
-    _, _, K_r, g_r = engine._solver(rl)
+    _, _, K_r, g_r = engine.solver_for(rl)
     x_r = rl.create_reduced_vector()
     rl.set_reduced_from_positions(x_r, x0)
     system.residual(None, x_r, g_r)
@@ -234,7 +234,7 @@ def matrix_case(case: str, configs: list[str], repeats: int) -> list[dict]:
 
 
 def step_case(case: str, config: str, steps: int) -> dict:
-    from morphofold.bespoke.newton import NewtonOptions
+    from morphofold.convergence import NewtonOptions
 
     petsc = CONFIGS.get(config) if config != "default" else None
     _reset_peak()

@@ -34,7 +34,7 @@ def main() -> None:
     args = ap.parse_args()
     import bench_fenicsx_linear_solvers as b
 
-    from morphofold.bespoke.newton import NewtonOptions
+    from morphofold.convergence import NewtonOptions
     from morphofold.fenicsx.engine import FenicsxEngine
     from morphofold.growth import UniformGrowth
     from morphofold.mesh import build_outline_mesh

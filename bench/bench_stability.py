@@ -25,7 +25,7 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests"), str(ROOT / "tests" / "stability"
 
 from bilayer_strip import solve_strip  # noqa: E402
 
-from morphofold.bespoke.model import TissueModel  # noqa: E402
+from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
 
 
 def locking_table() -> None:
@@ -38,7 +38,7 @@ def locking_table() -> None:
     print("\n1. plane-strain bilayer, relative curvature error against Timoshenko (dx = dz = h/rows)")
     print(f"  {'nu':>6} {'rule':>22} " + " ".join(f"{'rows ' + str(r):>10}" for r in rows) + f" {'order':>6}")
     for nu in (0.0, 0.3, 0.45, 0.49, 0.499):
-        for name, engine in (("6-point (both engines)", TissueModel), ("reduced volumetric", reduced)):
+        for name, engine in (("6-point (both engines)", BespokeEngine), ("reduced volumetric", reduced)):
             err = np.array([solve_strip(engine, rows_per_h=r, poisson_ratio=nu).error for r in rows])
             order = np.polyfit(np.log(1.0 / np.array(rows)), np.log(np.abs(err)), 1)[0]
             print(f"  {nu:6.3f} {name:>22} " + " ".join(f"{e:+10.4f}" for e in err) + f" {order:6.2f}")
@@ -50,7 +50,7 @@ def ecm_table() -> None:
     for t in (0.1, 0.5):
         for nx in (30, 40, 60, 120):
             t0 = time.perf_counter()
-            r = solve_strip(TissueModel, rows_per_h=1, poisson_ratio=0.29, t_top=4.0, t_bottom=t, e_top=25.0,
+            r = solve_strip(BespokeEngine, rows_per_h=1, poisson_ratio=0.29, t_top=4.0, t_bottom=t, e_top=25.0,
                             e_bottom=25000.0, eps=0.02, length=40.0, nx=nx, layer_rows=(1, 4), steps=2)
             print(f"  {t:7.1f} {nx:5d} {r.error:+9.4f} {r.newton_iterations:7d} {r.halvings:8d} "
                   f"{time.perf_counter() - t0:6.1f}")

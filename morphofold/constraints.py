@@ -19,7 +19,7 @@ import numpy as np
 
 from morphofold.mesh.prism_mesh import PrismMesh
 
-__all__ = ["DofConstraints", "ReducedDofs", "ConstraintError", "standard_constraints"]
+__all__ = ["DofConstraints", "ReducedDofs", "ConstraintError", "standard_constraints", "constraints_with_bindings"]
 
 
 class ConstraintError(ValueError):
@@ -192,3 +192,13 @@ def standard_constraints(
             for comp in (0, 1):
                 c = c.bind(3 * s + comp, 3 * m + comp)
     return c
+
+
+def constraints_with_bindings(constraints: DofConstraints, bindings: np.ndarray) -> DofConstraints:
+    """``constraints`` with extra node bindings (k, 2) rows (master, slave): x_slave = x_master in
+    all three components (adhesion and node collapse, eq. 27-30)."""
+    bindings = np.asarray(bindings, np.int64).reshape(-1, 2)
+    m, s = bindings[:, 0], bindings[:, 1]
+    for comp in range(3):
+        constraints = constraints.bind(3 * s + comp, 3 * m + comp)
+    return constraints

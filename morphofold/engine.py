@@ -5,9 +5,11 @@ An engine turns a state into the solved state of one backward-Euler sub-step (sp
 (halving, regrowth), the state updaters around each nominal step and the reports; it calls
 only the methods below, so it never knows which engine it drives:
 
-- ``morphofold.bespoke.model.TissueModel``: the bespoke reference engine (JAX kernels, SciPy
+- ``morphofold.bespoke.engine.BespokeEngine``: the bespoke reference engine (JAX kernels, SciPy
   sparse assembly and direct solvers, morphofold's own Newton).
-- the FEniCSx engine (``morphofold.fenicsx``): UFL forms, PETSc SNES.
+- ``morphofold.fenicsx.engine.FenicsxEngine``: UFL forms, FFCx kernels, PETSc SNES.
+
+Both are built from one engine-neutral ``morphofold.problem.TissueProblem``.
 
 An engine that renumbers the input mesh (DOLFINx reorders nodes and cells and distributes
 them over MPI ranks) also has ``input_numbering`` (``morphofold.io.series.InputNumbering``), the
@@ -21,6 +23,7 @@ serves both.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -32,17 +35,22 @@ if TYPE_CHECKING:
 __all__ = ["Engine", "SubstepResult"]
 
 
-class SubstepResult(Protocol):
-    """The outcome of one sub-step's nonlinear solve (``morphofold.bespoke.newton.NewtonResult``)."""
+@dataclass(frozen=True)
+class SubstepResult:
+    """The outcome of one sub-step's nonlinear solve, on either engine."""
 
     converged: bool
     iterations: int  # linear solves performed
-    positions_flat: np.ndarray  # (3 N,) µm: the solution when converged, else the last iterate
+    positions_flat: np.ndarray  # (3 N,) µm, input order: the solution when converged, else the last iterate
     residual_norms: list[float]  # max-norm of the reduced residual (pN) before each solve and at the end
-    reason: str  # why it failed ("" when converged)
-    bad_elements: np.ndarray  # elements with det Fe <= 0 or NaN, for the error message
-    timings_s: dict  # seconds spent in assembly / factorization / solve
-    damped_updates: int  # Newton updates shortened because the full one inverted an element
+    update_norms: list[float]  # max-norm of each update, µm
+    reason: str = ""  # why it failed ("" when converged)
+    bad_elements: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # det Fe <= 0 or NaN
+    #: seconds spent in assembly / factorization / solve (the FEniCSx engine also "*_cpu", this
+    #: process's CPU s, and linear_iterations)
+    timings_s: dict = field(default_factory=dict)
+    damped_updates: int = 0  # Newton updates shortened (a term's step limit, or an inverted element)
+    snes_reason: int = 0  # PETSc's SNESConvergedReason (FEniCSx engine; 0 on the bespoke engine)
 
 
 @runtime_checkable
@@ -61,6 +69,11 @@ class Engine(Protocol):
                       extras: dict | None, *, linear_solver: Any, options: Any) -> tuple[SubstepResult, dict]:
         """Solve g(x) = 0 of one backward-Euler sub-step of length dt_s from x_{n-1} with the
         given Fg; returns the result and the step's event counts (contact pairs, ...)."""
+        ...
+
+    def make_linear_solver(self, name: str) -> Any:
+        """The linear solver ``solve_substep`` takes for the scenario's [solver] linear_solver
+        (None where the engine brings its own)."""
         ...
 
     def deformation_gradient_at_centres(self, positions_um: np.ndarray) -> np.ndarray:

@@ -8,9 +8,10 @@ This is morphofold's own implementation of the model of Method S1, written witho
 - ``assembly``: the scatter of element vectors and matrices into the reduced system (with the
   master-slave constraints of ``morphofold.constraints`` folded in).
 - ``linear``: the sparse direct solvers (PARDISO, CHOLMOD, SuperLU, ...), picked by name.
-- ``newton``: Newton-Raphson with the step-control rules of the specification (section 2.7).
-- ``model``: ``TissueModel``, a mesh with its materials, drag, constraints, growth and
-  contact turned into the nonlinear problem of one backward-Euler step.
+- ``newton``: Newton-Raphson with the convergence layer of ``morphofold.convergence``.
+- ``engine``: ``BespokeEngine``, a ``morphofold.problem.TissueProblem`` (mesh, materials, drag,
+  constraints, growth, the problem's parts) turned into the nonlinear problem of one
+  backward-Euler sub-step (``BespokeSubstep``).
 
 It stays as the reference engine that the tests compare the FEniCSx engine against. Nothing
 here is imported by ``import morphofold``; the modules load JAX on first use.

@@ -13,7 +13,7 @@ import scipy.sparse as sp
 
 from morphofold.constraints import ReducedDofs
 
-__all__ = ["ReducedAssembler", "PairScatter", "element_dofs"]
+__all__ = ["ReducedAssembler", "BlockScatter", "PairScatter", "element_dofs", "pair_dofs"]
 
 
 def element_dofs(elements: np.ndarray) -> np.ndarray:
@@ -55,7 +55,7 @@ class ReducedAssembler:
         return sp.csr_matrix((data, self._indices, self._indptr), shape=self._shape)
 
     def matrix_data(self, element_matrices: np.ndarray, nodal_diagonal_full: np.ndarray | None = None) -> np.ndarray:
-        """The (nnz,) CSR data vector of ``matrix`` (for ``PairScatter``, which extends the pattern)."""
+        """The (nnz,) CSR data vector of ``matrix`` (for ``BlockScatter``, which extends the pattern)."""
         values = np.asarray(element_matrices).reshape(-1)
         data = np.bincount(self._entry_position, weights=values, minlength=self.nnz + 1)[: self.nnz]
         if nodal_diagonal_full is not None:
@@ -109,36 +109,45 @@ class ReducedAssembler:
         return out
 
 
-class PairScatter:
-    """The element pattern extended by node-pair blocks (packing, spec eq. 26), for one pair set.
+def pair_dofs(pairs: np.ndarray) -> np.ndarray:
+    """(P, 2) node pairs -> (P, 6) DOFs (x_i, y_i, z_i, x_j, y_j, z_j)."""
+    pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+    return (3 * pairs[:, :, None] + np.arange(3)).reshape(-1, 6)
 
-    Pair terms couple nodes that share no element, so they need entries outside the element
-    pattern, and the pair set changes from step to step. Built once per pair set (before the
-    Newton loop): the union of the element keys and the pair keys, where each element entry
-    lands in it (one gather per iteration) and a scatter index for the (P, 6, 6) pair blocks.
-    The element assembler itself is untouched.
+
+class BlockScatter:
+    """The element pattern extended by dense blocks over a few DOFs each (node pairs of packing,
+    eq. 26; stencils of other parts), for one set of block DOFs.
+
+    Such blocks couple nodes that share no element, so they need entries outside the element
+    pattern, and the block DOFs change from step to step (or iterate to iterate). Built once per
+    set of block DOFs: the union of the element keys and the block keys, where each element
+    entry lands in it (one gather per iteration) and a scatter index for the block values. The
+    element assembler itself is untouched.
     """
 
-    def __init__(self, assembler: ReducedAssembler, pairs: np.ndarray):
+    def __init__(self, assembler: ReducedAssembler, block_dofs: list[np.ndarray]):
         self.assembler = assembler
         red = assembler.reduced
         n = red.num_reduced
-        pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
-        dofs = (3 * pairs[:, :, None] + np.arange(3)).reshape(-1, 6)  # (P, 6) full DOFs (i x, y, z, j x, y, z)
-        r = red.dof_map[dofs]  # (P, 6)
-        rows = np.broadcast_to(r[:, :, None], r.shape + (6,)).reshape(-1)  # (P * 36,)
-        cols = np.broadcast_to(r[:, None, :], r.shape + (6,)).reshape(-1)
+        rows_full, cols_full = [], []
+        for dofs in block_dofs:  # (P, k) input DOFs per block
+            dofs = np.asarray(dofs, np.int64)
+            k = dofs.shape[1]
+            rows_full.append(np.broadcast_to(dofs[:, :, None], dofs.shape + (k,)).reshape(-1))  # (P * k * k,)
+            cols_full.append(np.broadcast_to(dofs[:, None, :], dofs.shape + (k,)).reshape(-1))
+        rows = red.dof_map[np.concatenate(rows_full)]
+        cols = red.dof_map[np.concatenate(cols_full)]
         valid = (rows >= 0) & (cols >= 0)
-        pair_keys = rows[valid] * n + cols[valid]
+        block_keys = rows[valid] * n + cols[valid]
         element_keys = assembler.pattern_keys()  # sorted, unique
         # keys outside the element pattern (few): found by binary search, not by a union of the
         # whole pattern (np.union1d / np.unique of ~1e6 keys is what made this slow)
-        at = np.minimum(np.searchsorted(element_keys, pair_keys), element_keys.size - 1)
-        new_keys = np.unique(pair_keys[element_keys[at] != pair_keys])
-        self._same_pattern = new_keys.size == 0
+        at = np.minimum(np.searchsorted(element_keys, block_keys), element_keys.size - 1)
+        new_keys = np.unique(block_keys[element_keys[at] != block_keys])
         merged, indices, indptr = element_keys, assembler._indices, assembler._indptr
         self._insert_at = None
-        if not self._same_pattern:
+        if new_keys.size:
             # the new entries go in at these positions of the element data (np.insert: one copy)
             self._insert_at = np.searchsorted(element_keys, new_keys)  # (m,)
             merged = np.insert(element_keys, self._insert_at, new_keys)
@@ -146,18 +155,30 @@ class PairScatter:
             per_row = np.bincount(new_keys // n, minlength=n)
             indptr = indptr + np.concatenate([[0], np.cumsum(per_row)]).astype(indptr.dtype)
         self.nnz = int(merged.size)
-        self._pair_valid = valid
-        self._pair_position = np.searchsorted(merged, pair_keys)  # (valid entries,)
+        self._block_valid = valid
+        self._block_position = np.searchsorted(merged, block_keys)  # (valid entries,)
         self._indices, self._indptr = indices, indptr
         self._shape = (n, n)
-        self.num_pairs = int(pairs.shape[0])
 
     def matrix(self, element_matrices: np.ndarray, nodal_diagonal_full: np.ndarray | None,
-               pair_blocks: np.ndarray):
-        """CSR of the element + drag tangent (as ``ReducedAssembler.matrix``) + (P, 6, 6) pair blocks."""
+               blocks: list[np.ndarray]):
+        """CSR of the element + diagonal tangent (as ``ReducedAssembler.matrix``) + the blocks,
+        (P, k, k) per entry of ``block_dofs``."""
         data = self.assembler.matrix_data(element_matrices, nodal_diagonal_full)
         if self._insert_at is not None:
             data = np.insert(data, self._insert_at, 0.0)
-        # few entries (36 per pair): np.add.at sums the repeated positions
-        np.add.at(data, self._pair_position, np.asarray(pair_blocks).reshape(-1)[self._pair_valid])
+        values = np.concatenate([np.asarray(b, float).reshape(-1) for b in blocks])
+        # few entries (k * k per block): np.add.at sums the repeated positions
+        np.add.at(data, self._block_position, values[self._block_valid])
         return sp.csr_matrix((data, self._indices, self._indptr), shape=self._shape)
+
+
+class PairScatter(BlockScatter):
+    """``BlockScatter`` of node pairs (P, 2) with (P, 6, 6) blocks over (x_i, x_j)."""
+
+    def __init__(self, assembler: ReducedAssembler, pairs: np.ndarray):
+        super().__init__(assembler, [pair_dofs(pairs)])
+        self.num_pairs = int(np.asarray(pairs).reshape(-1, 2).shape[0])
+
+    def matrix(self, element_matrices, nodal_diagonal_full, pair_blocks):
+        return super().matrix(element_matrices, nodal_diagonal_full, [pair_blocks])

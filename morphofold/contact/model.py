@@ -1,21 +1,22 @@
-"""Self-contact of the tissue surfaces (spec section 2.6): settings, per-step packing terms and
-the between-step binding updates, wired into a ``TissueModel`` of the
-bespoke engine (which imports this module; this module never imports the engine).
+"""Self-contact of the tissue surfaces (spec section 2.6): per-step packing pairs and the
+between-step binding updates. Engine-neutral: both engines reach it through the problem
+(``morphofold.problem.TissueProblem``); the settings are the scenario's ``[contact]`` section
+(``morphofold.config.schema.ContactSection``).
 
 Where each part happens (spec 2.8):
 
 - ``ContactModel.before_step`` (a ``StateUpdater``): update node adhesion, then elemental
   collapse, at the start of every nominal step. New pairs move to their mid-points; all pairs are
   kept in ``TissueState.extras`` (``contact.adhesion_pairs``, ``contact.collapse_pairs``: (k, 2)
-  int64 rows (master, slave)), so checkpoints keep them and a resumed run rebinds them.
-- ``ContactModel.packing_terms`` (from ``TissueModel.step_problem``, before the Newton loop):
-  detect the packing pairs at x_{n-1} and build their pattern extension; the forces and
+  int64 rows (master, slave)), so checkpoints keep them and a resumed run rebinds them; the
+  bindings become constraints of the sub-step (``constraints_with_bindings``).
+- ``ContactModel.packing_terms`` (from the packing part, ``morphofold.contact.terms.PackingTerm``,
+  prepared before the Newton loop): detect the packing pairs at x_{n-1}; the forces and
   Jacobian blocks of eq. (24)-(26) are then evaluated at every Newton iterate.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -28,69 +29,36 @@ from morphofold.contact.packing import (
     nodal_volumes_um3,
     packing_forces_and_blocks,
 )
-from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
-from morphofold.bespoke.assembly import PairScatter, ReducedAssembler
+from morphofold.config.schema.contact import ContactSection
 from morphofold.constraints import ReducedDofs
-
+from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
 from morphofold.state import TissueState
 
-__all__ = ["ContactSettings", "ContactModel", "PackingTerms", "ADHESION_KEY", "COLLAPSE_KEY"]
+__all__ = ["ContactModel", "PackingTerms", "ADHESION_KEY", "COLLAPSE_KEY"]
 
 ADHESION_KEY = "contact.adhesion_pairs"
 COLLAPSE_KEY = "contact.collapse_pairs"
 _NO_PAIRS = np.zeros((0, 2), np.int64)
 
 
-@dataclass(frozen=True, kw_only=True)
-class ContactSettings:
-    """Switches and parameters of section 2.6 (defaults: every effect off; the paper's values
-    where it gives them).
-
-    packing_threshold_fraction: Δpack as a fraction of the local average side length (0.4).
-    saturation: s_sat of eq. (25) (5).
-    midpoint_fraction: d0 / Δpack, the sigmoid's mid-point (spec: "approximately 60 %").
-    force_per_volume_pa_per_um: amplitude <m> per µm³ of mean nodal volume, pN/µm³ (= Pa/µm).
-    adhesion_threshold_fraction: adhesion distance as a fraction of the local side length.
-    collapse_fraction: collapse when an element edge is shorter than this fraction of its
-        reference length (0.1).
-    """
-
-    packing: bool = False
-    packing_threshold_fraction: float = 0.4
-    saturation: float = 5.0
-    midpoint_fraction: float = 0.6
-    force_per_volume_pa_per_um: float = 1.0
-    adhesion: bool = False
-    adhesion_threshold_fraction: float = 0.4
-    collapse: bool = False
-    collapse_fraction: float = 0.1
-
-    @property
-    def any(self) -> bool:
-        return self.packing or self.adhesion or self.collapse
-
-
 class PackingTerms:
     """The packing pairs of one step and their forces / Jacobian blocks at any iterate."""
 
     def __init__(self, pairs: np.ndarray, amplitude_pn: np.ndarray, threshold_um: np.ndarray,
-                 settings: ContactSettings, assembler: ReducedAssembler | None):
+                 saturation: float, midpoint_fraction: float):
         self.pairs = pairs  # (P, 2)
         self.amplitude_pn = amplitude_pn  # (P,) <m>
         self.threshold_um = threshold_um  # (P,) Δpack
-        self.settings = settings
-        # the bespoke engine's extended sparsity pattern (None on the FEniCSx engine, which adds
-        # the blocks to its PETSc matrix itself)
-        self.scatter = None if assembler is None else PairScatter(assembler, pairs)
+        self.saturation = saturation  # s_sat of eq. (25)
+        self.midpoint_fraction = midpoint_fraction  # d0 / Δpack
 
     @property
     def num_pairs(self) -> int:
         return int(self.pairs.shape[0])
 
     def forces(self, positions_um: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        s = self.settings
         return packing_forces_and_blocks(positions_um, self.pairs, self.amplitude_pn, self.threshold_um,
-                                         s.saturation, s.midpoint_fraction)
+                                         self.saturation, self.midpoint_fraction)
 
     def nodal_forces(self, positions_um: np.ndarray, f_i: np.ndarray) -> np.ndarray:
         """(N * 3,) packing force on every DOF (f_i on the first node, -f_i on the second), pN."""
@@ -114,7 +82,7 @@ class PackingTerms:
 class ContactModel:
     """Packing, adhesion and node collapse of one mesh (built once per run)."""
 
-    def __init__(self, mesh: PrismMesh, settings: ContactSettings, base_reduced: ReducedDofs,
+    def __init__(self, mesh: PrismMesh, settings: ContactSection, base_reduced: ReducedDofs,
                  shape_gradients_ref: np.ndarray, reference_element_volumes_um3: np.ndarray):
         self.mesh = mesh
         self.settings = settings
@@ -155,9 +123,10 @@ class ContactModel:
         """(k, 2) all contact bindings (master, slave) recorded in the state's extras."""
         return np.concatenate([self.pairs_in(extras, ADHESION_KEY), self.pairs_in(extras, COLLAPSE_KEY)])
 
-    def counts(self, extras: dict, packing: PackingTerms | None) -> dict:
+    def counts(self, extras: dict) -> dict:
+        """The binding counts of the state (packing_pairs 0: the packing part's count replaces it)."""
         return {
-            "packing_pairs": 0 if packing is None else packing.num_pairs,
+            "packing_pairs": 0,
             "adhesions": int(self.pairs_in(extras, ADHESION_KEY).shape[0]),
             "collapses": int(self.pairs_in(extras, COLLAPSE_KEY).shape[0]),
         }
@@ -165,22 +134,22 @@ class ContactModel:
     # --- StateUpdater: adhesion and collapse between steps (spec 2.8) -----------------------
     def before_step(self, model: Any, state: "TissueState", dt_s: float) -> "TissueState":
         s = self.settings
-        if not (s.adhesion or s.collapse):
+        if not (s.adhesion_on or s.collapse_on):
             return state
         bound = self.bindings(state.extras)
         eligible = np.ones(self.mesh.num_nodes, dtype=bool)
         eligible[bound.ravel()] = False
         x = state.positions_um
         updates = {}
-        if s.adhesion:
-            thresholds = s.adhesion_threshold_fraction * self._side_lengths(x)
+        if s.adhesion_on:
+            thresholds = s.adhesion.threshold_fraction * self._side_lengths(x)
             candidates, _ = find_close_pairs(x, self._groups, thresholds, self._sharing_keys)
             x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
                                 self._constrained)
             eligible[new.ravel()] = False
             updates[ADHESION_KEY] = np.concatenate([self.pairs_in(state.extras, ADHESION_KEY), new])
-        if s.collapse:
-            candidates, _ = collapse_candidates(x, self.mesh.positions_um, self._edges, s.collapse_fraction,
+        if s.collapse_on:
+            candidates, _ = collapse_candidates(x, self.mesh.positions_um, self._edges, s.collapse.edge_fraction,
                                                 self._edge_reference_squared)
             x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
                                 self._constrained)
@@ -192,13 +161,14 @@ class ContactModel:
         return state
 
     # --- packing: once per step, before the Newton loop (spec 2.8) --------------------------
-    def packing_terms(self, positions_um: np.ndarray, growth_gradients: np.ndarray, bindings: np.ndarray,
-                      assembler: ReducedAssembler | None) -> PackingTerms | None:
-        s = self.settings
-        if not s.packing:
+    def packing_terms(self, positions_um: np.ndarray, growth_gradients: np.ndarray,
+                      bindings: np.ndarray) -> PackingTerms | None:
+        """The packing pairs within Δpack at ``positions_um`` (x_{n-1}), or None when there are none."""
+        if not self.settings.packing_on:
             return None
+        s = self.settings.packing
         N = self.mesh.num_nodes
-        thresholds = s.packing_threshold_fraction * self._side_lengths(positions_um)
+        thresholds = s.threshold_fraction * self._side_lengths(positions_um)
         groups = binding_groups(bindings, N) if bindings.size else None
         pairs, d = find_close_pairs(positions_um, self._groups, thresholds, self._sharing_keys, groups)
         if pairs.shape[0] == 0:
@@ -206,4 +176,4 @@ class ContactModel:
         vol = nodal_volumes_um3(self._ref_volumes, growth_gradients, self._elements, N)
         amplitude = s.force_per_volume_pa_per_um * 0.5 * (vol[pairs[:, 0]] + vol[pairs[:, 1]])
         threshold = 0.5 * (thresholds[pairs[:, 0]] + thresholds[pairs[:, 1]])
-        return PackingTerms(pairs, amplitude, threshold, s, assembler)
+        return PackingTerms(pairs, amplitude, threshold, s.saturation, s.midpoint_fraction)

@@ -1,6 +1,6 @@
 """Growth of a whole tissue over one step (eq. 15-19): the engine-neutral part both engines share.
 
-Both the bespoke engine (``morphofold.bespoke.model.TissueModel``) and the FEniCSx engine
+Both the bespoke engine (``morphofold.bespoke.engine.BespokeEngine``) and the FEniCSx engine
 (``morphofold.fenicsx.engine.FenicsxEngine``) keep Fg as a NumPy (E, 3, 3) array in the input
 mesh's element order and grow it here, once per sub-step, outside the Newton loop:
 

@@ -66,7 +66,7 @@ def scenario_effects(scenario: Scenario, mesh: PrismMesh, model=None) -> tuple[R
     """The effects the scenario names, in the order a step meets them, with what each touches
     on ``mesh`` (the built mesh); ``model`` (the built engine) gives the constrained DOFs."""
     from morphofold.config.schema import APICAL_ACTIN_LAYER, BASAL_ECM_LAYER, LATERAL_ECM_LAYER
-    from morphofold.simulation.setup import _selector_mask, element_drag
+    from morphofold.simulation.setup import element_drag, selector_mask
 
     E = mesh.num_elements
     out = [RunEffect("mechanics", "(always)", E, "elements", "grown neo-Hookean, eq. 4-13")]
@@ -75,7 +75,7 @@ def scenario_effects(scenario: Scenario, mesh: PrismMesh, model=None) -> tuple[R
                 + ((basal > 0) & mesh.element_has_exposed_basal_face).sum())
     out.append(RunEffect("drag", "[drag]", faces, "exposed apical/basal faces", "eq. 14"))
     for i, g in enumerate(scenario.growth):
-        mask = _selector_mask(mesh, "scenario", f"growth[{i}]", g.layers, g.compartments)
+        mask = selector_mask(mesh, "scenario", f"growth[{i}]", g.layers, g.compartments)
         out.append(RunEffect(f"growth[{i}] {g.type}", f"[[growth]] {i + 1}", int(mask.sum()), "elements selected",
                              f"{g.start_s / 3600:g}-{g.end_or_inf_s / 3600:g} h"))
     pinned = [g for g in scenario.growth if getattr(g, "positions", None) == "pinned"]
@@ -127,9 +127,9 @@ def scenario_effects(scenario: Scenario, mesh: PrismMesh, model=None) -> tuple[R
                              int(mesh.node_on_circumference.sum()), "circumference nodes",
                              f"{bound} DOFs bound to their column's basal node" if model is not None else ""))
     for i, f in enumerate(b.fixed_nodes):
-        from morphofold.simulation.setup import _REGIONS
+        from morphofold.simulation.setup import region_mask
 
-        out.append(RunEffect(f"fixed_nodes[{i}]", "[[boundary.fixed_nodes]]", int(_REGIONS[f.region](mesh).sum()),
+        out.append(RunEffect(f"fixed_nodes[{i}]", "[[boundary.fixed_nodes]]", int(region_mask(mesh, f.region).sum()),
                              "nodes", f"{f.region}: {''.join(f.axes)} fixed"))
     return tuple(out)
 
@@ -140,7 +140,7 @@ def _pairs_at_start(scenario: Scenario, mesh: PrismMesh, model) -> str:
     if contact is None:
         return ""
     terms = contact.packing_terms(mesh.positions_um, np.tile(np.eye(3), (mesh.num_elements, 1, 1)),
-                                  np.zeros((0, 2), np.int64), None)
+                                  np.zeros((0, 2), np.int64))
     return f"{0 if terms is None else terms.num_pairs} node pairs within Δpack at the start, eq. 24-26"
 
 

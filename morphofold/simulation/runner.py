@@ -242,12 +242,12 @@ def check_scenario(
     Raises the same errors a run would: ScenarioError (e.g. an element no material rule
     covers), MeshInputError / InvertedElementError / FileNotFoundError for bad data files.
     """
-    from morphofold.simulation.setup import build_mesh, build_model
+    from morphofold.simulation.setup import build_engine, build_mesh
 
     source = source or scenario.scenario.name
     check_mesh_size(scenario, source)
     mesh = build_mesh(scenario, data_dir=data_dir)
-    model = build_model(scenario, mesh, source)
+    model = build_engine(scenario, mesh, source)
     t = scenario.time
     return ScenarioCheck(
         name=scenario.scenario.name,

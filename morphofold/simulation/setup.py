@@ -1,4 +1,4 @@
-"""Scenario -> mesh and tissue model: the one place that reads the scenario schema.
+"""Scenario -> mesh, problem and engine: the one place that reads the scenario schema.
 
 Data flows one way: the scenario names what to build; the mesh, physics and solver modules
 never see the scenario. Unknown layer or compartment names in selectors are caught here with
@@ -22,13 +22,16 @@ from morphofold.mesh import build_outline_mesh
 from morphofold.mesh.prism_mesh import ElementPlacement, NodeSurface, PrismMesh
 from morphofold.mesh.explicit_layers import APICAL_ACTIN, ECM_LAYERS, assign_explicit_layers
 from morphofold.mesh.tissuefolding import read_tissuefolding_mesh
+from morphofold.config.schema.contact import ContactSection
 from morphofold.constraints import standard_constraints
 from morphofold.engine import Engine
+from morphofold.problem import TissueProblem
 from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
 
 __all__ = [
-    "build_mesh", "build_model", "element_materials", "element_drag", "growth_sources",
-    "growth_state_updaters", "state_updaters", "contact_settings", "growth_rules",
+    "build_mesh", "build_problem", "engine_for", "build_engine", "element_materials", "element_drag",
+    "growth_sources", "growth_state_updaters", "state_updaters", "contact_settings", "growth_rules",
+    "selector_mask", "region_mask",
 ]
 
 _PLACEMENT_NAMES = {ElementPlacement.APICAL: "apical", ElementPlacement.BASAL: "basal", ElementPlacement.MIDDLE: "middle"}
@@ -78,7 +81,9 @@ def _build_plain_mesh(scenario: Scenario, *, data_dir: str | os.PathLike | None 
     )
 
 
-def _selector_mask(mesh: PrismMesh, source: str, key: str, layers=(), compartments=(), placements=()) -> np.ndarray:
+def selector_mask(mesh: PrismMesh, source: str, key: str, layers=(), compartments=(), placements=()) -> np.ndarray:
+    """(E,) the elements a rule selects by layer, compartment and placement names; an unknown
+    name is a ScenarioError at ``key``."""
     mask = np.ones(mesh.num_elements, dtype=bool)
     try:
         if layers:
@@ -99,7 +104,7 @@ def element_materials(scenario: Scenario, mesh: PrismMesh, source: str = "scenar
     nu = np.full(mesh.num_elements, np.nan)
     # [stiffness] pattern rules, [[materials]], then the [ecm] / [actin] rules (Scenario.material_rules)
     for i, rule in enumerate(scenario.material_rules()):
-        m = _selector_mask(mesh, source, f"materials[{i}]", rule.layers, rule.compartments, rule.placements)
+        m = selector_mask(mesh, source, f"materials[{i}]", rule.layers, rule.compartments, rule.placements)
         E[m] = rule.youngs_modulus_pa
         nu[m] = rule.poisson_ratio
     missing = np.isnan(E)
@@ -125,7 +130,7 @@ def element_drag(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") 
     apical = np.full(mesh.num_elements, scenario.drag.apical_pa_s_per_um)
     basal = np.full(mesh.num_elements, scenario.drag.basal_pa_s_per_um)
     for i, o in enumerate(scenario.drag.compartments):
-        m = _selector_mask(mesh, source, f"drag.compartments[{i}].name", compartments=(o.name,))
+        m = selector_mask(mesh, source, f"drag.compartments[{i}].name", compartments=(o.name,))
         if o.apical_pa_s_per_um is not None:
             apical[m] = o.apical_pa_s_per_um
         if o.basal_pa_s_per_um is not None:
@@ -138,7 +143,7 @@ def growth_sources(scenario: Scenario, mesh: PrismMesh, source: str = "scenario"
     out = []
     clones = []
     for i, g in enumerate(scenario.growth):
-        mask = _selector_mask(mesh, source, f"growth[{i}]", g.layers, g.compartments)
+        mask = selector_mask(mesh, source, f"growth[{i}]", g.layers, g.compartments)
         name = f"growth[{i}]"
         if g.type == "uniform":
             out.append(UniformGrowth(tuple(g.rates_per_h), g.angle_deg, g.start_s, g.end_or_inf_s, mask, name=name))
@@ -152,7 +157,7 @@ def growth_sources(scenario: Scenario, mesh: PrismMesh, source: str = "scenario"
     return out
 
 
-_REGIONS = {
+_REGIONS = {  # [[boundary.fixed_nodes]] region -> node mask
     "apical": lambda m: m.node_surface == NodeSurface.APICAL,
     "basal": lambda m: m.node_surface == NodeSurface.BASAL,
     "circumference": lambda m: m.node_on_circumference,
@@ -162,9 +167,14 @@ _REGIONS = {
 }
 
 
-def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -> Engine:
-    """The tissue model of a scenario on its mesh, on the engine of ``[solver] engine``
-    (``TissueModel`` or ``morphofold.fenicsx.engine.FenicsxEngine``); ``source`` names the scenario in errors."""
+def region_mask(mesh: PrismMesh, region: str) -> np.ndarray:
+    """(N,) the nodes of a [[boundary.fixed_nodes]] region."""
+    return _REGIONS[region](mesh)
+
+
+def build_problem(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -> TissueProblem:
+    """The engine-neutral problem of a scenario on its mesh (materials, drag, constraints, growth,
+    state updaters, contact and the problem's parts); ``source`` names the scenario in errors."""
     E, nu = element_materials(scenario, mesh, source)
     apical, basal = element_drag(scenario, mesh, source)
     b = scenario.boundary
@@ -174,11 +184,12 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
         circumference_no_bending=b.circumference_no_bending,
     )
     for fixed in b.fixed_nodes:
-        nodes = np.flatnonzero(_REGIONS[fixed.region](mesh))
+        nodes = np.flatnonzero(region_mask(mesh, fixed.region))
         for axis in fixed.axes:
             k = "xyz".index(axis)
             constraints = constraints.fix(3 * nodes + k, mesh.positions_um[nodes, k])
-    common = dict(
+    return TissueProblem.build(
+        mesh,
         youngs_modulus_pa=E,
         poisson_ratio=nu,
         apical_viscosity_pa_s_per_um=apical,
@@ -187,18 +198,28 @@ def build_model(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -
         growth_sources=growth_sources(scenario, mesh, source),
         state_updaters=state_updaters(scenario, mesh),
         growth_rules=growth_rules(scenario, mesh),
+        contact=contact_settings(scenario),
     )
-    contact = contact_settings(scenario)
-    if scenario.solver.engine == "fenicsx":
+
+
+def engine_for(scenario: Scenario, problem: TissueProblem) -> Engine:
+    """The problem on the engine of ``[solver] engine``: ``BespokeEngine`` or ``FenicsxEngine``.
+    The one place that imports an engine (each loads its libraries here only)."""
+    solver = scenario.solver
+    if solver.engine == "fenicsx":
         from morphofold.fenicsx.engine import FenicsxEngine  # DOLFINx, PETSc and MPI load here only
 
-        return FenicsxEngine(mesh, **common, contact=contact, petsc_options=dict(scenario.solver.petsc_options),
-                             linear_solver=scenario.solver.fenicsx_linear_solver,
-                             quadrature_degree=scenario.solver.quadrature_degree,
-                             reduced_volumetric=scenario.solver.volumetric_integration == "reduced")
-    from morphofold.bespoke.model import TissueModel  # JAX loads here only (the bespoke engine)
+        return FenicsxEngine(problem, petsc_options=dict(solver.petsc_options),
+                             linear_solver=solver.fenicsx_linear_solver, quadrature_degree=solver.quadrature_degree,
+                             reduced_volumetric=solver.volumetric_integration == "reduced")
+    from morphofold.bespoke.engine import BespokeEngine  # JAX loads here only
 
-    return TissueModel(mesh, **common, contact=contact)
+    return BespokeEngine(problem)
+
+
+def build_engine(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -> Engine:
+    """The scenario's problem on its engine (``build_problem``, then ``engine_for``)."""
+    return engine_for(scenario, build_problem(scenario, mesh, source))
 
 
 def growth_rules(scenario: Scenario, mesh: PrismMesh) -> GrowthRules:
@@ -223,24 +244,10 @@ def _basal_axis_nodes(mesh: PrismMesh) -> tuple[int, int]:
     return int(basal[np.argmin(x)]), int(basal[np.argmax(x)])
 
 
-def contact_settings(scenario: Scenario):
-    """ContactSettings of the scenario's [contact] tables (spec section 2.6), or None when the
-    scenario names no contact effect (then no contact model is built)."""
-    from morphofold.contact.model import ContactSettings
-
-    c = scenario.contact
-    if not c.any:
-        return None
-    kw: dict = dict(packing=c.packing_on, adhesion=c.adhesion_on, collapse=c.collapse_on)
-    if c.packing_on:
-        kw.update(packing_threshold_fraction=c.packing.threshold_fraction, saturation=c.packing.saturation,
-                  midpoint_fraction=c.packing.midpoint_fraction,
-                  force_per_volume_pa_per_um=c.packing.force_per_volume_pa_per_um)
-    if c.adhesion_on:
-        kw.update(adhesion_threshold_fraction=c.adhesion.threshold_fraction)
-    if c.collapse_on:
-        kw.update(collapse_fraction=c.collapse.edge_fraction)
-    return ContactSettings(**kw)
+def contact_settings(scenario: Scenario) -> ContactSection | None:
+    """The scenario's [contact] section (spec section 2.6), or None when it names no contact
+    effect (then no contact model is built)."""
+    return scenario.contact if scenario.contact.any else None
 
 
 def _extra_growth_source(scenario: Scenario, mesh: PrismMesh, source: str, i: int, g, mask: np.ndarray):

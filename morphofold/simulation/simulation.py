@@ -17,18 +17,12 @@ import numpy as np
 from morphofold.config.schema import Scenario
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.element_fields import ElementFields
-from morphofold.simulation.setup import build_mesh, build_model
-from morphofold.state import TissueState
+from morphofold.convergence import NewtonOptions
+from morphofold.simulation.setup import build_engine, build_mesh
 from morphofold.simulation.stepper import StepReport, advance
-from morphofold.bespoke.newton import NewtonOptions
+from morphofold.state import TissueState
 
 __all__ = ["Simulation"]
-
-
-def _make_linear_solver(name: str):
-    from morphofold.bespoke.linear import make_solver
-
-    return make_solver(name)
 
 
 class Simulation:
@@ -55,7 +49,7 @@ class Simulation:
         self.scenario = scenario
         self.source = source or scenario.scenario.name
         self.mesh = mesh if mesh is not None else build_mesh(scenario, data_dir=data_dir)
-        self.model = build_model(scenario, self.mesh, self.source)
+        self.model = build_engine(scenario, self.mesh, self.source)
         self.state = state if state is not None else TissueState.initial(
             self.mesh.positions_um, self.mesh.num_elements, scenario.time.start_s
         )
@@ -67,7 +61,7 @@ class Simulation:
             update_criterion=s.update_criterion,
             inversion_backtracks=s.inversion_backtracks,
         )
-        self.linear_solver = _make_linear_solver(s.linear_solver)
+        self.linear_solver = self.model.make_linear_solver(s.linear_solver)  # None on the FEniCSx engine
         self.reports: list[StepReport] = []
 
     # --- time ------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Advance a state by one nominal time step, halving the step on failure (issue 2, Solver).
+"""Advance a state by one nominal time step, halving the step on failure.
 
 A nominal step [t, t + dt] is covered by one or more sub-steps. A sub-step that fails (no Newton
 convergence, an element with det Fe <= 0, NaN, a singular matrix) is retried from the last good
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphofold.bespoke.newton import NewtonOptions
+from morphofold.convergence import NewtonOptions
 from morphofold.engine import Engine
 from morphofold.state import TissueState
 

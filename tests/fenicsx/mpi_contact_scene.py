@@ -22,9 +22,10 @@ from mpi4py import MPI
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from morphofold.bespoke.newton import NewtonOptions  # noqa: E402
+from morphofold.convergence import NewtonOptions  # noqa: E402
 from morphofold.constraints import DofConstraints  # noqa: E402
-from morphofold.contact.model import ADHESION_KEY, COLLAPSE_KEY, ContactSettings  # noqa: E402
+from morphofold.config.schema.contact import ContactSection  # noqa: E402
+from morphofold.contact.model import ADHESION_KEY, COLLAPSE_KEY  # noqa: E402
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.growth import UniformGrowth  # noqa: E402
 from morphofold.simulation.stepper import advance  # noqa: E402
@@ -65,7 +66,7 @@ def packing_scene(engine_class=FenicsxEngine, steps: int = 30):
         constraints = constraints.fix(3 * basal + k, mesh.positions_um[basal, k])
     engine = engine_class(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
                           basal_viscosity_pa_s_per_um=10.0, constraints=constraints, applied_forces_pn=forces,
-                          contact=ContactSettings(packing=True, force_per_volume_pa_per_um=100.0))
+                          contact=ContactSection(packing={"force_per_volume_pa_per_um": 100.0}))
     return _run(engine, mesh, steps, 0.1)
 
 
@@ -79,7 +80,7 @@ def binding_scene(engine_class=FenicsxEngine, steps: int = 10):
         mesh, youngs_modulus_pa=100.0, poisson_ratio=0.29, apical_viscosity_pa_s_per_um=1000.0,
         basal_viscosity_pa_s_per_um=10.0, constraints=constraints,
         growth_sources=[UniformGrowth((0.0, 0.0, 0.5), 0.0, 0.0, 1e9, np.ones(mesh.num_elements, bool))],
-        contact=ContactSettings(packing=True, adhesion=True, collapse=True),
+        contact=ContactSection(packing=True, adhesion=True, collapse=True),
     )
     return _run(engine, mesh, steps, 360.0)
 

@@ -11,7 +11,7 @@ import sys
 import numpy as np
 from mpi4py import MPI
 
-from morphofold.bespoke.newton import NewtonOptions
+from morphofold.convergence import NewtonOptions
 from morphofold.fenicsx.engine import FenicsxEngine
 from morphofold.growth import UniformGrowth
 from morphofold.mesh import build_outline_mesh

@@ -28,7 +28,7 @@ def _engine_at_random_state(seed: int = 3, bind: bool = True, **kw):
     rng = np.random.default_rng(seed)
     engine.set_growth_gradients(np.eye(3) + 0.05 * rng.normal(size=(mesh.num_elements, 3, 3)))
     x = mesh.positions_um + 0.05 * rng.normal(size=mesh.positions_um.shape)
-    engine._set_positions_owned(engine.layout.owned(x) - engine.layout.owned(mesh.positions_um))
+    engine.set_displacements_owned(engine.layout.owned(x) - engine.layout.owned(mesh.positions_um))
     return engine, rng
 
 
@@ -44,7 +44,7 @@ def test_cell_loop_sums_to_dolfinx_assembled_residual_and_tangent():
     compat.assemble_vector_into(b, engine.forms.residual)
     engine.assemble_elastic_forces()
     assert np.abs(b.array).max() > 1.0  # a stressed state (pN)
-    assert np.abs(engine._g_full.array - b.array).max() <= 1e-13 * np.abs(b.array).max()
+    assert np.abs(engine.residual_vector.array - b.array).max() <= 1e-13 * np.abs(b.array).max()
 
     import scipy.sparse
 
@@ -61,9 +61,9 @@ def test_cell_loop_sums_to_dolfinx_assembled_residual_and_tangent():
 
 def test_coo_reduced_matrix_equals_ptap_of_the_full_matrix_with_drag():
     engine, rng = _engine_at_random_state()
-    rl = engine._reduced_layout
+    rl = engine.reduced_layout
     assert rl.reduced.num_reduced < engine.mesh.num_dofs - 4  # fixed DOFs and a slave are gone
-    _, _, K_r, _ = engine._solver(rl)
+    _, _, K_r, _ = engine.solver_for(rl)
     drag = rng.uniform(1.0, 2.0, engine.layout.owned_input_dofs.size)  # c/dt, Pa µm
     engine.assemble_reduced_jacobian(drag)
     A = _dolfinx_matrix(engine)

@@ -19,9 +19,9 @@ from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402  (DOLFINx throu
 
 from mpi_contact_scene import binding_scene, packing_scene  # noqa: E402
 
-from morphofold.bespoke.model import TissueModel  # noqa: E402
+from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
 from morphofold.constraints import DofConstraints  # noqa: E402
-from morphofold.contact.model import ContactSettings  # noqa: E402
+from morphofold.config.schema.contact import ContactSection  # noqa: E402
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from tests.contact_meshes import facing_slabs  # noqa: E402
 
@@ -32,8 +32,8 @@ def _pair_system():
     mesh = facing_slabs(3, 2, 1, lx=3.0, ly=2.0, lz=1.0, gap_um=0.3, shift_xy=(0.25, 0.15))
     kw = dict(youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
               constraints=DofConstraints(mesh.num_dofs).fix([0, 1, 2], mesh.positions_um[0]),
-              contact=ContactSettings(packing=True, force_per_volume_pa_per_um=200.0))
-    return mesh, TissueModel(mesh, **kw), FenicsxEngine(mesh, **kw)
+              contact=ContactSection(packing={"force_per_volume_pa_per_um": 200.0}))
+    return mesh, BespokeEngine(mesh, **kw), FenicsxEngine(mesh, **kw)
 
 
 def test_packing_residual_and_jacobian_equal_the_bespoke_engine_and_the_derivative():
@@ -71,7 +71,7 @@ def _rows(pairs: np.ndarray) -> np.ndarray:
 
 def test_bindings_give_the_bespoke_positions_and_rebuild_p_only_when_they_change():
     xf, _, bf, fenicsx = binding_scene(FenicsxEngine)
-    xb, _, bb, _ = binding_scene(TissueModel)
+    xb, _, bb, _ = binding_scene(BespokeEngine)
     assert bf.shape == (16, 2)  # the 4 x 4 facing apical nodes adhere
     np.testing.assert_array_equal(_rows(bf), _rows(bb))  # the same pairs (ties in distance: any order)
     np.testing.assert_array_equal(xf[bf[:, 0]], xf[bf[:, 1]])  # bound nodes move as one
@@ -103,7 +103,7 @@ def test_two_ranks_pack_and_bind_across_ranks_as_one(tmp_path):
 def test_the_forms_hold_elasticity_only_whatever_the_effects():
     # contact is no form term: packing goes into the assembled vectors, bindings into P
     mesh = facing_slabs(2, 2, 1, lx=2.0, ly=2.0, lz=1.0, gap_um=0.5)
-    for contact in (None, ContactSettings(packing=True, adhesion=True, collapse=True)):
+    for contact in (None, ContactSection(packing=True, adhesion=True, collapse=True)):
         e = FenicsxEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, contact=contact)
         for form in (e.forms.residual, e.forms.jacobian):
             assert [t.name for t in form.integral_types] == ["cell"]
@@ -119,7 +119,7 @@ def test_the_forms_hold_elasticity_only_whatever_the_effects():
 def test_ecm_and_actin_layers_get_their_own_dg0_moduli():
     from morphofold.config import scenario_from_dict
     from morphofold.physics.elastic_constants import lame_parameters
-    from morphofold.simulation.setup import build_mesh, build_model
+    from morphofold.simulation.setup import build_engine, build_mesh
 
     d = {
         "scenario": {"name": "layers"},
@@ -132,7 +132,7 @@ def test_ecm_and_actin_layers_get_their_own_dg0_moduli():
     }
     sc = scenario_from_dict(d)
     mesh = build_mesh(sc)
-    engine = build_model(sc, mesh)
+    engine = build_engine(sc, mesh)
     assert isinstance(engine, FenicsxEngine)
     mu = engine.shear_modulus_fn.x.array[engine._scalar_dofs]  # (local cells,) DG0, input element local_cells
     layer = np.asarray(mesh.layer_names)[mesh.element_layer[engine.local_cells]]

@@ -12,9 +12,9 @@ from scipy.optimize import brentq  # noqa: E402
 from jacobian_checks import reduced_jacobian_errors  # noqa: E402
 from slab import SuperLUSolver, slab_mesh  # noqa: E402
 
-from morphofold.bespoke.model import TissueModel  # noqa: E402
+from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
 from morphofold.bespoke.neohookean import lame_parameters  # noqa: E402
-from morphofold.bespoke.newton import NewtonOptions  # noqa: E402
+from morphofold.convergence import NewtonOptions  # noqa: E402
 from morphofold.constraints import DofConstraints, standard_constraints  # noqa: E402
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.growth import UniformGrowth  # noqa: E402
@@ -39,7 +39,7 @@ def _run(model, steps, dt_s, options=TIGHT, state=None):
 def _both(mesh, steps, dt_s, **kw):
     """The same scene on both engines: (fenicsx state, bespoke state, fenicsx reports, bespoke reports)."""
     fx, fx_reports = _run(FenicsxEngine(mesh, **kw), steps, dt_s)
-    bs, bs_reports = _run(TissueModel(mesh, **kw), steps, dt_s)
+    bs, bs_reports = _run(BespokeEngine(mesh, **kw), steps, dt_s)
     return fx, bs, fx_reports, bs_reports
 
 
@@ -55,7 +55,7 @@ def test_residual_equals_the_bespoke_one_at_a_random_state():
     mesh = slab_mesh(3, 2, 2, lx=3.0, ly=2.0, lz=1.0, jitter=0.2)
     kw = dict(youngs_modulus_pa=np.linspace(50, 150, mesh.num_elements), poisson_ratio=0.3,
               constraints=DofConstraints(mesh.num_dofs))
-    fx, bs = FenicsxEngine(mesh, **kw), TissueModel(mesh, **kw)
+    fx, bs = FenicsxEngine(mesh, **kw), BespokeEngine(mesh, **kw)
     rng = np.random.default_rng(1)
     x = mesh.positions_um + 0.05 * rng.normal(size=mesh.positions_um.shape)
     fg = np.eye(3) + 0.05 * rng.normal(size=(mesh.num_elements, 3, 3))  # not symmetric
@@ -73,7 +73,7 @@ def test_output_fields_equal_the_bespoke_ones_at_a_random_state():
     mesh = slab_mesh(3, 2, 2, lx=3.0, ly=2.0, lz=1.0, jitter=0.2)
     kw = dict(youngs_modulus_pa=np.linspace(50, 150, mesh.num_elements), poisson_ratio=np.linspace(0.0, 0.45, mesh.num_elements),
               constraints=DofConstraints(mesh.num_dofs))
-    fx, bs = FenicsxEngine(mesh, **kw), TissueModel(mesh, **kw)
+    fx, bs = FenicsxEngine(mesh, **kw), BespokeEngine(mesh, **kw)
     rng = np.random.default_rng(2)
     x = mesh.positions_um + 0.1 * rng.normal(size=mesh.positions_um.shape)
     fg = np.eye(3) + 0.1 * rng.normal(size=(mesh.num_elements, 3, 3))
@@ -217,7 +217,7 @@ def test_an_engine_takes_its_petsc_options_with_it():
 
     mesh = slab_mesh(2, 2, 1, lx=2.0, ly=2.0, lz=1.0)
     engine = FenicsxEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3)
-    engine._solver(engine._reduced_layout)  # the SNES read them
+    engine.solver_for(engine.reduced_layout)  # the SNES read them
     prefix = engine._prefix
     mine = [k for k in PETSc.Options().getAll() if k.startswith(prefix)]
     assert len(mine) == len(engine.petsc_options) >= 2

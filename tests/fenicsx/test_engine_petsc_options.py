@@ -26,7 +26,7 @@ def test_a_hundred_engines_in_one_process_leave_the_options_database_as_it_was()
     before = _entries()
     for _ in range(100):  # more than the 85 the database took before
         engine = FenicsxEngine(mesh, youngs_modulus_pa=10.0, poisson_ratio=0.3)
-        _, snes, _, _ = engine._solver(engine._reduced_layout)  # the SNES reads its options
+        _, snes, _, _ = engine.solver_for(engine.reduced_layout)  # the SNES reads its options
         assert snes.getType() == "newtonls"
     assert _entries() - before == len(engine.petsc_options)  # only the last engine's are left
     del engine, snes

@@ -12,8 +12,8 @@ from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402
 
 from slab import SuperLUSolver  # noqa: E402
 
-from morphofold.bespoke.model import TissueModel  # noqa: E402
-from morphofold.bespoke.newton import NewtonOptions  # noqa: E402
+from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
+from morphofold.convergence import NewtonOptions  # noqa: E402
 from morphofold.constraints import standard_constraints  # noqa: E402
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.fenicsx.linear_solvers import (  # noqa: E402
@@ -38,7 +38,7 @@ def half_disc():
     kw = dict(youngs_modulus_pa=np.where(apical, 100.0, 25.0), poisson_ratio=0.29,
               apical_viscosity_pa_s_per_um=1600.0, basal_viscosity_pa_s_per_um=10.0,
               constraints=standard_constraints(mesh), growth_sources=[growth])
-    bespoke = TissueModel(mesh, **kw)
+    bespoke = BespokeEngine(mesh, **kw)
     state = TissueState.initial(mesh.positions_um, mesh.num_elements)
     fg = bespoke.grown(state.positions_um, state.growth_gradients, 0.0, 900.0)
     reference, _ = bespoke.solve_substep(state.positions_um, fg, 900.0, None, linear_solver=SuperLUSolver(),
@@ -93,7 +93,7 @@ def test_rigid_body_modes_are_orthonormal_and_free_of_stress(half_disc):
     rotations meet the fixed y of the symmetry line, so there they are only near-null)."""
     mesh, kw, *_ = half_disc
     engine = FenicsxEngine(mesh, **{**kw, "apical_viscosity_pa_s_per_um": 0.0, "basal_viscosity_pa_s_per_um": 0.0})
-    rl = engine._reduced_layout
+    rl = engine.reduced_layout
     modes = rigid_body_modes(rl, mesh.positions_um)
     gram = np.array([[a.dot(b) for b in modes] for a in modes])
     assert np.allclose(gram, np.eye(6), atol=1e-12)

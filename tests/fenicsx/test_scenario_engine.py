@@ -70,13 +70,13 @@ def test_the_engine_does_not_change_the_scenario_hash(tmp_path):
 
 # --- the default engine, and the bespoke one where a scene names it ---------------------------
 def test_a_scene_that_names_no_engine_runs_on_fenicsx_and_bespoke_stays_selectable(tmp_path):
-    from morphofold.bespoke.model import TissueModel
+    from morphofold.bespoke.engine import BespokeEngine
 
     plain = tmp_path / "plain.toml"
     plain.write_text(tiny_scenario_toml(end_s=1800.0, interval_s=1800.0, checkpoint_every=0))
     assert load_scenario(plain).solver.engine == "fenicsx"
     assert isinstance(Simulation(load_scenario(plain)).model, FenicsxEngine)
-    assert isinstance(Simulation(load_scenario(_scene(tmp_path, "bespoke"))).model, TissueModel)
+    assert isinstance(Simulation(load_scenario(_scene(tmp_path, "bespoke"))).model, BespokeEngine)
 
 
 def test_the_bespoke_engine_through_run_interrupt_resume_and_a_sweep(tmp_path, monkeypatch):
@@ -112,7 +112,7 @@ def test_the_bespoke_engine_through_run_interrupt_resume_and_a_sweep(tmp_path, m
     monkeypatch.setattr(Simulation, "step", original_step)
     resumed = cli.invoke(app, ["resume", str(out)])
     assert resumed.exit_code == 0, resumed.output
-    assert engines == ["TissueModel", "TissueModel"]
+    assert engines == ["BespokeEngine", "BespokeEngine"]
     assert json.loads((out / "summary.json").read_text())["status"] == "completed"
     run = open_run(out)
     final, _ = run.read(len(run.frames) - 1)

@@ -12,9 +12,9 @@ import pytest  # noqa: E402
 def engine_class(request):
     """The engine class a stability case runs on (same constructor keywords)."""
     if request.param == "bespoke":
-        from morphofold.bespoke.model import TissueModel
+        from morphofold.bespoke.engine import BespokeEngine
 
-        return TissueModel
+        return BespokeEngine
     from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module: it keeps VTK working)
     from morphofold.fenicsx.engine import FenicsxEngine
 

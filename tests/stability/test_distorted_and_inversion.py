@@ -25,7 +25,7 @@ import pytest
 from healthy import assert_healthy
 from slab import SuperLUSolver, slab_mesh
 
-from morphofold.bespoke.newton import NewtonOptions
+from morphofold.convergence import NewtonOptions
 from morphofold.constraints import DofConstraints
 from morphofold.growth import UniformGrowth
 from morphofold.mesh.quality import footprint_quality

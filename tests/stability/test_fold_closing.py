@@ -56,9 +56,9 @@ def _closing_fold(engine_class, *, packing: bool | None):
     kw = dict(youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
               basal_viscosity_pa_s_per_um=10.0, constraints=c, applied_forces_pn=forces)
     if packing is not None:
-        from morphofold.contact.model import ContactSettings
+        from morphofold.config.schema.contact import ContactSection
 
-        kw["contact"] = ContactSettings(packing=packing, force_per_volume_pa_per_um=100.0)
+        kw["contact"] = ContactSection(packing={"force_per_volume_pa_per_um": 100.0} if packing else None)
     model = engine_class(mesh, **kw)
     state = TissueState.initial(mesh.positions_um, mesh.num_elements)
     apical = mesh.node_surface == 1

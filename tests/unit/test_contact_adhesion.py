@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from morphofold.contact.model import ADHESION_KEY, ContactSettings
-from morphofold.bespoke.model import TissueModel
+from morphofold.config.schema.contact import ContactSection
+from morphofold.contact.model import ADHESION_KEY
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.state import TissueState
 from morphofold.simulation.stepper import advance
 from morphofold.bespoke.assembly import element_dofs
@@ -18,10 +19,10 @@ def _model(mesh, forces=None, **contact):
     basal = np.flatnonzero(mesh.node_surface == 0)
     constraints = DofConstraints(mesh.num_dofs).fix((3 * basal[:, None] + np.arange(3)).ravel(),
                                                     mesh.positions_um[basal].ravel())
-    return TissueModel(
+    return BespokeEngine(
         mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
         basal_viscosity_pa_s_per_um=10.0, constraints=constraints, applied_forces_pn=forces,
-        contact=ContactSettings(**{"packing": True, "adhesion": True, "collapse": False, **contact}),
+        contact=ContactSection(**{"packing": True, "adhesion": True, "collapse": False, **contact}),
     )
 
 
@@ -86,7 +87,7 @@ def test_a_binding_that_would_flip_an_element_is_left_to_packing():
     after = model.contact.before_step(model, state, 60.0)
     assert after.extras[ADHESION_KEY].shape == (0, 2)
     np.testing.assert_array_equal(after.positions_um, x)
-    terms = model.contact.packing_terms(x, state.growth_gradients, np.zeros((0, 2), np.int64), model.assembler)
+    terms = model.contact.packing_terms(x, state.growth_gradients, np.zeros((0, 2), np.int64))
     assert terms is not None and terms.pairs.tolist() == [[i, j]]
     # with an element-safe distance (B's node 0.35 µm above) the same pair binds
     x[j] = x[i] + np.array([0.0, 0.0, 0.35])

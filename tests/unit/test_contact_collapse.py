@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from morphofold.contact.binding import collapse_candidates, element_edges, min_det_f
-from morphofold.contact.model import COLLAPSE_KEY, ContactSettings
-from morphofold.bespoke.model import TissueModel
+from morphofold.config.schema.contact import ContactSection
+from morphofold.contact.model import COLLAPSE_KEY
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.state import TissueState
 from morphofold.simulation.stepper import StepFailedError, advance
-from morphofold.bespoke.newton import NewtonOptions
+from morphofold.convergence import NewtonOptions
 from morphofold.constraints import DofConstraints
 from tests.slab import SuperLUSolver, slab_mesh
 
@@ -27,9 +28,9 @@ def _pushed_node_model(collapse: bool):
     bottom = int(np.flatnonzero((mesh.node_surface == 0) & np.all(np.isclose(mesh.positions_um[:, :2], 1.0), axis=1))[0])
     f = np.zeros((mesh.num_nodes, 3))
     f[top, 2] = -PUSH_PN
-    model = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=100.0,
+    model = BespokeEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=100.0,
                         constraints=c, applied_forces_pn=f,
-                        contact=ContactSettings(packing=False, adhesion=False, collapse=collapse))
+                        contact=ContactSection(packing=False, adhesion=False, collapse=collapse))
     return model, top, bottom
 
 

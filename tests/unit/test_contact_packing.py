@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from morphofold.contact.model import ContactSettings
+from morphofold.config.schema.contact import ContactSection
 from morphofold.contact.packing import (
     element_sharing_keys,
     find_close_pairs,
@@ -12,7 +12,7 @@ from morphofold.contact.packing import (
     packing_forces_and_blocks,
     packing_thresholds,
 )
-from morphofold.bespoke.model import TissueModel
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.constraints import DofConstraints
 from tests.contact_meshes import facing_slabs
 from tests.slab import slab_mesh
@@ -91,8 +91,8 @@ def test_assembled_packing_tangent_is_the_derivative_of_the_residual():
     # the whole step residual with packing (elastic + drag + pairs), reduced with the model's
     # constraints: its tangent against central differences
     mesh = facing_slabs(3, 2, 1, lx=3.0, ly=2.0, lz=1.0, gap_um=0.3, shift_xy=(0.25, 0.15))
-    settings = ContactSettings(packing=True, force_per_volume_pa_per_um=200.0)
-    model = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
+    settings = ContactSection(packing={"force_per_volume_pa_per_um": 200.0})
+    model = BespokeEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
                         constraints=DofConstraints(mesh.num_dofs).fix([0, 1, 2], mesh.positions_um[0]),
                         contact=settings)
     fg = np.tile(np.eye(3), (mesh.num_elements, 1, 1))

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from morphofold.contact.model import ContactSettings
+from morphofold.config.schema.contact import ContactSection
 from morphofold.contact.packing import packing_thresholds
-from morphofold.bespoke.model import TissueModel
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.state import TissueState
 from morphofold.simulation.stepper import advance
 from morphofold.constraints import DofConstraints
@@ -23,7 +23,7 @@ STEPS = 60
 @pytest.fixture(scope="module", params=["bespoke", "fenicsx"])
 def engine_class(request):
     if request.param == "bespoke":
-        return TissueModel
+        return BespokeEngine
     # through the compat module: a plain `import dolfinx` makes its libraries RTLD_GLOBAL and
     # breaks pyvista later in the same process (morphofold/fenicsx/dolfinx_compat.py)
     from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402  (DOLFINx through the compat module)
@@ -32,7 +32,7 @@ def engine_class(request):
     return FenicsxEngine
 
 
-def _run(packing: bool, engine_class=TissueModel, steps: int = STEPS):
+def _run(packing: bool, engine_class=BespokeEngine, steps: int = STEPS):
     mesh = facing_slabs(4, 4, 1, lx=4.0, ly=4.0, lz=1.0, gap_um=1.0)
     n_a = mesh.num_nodes // 2
     forces = np.zeros((mesh.num_nodes, 3))
@@ -47,7 +47,7 @@ def _run(packing: bool, engine_class=TissueModel, steps: int = STEPS):
     model = engine_class(
         mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
         basal_viscosity_pa_s_per_um=10.0, constraints=constraints, applied_forces_pn=forces,
-        contact=ContactSettings(packing=packing, force_per_volume_pa_per_um=100.0) if packing else None,
+        contact=ContactSection(packing={"force_per_volume_pa_per_um": 100.0}) if packing else None,
     )
     state = TissueState.initial(mesh.positions_um, mesh.num_elements)
     apical = mesh.node_surface == 1

@@ -9,7 +9,7 @@ from morphofold.config import ScenarioError, scenario_from_dict
 from morphofold.config.loader import dump_scenario_toml, scenario_hash
 from morphofold.io.tissuefolding_modelinput import convert_modelinput
 from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
-from morphofold.simulation.setup import build_mesh, build_model
+from morphofold.simulation.setup import build_engine, build_mesh
 
 MESH_08 = "tissuefolding/meshes/Exp48hr-noPeri_08.mesh"
 
@@ -52,7 +52,7 @@ def test_layers_of_a_generated_mesh():
         "columnar": 2 * (n_tri - n_edge),
         "apical_actin": n_tri - n_edge,
     }
-    model = build_model(s, mesh)
+    model = build_engine(s, mesh)
     E = model.youngs_modulus_pa
     assert np.all(E[mesh.layer_mask("basal_ecm", "lateral_ecm")] == 1600.0)
     # actin without its own modulus keeps the default apical rule (100 Pa), the rest 25 Pa
@@ -131,7 +131,7 @@ def test_stiffness_patterns_give_the_moduli_their_ratios_say(pattern):
     d["mesh"]["layers"] = [{"name": "columnar", "thickness_um": 8.0, "rows": 4}]
     s = scenario_from_dict(d)
     mesh = build_mesh(s)
-    model = build_model(s, mesh)
+    model = build_engine(s, mesh)
     names = np.array(["basal", "apical", "middle"])[mesh.element_placement]  # ElementPlacement codes
     stiff = np.isin(names, PATTERNS[pattern])
     assert np.all(model.youngs_modulus_pa[stiff] == 80.0)
@@ -149,7 +149,7 @@ def test_pattern_rules_then_materials_then_ecm():
     )
     s = scenario_from_dict(d)
     mesh = build_mesh(s)
-    E = build_model(s, mesh).youngs_modulus_pa
+    E = build_engine(s, mesh).youngs_modulus_pa
     assert np.all(E[mesh.layer_mask("basal_ecm")] == 1600.0)
     assert np.all(E[mesh.layer_mask("apical_actin")] == 250.0)
     assert np.all(E[mesh.layer_mask("columnar")] == 30.0)  # the columnar rows are all 'middle'
@@ -189,7 +189,7 @@ def test_noise_is_seeded_reproducible_and_has_the_requested_spread(data_dir):
              "ecm": {}, "stiffness": noise}
         )
         mesh = build_mesh(s)
-        return mesh, build_model(s, mesh).youngs_modulus_pa
+        return mesh, build_engine(s, mesh).youngs_modulus_pa
 
     mesh, clean = moduli()
     _, a = moduli(noise_percent=10.0, noise_seed=7)
@@ -213,7 +213,7 @@ def test_ecm_remodelling_and_relaxation_scenario_keys():
     )
     assert s.ecm.remodelling_half_life_s == 8 * 3600.0
     mesh = build_mesh(s)
-    updaters = build_model(s, mesh).state_updaters
+    updaters = build_engine(s, mesh).state_updaters
     relax, remodel = updaters  # exactly the two named (no contact: not named)
     assert isinstance(relax, ForceRelaxation) and relax.times_s == (600.0, 32400.0)
     assert isinstance(remodel, ECMRemodelling) and remodel.half_life_s == 28800.0

@@ -89,9 +89,9 @@ def test_each_contact_effect_is_its_own_switch():
 
     assert contact_settings(scenario_from_dict(_rectangle())) is None
     s = contact_settings(scenario_from_dict(_rectangle(contact={"packing": {"threshold_fraction": 0.3}})))
-    assert (s.packing, s.adhesion, s.collapse, s.packing_threshold_fraction) == (True, False, False, 0.3)
+    assert (s.packing_on, s.adhesion_on, s.collapse_on, s.packing.threshold_fraction) == (True, False, False, 0.3)
     s = contact_settings(scenario_from_dict(_rectangle(contact={"collapse": True, "packing": False})))
-    assert (s.packing, s.adhesion, s.collapse, s.collapse_fraction) == (False, False, True, 0.1)
+    assert (s.packing_on, s.adhesion_on, s.collapse_on, s.collapse.edge_fraction) == (False, False, True, 0.1)
 
 
 def test_remodelling_changes_the_ecm_and_only_the_ecm():

@@ -9,7 +9,7 @@ import pytest
 from morphofold.config import ScenarioError, scenario_from_dict
 from morphofold.growth import GridGrowth, GrowthMap, GrowthPinning, RingGrowth, ScaledGrowth, write_growth_map
 from morphofold.growth.gridmap import write_scalar_map
-from morphofold.simulation.setup import build_mesh, build_model
+from morphofold.simulation.setup import build_engine, build_mesh
 
 
 def base(growth, rows=4):
@@ -24,7 +24,7 @@ def base(growth, rows=4):
 def build(growth, **kw):
     s = scenario_from_dict(base(growth, **kw), "g.toml")
     mesh = build_mesh(s)
-    return s, mesh, build_model(s, mesh, "g.toml")
+    return s, mesh, build_engine(s, mesh, "g.toml")
 
 
 @pytest.fixture

@@ -20,7 +20,9 @@ from slab import SuperLUSolver  # noqa: E402
 import morphofold.simulation.stepper as stepper
 from morphofold.state import TissueState
 from morphofold.constraints import DofConstraints
-from morphofold.bespoke.newton import Evaluation, NewtonOptions, NewtonResult, newton_solve
+from morphofold.bespoke.newton import Evaluation, newton_solve
+from morphofold.convergence import NewtonOptions
+from morphofold.engine import SubstepResult
 
 
 class _NoisyLinearProblem:
@@ -63,7 +65,7 @@ def test_the_sub_step_grows_back_after_a_success(monkeypatch):
     def fake_substep(model, state, dt, linear_solver, options):
         tried.append((state.time_s, dt))
         ok = dt <= 225.0 or state.time_s >= 225.0
-        result = NewtonResult(ok, 3, state.positions_um.reshape(-1), [1.0, 0.0], [1.0], "" if ok else "no convergence")
+        result = SubstepResult(ok, 3, state.positions_um.reshape(-1), [1.0, 0.0], [1.0], "" if ok else "no convergence")
         return state.growth_gradients, result, {}
 
     monkeypatch.setattr(stepper, "_substep", fake_substep)

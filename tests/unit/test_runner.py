@@ -286,14 +286,14 @@ class _StepCounter:
 def test_state_extras_survive_checkpoint_and_resume(tmp_path, monkeypatch):
     import morphofold.simulation.simulation as simulation_module
 
-    real_build_model = simulation_module.build_model
+    real_build_model = simulation_module.build_engine
 
     def build_model_with_counter(*args, **kwargs):
         model = real_build_model(*args, **kwargs)
         model.state_updaters = (_StepCounter(),)
         return model
 
-    monkeypatch.setattr(simulation_module, "build_model", build_model_with_counter)
+    monkeypatch.setattr(simulation_module, "build_engine", build_model_with_counter)
     out = tmp_path / "extras"
 
     def progress(p):

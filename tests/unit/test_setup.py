@@ -6,7 +6,7 @@ import pytest
 from morphofold.config.loader import scenario_from_dict
 from morphofold.mesh.prism_mesh import ElementPlacement
 from morphofold.physics.drag import triangle_areas_um2
-from morphofold.simulation.setup import build_mesh, build_model
+from morphofold.simulation.setup import build_engine, build_mesh
 
 
 def _tf_scenario(data_dir, mesh_file):
@@ -32,7 +32,7 @@ def _tf_scenario(data_dir, mesh_file):
 def test_tissuefolding_mesh_materials_and_drag_follow_placement(data_dir, mesh_file, n_apical):
     scenario = _tf_scenario(data_dir, mesh_file)
     mesh = build_mesh(scenario)
-    model = build_model(scenario, mesh)
+    model = build_engine(scenario, mesh)
     apical = mesh.element_placement == ElementPlacement.APICAL
     assert apical.sum() == n_apical
     assert np.all(model.youngs_modulus_pa[apical] == 100.0)
@@ -70,7 +70,7 @@ def test_material_rules_apply_in_order_and_drag_overrides_per_compartment():
     }
     scenario = scenario_from_dict(d, "layers.toml")
     mesh = build_mesh(scenario)
-    model = build_model(scenario, mesh, "layers.toml")
+    model = build_engine(scenario, mesh, "layers.toml")
     ecm, right = mesh.layer_mask("ecm"), mesh.compartment_mask("right")
     assert np.all(model.youngs_modulus_pa[ecm] == 1600.0)
     assert np.all(model.youngs_modulus_pa[~ecm & right] == 50.0)
@@ -97,7 +97,7 @@ def test_every_shipped_tissuefolding_mesh_loads_through_a_scenario(data_dir):
             warnings.simplefilter("ignore")
             scenario = scenario_from_dict(d, f"{name}.toml")
             mesh = build_mesh(scenario)
-            model = build_model(scenario, mesh)
+            model = build_engine(scenario, mesh)
         if name in expected:
             assert (mesh.num_nodes, mesh.num_elements) == expected[name]
         assert model.reduced.num_reduced > 0

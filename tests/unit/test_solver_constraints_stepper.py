@@ -10,12 +10,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from slab import SuperLUSolver, slab_mesh  # noqa: E402
 
 from morphofold.growth import UniformGrowth
-from morphofold.bespoke.model import TissueModel
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.constraints import standard_constraints
 from morphofold.state import TissueState
 from morphofold.simulation.stepper import StepFailedError, advance
 from morphofold.constraints import ConstraintError, DofConstraints
-from morphofold.bespoke.newton import NewtonOptions
+from morphofold.convergence import NewtonOptions
 
 
 def test_binding_chains_resolve_to_one_master_and_fixed_groups_propagate():
@@ -42,7 +42,7 @@ def test_conflicting_fixed_values_are_an_error():
 def test_no_bending_columns_keep_xy_and_symmetry_line_keeps_y():
     mesh = slab_mesh(3, 2, 3, lx=3.0, ly=2.0, lz=1.0)
     growth = UniformGrowth((0.3, 0.1, 0.0), 0.0, 0.0, 1e9, mesh.element_centres_um()[:, 0] > 1.5)
-    model = TissueModel(mesh, youngs_modulus_pa=50.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=100.0,
+    model = BespokeEngine(mesh, youngs_modulus_pa=50.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=100.0,
                         basal_viscosity_pa_s_per_um=100.0, constraints=standard_constraints(mesh),
                         growth_sources=[growth])
     state, _ = advance(model, TissueState.initial(mesh.positions_um, mesh.num_elements), 3600.0,
@@ -61,7 +61,7 @@ def test_no_bending_columns_keep_xy_and_symmetry_line_keeps_y():
 
 def _violent_model(mesh, rate):
     growth = UniformGrowth((rate, 0.0, 0.0), 0.0, 0.0, 1e9, mesh.element_centres_um()[:, 0] > 1.0)
-    return TissueModel(mesh, youngs_modulus_pa=50.0, poisson_ratio=0.45, apical_viscosity_pa_s_per_um=1e4,
+    return BespokeEngine(mesh, youngs_modulus_pa=50.0, poisson_ratio=0.45, apical_viscosity_pa_s_per_um=1e4,
                        basal_viscosity_pa_s_per_um=1e4, constraints=standard_constraints(mesh),
                        growth_sources=[growth])
 

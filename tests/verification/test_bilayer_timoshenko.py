@@ -45,7 +45,7 @@ from slab import SuperLUSolver, slab_mesh
 
 from morphofold.study.quantities import circle_curvature, timoshenko_curvature  # the study measures the same way
 from morphofold.growth import UniformGrowth
-from morphofold.bespoke.model import TissueModel
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.state import TissueState
 from morphofold.simulation.stepper import advance
 from morphofold.constraints import DofConstraints
@@ -96,7 +96,7 @@ def solve_bilayer(
     eps: float = EPS,
     width: float | None = None,
     free_end_exclusion: float = 3.0,
-    engine_class=TissueModel,
+    engine_class=BespokeEngine,
 ) -> BilayerResult:
     """Grow the top layer by eps along x in one quasi-static step; measure the curvature.
 

@@ -50,11 +50,11 @@ from slab import SuperLUSolver, slab_mesh  # noqa: E402
 
 from morphofold.bespoke.neohookean import lame_parameters  # noqa: E402
 from morphofold.physics.prism import GAUSS_POINTS, GAUSS_WEIGHTS, shape_functions_np  # noqa: E402
-from morphofold.bespoke.model import TissueModel  # noqa: E402
+from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
 from morphofold.state import TissueState  # noqa: E402
 from morphofold.simulation.stepper import advance  # noqa: E402
 from morphofold.constraints import DofConstraints  # noqa: E402
-from morphofold.bespoke.newton import NewtonOptions  # noqa: E402
+from morphofold.convergence import NewtonOptions  # noqa: E402
 
 LX, LY, LZ = 4.0, 3.0, 1.5
 TIGHT = NewtonOptions(update_tolerance_um=1e-12, residual_rtol=1e-14, residual_atol=1e-11, max_iterations=40)
@@ -175,7 +175,7 @@ class SkfemNeoHookean:
 
 
 def _morphofold_model(mesh, E, nu, constraints):
-    return TissueModel(mesh, youngs_modulus_pa=E, poisson_ratio=nu, apical_viscosity_pa_s_per_um=0.0,
+    return BespokeEngine(mesh, youngs_modulus_pa=E, poisson_ratio=nu, apical_viscosity_pa_s_per_um=0.0,
                        basal_viscosity_pa_s_per_um=0.0, constraints=constraints, growth_sources=[])
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from morphofold.physics.remodelling import in_plane_basis, intermediate_normals, remodelling_increment
-from morphofold.bespoke.model import TissueModel
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
 from morphofold.state import TissueState
 from morphofold.simulation.stepper import advance
@@ -17,7 +17,7 @@ HALF_LIFE_S = 8 * 3600.0
 STRETCH = 1.2  # held x stretch of the membrane
 
 
-def _stretched_membrane(dt_s: float, engine_class=TissueModel):
+def _stretched_membrane(dt_s: float, engine_class=BespokeEngine):
     """A 10 x 5 x 0.5 µm one-row membrane (1600 Pa) held at x = 1.2 X on every node; y is fixed
     on y = 0 and z on the basal surface only, so it contracts freely in y and z (uniaxial)."""
     mesh = slab_mesh(4, 2, 1, lx=10.0, ly=5.0, lz=0.5)
@@ -106,7 +106,7 @@ def test_intermediate_normal_follows_the_cofactor_of_fg():
     np.testing.assert_allclose(np.einsum("eia,eib->eab", T, T), np.eye(2)[None], atol=1e-15)
 
 
-def _slab_model(engine_class=TissueModel, **kwargs):
+def _slab_model(engine_class=BespokeEngine, **kwargs):
     mesh = slab_mesh(3, 2, 2, lx=6.0, ly=4.0, lz=2.0)
     return mesh, engine_class(
         mesh, youngs_modulus_pa=100.0, poisson_ratio=0.29,

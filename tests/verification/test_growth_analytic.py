@@ -9,11 +9,11 @@ from slab import SuperLUSolver, slab_mesh
 from morphofold.growth import UniformGrowth
 from morphofold.physics.growth_kinematics import rotation_z
 from morphofold.bespoke.neohookean import lame_parameters
-from morphofold.bespoke.model import TissueModel
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.state import TissueState
 from morphofold.simulation.stepper import advance
 from morphofold.constraints import DofConstraints
-from morphofold.bespoke.newton import NewtonOptions
+from morphofold.convergence import NewtonOptions
 from morphofold.mesh.prism_mesh import reference_jacobian_determinants
 from morphofold.physics.prism import GAUSS_WEIGHTS
 
@@ -100,7 +100,7 @@ def test_growth_volume_follows_the_summed_rates_whatever_the_rotations(engine_cl
 def _single_element_model(rates, angle_deg, positions, mask=None):
     mesh = slab_mesh(1, 1, 1, lx=2.0, ly=1.0, lz=1.0)
     growth = UniformGrowth(rates, angle_deg, 0.0, 1e9, np.ones(mesh.num_elements, bool))
-    model = TissueModel(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU,
+    model = BespokeEngine(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU,
                         apical_viscosity_pa_s_per_um=1e-3, basal_viscosity_pa_s_per_um=1e-3,
                         constraints=DofConstraints(mesh.num_dofs), growth_sources=[growth])
     return mesh, model

@@ -18,7 +18,7 @@ from morphofold.growth.pinning import PINNED_AT_KEY, PINNED_REL_POSITIONS_KEY
 from morphofold.growth.ring import ring_profile
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.growth_kinematics import rotation_z
-from morphofold.bespoke.model import TissueModel
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.state import TissueState
 from morphofold.simulation.stepper import advance
 
@@ -40,7 +40,7 @@ def free_model(mesh, sources, updaters=()):
         return int(np.argmin(np.linalg.norm(X - np.array([x, y, lo[2]]), axis=1)))
 
     support = (node_at(lo[0], lo[1]), node_at(hi[0], lo[1]), node_at(lo[0], hi[1]))  # isostatic 3-2-1
-    return TissueModel(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU, constraints=support_321(mesh, support),
+    return BespokeEngine(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU, constraints=support_321(mesh, support),
                        growth_sources=sources, state_updaters=updaters)
 
 
@@ -129,7 +129,7 @@ def test_clone_grows_its_volume_by_the_multiplier_relative_to_its_surroundings()
     clone = clone_mask(X, mesh.elements, (12.0, 2.0), 3.5)
     assert clone.sum() == mesh.num_elements // 2 and np.all(clone[mesh.num_elements // 2:])
     base = UniformGrowth(rates, 0.0, 0.0, 1e9, all_elements(mesh))
-    model = TissueModel(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU, constraints=cons,
+    model = BespokeEngine(mesh, youngs_modulus_pa=E_PA, poisson_ratio=NU, constraints=cons,
                         growth_sources=[ScaledGrowth(base, clone, m, 0.0, 1e9)])
     state = run(model, TissueState.initial(X, mesh.num_elements), 4, hours * H / 4)
     x = state.positions_um

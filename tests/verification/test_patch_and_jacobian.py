@@ -9,11 +9,12 @@ from slab import SuperLUSolver, slab_mesh
 
 from morphofold.growth import UniformGrowth
 from morphofold.bespoke import elasticity
-from morphofold.bespoke.model import TissueModel
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.constraints import standard_constraints
 from morphofold.bespoke.assembly import ReducedAssembler
 from morphofold.constraints import DofConstraints
-from morphofold.bespoke.newton import NewtonOptions, newton_solve
+from morphofold.bespoke.newton import newton_solve
+from morphofold.convergence import NewtonOptions
 from morphofold.bespoke._jax import enable_x64
 
 
@@ -25,7 +26,7 @@ def test_patch_affine_deformation_gives_constant_F_and_balanced_interior_nodes()
     mesh = _jittered_mesh()
     A = np.array([[1.2, 0.1, -0.05], [0.03, 0.9, 0.2], [0.1, -0.02, 1.1]])
     x = mesh.positions_um @ A.T + np.array([0.3, -1.0, 2.0])
-    model = TissueModel(mesh, youngs_modulus_pa=50.0, poisson_ratio=0.3,
+    model = BespokeEngine(mesh, youngs_modulus_pa=50.0, poisson_ratio=0.3,
                         constraints=DofConstraints(mesh.num_dofs))
     geom = model.elastic.geometry
     F = np.einsum("eai,eqaj->eqij", x[mesh.elements], geom.shape_gradients_ref)  # (E, Q, 3, 3)
@@ -52,7 +53,7 @@ def _random_state(seed):
     Fg = np.eye(3) + 0.15 * rng.normal(size=(E, 3, 3))
     Fg = np.where(np.linalg.det(Fg)[:, None, None] > 0.5, Fg, np.eye(3))
     x = mesh.positions_um + 0.08 * rng.normal(size=mesh.positions_um.shape)
-    model = TissueModel(
+    model = BespokeEngine(
         mesh, youngs_modulus_pa=rng.uniform(10, 100, E), poisson_ratio=rng.uniform(0.0, 0.45, E),
         apical_viscosity_pa_s_per_um=rng.uniform(0, 100, E), basal_viscosity_pa_s_per_um=5.0,
         constraints=standard_constraints(mesh),
@@ -106,7 +107,7 @@ def test_residual_is_gradient_of_energy():
 def test_newton_converges_quadratically_on_a_nonlinear_step():
     mesh = slab_mesh(4, 3, 2, lx=4.0, ly=3.0, lz=1.0)
     growth = UniformGrowth((1.0, 0.3, 0.0), 20.0, 0.0, 3600.0, mesh.layer_mask("tissue") & (mesh.element_centres_um()[:, 0] > 2))
-    model = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3,
+    model = BespokeEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3,
                         apical_viscosity_pa_s_per_um=10.0, basal_viscosity_pa_s_per_um=10.0,
                         constraints=standard_constraints(mesh), growth_sources=[growth])
     x0 = mesh.positions_um
@@ -146,7 +147,7 @@ def test_assembler_matches_dense_reduction():
 def test_estimated_error_criterion_saves_an_iteration_without_losing_accuracy():
     mesh = slab_mesh(4, 3, 2, lx=4.0, ly=3.0, lz=1.0)
     growth = UniformGrowth((0.05, 0.02, 0.0), 20.0, 0.0, 3600.0, mesh.element_centres_um()[:, 0] > 2)
-    model = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3,
+    model = BespokeEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3,
                         apical_viscosity_pa_s_per_um=1000.0, basal_viscosity_pa_s_per_um=10.0,
                         constraints=standard_constraints(mesh), growth_sources=[growth])
     x0 = mesh.positions_um

@@ -8,7 +8,7 @@ import pytest
 
 from slab import slab_mesh
 
-from morphofold.bespoke.model import TissueModel
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.config import scenario_from_dict
 from morphofold.config.schema.tissuefolding_compat import TISSUEFOLDING_COMPATIBLE, TissueFoldingCompat
 from morphofold.growth import GrowthContext, UniformGrowth
@@ -132,7 +132,7 @@ def test_isotropic_corner_rule_needs_the_quarter_turns():
 def _rotated_slab_model(angle_deg, rules):
     mesh = slab_mesh(2, 2, 1, lx=4.0, ly=4.0, lz=1.0)
     source = UniformGrowth((0.1, 0.0, 0.0), 0.0, 0.0, np.inf, np.ones(mesh.num_elements, bool))
-    model = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, growth_sources=[source], growth_rules=rules)
+    model = BespokeEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, growth_sources=[source], growth_rules=rules)
     R = rotation_z(np.radians(angle_deg))
     return model, mesh.positions_um @ R.T
 
@@ -168,8 +168,8 @@ def test_tissue_frame_removes_a_whole_tissue_rotation():
 
 def test_mirrored_box_reads_the_upper_half_of_the_map():
     mesh = slab_mesh(2, 2, 1, lx=4.0, ly=2.0, lz=1.0)  # the half y >= 0 of a 4 x 4 tissue
-    plain = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3)
-    mirrored = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3,
+    plain = BespokeEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3)
+    mirrored = BespokeEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3,
                            growth_rules=GrowthRules(map_box_mirrored_y=True))
     centres = mesh.positions_um[mesh.elements].mean(axis=1)
     rel_plain = plain.element_centres_relative(mesh.positions_um)
@@ -183,7 +183,7 @@ def test_no_z_growth_elements():
     mesh = slab_mesh(1, 1, 2, lx=1.0, ly=1.0, lz=1.0)
     source = UniformGrowth((0.1, 0.1, 0.2), 0.0, 0.0, np.inf, np.ones(mesh.num_elements, bool))
     top = mesh.positions_um[mesh.elements].mean(axis=1)[:, 2] > 0.5
-    model = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, growth_sources=[source],
+    model = BespokeEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, growth_sources=[source],
                         growth_rules=GrowthRules(no_z_growth=top))
     fg = model.grown(mesh.positions_um, np.broadcast_to(np.eye(3), (mesh.num_elements, 3, 3)).copy(), 0.0, H)
     np.testing.assert_allclose(fg[top, 2, 2], 1.0)

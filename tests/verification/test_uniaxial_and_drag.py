@@ -8,11 +8,11 @@ from slab import SuperLUSolver, slab_mesh
 
 from morphofold.physics.drag import nodal_drag_coefficients
 from morphofold.bespoke.neohookean import lame_parameters
-from morphofold.bespoke.model import TissueModel
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.state import TissueState
 from morphofold.simulation.stepper import advance
 from morphofold.constraints import DofConstraints
-from morphofold.bespoke.newton import NewtonOptions
+from morphofold.convergence import NewtonOptions
 
 TIGHT = NewtonOptions(update_tolerance_um=1e-11, residual_rtol=1e-12)
 
@@ -34,7 +34,7 @@ def test_uniaxial_stretch_of_neo_hookean_block_equals_closed_form(stretch):
     c = (DofConstraints(mesh.num_dofs).fix(3 * left, 0.0).fix(3 * right, stretch * L)
          .fix(3 * y0 + 1, 0.0).fix(3 * z0 + 2, 0.0))
     E, nu = 60.0, 0.35
-    model = TissueModel(mesh, youngs_modulus_pa=E, poisson_ratio=nu, constraints=c)
+    model = BespokeEngine(mesh, youngs_modulus_pa=E, poisson_ratio=nu, constraints=c)
     # start from the stretch applied affinely along x (a prescribed jump of the end face alone
     # would invert the elements next to it); the lateral contraction is left to Newton
     start = TissueState(0.0, 0, X * [stretch, 1.0, 1.0], np.tile(np.eye(3), (mesh.num_elements, 1, 1)))
@@ -65,7 +65,7 @@ def test_drag_alone_translates_at_force_over_eta_area():
                                 mesh.element_has_exposed_basal_face, eta, 0.0)
     assert c.sum() == pytest.approx(eta * area, rel=1e-13)  # eq. (14) shares all the area
     forces = np.outer(c / c.sum(), F_total)  # proportional to each node's share of the area
-    model = TissueModel(mesh, youngs_modulus_pa=10.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=eta,
+    model = BespokeEngine(mesh, youngs_modulus_pa=10.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=eta,
                         basal_viscosity_pa_s_per_um=0.0, constraints=DofConstraints(mesh.num_dofs),
                         applied_forces_pn=forces)
     state = TissueState.initial(mesh.positions_um, mesh.num_elements)

@@ -1,0 +1,352 @@
+"""One sub-step of the FEniCSx engine: its reduced system and the SNES callbacks (residual,
+Jacobian, the update pre-check, the convergence test of ``morphofold.convergence``).
+
+The problem's parts (``morphofold.physics.terms``) enter as on the bespoke engine: at every
+residual the iterate is gathered to every rank (``ReducedLayout.positions_from_reduced``), each
+part's (3N,) residual is summed and the owned rows are added to g before g_r = Pᵀ g; their
+diagonals go into K_r's diagonal, and their blocks (node pairs of packing, eq. 26; any stencil),
+mapped to the reduced unknowns (Pᵀ C P, this rank's rows only), into a matrix of the sub-step's
+extended pattern: K_step = K_r + C_r. The blocks' DOFs may change between iterates: each new
+set gets its C_r pattern (kept by the DOFs' bytes) and K_step's pattern grows to hold it.
+
+Every update SNES proposes is first shortened to the parts' ``max_step_fraction`` and then, if
+it inverts an element, halved (``inversion_damping``), in the line search's pre-check.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.sparse
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from morphofold.convergence import (
+    NON_FINITE_RESIDUAL,
+    NewtonOptions,
+    inversion_damping,
+    inversion_failure,
+    iterate_converged,
+    no_convergence_failure,
+)
+from morphofold.engine import SubstepResult
+from morphofold.fenicsx.dofs import ReducedLayout
+from morphofold.physics.terms import term_couples_nodes
+from morphofold.problem import PreparedSubstep
+
+if TYPE_CHECKING:
+    from morphofold.fenicsx.engine import FenicsxEngine
+
+__all__ = ["FenicsxSubstep"]
+
+_KEPT_BLOCK_PATTERNS = 4  # C_r patterns kept per sub-step (an active set that flips back and forth)
+
+
+class _BlockPattern:
+    """The blocks' entries of one set of block DOFs in the reduced unknowns, this rank's rows, and
+    their matrix C_r (``values`` fills it)."""
+
+    def __init__(self, rl: ReducedLayout, block_dofs: list[np.ndarray], K_r: PETSc.Mat, comm):
+        rows, cols = [], []
+        for dofs in block_dofs:  # (P, k) input DOFs
+            red = rl.reduced.dof_map[dofs]  # reduced unknown (master of a slave), -1 fixed
+            glob = np.where(red >= 0, rl.petsc_index[np.maximum(red, 0)], -1)  # PETSc index
+            k = dofs.shape[1]
+            rows.append(np.broadcast_to(glob[:, :, None], glob.shape + (k,)).ravel())
+            cols.append(np.broadcast_to(glob[:, None, :], glob.shape + (k,)).ravel())
+        self.rows, self.cols = np.concatenate(rows), np.concatenate(cols)
+        self.row_range = lo, hi = K_r.getOwnershipRange()
+        self.keep = (self.rows >= lo) & (self.rows < hi) & (self.cols >= 0)  # no communication
+        self.num_columns = K_r.getSize()[1]
+        self.matrix = PETSc.Mat().createAIJ(size=K_r.getSizes(), csr=self.csr(np.ones(int(self.keep.sum()))),
+                                            comm=comm)
+        self.matrix.assemble()
+
+    def csr(self, values: np.ndarray):
+        """This rank's rows of the blocks as CSR (indptr, global columns, values), summed."""
+        lo, hi = self.row_range
+        keep = self.keep
+        m = scipy.sparse.coo_matrix((values, (self.rows[keep] - lo, self.cols[keep])),
+                                    shape=(hi - lo, self.num_columns)).tocsr()
+        m.sort_indices()
+        return (m.indptr.astype(PETSc.IntType), m.indices.astype(PETSc.IntType), m.data)
+
+    def set_values(self, blocks: list[np.ndarray]) -> None:
+        values = np.concatenate([np.asarray(b, float).ravel() for b in blocks])[self.keep]
+        indptr, indices, data = self.csr(values)
+        self.matrix.zeroEntries()
+        self.matrix.setValuesCSR(indptr, indices + 0, data, addv=PETSc.InsertMode.INSERT_VALUES)
+        self.matrix.assemble()
+
+
+class FenicsxSubstep:
+    """One sub-step's reduced system and its SNES callbacks (``run`` solves it)."""
+
+    def __init__(self, engine: "FenicsxEngine", rl: ReducedLayout, prepared: PreparedSubstep,
+                 options: NewtonOptions):
+        self.engine, self.rl, self.options = engine, rl, options
+        self.prepared = prepared
+        self.x_prev_flat = prepared.context.previous_positions_um.reshape(-1)
+        self.timing = {k: 0.0 for k in ("assembly", "factorization", "solve", "assembly_cpu", "factorization_cpu",
+                                        "solve_cpu")}
+        self.residual_norms: list[float] = []
+        self.update_norms: list[float] = []
+        self.r0 = None
+        self.damped = 0
+        self.last_damped = False
+        self.failure = ""
+        self.bad_local = np.zeros(0, np.int64)
+        self.last_x: np.ndarray | None = None
+        self.u_full = rl.prolongation.createVecLeft()
+        self._owned_dofs = engine.layout.owned_input_dofs
+        self._couples = any(term_couples_nodes(t) for t in prepared.terms)
+        self._step_matrix: PETSc.Mat | None = None  # K_step, when a part has blocks
+        self._patterns: dict[bytes, _BlockPattern] = {}
+        self._merged: set[bytes] = set()  # block patterns K_step already holds
+
+    @property
+    def packing(self):
+        """The prepared packing part (``morphofold.contact.terms.PreparedPacking``), or None."""
+        return self.prepared.term("packing")
+
+    # --- the parts ---------------------------------------------------------------------------------
+    def _positions_full(self, x_r: PETSc.Vec) -> np.ndarray:
+        """(3 N,) the iterate on every rank (a part may join nodes of two ranks)."""
+        return self.rl.positions_from_reduced(x_r)
+
+    def _parts_residual(self, x_r: PETSc.Vec) -> np.ndarray:
+        """The owned rows of the sum of the parts' residuals at x_r, pN."""
+        x = self._positions_full(x_r)
+        nodal = None
+        for term in self.prepared.terms:
+            r = term.residual(x)
+            nodal = np.array(r, float) if nodal is None else nodal + r
+        return nodal[self._owned_dofs]
+
+    def _jacobian_matrix(self) -> PETSc.Mat:
+        """The matrix SNES factorizes: K_r, or K_step (K_r's pattern + the blocks') with blocks."""
+        K_r = self.engine.solver_for(self.rl).jacobian
+        if not self._couples:
+            return K_r
+        if self._step_matrix is None:
+            self._step_matrix = K_r.copy()
+        return self._step_matrix
+
+    def _add_blocks(self, block_dofs: list[np.ndarray], blocks: list[np.ndarray]) -> None:
+        """K_step = K_r + C_r of these blocks; K_step's pattern grows when the block DOFs are new."""
+        K_r = self.engine.solver_for(self.rl).jacobian
+        key = b"".join(d.tobytes() + bytes(str(d.shape), "ascii") for d in block_dofs)
+        pattern = self._patterns.get(key)
+        if pattern is None:
+            if len(self._patterns) >= _KEPT_BLOCK_PATTERNS:
+                self._patterns.pop(next(iter(self._patterns))).matrix.destroy()  # K_step keeps its entries
+            pattern = self._patterns[key] = _BlockPattern(self.rl, block_dofs, K_r, self.engine.comm)
+        pattern.set_values(blocks)
+        K_step = self._jacobian_matrix()
+        K_r.copy(K_step, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        if key in self._merged:
+            K_step.axpy(1.0, pattern.matrix, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        else:  # the union of the patterns, in the same Mat object that SNES holds
+            K_step.axpy(1.0, pattern.matrix, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+            self._merged.add(key)
+
+    # --- checks (serial) ---------------------------------------------------------------------------
+    def reduced_residual(self, positions_flat: np.ndarray) -> np.ndarray:
+        """g_r (pN) at (3 N,) positions (serial)."""
+        g_r = self.engine.solver_for(self.rl).residual
+        x_r = self.rl.create_reduced_vector()
+        self.rl.set_reduced_from_positions(x_r, positions_flat)
+        self.residual(None, x_r, g_r)
+        return g_r.array.copy()
+
+    def reduced_jacobian(self, positions_flat: np.ndarray):
+        """K_r (Pa µm) at (3 N,) positions as a SciPy CSR matrix (serial)."""
+        K = self._jacobian_matrix()
+        x_r = self.rl.create_reduced_vector()
+        self.rl.set_reduced_from_positions(x_r, positions_flat)
+        self.jacobian(None, x_r, K, None)
+        indptr, indices, data = K.getValuesCSR()
+        return scipy.sparse.csr_matrix((data, indices, indptr), shape=K.getSize())
+
+    # --- SNES callbacks ----------------------------------------------------------------------------
+    # positions: u = P x_r + (x_fixed - X)
+    def _set_u(self, x_r: PETSc.Vec) -> None:
+        self.rl.prolongation.mult(x_r, self.u_full)
+        self.engine.set_displacements_owned(self.u_full.array + self.rl.fixed_offset_um)
+
+    @contextlib.contextmanager
+    def _timed(self, part: str):
+        """Add the wall and CPU seconds of the block to timing[part] and timing[part + "_cpu"]."""
+        t, c = time.perf_counter(), time.process_time()
+        try:
+            yield
+        finally:
+            self.timing[part] += time.perf_counter() - t
+            self.timing[part + "_cpu"] += time.process_time() - c
+
+    def residual(self, snes, x_r, g_r):
+        with self._timed("assembly"):
+            self._residual(x_r, g_r)
+
+    def _residual(self, x_r, g_r):
+        e = self.engine
+        self._set_u(x_r)
+        e.assemble_elastic_forces()
+        n = self.u_full.getLocalSize()
+        e.residual_vector.array[:n] += self._parts_residual(x_r)
+        self.rl.prolongation.multTranspose(e.residual_vector, g_r)  # g_r = Pᵀ g
+        self.bad_local = e.bad_cells_local()
+        if self.r0 is None:
+            self.force_scale = e.element_force_scale()
+
+    def jacobian(self, snes, x_r, K_r, _pc):
+        with self._timed("assembly"):
+            self._jacobian(x_r)
+        if snes is not None:  # factorize (or set up the AMG) here, so that it is timed apart from the solve
+            with self._timed("factorization"):
+                ksp = snes.getKSP()
+                ksp.setOperators(K_r)
+                ksp.getPC().setUp()  # numeric only while the Mat's nonzero pattern is unchanged
+
+    def _jacobian(self, x_r):
+        e = self.engine
+        self._set_u(x_r)
+        e.solver_for(self.rl)  # builds K_r's pattern for this layout if it is new
+        x = self._positions_full(x_r)
+        diagonal, block_dofs, blocks = None, [], []
+        for term in self.prepared.terms:
+            t = term.tangent(x)
+            if t.diagonal is not None:
+                diagonal = np.array(t.diagonal, float) if diagonal is None else diagonal + t.diagonal
+            if t.has_blocks:
+                block_dofs.append(np.ascontiguousarray(t.block_dofs, np.int64))
+                blocks.append(t.blocks)
+        n_owned = self._owned_dofs.size
+        e.assemble_reduced_jacobian(np.zeros(n_owned) if diagonal is None else diagonal[self._owned_dofs])
+        if block_dofs:  # K_step = Pᵀ K P + Pᵀ C P, C the parts' blocks (eq. 26 for packing)
+            self._add_blocks(block_dofs, blocks)
+        elif self._step_matrix is not None:
+            e.solver_for(self.rl).jacobian.copy(self._step_matrix,
+                                                structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+
+    def precheck(self, x_r, y, *args):
+        """Shorten the update to the parts' step limit, then halve it while it inverts an element
+        (det Fe <= 0), as the bespoke Newton; SNES steps x <- x - y."""
+        with self._timed("assembly"):  # step limits and det Fe checks count as assembly
+            self.last_damped = False
+            self._limit(x_r, y)
+            self._damp(x_r, y)
+
+    def _limit(self, x_r, y):
+        if not self.prepared.limits_step:
+            return
+        trial = x_r.duplicate()
+        trial.waxpy(-1.0, y, x_r)
+        x = self._positions_full(x_r)
+        alpha = self.prepared.max_step_fraction(x, self._positions_full(trial) - x)
+        alpha = self.engine.comm.allreduce(alpha, op=MPI.MIN)  # every rank sees the same arrays; to be sure
+        if alpha < 1.0:
+            y.scale(alpha)
+            self.damped += 1
+            self.last_damped = True
+
+    def _damp(self, x_r, y):
+        if self.options.inversion_backtracks <= 0:
+            return
+        trial = x_r.duplicate()
+        trial.waxpy(-1.0, y, x_r)
+        self._set_u(trial)
+        if not self._any_bad():
+            return
+
+        def admissible(alpha: float) -> bool:
+            trial.waxpy(-alpha, y, x_r)
+            self._set_u(trial)
+            return not self._any_bad()
+
+        alpha = inversion_damping(admissible, self.options)
+        if alpha is not None:
+            y.scale(alpha)
+            if not self.last_damped:
+                self.damped += 1
+            self.last_damped = True
+            return
+        y.scale(0.5 ** self.options.inversion_backtracks)  # as the halvings left it
+        self.failure = inversion_failure(len(self.update_norms) + 1, self.options.inversion_backtracks)
+
+    def _any_bad(self) -> bool:
+        return bool(self.engine.comm.allreduce(self.engine.bad_cells_local().size, op=MPI.SUM))
+
+    def converged(self, snes, it, norms):
+        R = PETSc.SNES.ConvergedReason
+        o = self.options
+        x = snes.getSolution()
+        if it > 0 and self.last_x is not None:
+            local = float(np.max(np.abs(x.array - self.last_x), initial=0.0))
+            self.update_norms.append(self.engine.comm.allreduce(local, op=MPI.MAX))
+        self.last_x = x.array.copy()
+        bad = self.engine.comm.allreduce(self.bad_local.size, op=MPI.SUM)
+        if self.failure or bad:
+            if not self.failure:
+                self.failure = inversion_failure(it)
+            return R.DIVERGED_FUNCTION_DOMAIN
+        rnorm = snes.getFunction()[0].norm(PETSc.NormType.NORM_INFINITY)
+        if not np.isfinite(rnorm):
+            self.failure = NON_FINITE_RESIDUAL
+            return R.DIVERGED_FNORM_NAN
+        self.residual_norms.append(float(rnorm))
+        if self.r0 is None:
+            self.r0 = max(rnorm, self.force_scale)
+        if iterate_converged(it, self.residual_norms, self.update_norms, self.r0, o, self.last_damped):
+            return R.CONVERGED_FNORM_ABS
+        if it >= o.max_iterations:
+            self.failure = no_convergence_failure(o, self.update_norms[-1], rnorm)
+            return R.DIVERGED_MAX_IT
+        return R.ITERATING
+
+    def run(self) -> SubstepResult:
+        e, rl = self.engine, self.rl
+        solver = e.solver_for(rl)
+        snes, g_r = solver.snes, solver.residual
+        K = self._jacobian_matrix()
+        snes.setFunction(self.residual, g_r)
+        snes.setJacobian(self.jacobian, K)
+        snes.setConvergenceTest(self.converged)
+        snes.setLineSearchPreCheck(self.precheck)
+        snes.setTolerances(max_it=self.options.max_iterations + 1)
+        x_r = rl.create_reduced_vector()
+        rl.set_reduced_from_positions(x_r, self.x_prev_flat)  # x0 = x_{n-1} with the constraints enforced
+        t, c = time.perf_counter(), time.process_time()
+        error = ""
+        try:
+            snes.solve(None, x_r)
+        except PETSc.Error as exc:  # e.g. a singular factorization: a failed step
+            error = f"PETSc failed: {exc}"
+        total, total_cpu = time.perf_counter() - t, time.process_time() - c
+        # solve: all of SNES's time that is neither assembly nor factorization (KSPSolve, SNES's own work)
+        self.timing["solve"] = max(total - self.timing["assembly"] - self.timing["factorization"], 0.0)
+        self.timing["solve_cpu"] = max(total_cpu - self.timing["assembly_cpu"] - self.timing["factorization_cpu"], 0.0)
+        self.timing["linear_iterations"] = int(snes.getLinearSolveIterations())
+        reason = snes.getConvergedReason()
+        converged = reason > 0 and not error and not self.failure
+        bad = np.zeros(0, np.int64)
+        if not converged:
+            bad = np.unique(np.concatenate(e.comm.allgather(e.local_cells[self.bad_local]))).astype(np.int64)
+            if not (self.failure or error):
+                self.failure = f"SNES diverged ({_reason_name(reason)})"
+        positions = rl.positions_from_reduced(x_r)
+        if not converged and not np.all(np.isfinite(positions)):
+            positions = rl.reduced.enforce(self.x_prev_flat)  # never hand back NaN
+        return SubstepResult(bool(converged), int(snes.getIterationNumber()), positions, self.residual_norms,
+                             self.update_norms, "" if converged else (self.failure or error), bad, dict(self.timing),
+                             self.damped, int(reason))
+
+
+def _reason_name(reason: int) -> str:
+    """PETSc's name of a SNESConvergedReason code, e.g. DIVERGED_LINEAR_SOLVE."""
+    names = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if k.isupper()}
+    name = names.get(reason, str(reason))
+    return {"DIVERGED_FNORM_NAN": NON_FINITE_RESIDUAL}.get(name, name)
