@@ -107,7 +107,7 @@ class TissueProblem:
         state_updaters: StateUpdater sequence, called around every nominal step.
         contact: the scenario's ``ContactSection`` (packing, adhesion, collapse, spec 2.6); None
             or all off: no contact model. With adhesion or collapse on, the contact model is the
-            last state updater; with packing on, packing is a part.
+            last state updater; the contact tables of ``CONTACT_PARTS`` (packing, ...) are parts.
         terms: further parts (``morphofold.physics.terms.Term``), added after the built-in ones.
         """
         E = mesh.num_elements
@@ -123,12 +123,11 @@ class TissueProblem:
             parts.append(AppliedForcesTerm(forces))
         if contact is not None and contact.any:
             from morphofold.contact.model import ContactModel
-            from morphofold.contact.terms import PackingTerm
+            from morphofold.contact.terms import contact_parts
 
             vol_q, dN_dX = problem.reference_quadrature()
             problem.contact = ContactModel(mesh, contact, problem.reduced, dN_dX, vol_q.sum(axis=1))
-            if contact.packing_on:
-                parts.append(PackingTerm(problem.contact))
+            parts.extend(contact_parts(problem.contact))  # packing, ... (the registry CONTACT_PARTS)
             if contact.adhesion_on or contact.collapse_on:
                 problem.state_updaters = problem.state_updaters + (problem.contact,)
         problem.terms = tuple(parts) + tuple(terms)
@@ -238,6 +237,10 @@ class ProblemEngine:
     @property
     def growth_sources(self):
         return self.problem.growth_sources
+
+    @growth_sources.setter
+    def growth_sources(self, sources) -> None:
+        self.problem.growth.growth_sources = tuple(sources)
 
     @property
     def growth_rules(self) -> GrowthRules:

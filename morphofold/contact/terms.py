@@ -1,6 +1,11 @@
-"""Packing (spec section 2.6.1, eq. 24-26) as a part of the problem (``morphofold.physics.terms``).
+"""The contact parts of the problem (``morphofold.physics.terms``) and their registry.
 
-The pairs are searched once per sub-step at x_{n-1} (``ContactModel.packing_terms``); at every
+``CONTACT_PARTS`` lists every contact effect that adds a part to g and K: one line each, naming
+the ``[contact.<table>]`` that switches it on, the part, and what it acts on. The problem
+(``TissueProblem.build``) builds the parts of the tables that are on; ``validate``, the run log
+and summary.json describe them from the same line (``morphofold.simulation.effects``).
+
+Packing (spec section 2.6.1, eq. 24-26): the pairs are searched once per sub-step at x_{n-1} (``ContactModel.packing_terms``); at every
 Newton iterate the pair forces f_i (on the first node, -f_i on the second) are external nodal
 forces, so they enter the residual as minus the force, and their derivative is one 6 x 6 block
 [[-B, B], [B, -B]] per pair over the DOFs (x_i, x_j) (eq. 26).
@@ -8,14 +13,16 @@ forces, so they enter the residual as minus the force, and their derivative is o
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from morphofold.contact.model import ContactModel, PackingTerms
-from morphofold.physics.terms import SubstepContext, Tangent
+from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
+from morphofold.physics.terms import SubstepContext, Tangent, Term
 
-__all__ = ["PackingTerm", "PreparedPacking"]
+__all__ = ["PackingTerm", "PreparedPacking", "ContactPart", "CONTACT_PARTS", "contact_parts"]
 
 _NO_PAIRS = np.zeros((0, 2), np.int64)
 
@@ -71,3 +78,41 @@ class PackingTerm:
     def prepare(self, context: SubstepContext) -> PreparedPacking:
         return PreparedPacking(self.contact.packing_terms(np.asarray(context.previous_positions_um, float),
                                                           context.growth_gradients, context.bindings))
+
+
+def _surface_nodes(mesh: PrismMesh) -> int:
+    return int(np.isin(mesh.node_surface, [NodeSurface.APICAL, NodeSurface.BASAL]).sum())
+
+
+def _packing_pairs_at_start(contact: ContactModel) -> str:
+    """How many packing pairs lie within Δpack on the undeformed mesh (usually none)."""
+    mesh = contact.mesh
+    terms = contact.packing_terms(mesh.positions_um, np.tile(np.eye(3), (mesh.num_elements, 1, 1)),
+                                  np.zeros((0, 2), np.int64))
+    return f"{0 if terms is None else terms.num_pairs} node pairs within Δpack at the start, eq. 24-26"
+
+
+@dataclass(frozen=True)
+class ContactPart:
+    """One contact effect that is a part of the problem."""
+
+    table: str  # [contact.<table>] switches it on (ContactSection.<table>)
+    build: Callable[[ContactModel], Term]  # the part, from the run's contact model
+    touches: Callable[[PrismMesh], int]  # how many ``unit`` it acts on
+    unit: str
+    note: Callable[[ContactModel], str] = lambda contact: ""  # for validate / summary.json
+
+    def is_on(self, settings) -> bool:
+        table = getattr(settings, self.table, None)
+        return table is not None and table is not False
+
+
+#: the contact parts, in the order they are added to g and K (after drag and applied forces)
+CONTACT_PARTS: tuple[ContactPart, ...] = (
+    ContactPart("packing", PackingTerm, _surface_nodes, "surface nodes searched each sub-step", _packing_pairs_at_start),
+)
+
+
+def contact_parts(contact: ContactModel) -> list[Term]:
+    """The parts of the contact tables that are on."""
+    return [p.build(contact) for p in CONTACT_PARTS if p.is_on(contact.settings)]

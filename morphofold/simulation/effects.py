@@ -25,18 +25,25 @@ fixed nodes                ``[[boundary.fixed_nodes]]``             fixed DOFs
 =========================  ======================================  ============================
 
 The cost of an effect is what it touches: elements, surface nodes searched, node pairs, DOFs.
+
+The table is ``effects_registry()``: one ``Effect`` per line, whether a scenario names it and
+what it touches. The contact effects that are parts of the problem (packing, ...) come from
+``morphofold.contact.terms.CONTACT_PARTS``, the registry the problem builds its contact parts
+from, so a new part is one line there and shows up here by itself.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
 from morphofold.config.schema import Scenario
 from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
 
-__all__ = ["RunEffect", "scenario_effects", "effects_line"]
+__all__ = ["RunEffect", "Effect", "effects_registry", "scenario_effects", "effects_line"]
 
 
 @dataclass(frozen=True)
@@ -62,86 +69,169 @@ def _layer_elements(mesh: PrismMesh, *names: str) -> int:
     return int(np.isin(mesh.element_layer, codes).sum())
 
 
-def scenario_effects(scenario: Scenario, mesh: PrismMesh, model=None) -> tuple[RunEffect, ...]:
-    """The effects the scenario names, in the order a step meets them, with what each touches
-    on ``mesh`` (the built mesh); ``model`` (the built engine) gives the constrained DOFs."""
-    from morphofold.config.schema import APICAL_ACTIN_LAYER, BASAL_ECM_LAYER, LATERAL_ECM_LAYER
-    from morphofold.simulation.setup import element_drag, selector_mask
+def _mechanics(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    return [RunEffect("mechanics", "(always)", mesh.num_elements, "elements", "grown neo-Hookean, eq. 4-13")]
 
-    E = mesh.num_elements
-    out = [RunEffect("mechanics", "(always)", E, "elements", "grown neo-Hookean, eq. 4-13")]
+
+def _drag(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    from morphofold.simulation.setup import element_drag
+
     apical, basal = element_drag(scenario, mesh)
     faces = int(((apical > 0) & mesh.element_has_exposed_apical_face).sum()
                 + ((basal > 0) & mesh.element_has_exposed_basal_face).sum())
-    out.append(RunEffect("drag", "[drag]", faces, "exposed apical/basal faces", "eq. 14"))
+    return [RunEffect("drag", "[drag]", faces, "exposed apical/basal faces", "eq. 14")]
+
+
+def _growth(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    from morphofold.simulation.setup import selector_mask
+
+    out = []
     for i, g in enumerate(scenario.growth):
         mask = selector_mask(mesh, "scenario", f"growth[{i}]", g.layers, g.compartments)
         out.append(RunEffect(f"growth[{i}] {g.type}", f"[[growth]] {i + 1}", int(mask.sum()), "elements selected",
                              f"{g.start_s / 3600:g}-{g.end_or_inf_s / 3600:g} h"))
-    pinned = [g for g in scenario.growth if getattr(g, "positions", None) == "pinned"]
-    if pinned:
-        out.append(RunEffect("pinned_growth_positions", "[[growth]] positions = \"pinned\"", E, "elements",
-                             "re-pinned at " + ", ".join(f"{t / 3600:g} h" for t in pinned[0].pin_times_s)
-                             if pinned[0].pin_times_s else "pinned at the first step"))
-    if scenario.ecm.enabled:
-        layers = (BASAL_ECM_LAYER, LATERAL_ECM_LAYER) if scenario.ecm.lateral else (BASAL_ECM_LAYER,)
-        n_ecm = _layer_elements(mesh, *layers)
-        out.append(RunEffect("ecm", "[ecm]", n_ecm, "elements", f"E {scenario.ecm.youngs_modulus_pa:g} Pa"))
-        if scenario.ecm.remodelling_half_life_s is not None:
-            out.append(RunEffect("ecm_remodelling", "[ecm] remodelling_half_life", n_ecm, "elements",
-                                 f"t½ {scenario.ecm.remodelling_half_life_s / 3600:g} h, eq. 20-23"))
-    if scenario.actin.enabled:
-        out.append(RunEffect("actin", "[actin]", _layer_elements(mesh, APICAL_ACTIN_LAYER), "elements"))
+    return out
+
+
+def _pinned_growth(scenario: Scenario) -> list:
+    return [g for g in scenario.growth if getattr(g, "positions", None) == "pinned"]
+
+
+def _pinned_growth_positions(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    pinned = _pinned_growth(scenario)
+    return [RunEffect("pinned_growth_positions", "[[growth]] positions = \"pinned\"", mesh.num_elements, "elements",
+                      "re-pinned at " + ", ".join(f"{t / 3600:g} h" for t in pinned[0].pin_times_s)
+                      if pinned[0].pin_times_s else "pinned at the first step")]
+
+
+def _ecm(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    from morphofold.config.schema import BASAL_ECM_LAYER, LATERAL_ECM_LAYER
+
+    layers = (BASAL_ECM_LAYER, LATERAL_ECM_LAYER) if scenario.ecm.lateral else (BASAL_ECM_LAYER,)
+    n_ecm = _layer_elements(mesh, *layers)
+    out = [RunEffect("ecm", "[ecm]", n_ecm, "elements", f"E {scenario.ecm.youngs_modulus_pa:g} Pa")]
+    if scenario.ecm.remodelling_half_life_s is not None:
+        out.append(RunEffect("ecm_remodelling", "[ecm] remodelling_half_life", n_ecm, "elements",
+                             f"t½ {scenario.ecm.remodelling_half_life_s / 3600:g} h, eq. 20-23"))
+    return out
+
+
+def _actin(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    from morphofold.config.schema import APICAL_ACTIN_LAYER
+
+    return [RunEffect("actin", "[actin]", _layer_elements(mesh, APICAL_ACTIN_LAYER), "elements")]
+
+
+def _stiffness_pattern(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
     st = scenario.stiffness
-    if st.pattern is not None:
-        out.append(RunEffect("stiffness_pattern", "[stiffness] pattern", E, "elements", f"'{st.pattern}', ratio {st.ratio:g}"))
-    if st.noise_percent > 0:
-        from morphofold.mesh.explicit_layers import ECM_LAYERS
-
-        out.append(RunEffect("stiffness_noise", "[stiffness] noise_percent", E - _layer_elements(mesh, *ECM_LAYERS),
-                             "elements", f"±{st.noise_percent:g} %, seed {st.noise_seed}"))
-    if scenario.force_relaxation:
-        out.append(RunEffect("force_relaxation", "[[force_relaxation]]", E, "elements",
-                             "at " + ", ".join(f"{r.time_s / 3600:g} h" for r in scenario.force_relaxation)))
-    c = scenario.contact
-    surface = int(np.isin(mesh.node_surface, [NodeSurface.APICAL, NodeSurface.BASAL]).sum())
-    if c.packing_on:
-        out.append(RunEffect("packing", "[contact.packing]", surface, "surface nodes searched each sub-step",
-                             _pairs_at_start(scenario, mesh, model)))
-    if c.adhesion_on:
-        out.append(RunEffect("adhesion", "[contact.adhesion]", surface, "surface nodes searched each step"))
-    if c.collapse_on:
-        from morphofold.contact.binding import element_edges
-
-        out.append(RunEffect("collapse", "[contact.collapse]", int(element_edges(mesh.elements).shape[0]),
-                             "element edges checked each step"))
-    b = scenario.boundary
-    if b.symmetry_y_fixed and scenario.mesh.is_half:
-        out.append(RunEffect("symmetry_line", "[boundary] symmetry_y_fixed (half mesh)",
-                             int(mesh.node_on_symmetry_line.sum()), "nodes with y fixed"))
-    if b.circumference_no_bending:
-        bound = 0
-        if model is not None:
-            bound = int(model.reduced.slave_dofs.size)
-        out.append(RunEffect("circumference_no_bending", "[boundary] circumference_no_bending",
-                             int(mesh.node_on_circumference.sum()), "circumference nodes",
-                             f"{bound} DOFs bound to their column's basal node" if model is not None else ""))
-    for i, f in enumerate(b.fixed_nodes):
-        from morphofold.simulation.setup import region_mask
-
-        out.append(RunEffect(f"fixed_nodes[{i}]", "[[boundary.fixed_nodes]]", int(region_mask(mesh, f.region).sum()),
-                             "nodes", f"{f.region}: {''.join(f.axes)} fixed"))
-    return tuple(out)
+    return [RunEffect("stiffness_pattern", "[stiffness] pattern", mesh.num_elements, "elements",
+                      f"'{st.pattern}', ratio {st.ratio:g}")]
 
 
-def _pairs_at_start(scenario: Scenario, mesh: PrismMesh, model) -> str:
-    """How many packing pairs lie within Δpack on the undeformed mesh (usually none)."""
-    contact = getattr(model, "contact", None)
-    if contact is None:
-        return ""
-    terms = contact.packing_terms(mesh.positions_um, np.tile(np.eye(3), (mesh.num_elements, 1, 1)),
-                                  np.zeros((0, 2), np.int64))
-    return f"{0 if terms is None else terms.num_pairs} node pairs within Δpack at the start, eq. 24-26"
+def _stiffness_noise(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    from morphofold.mesh.explicit_layers import ECM_LAYERS
+
+    st = scenario.stiffness
+    return [RunEffect("stiffness_noise", "[stiffness] noise_percent", mesh.num_elements - _layer_elements(mesh, *ECM_LAYERS),
+                      "elements", f"±{st.noise_percent:g} %, seed {st.noise_seed}")]
+
+
+def _force_relaxation(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    return [RunEffect("force_relaxation", "[[force_relaxation]]", mesh.num_elements, "elements",
+                      "at " + ", ".join(f"{r.time_s / 3600:g} h" for r in scenario.force_relaxation))]
+
+
+def _contact_part(part) -> "Effect":
+    """The registry line of a contact part (``morphofold.contact.terms.CONTACT_PARTS``)."""
+
+    def describe(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+        contact = getattr(model, "contact", None)
+        note = part.note(contact) if contact is not None else ""
+        return [RunEffect(part.table, f"[contact.{part.table}]", part.touches(mesh), part.unit, note)]
+
+    return Effect(part.table, lambda scenario: part.is_on(scenario.contact), describe)
+
+
+def _surface_nodes(mesh: PrismMesh) -> int:
+    return int(np.isin(mesh.node_surface, [NodeSurface.APICAL, NodeSurface.BASAL]).sum())
+
+
+def _adhesion(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    return [RunEffect("adhesion", "[contact.adhesion]", _surface_nodes(mesh), "surface nodes searched each step")]
+
+
+def _collapse(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    from morphofold.contact.binding import element_edges
+
+    return [RunEffect("collapse", "[contact.collapse]", int(element_edges(mesh.elements).shape[0]),
+                      "element edges checked each step")]
+
+
+def _symmetry_line(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    return [RunEffect("symmetry_line", "[boundary] symmetry_y_fixed (half mesh)",
+                      int(mesh.node_on_symmetry_line.sum()), "nodes with y fixed")]
+
+
+def _no_bending(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    bound = int(model.reduced.slave_dofs.size) if model is not None else 0
+    return [RunEffect("circumference_no_bending", "[boundary] circumference_no_bending",
+                      int(mesh.node_on_circumference.sum()), "circumference nodes",
+                      f"{bound} DOFs bound to their column's basal node" if model is not None else "")]
+
+
+def _fixed_nodes(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    from morphofold.simulation.setup import region_mask
+
+    return [RunEffect(f"fixed_nodes[{i}]", "[[boundary.fixed_nodes]]", int(region_mask(mesh, f.region).sum()),
+                      "nodes", f"{f.region}: {''.join(f.axes)} fixed")
+            for i, f in enumerate(scenario.boundary.fixed_nodes)]
+
+
+@dataclass(frozen=True)
+class Effect:
+    """One line of the registry: an effect, whether a scenario names it, and what it touches."""
+
+    name: str
+    named: Callable[[Scenario], bool]  # whether the scenario switches it on
+    describe: Callable[[Scenario, PrismMesh, Any], list[RunEffect]]  # (scenario, built mesh, engine or None)
+
+
+def _always(scenario: Scenario) -> bool:
+    return True
+
+
+def _registry() -> tuple[Effect, ...]:
+    from morphofold.contact.terms import CONTACT_PARTS
+
+    return (
+        Effect("mechanics", _always, _mechanics),
+        Effect("drag", _always, _drag),
+        Effect("growth", lambda s: bool(s.growth), _growth),
+        Effect("pinned_growth_positions", lambda s: bool(_pinned_growth(s)), _pinned_growth_positions),
+        Effect("ecm", lambda s: s.ecm.enabled, _ecm),
+        Effect("actin", lambda s: s.actin.enabled, _actin),
+        Effect("stiffness_pattern", lambda s: s.stiffness.pattern is not None, _stiffness_pattern),
+        Effect("stiffness_noise", lambda s: s.stiffness.noise_percent > 0, _stiffness_noise),
+        Effect("force_relaxation", lambda s: bool(s.force_relaxation), _force_relaxation),
+        *(_contact_part(part) for part in CONTACT_PARTS),  # packing, ...: the problem's contact parts
+        Effect("adhesion", lambda s: s.contact.adhesion_on, _adhesion),
+        Effect("collapse", lambda s: s.contact.collapse_on, _collapse),
+        Effect("symmetry_line", lambda s: s.boundary.symmetry_y_fixed and s.mesh.is_half, _symmetry_line),
+        Effect("circumference_no_bending", lambda s: s.boundary.circumference_no_bending, _no_bending),
+        Effect("fixed_nodes", lambda s: bool(s.boundary.fixed_nodes), _fixed_nodes),
+    )
+
+
+def effects_registry() -> tuple[Effect, ...]:
+    """The registry, in the order a step meets the effects."""
+    return _registry()
+
+
+def scenario_effects(scenario: Scenario, mesh: PrismMesh, model=None) -> tuple[RunEffect, ...]:
+    """The effects the scenario names, in the order a step meets them, with what each touches
+    on ``mesh`` (the built mesh); ``model`` (the built engine) gives the constrained DOFs."""
+    return tuple(e for effect in effects_registry() if effect.named(scenario)
+                 for e in effect.describe(scenario, mesh, model))
 
 
 def effects_line(effects: tuple[RunEffect, ...]) -> str:
