@@ -117,20 +117,24 @@ def contact_share(checkpoint: Path, engine: str, steps: int) -> str:
     timed(contact_model.ContactModel, "packing_terms", "packing search (per sub-step)")
     timed(contact_model.PackingTerms, "forces", "pair forces and blocks (per evaluation)")
     timed(contact_model.PackingTerms, "nodal_forces", "pair forces and blocks (per evaluation)")
+    from morphofold import problem as tissue_problem
+
+    timed(tissue_problem.TissueProblem, "reduced_for", "binding set: P and K_r rebuilt")
     if engine == "fenicsx":
         from morphofold.fenicsx import engine as fx
+        from morphofold.fenicsx import substep
 
         timed(fx.FenicsxEngine, "reduced_layout_for", "binding set: P and K_r rebuilt")
-        timed(fx.SubstepSystem, "_packing_pattern", "pair pattern in K_r (per sub-step)")
-        timed(fx.SubstepSystem, "_pair_csr", "pair forces and blocks (per evaluation)")
-        timed(fx.SubstepSystem, "_positions_full", "pair forces and blocks (per evaluation)")
+        timed(substep._BlockPattern, "__init__", "pair pattern in K_r (per sub-step)")
+        timed(substep._BlockPattern, "set_values", "pair forces and blocks (per evaluation)")
     else:
-        from morphofold.bespoke import assembly, model
+        from morphofold.bespoke import assembly
+        from morphofold.bespoke import engine as bespoke_engine
 
-        timed(model.BespokeEngine, "reduced_for", "binding set: P and K_r rebuilt")
-        # the bespoke engine assembles the whole K through PairScatter when there are pairs: shown,
+        timed(bespoke_engine.BespokeEngine, "assembler_for", "binding set: P and K_r rebuilt")
+        # the bespoke engine assembles the whole K through BlockScatter when there are pairs: shown,
         # but not counted as contact (the elastic scatter is most of it)
-        timed(assembly.PairScatter, "matrix", WHOLE_K)
+        timed(assembly.BlockScatter, "matrix", WHOLE_K)
     scene = load_scenario(checkpoint.parents[1] / "scenario.toml")
     solver = {**scene.solver.model_dump(), "engine": engine}
     scene = scene.model_copy(update={"solver": type(scene.solver)(**solver)})

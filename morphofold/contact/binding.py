@@ -3,7 +3,7 @@
 Both bind two nodes through the master-slave mechanism of eq. (27)-(30): the nodes move to
 their mid-point and the second node of a pair becomes the slave of the first (x_slave = x_master,
 all three components). This module finds the pairs and moves the nodes; the constraint itself
-is applied by ``TissueModel.reduced_for`` (a ``DofConstraints.bind`` per pair).
+is applied by ``constraints_with_bindings`` (``TissueProblem.reduced_for``).
 
 - Adhesion: surface nodes (apical with apical, basal with basal) that share no element and are
   closer than the adhesion threshold (same rule as Δpack, ``packing.packing_thresholds``).
