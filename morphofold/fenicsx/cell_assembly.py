@@ -1,12 +1,10 @@
 """Assembly of the FFCx kernels cell by cell into reduced PETSc objects: the FEniCSx engine's
-hot loop (issue 12).
+hot loop.
 
 DOLFINx's own ``assemble_matrix`` inserts each cell's 18 x 18 tangent with ``MatSetValues``
 (a sorted-row search per entry) into the full matrix K, and the reduced K_r = Pᵀ (K + D) P of
-the constraints (spec eq. 27-30) then costs a ``MatPtAP``. Measured at 5440 prisms
-(Exp48hr-noPeri_08): 52-62 ms for DOLFINx's assembly of the (previous) tangent, of which 20 ms
-was its kernel and about 30 ms ``MatSetValues`` (the same assembly with an empty kernel), plus
-13-14 ms for the PtAP. Here K_r costs 3.5 ms on top of the kernel (CPU, minima of 30 calls):
+the constraints (spec eq. 27-30) then costs a ``MatPtAP``: together several times the kernel's
+own time (docs/performance.md). Here K_r costs a small fraction of the kernel:
 
 - ``CellKernels`` calls the FFCx-generated kernel of a compiled form or expression (FFCx's own
   code for the UFL of ``morphofold.fenicsx.forms``) on every local cell from a small C loop compiled

@@ -343,7 +343,7 @@ _ffi = None
 
 def _address(pointer) -> int:
     """The address of a cffi function pointer. The backend's FFI, not ``cffi.FFI()``: that one
-    builds a C parser (0.2 s measured, at every engine build)."""
+    builds a C parser at every engine build (a fraction of a second)."""
     global _ffi
     if _ffi is None:
         import _cffi_backend

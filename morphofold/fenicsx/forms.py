@@ -12,10 +12,9 @@ L(v) = grad v F^-1 = dFe(v) Fe^-1 (the spatial gradient of v), mu' = mu - lambda
                              + mu dFe(v) : dFe(du) ] dX                             (eq. 11-13)
 
 (first Piola stress P = mu (Fe - Fe^-T) + lambda ln Je Fe^-T pulled back through Fg; K is its
-exact linearisation, symmetric: the Hessian of the energy). FFCx's kernel of this tangent is 1.7x
+exact linearisation, symmetric: the Hessian of the energy). FFCx's kernel of this tangent is
 cheaper than that of ``ufl.derivative`` applied twice to the energy with ``ufl.inv(Fg)`` inside
-(12.1 against 20.3 ms CPU at 5440 prisms, minima of 30 calls; the element matrices agree to
-3e-16); tests/fenicsx/test_engine.py and test_cell_assembly.py check it against finite
+(docs/performance.md; the element matrices agree to round-off); tests/fenicsx/test_engine.py and test_cell_assembly.py check it against finite
 differences of the residual, and the residual against the bespoke engine's to round-off.
 
 Quadrature: the spec's 6-point rule (Supplementary Table 2) mapped to DOLFINx's reference prism

@@ -6,9 +6,9 @@ was made by measurement (bench/bench_fenicsx_linear_solvers.py, tables in docs/p
 MUMPS's LDLᵀ factorization (METIS ordering, symbolic analysis kept while the pattern is) up to
 ``ITERATIVE_ABOVE_REDUCED_DOFS`` reduced unknowns, CG preconditioned by smoothed-aggregation AMG
 (GAMG, with the 6 rigid-body modes as its near-nullspace) above. With OpenBLAS the direct solver
-was the faster at every size measured (2.7x at 85k DOF, 1.2x at 409k, where its factors take
-1.8 GiB); its time grows as ~N^1.5 and its memory as ~N^1.2 against ~N^1.3 and ~N for CG + GAMG:
-the times cross near 0.9M unknowns (extrapolated), where the factors take ~5 GiB.
+is the faster at every size measured; its time grows as ~N^1.5 and its memory as ~N^1.2 against
+~N^1.3 and ~N for CG + GAMG, so the times cross near 0.9M unknowns (extrapolated; the figures
+are in docs/performance.md).
 Every name maps to PETSc options under the engine's prefix; the scenario's
 ``[solver] petsc_options`` are applied over them.
 """
@@ -41,9 +41,8 @@ LINEAR_SOLVER_OPTIONS: dict[str, dict[str, str]] = {
     "cholmod": {"ksp_type": "preonly", "pc_type": "cholesky", "pc_factor_mat_solver_type": "cholmod"},
     # CG + smoothed aggregation AMG with the rigid-body near-nullspace. An inexact Newton: with a
     # relative tolerance of 1e-6 each iteration still contracts the error ~1e-6-fold, and the
-    # Newton test (on the updates) decides when the step is converged, not the linear one;
-    # measured at 409k DOF: the same 3 Newton iterations as with 1e-10, 135 CG iterations
-    # instead of 235, 28 % less time per step
+    # Newton test (on the updates) decides when the step is converged, not the linear one
+    # (the same Newton iterations as with 1e-10 and fewer CG iterations: docs/performance.md)
     "cg_gamg": {"ksp_type": "cg", "pc_type": "gamg", "ksp_rtol": "1e-6", "ksp_atol": "0",
                 "ksp_max_it": "1000", "ksp_norm_type": "unpreconditioned"},
 }

@@ -10,9 +10,8 @@ Backends
 --------
 ``"superlu"``
     ``scipy.sparse.linalg.splu``: always installed, the portable default and the fallback of
-    the others. Minimum degree on ``A + A^T`` with SuperLU's symmetric mode (measured on
-    prism-sheet tangents: 11 % less fill, 1.2-1.4x faster than scipy's default COLAMD at 25k
-    DOF and 1.7-2.6x at 100k) and a small diagonal pivot threshold, so SPD matrices keep
+    the others. Minimum degree on ``A + A^T`` with SuperLU's symmetric mode (less fill
+    and faster than scipy's default COLAMD on prism-sheet tangents: docs/performance.md) and a small diagonal pivot threshold, so SPD matrices keep
     diagonal pivots but an indefinite one may still pivot off the diagonal.
 ``"qdldl"``
     ``qdldl.Solver``: LDL^T without pivoting, AMD ordering; wheels on all platforms, but 2-3x

@@ -87,9 +87,8 @@ class CholmodSolver(_FallbackBackend):
     """Supernodal Cholesky (CHOLMOD, AMD ordering) through ``cvxopt``: SPD matrices only.
 
     The symbolic analysis is done once per pattern (``cholmod.symbolic``); every Newton
-    iteration only redoes the numeric factorisation. The portable fast backend: on the
-    Exp48hr-noPeri_08 tangent (9 878 DOF) it refactorises in 0.10 s against SuperLU's 0.43 s
-    (PARDISO 0.045 s; docs/performance.md). A matrix that is not positive definite (past a
+    iteration only redoes the numeric factorisation. The portable fast backend (about 4x
+    SuperLU's speed on morphofold's tangents; docs/performance.md). A matrix that is not positive definite (past a
     buckling point) stops CHOLMOD at its first non-positive pivot, so a failure costs a fraction
     of a factorisation before SuperLU takes that matrix: "auto" may therefore pick it
     (``cheap_failure``), unlike cholespy, which leaks failed factors.

@@ -63,7 +63,7 @@ def _default_threads() -> int:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         cores = os.cpu_count() or 1
-    # The cap is a guess (scaling measured only up to 2 cores: 1.1-1.4x at 100k DOF): parameter
+    # The cap is a guess (the scaling is known only up to 2 cores, docs/performance.md): parameter
     # sweeps run several simulations side by side and must not oversubscribe the machine.
     return max(1, min(cores, 8))
 

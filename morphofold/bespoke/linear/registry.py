@@ -12,16 +12,13 @@ from morphofold.bespoke.linear.pardiso import PardisoSolver, _mkl_library
 from morphofold.bespoke.linear.superlu import SuperLUSolver
 
 
-#: Installed backends are listed fastest first in this static order, measured with
-#: bench/bench_linear_solvers.py on the prism-sheet tangents (docs/linear_solvers.md; shared
-#: 2-core Xeon, median of 3). Numeric refactorisation on a fixed pattern, which every Newton
-#: iteration after the first pays, at 100k DOF SPD / indefinite: pardiso 2.1 / 2.0 s,
-#: superlu 14 / 16 s, cholespy 18 s / fails (SuperLU redoes it: 27 s), qdldl 39 / 42 s;
-#: at 400k DOF SPD pardiso 6.4 s. "auto" takes the first installed one that also handles
-#: indefinite matrices (so never cholespy): near buckling an SPD-only backend fails on every
-#: tangent and each failure costs a SuperLU factorisation on top. The exception is cholmod
-#: (cvxopt), measured on morphofold's own tangent (Exp48hr-noPeri_08, 9 878 DOF): 0.10 s against
-#: superlu 0.43 s; CHOLMOD stops at the first non-positive pivot, so its failures are cheap.
+#: Installed backends are listed fastest first in this static order: the numeric
+#: refactorisation on a fixed pattern, which every Newton iteration after the first pays, as
+#: bench/bench_linear_solvers.py measures it on the prism-sheet tangents (docs/performance.md,
+#: docs/linear_solvers.md). "auto" takes the first installed one that also handles indefinite
+#: matrices (so never cholespy): near buckling an SPD-only backend fails on every tangent and
+#: each failure costs a SuperLU factorisation on top. The exception is cholmod (cvxopt):
+#: CHOLMOD stops at the first non-positive pivot, so its failures are cheap.
 PREFERENCE_ORDER: tuple[str, ...] = ("pardiso", "cholmod", "superlu", "cholespy", "qdldl")
 
 

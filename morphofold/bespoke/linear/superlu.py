@@ -39,7 +39,7 @@ class SuperLUSolver:
     ----------
     permc_spec : str
         Column ordering. ``"MMD_AT_PLUS_A"`` (minimum degree on ``A + A^T``) suits symmetric
-        FE matrices; scipy's default ``"COLAMD"`` was 1.2-2.6x slower (docs/linear_solvers.md).
+        FE matrices; scipy's default ``"COLAMD"`` is slower on them (docs/performance.md).
     diag_pivot_thresh : float
         Threshold partial pivoting: the diagonal pivot is kept while it is at least this
         fraction of the largest entry in its column. Small keeps SPD matrices on the diagonal
