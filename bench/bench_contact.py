@@ -99,7 +99,7 @@ def main():
 
     bind_s, bound = _median_time(bind, args.repeats)
 
-    problem = model.step_problem(x, fg, 900.0)
+    problem = model.substep_system(x, fg, 900.0)
     xf = x.reshape(-1)
     problem.evaluate(xf, with_matrix=True)  # JIT compile
     g_e, K_e, _ = model.elastic.residual_and_tangent(x, fg)

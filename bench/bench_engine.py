@@ -80,7 +80,7 @@ def run_case(kind: str, size: int, backends: list[str], repeats: int) -> dict:
     state = TissueState.initial(mesh.positions_um, mesh.num_elements)
     x = state.positions_um
     fg = model.grown(x, state.growth_gradients, 0.0, 900.0)
-    problem = model.step_problem(x, fg, 900.0)
+    problem = model.substep_system(x, fg, 900.0)
     xf = model.reduced.enforce(x.reshape(-1))
     t = time.perf_counter()
     problem.evaluate(xf, with_matrix=True)

@@ -119,8 +119,8 @@ class BespokeEngine(ProblemEngine):
         reduced = self.problem.reduced_for(bindings)
         return reduced, self.assembler_for(reduced)
 
-    def step_problem(self, previous_positions_um, growth_gradients, dt_s: float,
-                     extras: dict | None = None) -> BespokeSubstep:
+    def substep_system(self, previous_positions_um, growth_gradients, dt_s: float,
+                       extras: dict | None = None) -> BespokeSubstep:
         """The sub-step's nonlinear problem; ``extras`` (the state's) carry the contact bindings."""
         prepared = self.problem.substep(previous_positions_um, growth_gradients, dt_s, extras)
         return BespokeSubstep(self, prepared, self.assembler_for(prepared.context.constraints))
@@ -128,7 +128,7 @@ class BespokeEngine(ProblemEngine):
     def solve_substep(self, previous_positions_um, growth_gradients, dt_s: float, extras: dict | None, *,
                       linear_solver, options: NewtonOptions) -> tuple[SubstepResult, dict]:
         """One backward-Euler sub-step solved by Newton from x_{n-1} (``morphofold.engine.Engine``)."""
-        problem = self.step_problem(previous_positions_um, growth_gradients, dt_s, extras)
+        problem = self.substep_system(previous_positions_um, growth_gradients, dt_s, extras)
         x0 = np.asarray(previous_positions_um, float).reshape(-1)
         return newton_solve(problem, x0, linear_solver=linear_solver, options=options), problem.counts
 

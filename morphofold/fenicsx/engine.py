@@ -208,11 +208,11 @@ class FenicsxEngine(ProblemEngine):
                       linear_solver=None, options: NewtonOptions = NewtonOptions()) -> tuple[SubstepResult, dict]:
         """One backward-Euler sub-step solved by SNES from x_{n-1} (``morphofold.engine.Engine``).
         ``linear_solver`` is ignored: the linear solver is PETSc's (``petsc_options``)."""
-        step = self.substep_system(previous_positions_um, growth_gradients, dt_s, options, extras)
+        step = self.substep_system(previous_positions_um, growth_gradients, dt_s, extras, options=options)
         return step.run(), step.prepared.counts
 
-    def substep_system(self, previous_positions_um, growth_gradients, dt_s: float,
-                       options: NewtonOptions = NewtonOptions(), extras: dict | None = None) -> FenicsxSubstep:
+    def substep_system(self, previous_positions_um, growth_gradients, dt_s: float, extras: dict | None = None, *,
+                       options: NewtonOptions = NewtonOptions()) -> FenicsxSubstep:
         """The reduced system of one sub-step with the problem's parts prepared (``FenicsxSubstep``;
         ``run`` solves it, ``reduced_residual`` / ``reduced_jacobian`` evaluate it)."""
         self.set_growth_gradients(growth_gradients)

@@ -39,7 +39,7 @@ def _pair_system():
 def test_packing_residual_and_jacobian_equal_the_bespoke_engine_and_the_derivative():
     mesh, bespoke, fenicsx = _pair_system()
     fg = np.tile(np.eye(3), (mesh.num_elements, 1, 1))
-    problem = bespoke.step_problem(mesh.positions_um, fg, 60.0)
+    problem = bespoke.substep_system(mesh.positions_um, fg, 60.0)
     system = fenicsx.substep_system(mesh.positions_um, fg, 60.0)
     assert system.packing.num_pairs == problem.packing.num_pairs >= 6
     red = problem.reduced

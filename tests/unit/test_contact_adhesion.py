@@ -66,7 +66,7 @@ def test_facing_surfaces_bind_at_the_midpoint_then_move_as_one_and_the_pair_forc
     np.testing.assert_array_equal(x[pairs[:, 0]], x[pairs[:, 1]])  # one node
     assert np.abs(x[pairs[:, 0]] - x1[pairs[:, 0]]).max() > 0.01  # and it moved
     # total force on every bound pair balances; each node alone carries the binding force
-    problem = model.step_problem(previous.positions_um, previous.growth_gradients, 60.0, previous.extras)
+    problem = model.substep_system(previous.positions_um, previous.growth_gradients, 60.0, previous.extras)
     g = _full_residual(model, problem, x.reshape(-1))
     pair_total = g[pairs[:, 0]] + g[pairs[:, 1]]
     assert np.abs(g[pairs[:, 0]]).max() > 1.0  # pN: the slabs pull on the adhesion

@@ -96,7 +96,7 @@ def test_assembled_packing_tangent_is_the_derivative_of_the_residual():
                         constraints=DofConstraints(mesh.num_dofs).fix([0, 1, 2], mesh.positions_um[0]),
                         contact=settings)
     fg = np.tile(np.eye(3), (mesh.num_elements, 1, 1))
-    problem = model.step_problem(mesh.positions_um, fg, 60.0)
+    problem = model.substep_system(mesh.positions_um, fg, 60.0)
     assert problem.packing is not None and problem.packing.num_pairs >= 6
     red = problem.reduced
     x0 = red.enforce(mesh.positions_um.reshape(-1) + 0.02 * np.random.default_rng(0).standard_normal(mesh.num_dofs))

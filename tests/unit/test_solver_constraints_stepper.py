@@ -92,7 +92,7 @@ def test_an_update_that_inverts_an_element_is_damped_instead_of_halving_the_step
     new, report = advance(model, state, 3600.0, linear_solver=SuperLUSolver(), max_halvings=8)
     assert report.halvings == 0 and report.substeps == 1 and report.damped_updates >= 1
     fg = new.growth_gradients
-    problem = model.step_problem(state.positions_um, fg, 3600.0)
+    problem = model.substep_system(state.positions_um, fg, 3600.0)
     ev = problem.evaluate(new.positions_um.reshape(-1), with_matrix=True)
     assert np.all(ev.min_det_fe > 0)
     assert np.max(np.abs(ev.residual)) < 1e-6

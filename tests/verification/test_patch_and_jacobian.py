@@ -65,7 +65,7 @@ def _random_state(seed):
 def test_assembled_tangent_equals_central_finite_differences(seed):
     mesh, model, Fg, x = _random_state(seed)
     x_prev = x - 0.01
-    problem = model.step_problem(x_prev, Fg, dt_s=60.0)
+    problem = model.substep_system(x_prev, Fg, dt_s=60.0)
     red = model.reduced
     x0 = red.enforce(x.reshape(-1))
     K = problem.evaluate(x0, with_matrix=True).matrix.toarray()
@@ -112,7 +112,7 @@ def test_newton_converges_quadratically_on_a_nonlinear_step():
                         constraints=standard_constraints(mesh), growth_sources=[growth])
     x0 = mesh.positions_um
     fg = model.grown(x0, np.tile(np.eye(3), (mesh.num_elements, 1, 1)), 0.0, 1800.0)  # 50 % growth
-    problem = model.step_problem(x0, fg, 1800.0)
+    problem = model.substep_system(x0, fg, 1800.0)
     res = newton_solve(problem, x0.reshape(-1), linear_solver=SuperLUSolver(),
                        options=NewtonOptions(update_tolerance_um=1e-12, residual_rtol=1e-14))
     assert res.converged
@@ -152,7 +152,7 @@ def test_estimated_error_criterion_saves_an_iteration_without_losing_accuracy():
                         constraints=standard_constraints(mesh), growth_sources=[growth])
     x0 = mesh.positions_um
     fg = model.grown(x0, np.tile(np.eye(3), (mesh.num_elements, 1, 1)), 0.0, 900.0)
-    problem = model.step_problem(x0, fg, 900.0)
+    problem = model.substep_system(x0, fg, 900.0)
     solve = lambda **kw: newton_solve(problem, x0.reshape(-1), linear_solver=SuperLUSolver(),
                                       options=NewtonOptions(**kw))
     exact = solve(update_tolerance_um=1e-14, residual_rtol=1e-15, update_criterion="last_update")
