@@ -13,7 +13,7 @@ import scipy.sparse as sp
 
 from morphofold.constraints import ReducedDofs
 
-__all__ = ["ReducedAssembler", "BlockScatter", "PairScatter", "element_dofs", "pair_dofs"]
+__all__ = ["ReducedAssembler", "BlockScatter", "element_dofs", "pair_dofs"]
 
 
 def element_dofs(elements: np.ndarray) -> np.ndarray:
@@ -171,14 +171,3 @@ class BlockScatter:
         # few entries (k * k per block): np.add.at sums the repeated positions
         np.add.at(data, self._block_position, values[self._block_valid])
         return sp.csr_matrix((data, self._indices, self._indptr), shape=self._shape)
-
-
-class PairScatter(BlockScatter):
-    """``BlockScatter`` of node pairs (P, 2) with (P, 6, 6) blocks over (x_i, x_j)."""
-
-    def __init__(self, assembler: ReducedAssembler, pairs: np.ndarray):
-        super().__init__(assembler, [pair_dofs(pairs)])
-        self.num_pairs = int(np.asarray(pairs).reshape(-1, 2).shape[0])
-
-    def matrix(self, element_matrices, nodal_diagonal_full, pair_blocks):
-        return super().matrix(element_matrices, nodal_diagonal_full, [pair_blocks])

@@ -121,7 +121,7 @@ def test_assembled_packing_tangent_is_the_derivative_of_the_residual():
 
 
 def test_pair_scatter_equals_a_dense_reduction_inside_and_outside_the_element_pattern():
-    from morphofold.bespoke.assembly import PairScatter, ReducedAssembler
+    from morphofold.bespoke.assembly import BlockScatter, ReducedAssembler, pair_dofs
     from morphofold.constraints import standard_constraints
 
     mesh = facing_slabs(2, 2, 1, lx=2.0, ly=2.0, lz=1.0, gap_um=0.5)
@@ -136,18 +136,18 @@ def test_pair_scatter_equals_a_dense_reduction_inside_and_outside_the_element_pa
     N[np.flatnonzero(keep), red.dof_map[keep]] = 1.0
     for pairs in (np.array([[0, 1], [1, 4]]), np.array([[0, n_a + 0], [4, n_a + 4], [1, 2]])):
         blocks = rng.standard_normal((len(pairs), 6, 6))
-        scatter = PairScatter(asm, pairs)
+        scatter = BlockScatter(asm, [pair_dofs(pairs)])
         K_full = np.zeros((mesh.num_dofs, mesh.num_dofs))
         for p, (i, j) in enumerate(pairs):
             d = np.r_[3 * i: 3 * i + 3, 3 * j: 3 * j + 3]
             K_full[np.ix_(d, d)] += blocks[p]
         expected = asm.matrix(K_e, diag).toarray() + N.T @ K_full @ N
-        got = scatter.matrix(K_e, diag, blocks)
+        got = scatter.matrix(K_e, diag, [blocks])
         np.testing.assert_allclose(got.toarray(), expected, rtol=1e-13, atol=1e-12)
         assert got.has_sorted_indices
-    assert PairScatter(asm, np.array([[0, 1]])).nnz == asm.nnz  # nodes of one element: same pattern
+    assert BlockScatter(asm, [pair_dofs(np.array([[0, 1]]))]).nnz == asm.nnz  # nodes of one element: same pattern
     # across the slabs: the two off-diagonal 3 x 3 blocks are new, the diagonal ones exist
-    assert PairScatter(asm, np.array([[0, n_a]])).nnz == asm.nnz + 18
+    assert BlockScatter(asm, [pair_dofs(np.array([[0, n_a]]))]).nnz == asm.nnz + 18
 
 
 def test_coarsened_assembler_equals_a_fresh_one_with_the_bindings():
