@@ -127,7 +127,7 @@ class TissueProblem:
 
             vol_q, dN_dX = problem.reference_quadrature()
             problem.contact = ContactModel(mesh, contact, problem.reduced, dN_dX, vol_q.sum(axis=1))
-            parts.extend(contact_parts(problem.contact))  # packing, ... (the registry CONTACT_PARTS)
+            parts.extend(contact_parts(problem))  # packing, ... (the registry CONTACT_PARTS)
             if contact.adhesion_on or contact.collapse_on:
                 problem.state_updaters = problem.state_updaters + (problem.contact,)
         problem.terms = tuple(parts) + tuple(terms)

@@ -15,12 +15,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from morphofold.contact.model import ContactModel, PackingTerms
 from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
 from morphofold.physics.terms import SubstepContext, Tangent, Term
+
+if TYPE_CHECKING:
+    from morphofold.problem import TissueProblem
 
 __all__ = ["PackingTerm", "PreparedPacking", "ContactPart", "CONTACT_PARTS", "contact_parts"]
 
@@ -97,7 +101,7 @@ class ContactPart:
     """One contact effect that is a part of the problem."""
 
     table: str  # [contact.<table>] switches it on (ContactSection.<table>)
-    build: Callable[[ContactModel], Term]  # the part, from the run's contact model
+    build: Callable[["TissueProblem", Any], Term]  # the part, from the problem and the table's settings
     touches: Callable[[PrismMesh], int]  # how many ``unit`` it acts on
     unit: str
     note: Callable[[ContactModel], str] = lambda contact: ""  # for validate / summary.json
@@ -107,12 +111,17 @@ class ContactPart:
         return table is not None and table is not False
 
 
+def _packing(problem: "TissueProblem", settings) -> PackingTerm:
+    return PackingTerm(problem.contact)
+
+
 #: the contact parts, in the order they are added to g and K (after drag and applied forces)
 CONTACT_PARTS: tuple[ContactPart, ...] = (
-    ContactPart("packing", PackingTerm, _surface_nodes, "surface nodes searched each sub-step", _packing_pairs_at_start),
+    ContactPart("packing", _packing, _surface_nodes, "surface nodes searched each sub-step", _packing_pairs_at_start),
 )
 
 
-def contact_parts(contact: ContactModel) -> list[Term]:
-    """The parts of the contact tables that are on."""
-    return [p.build(contact) for p in CONTACT_PARTS if p.is_on(contact.settings)]
+def contact_parts(problem: "TissueProblem") -> list[Term]:
+    """The parts of the problem's contact tables that are on (``problem.contact`` built)."""
+    settings = problem.contact.settings
+    return [p.build(problem, getattr(settings, p.table)) for p in CONTACT_PARTS if p.is_on(settings)]
