@@ -104,10 +104,14 @@ def main():
     problem.evaluate(xf, with_matrix=True)  # JIT compile
     g_e, K_e, _ = model.elastic.residual_and_tangent(x, fg)
 
+    from morphofold.bespoke.assembly import BlockScatter, pair_dofs
+
+    scatter = BlockScatter(model.assembler, [pair_dofs(terms.pairs)])  # once per pair set, as in a step
+
     def with_pairs():
         f_i, B = terms.forces(x)
         terms.nodal_forces(x, f_i)
-        return terms.scatter.matrix(K_e, problem.drag_diagonal_full, terms.residual_blocks(B))
+        return scatter.matrix(K_e, problem.drag_diagonal_full, [terms.residual_blocks(B)])
 
     def without_pairs():
         return model.assembler.matrix(K_e, problem.drag_diagonal_full)
