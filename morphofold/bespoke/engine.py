@@ -42,8 +42,6 @@ class BespokeSubstep:
         self.previous_positions_flat = prepared.context.previous_positions_um.reshape(-1)
         self.counts = prepared.counts
         self._scatter: tuple[bytes, BlockScatter] | None = None
-        if prepared.limits_step:
-            self.max_step_fraction = prepared.max_step_fraction  # else Newton never asks
 
     @property
     def packing(self):
@@ -54,6 +52,10 @@ class BespokeSubstep:
     def drag_diagonal_full(self) -> np.ndarray:
         """(3N,) c_i / dt per DOF of eq. 14, Pa µm."""
         return self.prepared.term("drag").diagonal
+
+    def max_step_fraction(self, positions_flat: np.ndarray, update_flat: np.ndarray) -> float:
+        """The parts' step limit of an update (1.0 when no part limits it)."""
+        return self.prepared.max_step_fraction(positions_flat, update_flat)
 
     def _block_scatter(self, block_dofs: list[np.ndarray]) -> BlockScatter:
         """The element pattern extended by these blocks' DOFs, kept while they stay the same."""
