@@ -118,7 +118,7 @@ class TissueProblem:
         forces = None if applied_forces_pn is None else np.asarray(applied_forces_pn, float)
         problem = cls(mesh, moduli, ratios, apical, basal, constraints, TissueGrowth(mesh, growth_sources, growth_rules),
                       tuple(state_updaters), (), forces)
-        parts: list = [DragTerm(problem.drag_coefficients)]
+        parts: list = [DragTerm(problem.drag_coefficients, mesh.positions_um)]
         if forces is not None:
             parts.append(AppliedForcesTerm(forces))
         if contact is not None and contact.any:

@@ -117,14 +117,11 @@ class FenicsxSubstep:
         """(3 N,) the iterate on every rank (a part may join nodes of two ranks)."""
         return self.rl.positions_from_reduced(x_r)
 
-    def _parts_residual(self, x_r: PETSc.Vec) -> np.ndarray:
-        """The owned rows of the sum of the parts' residuals at x_r, pN."""
+    def _add_parts_residual(self, x_r: PETSc.Vec, g_owned: np.ndarray) -> None:
+        """g_owned += the owned rows of each part's residual at x_r, part by part (pN)."""
         x = self._positions_full(x_r)
-        nodal = None
         for term in self.prepared.terms:
-            r = term.residual(x)
-            nodal = np.array(r, float) if nodal is None else nodal + r
-        return nodal[self._owned_dofs]
+            g_owned += term.residual(x)[self._owned_dofs]
 
     def _jacobian_matrix(self) -> PETSc.Mat:
         """The matrix SNES factorizes: K_r, or K_step (K_r's pattern + the blocks') with blocks."""
@@ -196,7 +193,8 @@ class FenicsxSubstep:
         self._set_u(x_r)
         e.assemble_elastic_forces()
         n = self.u_full.getLocalSize()
-        e.residual_vector.array[:n] += self._parts_residual(x_r)
+        g = e.residual_vector.array[:n]  # a view: the owned entries of g
+        self._add_parts_residual(x_r, g)
         self.rl.prolongation.multTranspose(e.residual_vector, g_r)  # g_r = Pᵀ g
         self.bad_local = e.bad_cells_local()
         if self.r0 is None:

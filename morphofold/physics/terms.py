@@ -106,13 +106,16 @@ class _PreparedDrag:
     """c/dt (x - x_{n-1}) of one sub-step: a constant diagonal tangent."""
 
     diagonal: np.ndarray  # (3N,) c_i / dt per DOF, Pa µm
-    previous_positions_flat: np.ndarray  # (3N,) x_{n-1}
+    reference_positions_flat: np.ndarray  # (3N,) X
+    previous_displacements_flat: np.ndarray  # (3N,) x_{n-1} - X
     counts: dict = field(default_factory=dict)
     limits_step: bool = False
     couples_nodes: bool = False
 
     def residual(self, positions_flat: np.ndarray) -> np.ndarray:
-        return self.diagonal * (positions_flat - self.previous_positions_flat)
+        # x - x_{n-1} as the difference of the displacements u = x - X: the form in which the
+        # FEniCSx engine holds its iterate (u), so its sums are those of its own unknowns
+        return self.diagonal * ((positions_flat - self.reference_positions_flat) - self.previous_displacements_flat)
 
     def tangent(self, positions_flat: np.ndarray) -> Tangent:
         return Tangent(diagonal=self.diagonal)
@@ -127,12 +130,14 @@ class DragTerm:
     the nodal drag coefficients c_i (Pa s µm) at x_{n-1} from ``drag_coefficients``."""
 
     drag_coefficients: Callable[[np.ndarray], np.ndarray]  # (N, 3) positions -> (N,) Pa s µm
+    reference_positions_um: np.ndarray  # (N, 3) X
     name: str = "drag"
 
     def prepare(self, context: SubstepContext) -> _PreparedDrag:
         x_prev = np.asarray(context.previous_positions_um, float)
         c = self.drag_coefficients(x_prev)
-        return _PreparedDrag(np.repeat(c / context.dt_s, 3), x_prev.reshape(-1))
+        X = np.asarray(self.reference_positions_um, float).reshape(-1)
+        return _PreparedDrag(np.repeat(c / context.dt_s, 3), X, x_prev.reshape(-1) - X)
 
 
 @dataclass(frozen=True, eq=False)
