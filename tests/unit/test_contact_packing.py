@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from morphofold.contact.model import ContactSettings
+from morphofold.config.schema.contact import ContactSection
 from morphofold.contact.packing import (
     element_sharing_keys,
     find_close_pairs,
@@ -12,7 +12,7 @@ from morphofold.contact.packing import (
     packing_forces_and_blocks,
     packing_thresholds,
 )
-from morphofold.bespoke.model import TissueModel
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.constraints import DofConstraints
 from tests.contact_meshes import facing_slabs
 from tests.slab import slab_mesh
@@ -91,12 +91,12 @@ def test_assembled_packing_tangent_is_the_derivative_of_the_residual():
     # the whole step residual with packing (elastic + drag + pairs), reduced with the model's
     # constraints: its tangent against central differences
     mesh = facing_slabs(3, 2, 1, lx=3.0, ly=2.0, lz=1.0, gap_um=0.3, shift_xy=(0.25, 0.15))
-    settings = ContactSettings(packing=True, force_per_volume_pa_per_um=200.0)
-    model = TissueModel(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
+    settings = ContactSection(packing={"force_per_volume_pa_per_um": 200.0})
+    model = BespokeEngine(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
                         constraints=DofConstraints(mesh.num_dofs).fix([0, 1, 2], mesh.positions_um[0]),
                         contact=settings)
     fg = np.tile(np.eye(3), (mesh.num_elements, 1, 1))
-    problem = model.step_problem(mesh.positions_um, fg, 60.0)
+    problem = model.substep_system(mesh.positions_um, fg, 60.0)
     assert problem.packing is not None and problem.packing.num_pairs >= 6
     red = problem.reduced
     x0 = red.enforce(mesh.positions_um.reshape(-1) + 0.02 * np.random.default_rng(0).standard_normal(mesh.num_dofs))
@@ -121,7 +121,7 @@ def test_assembled_packing_tangent_is_the_derivative_of_the_residual():
 
 
 def test_pair_scatter_equals_a_dense_reduction_inside_and_outside_the_element_pattern():
-    from morphofold.bespoke.assembly import PairScatter, ReducedAssembler
+    from morphofold.bespoke.assembly import BlockScatter, ReducedAssembler, pair_dofs
     from morphofold.constraints import standard_constraints
 
     mesh = facing_slabs(2, 2, 1, lx=2.0, ly=2.0, lz=1.0, gap_um=0.5)
@@ -136,18 +136,18 @@ def test_pair_scatter_equals_a_dense_reduction_inside_and_outside_the_element_pa
     N[np.flatnonzero(keep), red.dof_map[keep]] = 1.0
     for pairs in (np.array([[0, 1], [1, 4]]), np.array([[0, n_a + 0], [4, n_a + 4], [1, 2]])):
         blocks = rng.standard_normal((len(pairs), 6, 6))
-        scatter = PairScatter(asm, pairs)
+        scatter = BlockScatter(asm, [pair_dofs(pairs)])
         K_full = np.zeros((mesh.num_dofs, mesh.num_dofs))
         for p, (i, j) in enumerate(pairs):
             d = np.r_[3 * i: 3 * i + 3, 3 * j: 3 * j + 3]
             K_full[np.ix_(d, d)] += blocks[p]
         expected = asm.matrix(K_e, diag).toarray() + N.T @ K_full @ N
-        got = scatter.matrix(K_e, diag, blocks)
+        got = scatter.matrix(K_e, diag, [blocks])
         np.testing.assert_allclose(got.toarray(), expected, rtol=1e-13, atol=1e-12)
         assert got.has_sorted_indices
-    assert PairScatter(asm, np.array([[0, 1]])).nnz == asm.nnz  # nodes of one element: same pattern
+    assert BlockScatter(asm, [pair_dofs(np.array([[0, 1]]))]).nnz == asm.nnz  # nodes of one element: same pattern
     # across the slabs: the two off-diagonal 3 x 3 blocks are new, the diagonal ones exist
-    assert PairScatter(asm, np.array([[0, n_a]])).nnz == asm.nnz + 18
+    assert BlockScatter(asm, [pair_dofs(np.array([[0, n_a]]))]).nnz == asm.nnz + 18
 
 
 def test_coarsened_assembler_equals_a_fresh_one_with_the_bindings():
