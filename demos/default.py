@@ -19,7 +19,7 @@ from morphofold.demos import fold_numbers, scene_demo_main
 
 def main(argv=None):
     return scene_demo_main(__file__, __doc__, argv, small={"time.end_h": 4.0, "time.step_h": 1.0},
-                           figure_times_h=(0.0, 5.0, 10.0), measure=fold_numbers)
+                           figure_times_h=(0.0, 7.0, 9.0), measure=fold_numbers)
 
 
 if __name__ == "__main__":
