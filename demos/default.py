@@ -1,25 +1,34 @@
-"""The default demo (make run): a half wing disc whose hinge folds in 10 h.
+"""The default demo (make run): a half wing disc whose hinge folds in 9 h, a fold the 3 µm rule detects.
 
 Scene demos/default.toml: a half ellipse of the 48 h disc's size (84 x 46 µm, 924 prisms),
-notum / hinge / pouch along DV; the hinge cells grow fast along DV (12 %/h) under a slow apical
-actin layer (2 %/h) and buckle into a groove across the disc, about 6.8 µm deep at the midline at
-10 h. Numbers: fold_depth_um, and fold_x_um, where the deepest point started (the hinge's element centres span
-x = -8.0 .. 0.1 µm).
+notum / hinge / pouch along DV; the notum and pouch (stiffer cells) grow 3 %/h against a rim held
+in x, y and push the hinge, whose apical actin constricts (-15 %/h along DV) and whose apical
+surface sinks against a lower drag: a V-shaped fold across the disc. At 9 h one fold at the
+midline (section 3.1: facing apical faces within 3 µm) at r = 0.44 of the DV length, in the
+hinge, 13.2 µm deep. Numbers: fold_depth_um, fold_x_um (where the deepest point started: the
+hinge's element centres span x = -8.0 .. 0.0 µm), midline_folds (the analysis' count at 9 h).
 
-Run time here (bench/run_demos.py, shared 2-core machine): full 10 s, --small (4 h) 8 s.
+Run time here (shared 2-core machine, load ~11): full 28 s wall, 17 s CPU (pictures included);
+--small (the same 9 h in 30 min steps) 12 s wall, 6 s CPU for the simulation.
 Pictures in OUT/pictures/: tissue_final.png (apical surface from above + midline section),
-tissue_timeline.png, tissue_NNNNNN.png per frame; tissue_at_{0,5,10}.00h.png,
+tissue_timeline.png, tissue_NNNNNN.png per frame; tissue_at_{0,7,9}.00h.png,
 indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.
 """
 
 import sys
 
-from morphofold.demos import fold_numbers, scene_demo_main
+from morphofold.demos import fold_numbers, midline_fold_count, scene_demo_main
+
+
+def fold_and_count(ends):
+    """fold_numbers plus the number of folds the analysis (3 µm) finds at the midline at the end."""
+    return {**fold_numbers(ends), "midline_folds": float(midline_fold_count(ends.out_dir))}
 
 
 def main(argv=None):
-    return scene_demo_main(__file__, __doc__, argv, small={"time.end_h": 4.0, "time.step_h": 1.0},
-                           figure_times_h=(0.0, 7.0, 9.0), measure=fold_numbers)
+    # --small: the fold needs the whole 9 h; the test suite takes 30 min steps instead of 15
+    return scene_demo_main(__file__, __doc__, argv, small={"time.step_s": 1800.0},
+                           figure_times_h=(0.0, 7.0, 9.0), measure=fold_and_count)
 
 
 if __name__ == "__main__":

@@ -87,12 +87,35 @@ def hinge_x_range(mesh) -> tuple[float, float]:
     return float(xs.min()), float(xs.max())
 
 
-@pytest.mark.parametrize(("name", "min_depth_um"), [("default", 1.0), ("wing_disc_fold", 0.6)])
-def test_wing_disc_demo_folds_at_the_hinge(name, min_depth_um, tmp_path):
-    result = run_small(name, tmp_path / name)
+def test_wing_disc_fold_demo_folds_at_the_hinge(tmp_path):
+    result = run_small("wing_disc_fold", tmp_path / "wing_disc_fold")
     lo, hi = hinge_x_range(run_ends(result.out_dir).mesh)
-    assert result.numbers["fold_depth_um"] > min_depth_um
+    assert result.numbers["fold_depth_um"] > 0.6
     assert lo - 3.0 < result.numbers["fold_x_um"] < hi + 3.0  # the fold is in the hinge (within a triangle side)
+
+
+def test_default_demo_shows_a_fold_the_analysis_detects_at_the_hinge(tmp_path):
+    """The first picture a user sees shows a fold in the sense of section 3.1: at the end (9 h)
+    the analysis (facing apical faces within 3 µm) finds one fold region, it reaches the
+    midline, and its elements started in the hinge, away from the rim."""
+    from morphofold.analysis import analyze_run
+
+    result = run_small("default", tmp_path / "default")
+    mesh = run_ends(result.out_dir).mesh
+    lo, hi = hinge_x_range(mesh)
+    final = analyze_run(result.out_dir, threshold_um=3.0).times[-1]
+    assert final.time_h == pytest.approx(9.0)
+    assert final.detection.num_folds == 1  # measured 1 (--small and full), nothing at the rim
+    assert len(final.folds) == 1 and result.numbers["midline_folds"] == 1.0
+    fold = final.folds[0]
+    assert fold.depth_um > 8.0  # measured 13.4 (--small), 13.2 (full)
+    assert 0.35 < fold.relative_position < 0.55  # measured 0.457 (--small), 0.441 (full); the hinge is 0.40-0.52
+    # the fold's element columns started in the hinge (within a triangle side) and far from the rim (|x| = 42 µm)
+    x_ref = mesh.element_centres_um()[final.detection.elements_of(fold.fold_id), 0]
+    assert lo - 4.0 <= x_ref.min() and x_ref.max() <= hi + 4.0, (x_ref.min(), x_ref.max())
+    assert lo - 3.0 < result.numbers["fold_x_um"] < hi + 3.0
+    # earlier on (7 h) the groove is open: the walls do not yet face each other within 3 µm
+    assert analyze_run(result.out_dir, threshold_um=3.0, times_h=[7.0]).times[-1].detection.num_folds == 0
 
 
 def test_accuracy_study_demo_converges_at_second_order_in_the_mesh_side(tmp_path):
