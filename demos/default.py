@@ -3,13 +3,14 @@
 Scene demos/default.toml: a half ellipse of the 48 h disc's size (84 x 46 µm, 924 prisms),
 notum / hinge / pouch along DV; the notum and pouch (stiffer cells) grow 3 %/h against a rim held
 in x, y and push the hinge, whose apical actin constricts (-15 %/h along DV) and whose apical
-surface sinks against a lower drag: a V-shaped fold across the disc. At 9 h one fold at the
-midline (section 3.1: facing apical faces within 3 µm) at r = 0.44 of the DV length, in the
-hinge, 13.2 µm deep. Numbers: fold_depth_um, fold_x_um (where the deepest point started: the
+surface sinks against a lower drag: a V-shaped fold across the disc, its walls held apart by
+packing. At 9 h one fold at the midline (section 3.1: facing apical faces within 3 µm) at
+r = 0.44 of the DV length, in the hinge, 13.0 µm deep. Numbers: fold_depth_um, fold_x_um (where the deepest point started: the
 hinge's element centres span x = -8.0 .. 0.0 µm), midline_folds (the analysis' count at 9 h).
 
-Run time here (shared 2-core machine, load ~11): full 28 s wall, 17 s CPU (pictures included);
---small (the same 9 h in 30 min steps) 12 s wall, 6 s CPU for the simulation.
+Run time here (shared 2-core machine, load ~7): full 24 s wall, 16 s CPU (JIT cache warm, pictures
+included; the simulation alone 8 s CPU); --small (the same 9 h in 30 min steps) 12 s wall, 5 s CPU
+for the simulation.
 Pictures in OUT/pictures/: tissue_final.png (apical surface from above + midline section),
 tissue_timeline.png, tissue_NNNNNN.png per frame; tissue_at_{0,7,9}.00h.png,
 indentation_at_*.png, strain_at_*.png, kymograph.png, summary.png.

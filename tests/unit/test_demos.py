@@ -108,14 +108,31 @@ def test_default_demo_shows_a_fold_the_analysis_detects_at_the_hinge(tmp_path):
     assert final.detection.num_folds == 1  # measured 1 (--small and full), nothing at the rim
     assert len(final.folds) == 1 and result.numbers["midline_folds"] == 1.0
     fold = final.folds[0]
-    assert fold.depth_um > 8.0  # measured 13.4 (--small), 13.2 (full)
-    assert 0.35 < fold.relative_position < 0.55  # measured 0.457 (--small), 0.441 (full); the hinge is 0.40-0.52
+    assert fold.depth_um > 8.0  # measured 13.4 (--small), 13.0 (full)
+    assert 0.35 < fold.relative_position < 0.55  # measured 0.446 (--small), 0.438 (full); the hinge is 0.40-0.52
     # the fold's element columns started in the hinge (within a triangle side) and far from the rim (|x| = 42 µm)
     x_ref = mesh.element_centres_um()[final.detection.elements_of(fold.fold_id), 0]
     assert lo - 4.0 <= x_ref.min() and x_ref.max() <= hi + 4.0, (x_ref.min(), x_ref.max())
     assert lo - 3.0 < result.numbers["fold_x_um"] < hi + 3.0
     # earlier on (7 h) the groove is open: the walls do not yet face each other within 3 µm
     assert analyze_run(result.out_dir, threshold_um=3.0, times_h=[7.0]).times[-1].detection.num_folds == 0
+    # packing holds the walls apart: the nearest facing apical faces (opposed normals, each
+    # pointing at the other) stay over 0.5 µm apart (measured 1.25 µm; 0.3 µm without packing)
+    assert nearest_facing_apical_faces_um(mesh, run_ends(result.out_dir).last_um) > 0.5
+
+
+def nearest_facing_apical_faces_um(mesh, positions_um) -> float:
+    """The smallest centroid distance of two apical faces that face each other (section 3.1's pairs)."""
+    from scipy.spatial import cKDTree
+
+    from morphofold.analysis.topology import exposed_faces, face_normals
+
+    _, tris = exposed_faces(mesh, "apical")
+    c, n = face_normals(positions_um, tris, "apical")
+    i, j = cKDTree(c).query_pairs(6.0, output_type="ndarray").T
+    d = c[j] - c[i]
+    facing = (np.einsum("kd,kd->k", n[i], n[j]) < 0) & (np.einsum("kd,kd->k", d, n[i]) > 0) & (np.einsum("kd,kd->k", d, n[j]) < 0)
+    return float(np.linalg.norm(d[facing], axis=1).min())
 
 
 def test_accuracy_study_demo_converges_at_second_order_in_the_mesh_side(tmp_path):
