@@ -37,13 +37,16 @@ def default_mesh():
     return build_mesh(load_scenario(SCENE))
 
 
-def render(mesh, positions: np.ndarray) -> np.ndarray:
-    """The reference picture of ``positions`` (the test calls this too)."""
+def render(mesh, positions: np.ndarray, time_s: float | None = None) -> np.ndarray:
+    """The reference picture of ``positions`` (the test calls this too), titled with ``time_s``
+    (default: the time of the stored final frame)."""
     from morphofold.plot.views3d import TissueRenderer, ViewSpec
 
+    if time_s is None:
+        time_s = float(np.load(POSITIONS)["time_s"])
     spec = ViewSpec.from_states(mesh, [(positions, None)], window_size=VIEW_PIXELS)
     with TissueRenderer(mesh, spec) as renderer:
-        return renderer.sheet(positions, time_s=36000.0, name="default", views=VIEWS)
+        return renderer.sheet(positions, time_s=time_s, name="default", views=VIEWS)
 
 
 def main(argv: list[str]) -> None:
