@@ -6,11 +6,12 @@ normal run folder OUT/case-<id>/, run on a dask LocalCluster (one worker per cor
 gets each case's parameters, status, wall time and fold analysis. The demo starts the sweep
 afresh (an earlier sweep in OUT is removed). --small: the first two ECM moduli at the first drag,
 to 2 h. Numbers: cases_done, and fold_depth_um_E<modulus>pa_drag<drag>, the midline fold depth
-of each case at 10 h: a lower apical drag, and a stiffer membrane up to 1600 Pa, give a deeper
-fold (5.9 µm at 400 Pa and 16000 Pa·s/µm, 7.0 µm at 3200 Pa; at 8000 Pa·s/µm 6.5 µm at 400 Pa,
-6.9 µm at 1600 and 3200 Pa).
+of each case at the default's end (9 h): every case has one fold at the midline by the 3 µm rule
+(r = 0.43-0.45); a lower apical drag (outside the hinge), and a stiffer membrane up to 1600 Pa,
+give a deeper fold (9.6 µm at 400 Pa and 16000 Pa·s/µm, 13.0 µm at 1600 Pa, 12.2 µm at 3200 Pa;
+at 8000 Pa·s/µm 21.2, 23.1, 25.3, 24.1 µm at 400 to 3200 Pa).
 
-Run time here (bench/run_demos.py, shared 2-core machine): full 26 s, --small 9 s.
+Run time here (shared 2-core machine under load): full 139 s wall, 96 s CPU, --small 9 s.
 Pictures: OUT/pictures/score_map.png (each case's fold count and indentation map on the
 parameter grid) and each case's run pictures in OUT/case-<id>/pictures/.
 """
