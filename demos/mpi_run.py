@@ -1,7 +1,7 @@
 """The same scene on 1 and on 2 MPI ranks: the FEniCSx engine under mpirun gives the serial fold.
 
-Scene demos/mpi_run.toml: the default hinge fold (half wing-disc ellipse, 10 h) on the FEniCSx
-engine. The demo runs it serially (OUT/ranks1) and with `mpirun -n 2` (OUT/ranks2; rank 0
+Scene demos/mpi_run.toml: the wing-disc hinge groove (wing_disc_fold at 4 µm, half ellipse,
+10 h) on the FEniCSx engine. The demo runs it serially (OUT/ranks1) and with `mpirun -n 2` (OUT/ranks2; rank 0
 writes, the others only compute) and reports the largest difference of the final node
 positions relative to the largest displacement (max_relative_difference: round-off, measured
 2e-15), both wall times, and the fold depth of the 2-rank run. On this 2-vCPU machine 2 ranks
