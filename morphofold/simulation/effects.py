@@ -8,6 +8,7 @@ assembles and calls only those (``morphofold.simulation.setup``):
 =========================  ======================================  ============================
 effect                     named by                                 what a run builds for it
 =========================  ======================================  ============================
+tissue realignment         ``[tissuefolding_compat]``               a state updater
 growth (one per source)    ``[[growth]]`` (uniform/grid/ring/clone) a growth source (eq. 15-19)
 pinned growth positions    ``[[growth]] positions = "pinned"``      a state updater
 explicit ECM               ``[ecm]``                                the ECM layers, their E, ν
@@ -26,8 +27,9 @@ fixed nodes                ``[[boundary.fixed_nodes]]``             fixed DOFs
 
 The cost of an effect is what it touches: elements, surface nodes searched, node pairs, DOFs.
 
-The table is ``effects_registry()``: one ``Effect`` per line, whether a scenario names it and
-what it touches. The contact effects that are parts of the problem (packing, ...) come from
+The table is ``effects_registry()``: one ``Effect`` per line, whether a scenario names it, what
+it touches and, for the effects that act between steps, the state updaters a run builds for it
+(``morphofold.simulation.setup.state_updaters`` reads them from here, in this order). The contact effects that are parts of the problem (packing, ...) come from
 ``morphofold.contact.terms.CONTACT_PARTS``, the registry the problem builds its contact parts
 from, so a new part is one line there and shows up here by itself.
 """
@@ -109,11 +111,19 @@ def _ecm(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
 
     layers = (BASAL_ECM_LAYER, LATERAL_ECM_LAYER) if scenario.ecm.lateral else (BASAL_ECM_LAYER,)
     n_ecm = _layer_elements(mesh, *layers)
-    out = [RunEffect("ecm", "[ecm]", n_ecm, "elements", f"E {scenario.ecm.youngs_modulus_pa:g} Pa")]
-    if scenario.ecm.remodelling_half_life_s is not None:
-        out.append(RunEffect("ecm_remodelling", "[ecm] remodelling_half_life", n_ecm, "elements",
-                             f"t½ {scenario.ecm.remodelling_half_life_s / 3600:g} h, eq. 20-23"))
-    return out
+    return [RunEffect("ecm", "[ecm]", n_ecm, "elements", f"E {scenario.ecm.youngs_modulus_pa:g} Pa")]
+
+
+def _ecm_remodelling(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    from morphofold.mesh.explicit_layers import ECM_LAYERS
+
+    return [RunEffect("ecm_remodelling", "[ecm] remodelling_half_life", _layer_elements(mesh, *ECM_LAYERS), "elements",
+                      f"t½ {scenario.ecm.remodelling_half_life_s / 3600:g} h, eq. 20-23")]
+
+
+def _tissue_realignment(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
+    return [RunEffect("tissue_realignment", "[tissuefolding_compat] tissue_realignment", mesh.num_nodes, "nodes",
+                      "the tissue turned back onto +x before each step")]
 
 
 def _actin(scenario: Scenario, mesh: PrismMesh, model) -> list[RunEffect]:
@@ -194,6 +204,9 @@ class Effect:
     name: str
     named: Callable[[Scenario], bool]  # whether the scenario switches it on
     describe: Callable[[Scenario, PrismMesh, Any], list[RunEffect]]  # (scenario, built mesh, engine or None)
+    #: the state updaters a run builds for it, (scenario, mesh) -> list; a run calls them around
+    #: every nominal step in registry order (``morphofold.simulation.setup.state_updaters``)
+    updaters: Callable[[Scenario, PrismMesh], list] | None = None
 
 
 def _always(scenario: Scenario) -> bool:
@@ -202,17 +215,24 @@ def _always(scenario: Scenario) -> bool:
 
 def _registry() -> tuple[Effect, ...]:
     from morphofold.contact.terms import CONTACT_PARTS
+    from morphofold.simulation import setup
 
     return (
         Effect("mechanics", _always, _mechanics),
         Effect("drag", _always, _drag),
+        Effect("tissue_realignment", lambda s: s.tissuefolding_compat.tissue_realignment, _tissue_realignment,
+               setup.realignment_updaters),
         Effect("growth", lambda s: bool(s.growth), _growth),
-        Effect("pinned_growth_positions", lambda s: bool(_pinned_growth(s)), _pinned_growth_positions),
+        Effect("pinned_growth_positions", lambda s: bool(_pinned_growth(s)), _pinned_growth_positions,
+               setup.pinning_updaters),
         Effect("ecm", lambda s: s.ecm.enabled, _ecm),
         Effect("actin", lambda s: s.actin.enabled, _actin),
         Effect("stiffness_pattern", lambda s: s.stiffness.pattern is not None, _stiffness_pattern),
         Effect("stiffness_noise", lambda s: s.stiffness.noise_percent > 0, _stiffness_noise),
-        Effect("force_relaxation", lambda s: bool(s.force_relaxation), _force_relaxation),
+        Effect("force_relaxation", lambda s: bool(s.force_relaxation), _force_relaxation,
+               setup.force_relaxation_updaters),
+        Effect("ecm_remodelling", lambda s: s.ecm.enabled and s.ecm.remodelling_half_life_s is not None,
+               _ecm_remodelling, setup.remodelling_updaters),
         *(_contact_part(part) for part in CONTACT_PARTS),  # packing, ...: the problem's contact parts
         Effect("adhesion", lambda s: s.contact.adhesion_on, _adhesion),
         Effect("collapse", lambda s: s.contact.collapse_on, _collapse),

@@ -291,17 +291,35 @@ def growth_state_updaters(scenario: Scenario) -> list:
     return [GrowthPinning(tuple(pinned[0].pin_times_s))] if pinned else []
 
 
+# The state updaters of the effects that have them; the effect registry
+# (``morphofold.simulation.effects``) names each of them once, and its order is the order a
+# step calls them in: the tissue's realignment, growth pinning, force relaxation events, then
+# ECM remodelling (all before each step's solve).
+def realignment_updaters(scenario: Scenario, mesh: PrismMesh) -> list:
+    """TissueFolding's turn of the whole tissue back onto +x ([tissuefolding_compat] tissue_realignment)."""
+    return [TissueRealignment(_basal_axis_nodes(mesh))]
+
+
+def pinning_updaters(scenario: Scenario, mesh: PrismMesh) -> list:
+    """The pinning of grid-map positions on the tissue."""
+    return growth_state_updaters(scenario)
+
+
+def force_relaxation_updaters(scenario: Scenario, mesh: PrismMesh) -> list:
+    """The force relaxation events of [[force_relaxation]]."""
+    return [ForceRelaxation(tuple(sorted(r.time_s for r in scenario.force_relaxation)))]
+
+
+def remodelling_updaters(scenario: Scenario, mesh: PrismMesh) -> list:
+    """The ECM's remodelling with its half-life (eq. 20-23)."""
+    mask = np.isin(mesh.element_layer, [k for k, n in enumerate(mesh.layer_names) if n in ECM_LAYERS])
+    return [ECMRemodelling(mask, scenario.ecm.remodelling_half_life_s,
+                           strain_point=scenario.tissuefolding_compat.remodelling_strain_point)]
+
+
 def state_updaters(scenario: Scenario, mesh: PrismMesh) -> list:
-    """The tissue's realignment (TissueFolding's, if asked), growth pinning, force relaxation
-    events, then ECM remodelling (all before each step's solve)."""
-    out: list = []
-    if scenario.tissuefolding_compat.tissue_realignment:
-        out.append(TissueRealignment(_basal_axis_nodes(mesh)))
-    out.extend(growth_state_updaters(scenario))
-    if scenario.force_relaxation:
-        out.append(ForceRelaxation(tuple(sorted(r.time_s for r in scenario.force_relaxation))))
-    if scenario.ecm.enabled and scenario.ecm.remodelling_half_life_s is not None:
-        mask = np.isin(mesh.element_layer, [k for k, n in enumerate(mesh.layer_names) if n in ECM_LAYERS])
-        out.append(ECMRemodelling(mask, scenario.ecm.remodelling_half_life_s,
-                                  strain_point=scenario.tissuefolding_compat.remodelling_strain_point))
-    return out
+    """The state updaters of every effect the scenario names, in the effect registry's order."""
+    from morphofold.simulation.effects import effects_registry
+
+    return [updater for effect in effects_registry() if effect.updaters is not None and effect.named(scenario)
+            for updater in effect.updaters(scenario, mesh)]

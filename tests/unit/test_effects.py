@@ -107,6 +107,27 @@ def test_remodelling_changes_the_ecm_and_only_the_ecm():
     assert d[ecm].max() > 1e-4 and d[~ecm].max() < 1e-2 * d[ecm].max()
 
 
+def test_the_state_updaters_are_the_registry_s_in_its_order():
+    # the set-up builds a step's state updaters from the effect registry, the same table that
+    # validate and summary.json list: each named effect with updaters gives them, in registry order
+    from morphofold.simulation.effects import effects_registry
+    from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
+    from morphofold.simulation.setup import state_updaters
+
+    scenario = scenario_from_dict(_rectangle(ecm={"lateral": False, "remodelling_half_life_h": 8.0},
+                                             force_relaxation=[{"time_h": 0.5}]))
+    sim = Simulation(scenario)
+    assert [type(u) for u in sim.model.state_updaters] == [ForceRelaxation, ECMRemodelling]
+    assert [type(u) for u in state_updaters(scenario, sim.mesh)] == [ForceRelaxation, ECMRemodelling]
+    with_updaters = [e.name for e in effects_registry() if e.updaters is not None and e.named(scenario)]
+    assert with_updaters == ["force_relaxation", "ecm_remodelling"]
+    listed = [e.name for e in _effects(sim)]
+    assert listed.index("force_relaxation") < listed.index("ecm_remodelling")
+    # an effect that is not named builds nothing
+    plain = scenario_from_dict(_rectangle())
+    assert state_updaters(plain, Simulation(plain).mesh) == []
+
+
 # --- validate, log, summary --------------------------------------------------------------------
 
 
