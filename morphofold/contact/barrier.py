@@ -1,0 +1,206 @@
+"""Intersection-free self-contact: the Incremental Potential Contact barrier (Li et al., ACM TOG
+2020) through the IPC Toolkit (``ipctk``), as one part of a sub-step's problem
+(``morphofold.physics.terms``). Engine-neutral: imports neither engine.
+
+The barrier energy B(x) = κ Σ_k b(d_k², d̂²) over the active pairs k of the boundary surface
+(vertex-face and edge-edge pairs closer than the activation distance d̂, IPC's clamped log
+barrier b(s, ŝ) = -(s - ŝ)² ln(s/ŝ) of the squared distance s = d²) enters each backward-Euler
+sub-step's incremental potential:
+
+- residual += ∇B (pN), tangent += the PSD-projected Hessian of B (ipctk's per-pair Hessians,
+  projected with ``PSDProjectionMethod.CLAMP``), one 12 x 12 block per pair: the block pattern
+  changes from one iterate to the next as pairs enter and leave the active set;
+- every Newton update is cut to IPC's collision-free step size (continuous collision detection,
+  ``compute_collision_free_stepsize``, TightInclusion CCD with its conservative rescaling 0.8),
+  so every iterate, hence every converged sub-step, is intersection-free.
+
+Units: positions µm, d̂ µm, κ pN/µm³ (B in pN·µm, since b is in µm⁴).
+
+d̂ defaults to 0.1 x the mean edge length of the surface at the reference: well below the
+adhesion distance (0.4 x the side length, spec 2.6.2), so surfaces still come close enough to bind.
+
+κ "auto" (IPC's adaptive stiffness, ``initial_barrier_stiffness`` / ``update_barrier_stiffness``):
+κ_min = k̄ / d̂² with k̄ the nodal elastic stiffness of the scene (pN/µm; ``nodal_stiffness``), so
+that the barrier's stiffness in the middle of its range is that of a node of tissue; κ starts at
+κ_min (IPC's rule with no energy gradient given: the rule's projection needs the other parts'
+gradient, which a part does not see) and doubles, up to IPC's κ_max = 100 κ_min, whenever the
+minimum distance is below IPC's ε (1e-9 x the bounding-box diagonal) and still decreasing between
+iterates. κ is kept across sub-steps for the run (not in checkpoints: a resumed run starts again
+at κ_min).
+
+Bound nodes (adhesion, collapse) are their masters in the collision mesh (``surface.py``), rebuilt
+when the binding set changes; on a half mesh the mirror half is part of the collision mesh.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import ipctk
+import numpy as np
+
+from morphofold.contact.surface import CollisionSurface
+from morphofold.physics.terms import SubstepContext, Tangent
+
+__all__ = ["BarrierSettings", "BarrierTerm", "PreparedBarrier", "DEFAULT_ACTIVATION_FRACTION"]
+
+DEFAULT_ACTIVATION_FRACTION = 0.1  # d̂ / mean surface edge length when no d̂ is given
+MAX_STIFFNESS_RATIO = 100.0  # IPC's κ_max / κ_min
+_IPC_D0_FRACTION = 1e-8  # IPC's reference distance for κ_min, as a fraction of the bbox diagonal
+
+
+@dataclass(frozen=True, kw_only=True)
+class BarrierSettings:
+    """activation_distance_um: d̂ (µm), None: ``DEFAULT_ACTIVATION_FRACTION`` x the mean edge
+    length of the boundary surface at the reference. stiffness: κ (pN/µm³) or "auto"."""
+
+    activation_distance_um: float | None = None
+    stiffness: float | str = "auto"
+
+
+def _bbox_diagonal(vertices: np.ndarray) -> float:
+    return float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0)))
+
+
+class BarrierTerm:
+    """The IPC barrier of one mesh (built once per run); ``prepare`` gives one sub-step's part."""
+
+    name = "barrier"
+
+    def __init__(self, reference_um: np.ndarray, elements: np.ndarray, on_symmetry_line: np.ndarray | None,
+                 settings: BarrierSettings, *, nodal_stiffness_pn_per_um: float):
+        self.settings = settings
+        self._reference = np.asarray(reference_um, float)
+        self._elements = np.asarray(elements, np.int64)
+        self._symmetry = on_symmetry_line
+        self._surfaces: dict[bytes, CollisionSurface] = {}
+        rest = self.surface(np.zeros((0, 2), np.int64))
+        self.activation_distance_um = float(settings.activation_distance_um or
+                                            DEFAULT_ACTIVATION_FRACTION * rest.mean_edge_length_um)
+        self.bbox_diagonal_um = _bbox_diagonal(rest.vertices(self._reference))
+        self.adaptive = settings.stiffness == "auto"
+        if self.adaptive:
+            self.stiffness, self.max_stiffness = self._initial_stiffness(nodal_stiffness_pn_per_um)
+        else:
+            self.stiffness = self.max_stiffness = float(settings.stiffness)
+
+    def _initial_stiffness(self, nodal_stiffness: float) -> tuple[float, float]:
+        """IPC's ``initial_barrier_stiffness`` with the scale that makes κ_min = k̄ / d̂², and no
+        energy gradient (κ = κ_min). Returns (κ, κ_max) in pN/µm³."""
+        dhat = self.activation_distance_um
+        barrier = ipctk.ClampedLogBarrier()
+        d0 = (_IPC_D0_FRACTION * self.bbox_diagonal_um) ** 2
+        # IPC: κ_min = scale * mass / (4 d0 b''(d0, d̂²)); choose the scale for κ_min = k̄ / d̂²
+        scale = 4.0 * d0 * barrier.second_derivative(d0, dhat * dhat) / dhat**2
+        none = np.zeros(3)
+        _, kappa_max = ipctk.initial_barrier_stiffness(self.bbox_diagonal_um, barrier, dhat, nodal_stiffness,
+                                                       none, none, scale)
+        return kappa_max / MAX_STIFFNESS_RATIO, kappa_max
+
+    def surface(self, bindings: np.ndarray) -> CollisionSurface:
+        """The collision surface of a binding set (cached by the set)."""
+        b = np.ascontiguousarray(np.asarray(bindings, np.int64).reshape(-1, 2))
+        key = b.tobytes()
+        if key not in self._surfaces:
+            self._surfaces[key] = CollisionSurface(self._reference, self._elements, self._symmetry, b)
+        return self._surfaces[key]
+
+    def prepare(self, context: SubstepContext) -> "PreparedBarrier":
+        return PreparedBarrier(self, self.surface(context.bindings))
+
+    def raise_stiffness(self, previous_min_distance_sq: float, min_distance_sq: float) -> None:
+        """IPC's adaptive κ (squared distances, µm²)."""
+        if self.adaptive:
+            self.stiffness = ipctk.update_barrier_stiffness(previous_min_distance_sq, min_distance_sq,
+                                                            self.max_stiffness, self.stiffness, self.bbox_diagonal_um)
+
+
+class PreparedBarrier:
+    """The barrier of one sub-step (one binding set): a ``PreparedTerm``. The active set is
+    rebuilt at every new iterate (cached for the last positions seen, so residual and tangent at
+    one iterate share it)."""
+
+    def __init__(self, term: BarrierTerm, surface: CollisionSurface):
+        self.term = term
+        self.surface = surface
+        self.counts = {"barrier_pairs": 0, "ccd_cuts": 0}
+        self._key: bytes | None = None
+        self._collisions = ipctk.NormalCollisions()
+        self._min_distance_sq = np.inf
+        # CLAMP: IPC's PSD projection of each pair's Hessian; NONE gives the exact Hessian (tests)
+        self.psd_projection = ipctk.PSDProjectionMethod.CLAMP
+
+    # --- the active set at an iterate --------------------------------------------------------
+    def _active(self, positions_flat: np.ndarray):
+        x = np.asarray(positions_flat, float)
+        key = x.tobytes()
+        V = self.surface.vertices(x)
+        if key != self._key:
+            dhat = self.term.activation_distance_um
+            self._collisions = ipctk.NormalCollisions()
+            self._collisions.build(self.surface.mesh, V, dhat)
+            d2 = self._collisions.compute_minimum_distance(self.surface.mesh, V)
+            self.term.raise_stiffness(self._min_distance_sq, d2)
+            self._min_distance_sq = d2
+            self._key = key
+            self.counts["barrier_pairs"] = len(self._collisions)
+        return V, self._collisions
+
+    def _potential(self) -> ipctk.BarrierPotential:
+        return ipctk.BarrierPotential(self.term.activation_distance_um, self.term.stiffness)
+
+    def min_distance_um(self, positions_flat: np.ndarray) -> float:
+        """Smallest distance (µm) between active primitives (inf when none is active)."""
+        self._active(positions_flat)
+        return float(np.sqrt(self._min_distance_sq))
+
+    # --- the PreparedTerm protocol -----------------------------------------------------------
+    def energy(self, positions_flat: np.ndarray) -> float:
+        """B(x), pN·µm."""
+        V, collisions = self._active(positions_flat)
+        return float(self._potential()(collisions, self.surface.mesh, V))
+
+    def residual(self, positions_flat: np.ndarray) -> np.ndarray:
+        """(3N,) ∇B (pN) in input DOF numbering; zero on nodes off the surface and on slaves."""
+        V, collisions = self._active(positions_flat)
+        if len(collisions) == 0:
+            return np.zeros(np.asarray(positions_flat).size)
+        g = self._potential().gradient(collisions, self.surface.mesh, V)
+        return self.surface.to_full(g)
+
+    def tangent(self, positions_flat: np.ndarray) -> Tangent:
+        """PSD-projected Hessian of B: one (12, 12) block per active pair (pN/µm), in input DOFs.
+
+        A pair of fewer than 4 vertices (vertex-vertex, edge-vertex) pads its block with zero rows
+        on its first vertex's DOFs; on a half mesh a block may name a DOF twice (a node and its
+        mirror image in one pair): entries at a repeated DOF add, as in any assembly."""
+        V, collisions = self._active(positions_flat)
+        P = len(collisions)
+        dofs = np.zeros((P, 12), np.int64)
+        blocks = np.zeros((P, 12, 12))
+        if P == 0:
+            return Tangent(block_dofs=dofs, blocks=blocks)
+        potential, mesh, psd = self._potential(), self.surface.mesh, self.psd_projection
+        E, F = mesh.edges, mesh.faces
+        for k in range(P):
+            c = collisions[k]
+            ids = np.asarray(c.vertex_ids(E, F), np.int64)
+            ids = ids[ids >= 0]
+            n = 3 * ids.size
+            H = potential.hessian(c, c.dof(V, E, F), psd)
+            sign = self.surface.vertex_sign[ids].reshape(-1)
+            blocks[k, :n, :n] = H * sign[:, None] * sign[None, :]  # Sᵀ H S for the pair's vertices
+            d = self.surface.vertex_dofs[ids].reshape(-1)
+            dofs[k, :n] = d
+            dofs[k, n:] = d[0]
+        return Tangent(block_dofs=dofs, blocks=blocks)
+
+    def max_step_fraction(self, positions_flat: np.ndarray, update_flat: np.ndarray) -> float:
+        """IPC's collision-free step size of the update (CCD on the linear trajectory), in [0, 1]."""
+        x = np.asarray(positions_flat, float)
+        V0 = self.surface.vertices(x)
+        V1 = self.surface.vertices(x + np.asarray(update_flat, float))
+        alpha = float(ipctk.compute_collision_free_stepsize(self.surface.mesh, V0, V1))
+        if alpha < 1.0:
+            self.counts["ccd_cuts"] += 1
+        return alpha

@@ -1,0 +1,185 @@
+"""The IPC barrier part (morphofold/contact/barrier.py, surface.py): its gradient and Hessian
+against central differences, the collision-free step (CCD) of two sheets driven into each other
+in one Newton update, the collision surface (boundary faces, bindings, mirror half)."""
+
+from __future__ import annotations
+
+import ipctk
+import numpy as np
+import pytest
+
+from slab import slab_mesh
+
+from morphofold.contact.barrier import BarrierSettings, BarrierTerm
+from morphofold.contact.surface import CollisionSurface, binding_representatives, boundary_triangles
+from morphofold.physics.terms import SubstepContext
+
+GAP_UM = 0.05  # the sheets' facing surfaces, inside d̂ = 0.1 µm
+DHAT_UM = 0.1
+
+
+def two_sheets(gap_um: float, *, jitter: float = 0.0):
+    """Two 1 µm slabs of 4 x 3 x 1 prism columns stacked in z, the upper one's basal face
+    ``gap_um`` above the lower one's apical face and shifted in xy so that vertex-face and
+    edge-edge pairs both occur. Returns (positions (N, 3), elements, N of the lower sheet)."""
+    lower = slab_mesh(4, 3, 1, lx=2.0, ly=1.5, lz=1.0, jitter=jitter, seed=1)
+    upper = slab_mesh(4, 3, 1, lx=2.0, ly=1.5, lz=1.0, jitter=jitter, seed=2)
+    n = lower.num_nodes
+    x_up = upper.positions_um + np.array([0.13, 0.07, 1.0 + gap_um])
+    positions = np.concatenate([lower.positions_um, x_up])
+    elements = np.concatenate([lower.elements, upper.elements + n])
+    return positions, elements, n
+
+
+def prepared(positions, elements, stiffness=1.0e3, bindings=np.zeros((0, 2), np.int64), symmetry=None):
+    term = BarrierTerm(positions, elements, symmetry, BarrierSettings(activation_distance_um=DHAT_UM, stiffness=stiffness),
+                       nodal_stiffness_pn_per_um=1.0)
+    context = SubstepContext(positions, np.zeros((len(elements), 3, 3)), 1.0, {}, bindings, None)
+    return term, term.prepare(context)
+
+
+def test_boundary_of_a_slab_is_its_two_faces_and_rim():
+    mesh = slab_mesh(4, 3, 2)  # 24 triangles per row, 2 rows: the middle triangles are inside
+    tri = boundary_triangles(mesh.elements)
+    rim_quads = 2 * (4 + 3) * 2  # rim edges x rows
+    assert tri.shape == (2 * 24 + 2 * rim_quads, 3)
+    # a closed surface: every edge in exactly two triangles
+    e = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    assert np.all(counts == 2)
+
+
+def test_bound_nodes_are_welded_onto_their_master():
+    rep = binding_representatives(np.array([[3, 7], [7, 9]]), 10)  # 9 -> 7 -> 3
+    assert rep[9] == 3 and rep[7] == 3 and rep[3] == 3 and rep[0] == 0
+    x, el, n = two_sheets(GAP_UM)
+    apical = np.flatnonzero(np.isclose(x[:n, 2], 1.0))
+    basal_up = n + np.flatnonzero(np.isclose(x[n:, 2], 1.0 + GAP_UM))
+    binding = np.array([[apical[7], basal_up[7]]])
+    free, bound = CollisionSurface(x, el, None), CollisionSurface(x, el, None, binding)
+    assert bound.num_vertices == free.num_vertices - 1
+    assert basal_up[7] not in bound.vertex_node
+
+
+def test_half_mesh_surface_holds_its_mirror_image():
+    mesh = slab_mesh(4, 3, 1, lx=2.0, ly=1.5)
+    sym = np.isclose(mesh.positions_um[:, 1], 0.0)
+    s = CollisionSurface(mesh.positions_um, mesh.elements, sym)
+    on_line = int(sym.sum())
+    assert s.num_vertices == 2 * mesh.num_nodes - on_line
+    V = s.vertices(mesh.positions_um)
+    assert V[:, 1].min() == pytest.approx(-1.5) and V[:, 1].max() == pytest.approx(1.5)
+    assert not ipctk.has_intersections(s.mesh, V)
+    # the whole slab [0, 2] x [-1.5, 1.5] x [0, 1]: closed, every edge in two triangles
+    e = np.sort(np.concatenate([s.faces[:, [0, 1]], s.faces[:, [1, 2]], s.faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    assert np.all(counts == 2)
+
+
+def _central_gradient(f, x, h):
+    g = np.zeros_like(x)
+    for i in range(x.size):
+        e = np.zeros_like(x)
+        e[i] = h
+        g[i] = (f(x + e) - f(x - e)) / (2 * h)
+    return g
+
+
+def test_barrier_gradient_and_hessian_against_central_differences():
+    x0, el, n = two_sheets(GAP_UM, jitter=0.2)
+    _, part = prepared(x0, el)
+    part.psd_projection = ipctk.PSDProjectionMethod.NONE  # the exact Hessian
+    x = x0.reshape(-1)
+    assert part.counts == {"barrier_pairs": 0, "ccd_cuts": 0}
+    g = part.residual(x)
+    assert part.counts["barrier_pairs"] > 20  # vertex-face and edge-edge pairs across the gap
+    active = np.flatnonzero(g)
+    assert active.size > 30
+    fd = _central_gradient(part.energy, x, 1e-6)
+    scale = np.abs(g).max()
+    assert np.abs(fd - g).max() < 1e-6 * scale
+    # the tangent (assembled from its pair blocks) against differences of the residual
+    t = part.tangent(x)
+    K = np.zeros((x.size, x.size))
+    np.add.at(K, (t.block_dofs[:, :, None], t.block_dofs[:, None, :]), t.blocks)
+    K_fd = np.zeros_like(K)
+    for i in active:
+        e = np.zeros_like(x)
+        e[i] = 1e-7
+        K_fd[:, i] = (part.residual(x + e) - part.residual(x - e)) / 2e-7
+    assert np.abs(K[:, active] - K_fd[:, active]).max() < 1e-5 * np.abs(K).max()
+    assert np.allclose(K, K.T)
+
+
+def test_projected_hessian_is_positive_semidefinite():
+    x0, el, _ = two_sheets(GAP_UM, jitter=0.2)
+    _, part = prepared(x0, el)
+    t = part.tangent(x0.reshape(-1))
+    K = np.zeros((x0.size, x0.size))
+    np.add.at(K, (t.block_dofs[:, :, None], t.block_dofs[:, None, :]), t.blocks)
+    w = np.linalg.eigvalsh(K)
+    assert w.min() > -1e-9 * w.max()
+
+
+def test_mirror_pairs_map_back_with_the_reflection():
+    """A node close to y = 0 meets its own mirror image: the barrier pushes it to y > 0, and the
+    gradient and Hessian of the mapped energy still match central differences."""
+    mesh = slab_mesh(4, 3, 1, lx=2.0, ly=1.5)
+    sym = np.isclose(mesh.positions_um[:, 1], 0.0)
+    x0 = mesh.positions_um.copy()
+    row1 = np.isclose(x0[:, 1], 0.5)
+    rng = np.random.default_rng(3)
+    # the next row of nodes about 0.03 µm from the plane (0.06 µm from its mirror image); all
+    # nodes off the plane moved a little, so that no edge is parallel to its mirror image and no
+    # closest point sits on a boundary between distance types (the active set changes there)
+    x0[row1, 1] = 0.03 + 0.005 * rng.uniform(-1, 1, int(row1.sum()))
+    off = ~sym
+    x0[off] += 0.02 * rng.uniform(-1, 1, (int(off.sum()), 3)) * np.array([1, 0, 1])
+    _, part = prepared(x0, mesh.elements, symmetry=sym)
+    part.psd_projection = ipctk.PSDProjectionMethod.NONE
+    x = x0.reshape(-1)
+    g = part.residual(x).reshape(-1, 3)
+    assert np.all(g[row1, 1] < 0)  # dB/dy < 0: the force -dB/dy pushes away from the plane
+    fd = _central_gradient(part.energy, x, 1e-7)
+    assert np.abs(fd - g.reshape(-1)).max() < 1e-6 * np.abs(g).max()
+    t = part.tangent(x)
+    K = np.zeros((x.size, x.size))
+    np.add.at(K, (t.block_dofs[:, :, None], t.block_dofs[:, None, :]), t.blocks)
+    i = 3 * np.flatnonzero(row1)[1] + 1
+    e = np.zeros_like(x)
+    e[i] = 1e-8
+    col = (part.residual(x + e) - part.residual(x - e)) / 2e-8
+    assert np.abs(K[:, i] - col).max() < 1e-5 * np.abs(K[:, i]).max()
+
+
+def test_collision_free_step_cuts_an_update_that_drives_the_sheets_through_each_other():
+    """One Newton update moves the upper sheet 2 µm down, through the lower one: the CCD step
+    fraction stops it before contact (TightInclusion's conservative 0.8 of the time of impact),
+    the cut iterate is intersection-free, the full one is not."""
+    x0, el, n = two_sheets(0.5)
+    _, part = prepared(x0, el)
+    du = np.zeros_like(x0)
+    du[n:, 2] = -2.0  # the 0.5 µm gap closes at alpha = 0.25
+    x, u = x0.reshape(-1), du.reshape(-1)
+    alpha = part.max_step_fraction(x, u)
+    assert 0.8 * 0.25 * (1 - 1e-3) < alpha < 0.25
+    assert part.counts["ccd_cuts"] == 1
+    mesh = part.surface.mesh
+    assert ipctk.has_intersections(mesh, part.surface.vertices(x + u))
+    cut = x + alpha * u
+    assert not ipctk.has_intersections(mesh, part.surface.vertices(cut))
+    assert part.min_distance_um(cut) == pytest.approx(0.5 - 2.0 * alpha, rel=1e-6)
+    assert part.max_step_fraction(x, 0.2 * u) == 1.0  # an update that stops short is not cut
+
+
+def test_auto_stiffness_follows_ipc_rule():
+    x0, el, _ = two_sheets(0.5)
+    term = BarrierTerm(x0, el, None, BarrierSettings(activation_distance_um=DHAT_UM), nodal_stiffness_pn_per_um=50.0)
+    assert term.stiffness == pytest.approx(50.0 / DHAT_UM**2, rel=1e-9)
+    assert term.max_stiffness == pytest.approx(100 * term.stiffness)
+    k = term.stiffness
+    eps2 = (1e-9 * term.bbox_diagonal_um) ** 2
+    term.raise_stiffness(0.5 * eps2, 0.4 * eps2)  # below IPC's ε and still closing: doubles
+    assert term.stiffness == pytest.approx(2 * k)
+    term.raise_stiffness(0.4 * eps2, 0.5 * eps2)  # opening again: stays
+    assert term.stiffness == pytest.approx(2 * k)
