@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 # Bump when the meaning of a resolved scenario changes, so old hashes stop matching.
-_HASH_VERSION = "morphofold-scenario/13"  # 2: solver.update_criterion, 3: mesh.on_reference_mismatch, 4: ecm, actin, stiffness, force_relaxation, 5: contact, 6: solver.inversion_backtracks, 7: the project renamed (epifold -> morphofold), 8: mesh.generator, 9: tissuefolding_compat, 10: effects opt-in (contact tables, off by default; no-bending rim only when named), 11: tissuefolding_compat.grid_isotropic_corners, 12: mesh.generator removed (gmsh meshes every outline; the engine default, fenicsx, is not hashed), 13: solver.quadrature_degree, solver.volumetric_integration
+_HASH_VERSION = "morphofold-scenario/14"  # 2: solver.update_criterion, 3: mesh.on_reference_mismatch, 4: ecm, actin, stiffness, force_relaxation, 5: contact, 6: solver.inversion_backtracks, 7: the project renamed (epifold -> morphofold), 8: mesh.generator, 9: tissuefolding_compat, 10: effects opt-in (contact tables, off by default; no-bending rim only when named), 11: tissuefolding_compat.grid_isotropic_corners, 12: mesh.generator removed (gmsh meshes every outline; the engine default, fenicsx, is not hashed), 13: solver.quadrature_degree, solver.volumetric_integration, 14: contact.barrier
 
 
 # ---------------------------------------------------------------------------------------------

@@ -243,4 +243,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "eeecab8f2005cc6921ee6acc6c581c33ae220b3a4f53144377c23a38507726de"
+EXPECTED_MINIMAL_HASH = "bb5c275b32f8a31d9b0a0177afa021ba2627138ded3e80e2ff4d108093bffd64"

@@ -183,3 +183,18 @@ def test_auto_stiffness_follows_ipc_rule():
     assert term.stiffness == pytest.approx(2 * k)
     term.raise_stiffness(0.4 * eps2, 0.5 * eps2)  # opening again: stays
     assert term.stiffness == pytest.approx(2 * k)
+
+
+def test_barrier_table_in_the_scenario():
+    from pydantic import ValidationError
+
+    from morphofold.config.schema.contact import ContactSection
+
+    on = ContactSection.model_validate({"barrier": True})
+    assert on.barrier_on and on.any and on.barrier.stiffness == "auto" and on.barrier.activation_distance_um is None
+    assert not ContactSection.model_validate({}).any
+    set_ = ContactSection.model_validate({"barrier": {"stiffness": 1000, "activation_distance_um": 0.2}})
+    assert set_.barrier.stiffness == 1000.0 and set_.barrier.activation_distance_um == 0.2
+    for bad in ({"stiffness": -1.0}, {"stiffness": "soft"}, {"activation_distance_um": 0.0}, {"dhat": 0.1}):
+        with pytest.raises(ValidationError):
+            ContactSection.model_validate({"barrier": bad})

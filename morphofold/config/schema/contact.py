@@ -1,12 +1,12 @@
-"""``[contact]``: self-contact of the tissue surfaces, three effects each switched on by its own
+"""``[contact]``: self-contact of the tissue surfaces, four effects each switched on by its own
 table: ``[contact.packing]`` (eq. 24-26), ``[contact.adhesion]`` and ``[contact.collapse]``
-(eq. 27-30). A table that is absent is an effect that is off: a run then never searches for
+(eq. 27-30), and ``[contact.barrier]`` (intersection-free contact, IPC). A table that is absent is an effect that is off: a run then never searches for
 contact pairs nor builds a contact model. ``packing = true`` is short for an empty
 ``[contact.packing]`` table (the paper's parameters), ``packing = false`` for none."""
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BeforeValidator, Field, model_validator
 
@@ -59,6 +59,30 @@ class CollapseSettings(_Model):
     )
 
 
+class BarrierSettings(_Model):
+    """``[contact.barrier]``: intersection-free contact of the whole boundary surface (apical,
+    basal and lateral faces) by the Incremental Potential Contact barrier (Li et al. 2020, the
+    IPC Toolkit): a barrier energy between surface primitives closer than the activation
+    distance, and every Newton update cut to the collision-free step (continuous collision
+    detection). On a half mesh the mirror half counts as tissue. Unlike packing, folds never
+    pass through themselves (docs/contact.md)."""
+
+    activation_distance_um: float | None = Field(
+        default=None, gt=0,
+        description="Activation distance d̂ (µm): surface primitives closer than this repel. Omitted: 0.1 × the mean edge length of the boundary surface at the reference.",
+    )
+    stiffness: float | Literal["auto"] = Field(
+        default="auto",
+        description="Barrier stiffness κ (pN/µm³), or \"auto\": IPC's adaptive stiffness, starting at the nodal elastic stiffness E·h̄ / d̂² and doubled (up to 100×) while the surfaces keep closing below IPC's ε.",
+    )
+
+    @model_validator(mode="after")
+    def _positive_stiffness(self) -> "BarrierSettings":
+        if self.stiffness != "auto" and not self.stiffness > 0:
+            raise scenario_error("stiffness", f"stiffness must be \"auto\" or a number > 0 (got {self.stiffness!r})")
+        return self
+
+
 _MOVED_KEYS = {
     "packing_threshold_fraction": ("packing", "threshold_fraction"),
     "saturation": ("packing", "saturation"),
@@ -81,6 +105,9 @@ class ContactSection(_Model):
     )
     collapse: Annotated[CollapseSettings | None, BeforeValidator(_switch)] = Field(
         default=None, description="Node collapse: the table [contact.collapse], or true for its defaults. Omitted: off.",
+    )
+    barrier: Annotated[BarrierSettings | None, BeforeValidator(_switch)] = Field(
+        default=None, description="Intersection-free contact (IPC barrier): the table [contact.barrier], or true for its defaults. Omitted: off.",
     )
 
     @model_validator(mode="before")
@@ -108,5 +135,9 @@ class ContactSection(_Model):
         return isinstance(self.collapse, CollapseSettings)
 
     @property
+    def barrier_on(self) -> bool:
+        return isinstance(self.barrier, BarrierSettings)
+
+    @property
     def any(self) -> bool:
-        return self.packing_on or self.adhesion_on or self.collapse_on
+        return self.packing_on or self.adhesion_on or self.collapse_on or self.barrier_on
