@@ -9,7 +9,8 @@
                          output.interval_s, and the last state)
     frames/              the frames: point data 'displacement', cell data per output.fields
     checkpoints/         step_NNNNNNNN.npz, every output.checkpoint_interval_steps steps
-    summary.json         version, scenario hash, every step, totals, peak memory, status
+    summary.json         version, scenario hash, every step, totals, peak memory, status; with contact,
+                         self_intersecting_frames: the times (s) of the frames that pass through themselves
     final.vtu            the last state (written when the run ends, completed or failed)
     series.xdmf + .h5    the series in one file (written when the run ends)
     pictures/            tissue_final.png (3D views, fold regions; pyvista), tissue_timeline.png (midline sections,
@@ -300,6 +301,18 @@ def _signals_deferred() -> Iterator[None]:
 # The run loop
 
 
+def _frame_intersections(sim, out: Path, *, resumed: bool):
+    """The frame check of a run; a resumed run keeps the times its summary recorded up to the
+    checkpoint (the frames after it are written, and checked, again)."""
+    from morphofold.analysis.intersections import FrameIntersections
+
+    times: list[float] = []
+    if resumed:
+        recorded = json.loads((out / SUMMARY_NAME).read_text()).get("self_intersecting_frames", [])
+        times = [float(t) for t in recorded if float(t) <= sim.state.time_s]
+    return FrameIntersections.of_mesh(sim.mesh, times)
+
+
 class _Run:
     """One process's part of a run: a simulation writing into its output folder."""
 
@@ -324,6 +337,8 @@ class _Run:
         self.warnings: list[str] = []
         self.last_checkpoint_step: int | None = None
         self.num_steps = self.scenario.time.num_steps
+        # runs with any contact check every output frame for self-intersection (analysis/intersections.py)
+        self.intersections = _frame_intersections(sim, out, resumed=False) if self.scenario.contact.any else None
 
     # --- schedule ------------------------------------------------------------------------------
     def frame_due(self, step_index: int, time_s: float) -> bool:
@@ -363,6 +378,11 @@ class _Run:
         state = self.sim.state
         point, cell = self.frame_data()
         frame = self.series.write_frame(state.time_s, state.positions_um, self.sim.mesh.elements, point, cell)
+        if self.intersections is not None:
+            warning = self.intersections.check(state.time_s, state.positions_um, state.extras)
+            if warning:
+                self.log.warning(warning)
+                self.warnings.append(warning)
         if self.scenario.output.pictures:
             self.picture(Path(PICTURES_DIR) / f"tissue_{frame.index:06d}.png", kind="frame")
 
@@ -461,6 +481,8 @@ class _Run:
 
     def write_summary(self, message: str | None = None) -> None:
         doc = self.summary.to_dict()
+        if self.intersections is not None:  # times (s) of the output frames whose surface intersects itself
+            doc["self_intersecting_frames"] = list(self.intersections.times_s)
         if message:
             doc["message"] = message
         atomic_write_text(self.out / SUMMARY_NAME, json.dumps(doc, indent=1, allow_nan=False) + "\n")
@@ -748,6 +770,8 @@ def resume_directory(
         )
         run = _Run(sim, out, summary=summary, series=series, store=store, log=log, digest=digest, progress=progress)
         run.last_checkpoint_step = sim.state.step_index
+        if run.intersections is not None:
+            run.intersections = _frame_intersections(sim, out, resumed=True)
         run.loop()
         return run.result()
 
