@@ -111,7 +111,7 @@ def main() -> None:
         part.tangent(x)
 
     part = active()
-    pairs = part.counts["barrier_pairs"]
+    pairs = part.active_pairs
     broad = _median_time(active, args.repeats)
     assemble = _median_time(assembly, args.repeats) - broad
     ccd = _median_time(lambda: part.max_step_fraction(x, update), args.repeats)

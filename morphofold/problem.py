@@ -131,6 +131,10 @@ class TissueProblem:
                 parts.append(PackingTerm(problem.contact))
             if contact.adhesion_on or contact.collapse_on:
                 problem.state_updaters = problem.state_updaters + (problem.contact,)
+            if contact.barrier_on:  # intersection-free contact (IPC), issue 21
+                from morphofold.contact.barrier import BarrierTerm
+
+                parts.append(BarrierTerm.for_problem(problem, contact.barrier))
         problem.terms = tuple(parts) + tuple(terms)
         return problem
 

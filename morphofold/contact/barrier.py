@@ -34,28 +34,31 @@ when the binding set changes; on a half mesh the mirror half is part of the coll
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import ipctk
 import numpy as np
 
-from morphofold.contact.surface import CollisionSurface
+from morphofold.config.schema.contact import BarrierSettings
+from morphofold.contact.surface import CollisionSurface, boundary_triangles
 from morphofold.physics.terms import SubstepContext, Tangent
 
-__all__ = ["BarrierSettings", "BarrierTerm", "PreparedBarrier", "DEFAULT_ACTIVATION_FRACTION"]
+__all__ = ["BarrierSettings", "BarrierTerm", "PreparedBarrier", "DEFAULT_ACTIVATION_FRACTION", "nodal_stiffness"]
 
 DEFAULT_ACTIVATION_FRACTION = 0.1  # d̂ / mean surface edge length when no d̂ is given
 MAX_STIFFNESS_RATIO = 100.0  # IPC's κ_max / κ_min
 _IPC_D0_FRACTION = 1e-8  # IPC's reference distance for κ_min, as a fraction of the bbox diagonal
 
 
-@dataclass(frozen=True, kw_only=True)
-class BarrierSettings:
-    """activation_distance_um: d̂ (µm), None: ``DEFAULT_ACTIVATION_FRACTION`` x the mean edge
-    length of the boundary surface at the reference. stiffness: κ (pN/µm³) or "auto"."""
-
-    activation_distance_um: float | None = None
-    stiffness: float | str = "auto"
+def nodal_stiffness(reference_um: np.ndarray, elements: np.ndarray, youngs_modulus_pa) -> float:
+    """k̄ = E h (pN/µm): the stiffness of a cube of tissue of edge h, with E the mean Young's
+    modulus of the elements on the boundary surface and h the mean edge length of its faces."""
+    el = np.asarray(elements, np.int64)
+    tri = boundary_triangles(el)
+    e = reference_um[tri] - reference_um[np.roll(tri, 1, axis=1)]
+    h = float(np.linalg.norm(e, axis=2).mean())
+    E = np.broadcast_to(np.asarray(youngs_modulus_pa, float), (el.shape[0],))
+    on_surface = np.zeros(reference_um.shape[0], bool)
+    on_surface[tri.ravel()] = True
+    return float(E[np.any(on_surface[el], axis=1)].mean()) * h
 
 
 def _bbox_diagonal(vertices: np.ndarray) -> float:
@@ -84,6 +87,13 @@ class BarrierTerm:
         else:
             self.stiffness = self.max_stiffness = float(settings.stiffness)
 
+    @classmethod
+    def for_problem(cls, problem, settings: BarrierSettings) -> "BarrierTerm":
+        """The barrier part of a ``morphofold.problem.TissueProblem`` with ``[contact.barrier]``."""
+        m = problem.mesh
+        return cls(m.positions_um, m.elements, m.node_on_symmetry_line, settings,
+                   nodal_stiffness_pn_per_um=nodal_stiffness(m.positions_um, m.elements, problem.youngs_modulus_pa))
+
     def _initial_stiffness(self, nodal_stiffness: float) -> tuple[float, float]:
         """IPC's ``initial_barrier_stiffness`` with the scale that makes κ_min = k̄ / d̂², and no
         energy gradient (κ = κ_min). Returns (κ, κ_max) in pN/µm³."""
@@ -106,7 +116,10 @@ class BarrierTerm:
         return self._surfaces[key]
 
     def prepare(self, context: SubstepContext) -> "PreparedBarrier":
-        return PreparedBarrier(self, self.surface(context.bindings))
+        part = PreparedBarrier(self, self.surface(context.bindings))
+        part.min_distance_um(np.asarray(context.previous_positions_um, float).reshape(-1))  # the pairs at x_{n-1}
+        part.counts = {"barrier_pairs": part.active_pairs}
+        return part
 
     def raise_stiffness(self, previous_min_distance_sq: float, min_distance_sq: float) -> None:
         """IPC's adaptive κ (squared distances, µm²)."""
@@ -123,7 +136,9 @@ class PreparedBarrier:
     def __init__(self, term: BarrierTerm, surface: CollisionSurface):
         self.term = term
         self.surface = surface
-        self.counts = {"barrier_pairs": 0, "ccd_cuts": 0}
+        self.counts: dict = {}  # barrier_pairs: the active pairs at x_{n-1} (set by BarrierTerm.prepare)
+        self.active_pairs = 0  # at the last iterate
+        self.ccd_cuts = 0  # updates shortened by the CCD in this sub-step
         self._key: bytes | None = None
         self._collisions = ipctk.NormalCollisions()
         self._min_distance_sq = np.inf
@@ -143,7 +158,7 @@ class PreparedBarrier:
             self.term.raise_stiffness(self._min_distance_sq, d2)
             self._min_distance_sq = d2
             self._key = key
-            self.counts["barrier_pairs"] = len(self._collisions)
+            self.active_pairs = len(self._collisions)
         return V, self._collisions
 
     def _potential(self) -> ipctk.BarrierPotential:
@@ -202,5 +217,5 @@ class PreparedBarrier:
         V1 = self.surface.vertices(x + np.asarray(update_flat, float))
         alpha = float(ipctk.compute_collision_free_stepsize(self.surface.mesh, V0, V1))
         if alpha < 1.0:
-            self.counts["ccd_cuts"] += 1
+            self.ccd_cuts += 1
         return alpha

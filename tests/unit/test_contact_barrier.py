@@ -90,9 +90,9 @@ def test_barrier_gradient_and_hessian_against_central_differences():
     _, part = prepared(x0, el)
     part.psd_projection = ipctk.PSDProjectionMethod.NONE  # the exact Hessian
     x = x0.reshape(-1)
-    assert part.counts == {"barrier_pairs": 0, "ccd_cuts": 0}
+    assert part.counts["barrier_pairs"] > 20  # at x_{n-1} = x0
     g = part.residual(x)
-    assert part.counts["barrier_pairs"] > 20  # vertex-face and edge-edge pairs across the gap
+    assert part.active_pairs == part.counts["barrier_pairs"]  # vertex-face and edge-edge pairs across the gap
     active = np.flatnonzero(g)
     assert active.size > 30
     fd = _central_gradient(part.energy, x, 1e-6)
@@ -163,7 +163,7 @@ def test_collision_free_step_cuts_an_update_that_drives_the_sheets_through_each_
     x, u = x0.reshape(-1), du.reshape(-1)
     alpha = part.max_step_fraction(x, u)
     assert 0.8 * 0.25 * (1 - 1e-3) < alpha < 0.25
-    assert part.counts["ccd_cuts"] == 1
+    assert part.ccd_cuts == 1
     mesh = part.surface.mesh
     assert ipctk.has_intersections(mesh, part.surface.vertices(x + u))
     cut = x + alpha * u
