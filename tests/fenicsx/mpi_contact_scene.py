@@ -4,9 +4,11 @@
   their apical faces apart (the pairs join nodes of both slabs: of both ranks, once split);
 - ``binding_scene``: two slabs thickening into each other (apical faces 1.2 µm apart, basal
   faces fixed); their apical nodes adhere (and may collapse) between steps, so the bindings'
-  masters and slaves may sit on different ranks.
+  masters and slaves may sit on different ranks;
+- ``barrier_scene``: the slabs of ``packing_scene`` pushed together against the IPC barrier
+  ([contact.barrier], no packing): every rank holds the whole collision surface.
 
-    mpirun -n 2 python tests/fenicsx/mpi_contact_scene.py OUT.npz
+    mpirun -n 2 python tests/fenicsx/mpi_contact_scene.py OUT.npz [SCENE ...]   (default: packing binding)
 
 Rank 0 saves the final positions, the most packing pairs of any step, the bindings and, for
 each binding, the ranks that own its master and its slave.
@@ -70,6 +72,22 @@ def packing_scene(engine_class=FenicsxEngine, steps: int = 30):
     return _run(engine, mesh, steps, 0.1)
 
 
+def barrier_scene(engine_class=FenicsxEngine, steps: int = 12):
+    """As ``packing_scene``, the walls held apart by the IPC barrier (d̂ = 0.1 µm) instead."""
+    mesh = facing_slabs(4, 4, 1, lx=4.0, ly=4.0, lz=1.0, gap_um=0.4, shift_xy=(0.13, 0.07))
+    n_a = mesh.num_nodes // 2
+    forces = np.zeros((mesh.num_nodes, 3))
+    forces[:n_a, 2], forces[n_a:, 2] = 2.0, -2.0
+    basal = np.flatnonzero(mesh.node_surface == 0)
+    constraints = DofConstraints(mesh.num_dofs)
+    for k in (0, 1):
+        constraints = constraints.fix(3 * basal + k, mesh.positions_um[basal, k])
+    engine = engine_class(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
+                          basal_viscosity_pa_s_per_um=10.0, constraints=constraints, applied_forces_pn=forces,
+                          contact=ContactSection(barrier={"activation_distance_um": 0.1}))
+    return _run(engine, mesh, steps, 0.1)
+
+
 def binding_scene(engine_class=FenicsxEngine, steps: int = 10):
     """As ``packing_scene``, with adhesion and collapse (and packing) on."""
     mesh = facing_slabs(3, 3, 1, lx=6.0, ly=6.0, lz=2.0, gap_um=1.2, shift_xy=(0.1, 0.0))
@@ -87,7 +105,9 @@ def binding_scene(engine_class=FenicsxEngine, steps: int = 10):
 
 if __name__ == "__main__":
     out = {}
-    for name, scene in (("packing", packing_scene), ("binding", binding_scene)):
+    scenes = {"packing": packing_scene, "binding": binding_scene, "barrier": barrier_scene}
+    for name in sys.argv[2:] or ("packing", "binding"):
+        scene = scenes[name]
         x, most_pairs, bindings, engine = scene()
         out[f"{name}_positions_um"] = x
         out[f"{name}_packing_pairs"] = most_pairs
