@@ -45,6 +45,7 @@ __all__ = ["BarrierSettings", "BarrierTerm", "PreparedBarrier", "DEFAULT_ACTIVAT
 
 DEFAULT_ACTIVATION_FRACTION = 0.1  # d̂ / mean surface edge length when no d̂ is given
 MAX_STIFFNESS_RATIO = 100.0  # IPC's κ_max / κ_min
+FRACTION_TO_BOUNDARY = 0.5  # no Newton iterate comes closer than this x the current smallest distance
 _IPC_D0_FRACTION = 1e-8  # IPC's reference distance for κ_min, as a fraction of the bbox diagonal
 
 
@@ -215,7 +216,11 @@ class PreparedBarrier:
         x = np.asarray(positions_flat, float)
         V0 = self.surface.vertices(x)
         V1 = self.surface.vertices(x + np.asarray(update_flat, float))
-        alpha = float(ipctk.compute_collision_free_stepsize(self.surface.mesh, V0, V1))
+        # fraction to the boundary (interior-point rule): no iterate comes closer than half the
+        # current smallest distance (d̂ when no pair is active), so that one Newton update does
+        # not jump deep into the barrier, where its gradient is huge
+        floor = FRACTION_TO_BOUNDARY * min(self.min_distance_um(x), self.term.activation_distance_um)
+        alpha = float(ipctk.compute_collision_free_stepsize(self.surface.mesh, V0, V1, floor))
         if alpha < 1.0:
             self.ccd_cuts += 1
         return alpha

@@ -81,12 +81,16 @@ def collapse_candidates(positions_um: np.ndarray, reference_um: np.ndarray, edge
 def bind_pairs(
     positions_um: np.ndarray, candidates: np.ndarray, eligible: np.ndarray, node_elements: NodeElements,
     elements: np.ndarray, shape_gradients_ref: np.ndarray, constrained: np.ndarray | None = None,
+    admissible=None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Accept candidate pairs in order: both nodes eligible and unused, no element flips.
 
     Each accepted pair (master, slave) moves both nodes to their mid-point, or the free node onto
     the ``constrained`` one (its master). Hand-written greedy loop: acceptance depends on the
     moves already made, and the candidates per step are few.
+    ``admissible(x, pairs)``: optional further test of the moved positions with the pairs
+    accepted so far plus the candidate (the IPC barrier's: the welded surface stays
+    intersection-free).
     Returns (new positions (N, 3), accepted pairs (k, 2) int64 as (master, slave)).
     """
     x = np.array(positions_um, dtype=float)
@@ -102,7 +106,8 @@ def bind_pairs(
         old_i, old_j = x[i].copy(), x[j].copy()
         mid = old_i if fixed[i] else 0.5 * (old_i + old_j)
         x[i] = x[j] = mid
-        if np.all(min_det_f(x, elements, shape_gradients_ref, ids) > 0):
+        if np.all(min_det_f(x, elements, shape_gradients_ref, ids) > 0) and (
+                admissible is None or admissible(x, accepted + [(i, j)])):
             accepted.append((i, j))
             free[i] = free[j] = False
         else:  # would flip an element: undo (adhesion falls back on packing)

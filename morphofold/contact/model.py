@@ -145,17 +145,36 @@ class ContactModel:
             thresholds = s.adhesion.threshold_fraction * self._side_lengths(x)
             candidates, _ = find_close_pairs(x, self._groups, thresholds, self._sharing_keys)
             x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
-                                self._constrained)
+                                self._constrained, self._surface_stays_clean(bound))
             eligible[new.ravel()] = False
+            bound = np.concatenate([bound, new])
             updates[ADHESION_KEY] = np.concatenate([self.pairs_in(state.extras, ADHESION_KEY), new])
         if s.collapse_on:
             candidates, _ = collapse_candidates(x, self.mesh.positions_um, self._edges, s.collapse.edge_fraction,
                                                 self._edge_reference_squared)
             x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
-                                self._constrained)
+                                self._constrained, self._surface_stays_clean(bound))
             updates[COLLAPSE_KEY] = np.concatenate([self.pairs_in(state.extras, COLLAPSE_KEY), new])
         moved = TissueState(state.time_s, state.step_index, x, state.growth_gradients, state.extras)
         return moved.with_extras(**updates)
+
+    def _surface_stays_clean(self, held: np.ndarray):
+        """With [contact.barrier]: a binding is accepted only if, after its move, the boundary
+        surface (the bindings welded, ``contact/surface.py``) does not intersect itself, since
+        the barrier's collision-free steps start from an intersection-free x_{n-1}. None otherwise."""
+        if not self.settings.barrier_on:
+            return None
+        from morphofold.analysis.intersections import surface_intersects
+        from morphofold.contact.surface import CollisionSurface
+
+        mesh = self.mesh
+
+        def admissible(x: np.ndarray, accepted: list) -> bool:
+            pairs = np.concatenate([held, np.asarray(accepted, np.int64).reshape(-1, 2)])
+            surface = CollisionSurface(mesh.positions_um, self._elements, mesh.node_on_symmetry_line, pairs)
+            return not surface_intersects(surface, x)
+
+        return admissible
 
     def after_step(self, model: Any, previous: "TissueState", state: "TissueState") -> "TissueState":
         return state

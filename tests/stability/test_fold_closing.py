@@ -30,6 +30,7 @@ import folded_sheet as fs
 from healthy import assert_healthy
 from slab import SuperLUSolver
 
+from morphofold.analysis.intersections import FrameIntersections
 from morphofold.constraints import DofConstraints
 from morphofold.simulation.stepper import advance
 from morphofold.state import TissueState
@@ -38,7 +39,8 @@ PUSH_PN = 1.0
 STEPS, DT_S = 16, 0.5
 
 
-def _closing_fold(engine_class, *, packing: bool | None):
+def _closing_fold(engine_class, *, packing: bool | None, barrier: bool = False, push_pn: float = PUSH_PN,
+                  steps: int = STEPS):
     flat, folded = fs.folded_sheet(1)
     mesh = replace(flat, positions_um=folded).check()
     s = flat.positions_um[:, 0]  # arc length along the sheet
@@ -47,8 +49,8 @@ def _closing_fold(engine_class, *, packing: bool | None):
     wall1 = (s > wall1_start + 0.5) & (s < wall1_start + fs.WALL)
     wall2 = (s > wall2_start) & (s < wall2_start + fs.WALL - 0.5)
     forces = np.zeros((mesh.num_nodes, 3))
-    forces[wall1, 0] = PUSH_PN  # wall 1 is on the low-x side of the fold
-    forces[wall2, 0] = -PUSH_PN
+    forces[wall1, 0] = push_pn  # wall 1 is on the low-x side of the fold
+    forces[wall2, 0] = -push_pn
     held = np.flatnonzero((s < 3.0) | (s > s.max() - 3.0))
     c = DofConstraints(mesh.num_dofs)
     for k in range(3):
@@ -59,17 +61,23 @@ def _closing_fold(engine_class, *, packing: bool | None):
         from morphofold.config.schema.contact import ContactSection
 
         kw["contact"] = ContactSection(packing={"force_per_volume_pa_per_um": 100.0} if packing else None)
+    if barrier:
+        from morphofold.config.schema.contact import ContactSection
+
+        kw["contact"] = ContactSection(barrier={})
     model = engine_class(mesh, **kw)
     state = TissueState.initial(mesh.positions_um, mesh.num_elements)
     apical = mesh.node_surface == 1
     a1, a2 = np.flatnonzero(apical & wall1), np.flatnonzero(apical & wall2)
-    halvings, gaps = 0, []
-    for _ in range(STEPS):
+    check = FrameIntersections.of_mesh(mesh)
+    halvings, gaps, crossed = 0, [], []
+    for _ in range(steps):
         state, report = advance(model, state, DT_S, linear_solver=SuperLUSolver())
         halvings += report.halvings
         x = state.positions_um
         gaps.append(float((x[a2, 0].mean() - x[a1, 0].mean())))  # signed: < 0 when the walls crossed
-    return model, state, np.array(gaps), halvings
+        crossed.append(check.intersects(x, state.extras))  # the whole surface, mirror half included
+    return model, state, np.array(gaps), halvings, np.array(crossed)
 
 
 @pytest.fixture(scope="module")
@@ -78,10 +86,10 @@ def with_packing(engine_class):
 
 
 def test_closing_fold_with_packing_completes_and_packing_resists(engine_class, with_packing):
-    model, state, gaps, halvings = with_packing
+    model, state, gaps, halvings, _ = with_packing
     assert_healthy(model, state)
     assert halvings <= 3  # measured 2
-    _, _, free, _ = _closing_fold(engine_class, packing=False)
+    _, _, free, _, _ = _closing_fold(engine_class, packing=False)
     # packing stalls the closure near 0.45 µm: at step 9 the walls are 0.16 µm further apart
     # than without contact (measured 0.45 against 0.29)
     assert gaps[8] - free[8] > 0.1
@@ -91,13 +99,14 @@ def test_closing_fold_with_packing_completes_and_packing_resists(engine_class, w
 @pytest.mark.xfail(strict=True, reason="defect: packing lets a fold pushed shut with 1 pN per node pass through "
                    "itself (gap -0.23 µm at step 16); see the module docstring")
 def test_closing_fold_with_packing_never_crosses(with_packing):
-    _, _, gaps, _ = with_packing
-    assert gaps.min() > 0.0
+    _, _, gaps, _, crossed = with_packing
+    assert gaps.min() > 0.0 and not crossed.any()
 
 
 def test_closing_fold_without_contact_passes_through_itself(engine_class):
-    model, state, gaps, halvings = _closing_fold(engine_class, packing=False)
+    model, state, gaps, halvings, crossed = _closing_fold(engine_class, packing=False)
     assert_healthy(model, state)
     assert halvings == 0
+    assert crossed[-1]  # the frame check sees it
     assert gaps[0] == pytest.approx(1.71, abs=0.02)
     assert gaps.min() < -0.3  # the apical faces crossed (measured -0.37 µm at step 16)

@@ -198,3 +198,31 @@ def test_barrier_table_in_the_scenario():
     for bad in ({"stiffness": -1.0}, {"stiffness": "soft"}, {"activation_distance_um": 0.0}, {"dhat": 0.1}):
         with pytest.raises(ValidationError):
             ContactSection.model_validate({"barrier": bad})
+
+
+def test_with_the_barrier_a_binding_must_leave_the_welded_surface_clean():
+    """Adhesion beside the barrier: the facing apical nodes of two slabs 0.3 µm apart bind (the
+    welded surface stays intersection-free), and a candidate whose move the surface test refuses
+    is not bound."""
+    from morphofold.analysis.intersections import FrameIntersections
+    from morphofold.config.schema.contact import ContactSection
+    from morphofold.contact.binding import bind_pairs
+    from morphofold.contact.model import ADHESION_KEY, ContactModel
+    from morphofold.physics.prism import reference_quadrature
+    from morphofold.state import TissueState
+    from tests.contact_meshes import facing_slabs
+
+    mesh = facing_slabs(3, 3, 1, lx=6.0, ly=6.0, lz=2.0, gap_um=0.3)
+    vol_q, dN_dX = reference_quadrature(mesh.positions_um[mesh.elements])
+    from morphofold.constraints import DofConstraints
+
+    reduced = DofConstraints(mesh.num_dofs).reduce()
+    model = ContactModel(mesh, ContactSection(adhesion=True, barrier=True), reduced, dN_dX, vol_q.sum(axis=1))
+    state = model.before_step(None, TissueState.initial(mesh.positions_um, mesh.num_elements), 1.0)
+    pairs = state.extras[ADHESION_KEY]
+    assert pairs.shape == (16, 2)  # the 4 x 4 facing apical nodes
+    assert not FrameIntersections.of_mesh(mesh).intersects(state.positions_um, state.extras)
+    candidates = pairs[:3]
+    x, none = bind_pairs(mesh.positions_um, candidates, np.ones(mesh.num_nodes, bool), model._node_elements,
+                         model._elements, dN_dX, None, admissible=lambda x, accepted: False)
+    assert none.shape == (0, 2) and x is mesh.positions_um
