@@ -5,14 +5,16 @@ close, against the cost of one Newton iteration of the same run.
     PYTHONPATH=$PWD python bench/bench_barrier.py --run OUT [--time-h 64] [--repeats 5]
 
 OUT is an output folder of ``morphofold run demos/wing_disc_ecm.toml`` (packing or barrier):
-the frame at --time-h gives the positions, its next frame the direction of the update, the
-newest checkpoint at or before --time-h the bindings (adhesion, collapse), summary.json the
-wall time of a Newton iteration of that run (its steps' wall seconds over their iterations).
+the checkpoint nearest to --time-h gives the positions and the bindings (adhesion, collapse),
+the next checkpoint the direction of the update, summary.json the
+wall time of a Newton iteration of that run (its steps' wall seconds over their iterations; for a
+barrier run the contact share is of that iteration, for a packing run of the iteration plus the
+barrier's cost).
 
 Timed per Newton iteration (medians of --repeats):
 - broad + narrow phase: ``NormalCollisions.build`` (the active set at d̂), once per iterate;
 - barrier assembly: gradient (``residual``) and PSD-projected pair blocks (``tangent``);
-- CCD: ``compute_collision_free_stepsize`` of an update, the frame-to-next-frame displacement
+- CCD: ``compute_collision_free_stepsize`` of an update, the checkpoint-to-checkpoint displacement
   scaled to the mean update of a Newton iteration of the run (|Δx| / iterations per frame);
 - surface build (once per binding set, not per iteration).
 Writes a markdown table to stdout and bench/results/barrier.md.
@@ -40,31 +42,18 @@ def _median_time(fn, repeats: int) -> float:
     return float(np.median(times))
 
 
-def _frame_at(out: Path, time_h: float):
-    from morphofold.io.vtk import read_vtu
-
-    import xml.etree.ElementTree as ET
-
-    entries = [(float(d.get("timestep")), out / d.get("file")) for d in ET.parse(out / "series.pvd").iter("DataSet")]
-    entries.sort()
-    k = int(np.argmin([abs(t / 3600.0 - time_h) for t, _ in entries]))
-    if k + 1 >= len(entries):
-        raise SystemExit(f"{out}: no frame after {time_h} h to take the update from")
-    (t0, f0), (t1, f1) = entries[k], entries[k + 1]
-    return t0, read_vtu(f0)[0], t1, read_vtu(f1)[0]
-
-
-def _bindings_at(out: Path, time_s: float) -> np.ndarray:
+def _checkpoints_at(out: Path, time_h: float):
+    """(t0, x0, bindings at t0, t1, x1): the checkpoint nearest to ``time_h`` and the next one."""
     from morphofold.analysis.intersections import state_bindings
     from morphofold.io.checkpoint import list_checkpoints, load_checkpoint
     from morphofold.simulation.runner import EXTRA_PREFIX
 
-    best = np.zeros((0, 2), np.int64)
-    for _, path in list_checkpoints(out / "checkpoints"):
-        arrays, meta = load_checkpoint(path)
-        if float(meta["time_s"]) <= time_s + 1e-6:
-            best = state_bindings({k[len(EXTRA_PREFIX):]: v for k, v in arrays.items() if k.startswith(EXTRA_PREFIX)})
-    return best
+    saved = [load_checkpoint(p) for _, p in list_checkpoints(out / "checkpoints")]
+    times = [float(meta["time_s"]) for _, meta in saved]
+    k = int(np.argmin([abs(t / 3600.0 - time_h) for t in times[:-1]]))
+    arrays = saved[k][0]
+    extras = {name[len(EXTRA_PREFIX):]: v for name, v in arrays.items() if name.startswith(EXTRA_PREFIX)}
+    return times[k], arrays["positions_um"], state_bindings(extras), times[k + 1], saved[k + 1][0]["positions_um"]
 
 
 def main() -> None:
@@ -80,9 +69,9 @@ def main() -> None:
     from morphofold.simulation.setup import build_mesh
 
     scenario = load_scenario(args.run / "scenario.toml")
+    with_barrier = scenario.contact.barrier_on
     mesh = build_mesh(scenario)
-    t0, x0, t1, x1 = _frame_at(args.run, args.time_h)
-    bindings = _bindings_at(args.run, t0)
+    t0, x0, bindings, t1, x1 = _checkpoints_at(args.run, args.time_h)
     summary = json.loads((args.run / "summary.json").read_text())
     steps = [s for s in summary["steps"] if t0 < s["time_s"] <= t1]
     iterations = sum(s["newton_iterations"] for s in steps)
@@ -98,7 +87,7 @@ def main() -> None:
     binding_surface_s = time.perf_counter() - t
     context = SubstepContext(x0, np.zeros((mesh.num_elements, 3, 3)), 900.0, {}, bindings, None)
     x = x0.reshape(-1)
-    update = (x1 - x0).reshape(-1) / max(iterations, 1)
+    update = (x1 - x0).reshape(-1) / max(iterations, 1)  # the mean update of an iteration
 
     def active():
         part = term.prepare(context)
@@ -120,7 +109,7 @@ def main() -> None:
     rows = [
         ("mesh", f"{mesh.num_elements} prisms, {mesh.num_nodes} nodes; collision surface {surface.num_vertices} "
                  f"vertices, {surface.faces.shape[0]} triangles (mirror half included)"),
-        ("state", f"frame at {t0 / 3600:.4g} h, {bindings.shape[0]} bindings, {pairs} active pairs at d̂ = "
+        ("state", f"checkpoint at {t0 / 3600:.4g} h, {bindings.shape[0]} bindings, {pairs} active pairs at d̂ = "
                   f"{term.activation_distance_um:.3g} µm"),
         ("surface build (once per binding set)", f"{surface_s:.3f} s (rest), {binding_surface_s:.3f} s (bindings)"),
         ("broad + narrow phase per iteration", f"{broad * 1e3:.1f} ms"),
@@ -128,7 +117,9 @@ def main() -> None:
         ("CCD per iteration", f"{ccd * 1e3:.1f} ms (step fraction {alpha:.3g} of a mean update)"),
         ("contact per iteration", f"{per_iteration * 1e3:.1f} ms"),
         ("run's Newton iteration", f"{iteration_s * 1e3:.0f} ms ({iterations} iterations {t0 / 3600:.4g}-{t1 / 3600:.4g} h)"),
-        ("contact share", f"{100 * per_iteration / (iteration_s + per_iteration):.1f} % (target <= 30 %)"),
+        # a barrier run's iterations already hold the contact cost; a packing run's do not
+        ("contact share", f"{100 * per_iteration / (iteration_s if with_barrier else iteration_s + per_iteration):.1f} %"
+                          f" of an iteration (target <= 30 %)"),
     ]
     text = "| quantity | value |\n|---|---|\n" + "\n".join(f"| {a} | {b} |" for a, b in rows) + "\n"
     print(text)
