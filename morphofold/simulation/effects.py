@@ -19,6 +19,7 @@ force relaxation           ``[[force_relaxation]]``                 a state upda
 packing                    ``[contact.packing]``                    pair search, forces (eq. 24-26)
 adhesion                   ``[contact.adhesion]``                   bindings (eq. 27-30)
 node collapse              ``[contact.collapse]``                   bindings (eq. 27-30)
+IPC barrier                ``[contact.barrier]``                    barrier part, CCD step cut
 symmetry line              a half mesh (``[boundary] symmetry_y_fixed``)  fixed DOFs
 no-bending circumference   ``[boundary] circumference_no_bending``  master-slave DOFs
 fixed nodes                ``[[boundary.fixed_nodes]]``             fixed DOFs
@@ -115,6 +116,11 @@ def scenario_effects(scenario: Scenario, mesh: PrismMesh, model=None) -> tuple[R
 
         out.append(RunEffect("collapse", "[contact.collapse]", int(element_edges(mesh.elements).shape[0]),
                              "element edges checked each step"))
+    if c.barrier_on:
+        from morphofold.contact.surface import boundary_triangles
+
+        out.append(RunEffect("barrier", "[contact.barrier]", int(boundary_triangles(mesh.elements).shape[0]),
+                             "boundary triangles (each iterate: active set, CCD)"))
     b = scenario.boundary
     if b.symmetry_y_fixed and scenario.mesh.is_half:
         out.append(RunEffect("symmetry_line", "[boundary] symmetry_y_fixed (half mesh)",
