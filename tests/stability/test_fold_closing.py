@@ -1,4 +1,5 @@
-"""A fold closing onto itself, with contact (packing, spec 2.6.1) and without.
+"""A fold closing onto itself, with contact (packing, spec 2.6.1; the IPC barrier, issue 21) and
+without.
 
 The case: a U-fold (tests/folded_sheet.py: a 3 µm sheet, 6 µm walls whose apical faces stand
 2 µm apart) taken as the reference shape, its flat ends held, the two walls pushed towards each
@@ -17,6 +18,9 @@ they crossed). Measured, step 1, 4, 8, 9, 12, 16 (the two engines agree to the d
   and stalls the walls at ~0.45 µm (about 2 Δpack) for two steps, then lets them through, two
   steps behind the run without contact. A defect, recorded by the strict xfail below: node-based
   packing (2.6.1) with a saturating force does not hold a fold pushed shut with 1 pN per node.
+- The IPC barrier ([contact.barrier], both engines): the walls stop at a gap of 0.23 µm (1 pN)
+  and 0.085 µm (10 pN per node), the surface intersection-free after every step (the frame
+  check of analysis/intersections.py, mirror half included): the strict xfail is packing's only.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from slab import SuperLUSolver
 
 from morphofold.analysis.intersections import FrameIntersections
 from morphofold.constraints import DofConstraints
+from morphofold.convergence import NewtonOptions
 from morphofold.simulation.stepper import advance
 from morphofold.state import TissueState
 
@@ -40,7 +45,7 @@ STEPS, DT_S = 16, 0.5
 
 
 def _closing_fold(engine_class, *, packing: bool | None, barrier: bool = False, push_pn: float = PUSH_PN,
-                  steps: int = STEPS):
+                  steps: int = STEPS, options: NewtonOptions | None = None):
     flat, folded = fs.folded_sheet(1)
     mesh = replace(flat, positions_um=folded).check()
     s = flat.positions_um[:, 0]  # arc length along the sheet
@@ -72,7 +77,7 @@ def _closing_fold(engine_class, *, packing: bool | None, barrier: bool = False, 
     check = FrameIntersections.of_mesh(mesh)
     halvings, gaps, crossed = 0, [], []
     for _ in range(steps):
-        state, report = advance(model, state, DT_S, linear_solver=SuperLUSolver())
+        state, report = advance(model, state, DT_S, linear_solver=SuperLUSolver(), options=options or NewtonOptions())
         halvings += report.halvings
         x = state.positions_um
         gaps.append(float((x[a2, 0].mean() - x[a1, 0].mean())))  # signed: < 0 when the walls crossed
@@ -110,3 +115,30 @@ def test_closing_fold_without_contact_passes_through_itself(engine_class):
     assert crossed[-1]  # the frame check sees it
     assert gaps[0] == pytest.approx(1.71, abs=0.02)
     assert gaps.min() < -0.3  # the apical faces crossed (measured -0.37 µm at step 16)
+
+
+# --- the IPC barrier ([contact.barrier], issue 21) -----------------------------------------------
+# The barrier's PSD-projected Hessian makes Newton converge linearly once the walls touch (about
+# 15-25 iterations a step at 1 pN, 40-70 at 10 pN): the pushed-harder case gets 80 iterations, so
+# that no step is halved, and the 3 steps in which its walls meet.
+_HARDER = dict(push_pn=10.0, steps=3, options=NewtonOptions(max_iterations=80))
+
+
+@pytest.mark.parametrize("push", ["1 pN", "10 pN"])
+def test_closing_fold_with_the_barrier_never_crosses(engine_class, push):
+    """The walls close onto the barrier and stop: gap > 0 and an intersection-free surface after
+    every step, pushed with 1 pN per node (16 steps) and ten times harder (3 steps, the walls
+    meet in the first). Measured (bespoke): 1 pN gap 1.71, 1.05, 0.42, 0.33, 0.25, 0.23 µm at
+    steps 1, 4, 8, 9, 12, 16, the smallest surface distance 0.091 µm (d̂ = 0.095 µm); 10 pN gap
+    0.145, 0.088, 0.086 µm."""
+    kw = _HARDER if push == "10 pN" else {}
+    model, state, gaps, _, crossed = _closing_fold(engine_class, packing=None, barrier=True, **kw)
+    assert_healthy(model, state)
+    assert not crossed.any()
+    assert gaps.min() > 0.05  # the mean wall gap; packing let it reach -0.23 µm
+    x = state.positions_um.reshape(-1)
+    barrier = model.problem.substep(state.positions_um, state.growth_gradients, DT_S, state.extras).term("barrier")
+    d = barrier.min_distance_um(x)
+    assert 0.0 < d < barrier.term.activation_distance_um  # in contact, never through
+    if push == "1 pN":
+        assert gaps[0] == pytest.approx(1.71, abs=0.02) and gaps[-1] == pytest.approx(0.23, abs=0.03)
