@@ -115,9 +115,22 @@ def _packing(problem: "TissueProblem", settings) -> PackingTerm:
     return PackingTerm(problem.contact)
 
 
+def _barrier(problem: "TissueProblem", settings) -> Term:
+    from morphofold.contact.barrier import BarrierTerm  # ipctk loads only for a scene that names the barrier
+
+    return BarrierTerm.for_problem(problem, settings)
+
+
+def _boundary_triangles(mesh: PrismMesh) -> int:
+    from morphofold.contact.surface import boundary_triangles
+
+    return int(boundary_triangles(mesh.elements).shape[0])
+
+
 #: the contact parts, in the order they are added to g and K (after drag and applied forces)
 CONTACT_PARTS: tuple[ContactPart, ...] = (
     ContactPart("packing", _packing, _surface_nodes, "surface nodes searched each sub-step", _packing_pairs_at_start),
+    ContactPart("barrier", _barrier, _boundary_triangles, "boundary triangles (each iterate: active set, CCD)"),
 )
 
 

@@ -243,4 +243,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "590f8d2c4ffb37c0be52d223d837254c747df7601baece930664b1a7bec82aa2"
+EXPECTED_MINIMAL_HASH = "de692cfeaf829758c89e7e58035b218c8aceffba5c0b591c903937d94f99a9d2"
