@@ -41,6 +41,7 @@ run: system $(VENV)/.run-installed
 
 test: system $(VENV)/.test-installed
 	@$(BIN)/python install/check_stack.py
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 
 # Benchmarks are scripts, not tests (minutes; tables go to bench/results/).

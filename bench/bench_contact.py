@@ -36,10 +36,10 @@ from bench_engine import LAYERS, SIDES_UM, _median_time  # noqa: E402
 
 
 def _squeezed_wing_disc(side_um: float, settings):
+    from morphofold.bespoke.engine import BespokeEngine
     from morphofold.growth import UniformGrowth
     from morphofold.mesh import build_outline_mesh
     from morphofold.mesh.prism_mesh import ElementPlacement, NodeSurface
-    from morphofold.bespoke.engine import BespokeEngine
 
     mesh = build_outline_mesh("ellipse", length_x_um=84.0, width_y_um=46.0, target_side_um=side_um,
                               layers=LAYERS, half_domain=True)
@@ -69,10 +69,10 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--backend", default="auto")
     args = ap.parse_args()
-    from morphofold.config.schema.contact import ContactSection
-    from morphofold.state import TissueState
-    from morphofold.simulation.stepper import advance
     from morphofold.bespoke.linear import make_solver
+    from morphofold.config.schema.contact import ContactSection
+    from morphofold.simulation.stepper import advance
+    from morphofold.state import TissueState
 
     packing_only = ContactSection(packing=True, adhesion=False, collapse=False)
     mesh, model, x = _squeezed_wing_disc(SIDES_UM[1], packing_only)

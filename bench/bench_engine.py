@@ -40,10 +40,10 @@ def _median_time(fn, repeats):
 
 
 def _wing_disc_model(side_um):
+    from morphofold.bespoke.engine import BespokeEngine
     from morphofold.growth import UniformGrowth
     from morphofold.mesh import build_outline_mesh
     from morphofold.mesh.prism_mesh import ElementPlacement
-    from morphofold.bespoke.engine import BespokeEngine
 
     mesh = build_outline_mesh("ellipse", length_x_um=84.0, width_y_um=46.0, target_side_um=side_um,
                               layers=LAYERS, half_domain=True)
@@ -54,10 +54,10 @@ def _wing_disc_model(side_um):
 
 
 def _tf_model():
+    from morphofold.bespoke.engine import BespokeEngine
     from morphofold.growth import UniformGrowth
     from morphofold.mesh.prism_mesh import ElementPlacement
     from morphofold.mesh.tissuefolding import read_tissuefolding_mesh
-    from morphofold.bespoke.engine import BespokeEngine
 
     mesh = read_tissuefolding_mesh("tissuefolding/meshes/Exp48hr-noPeri_08.mesh", symmetric_y=True)
     # morphogenesis_36h.modelinput: E apical 100, basal 25, mid 25 Pa; nu 0.29;
@@ -70,9 +70,9 @@ def _tf_model():
 
 def run_case(kind: str, size: int, backends: list[str], repeats: int) -> dict:
     """One case in this process (called in a subprocess by main)."""
-    from morphofold.state import TissueState
-    from morphofold.simulation.stepper import advance
     from morphofold.bespoke.linear import make_solver
+    from morphofold.simulation.stepper import advance
+    from morphofold.state import TissueState
 
     t0 = time.perf_counter()
     mesh, model = _tf_model() if kind == "tf" else _wing_disc_model(SIDES_UM[size])

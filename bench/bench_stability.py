@@ -57,9 +57,8 @@ def ecm_table() -> None:
 
 
 def random_scenes(n: int) -> None:
-    from hypothesis import HealthCheck, given, settings
-
     import test_random_scenes as trs
+    from hypothesis import HealthCheck, given, settings
 
     for engine in ("bespoke", "fenicsx"):
         outcome = {"completed": 0, "failed cleanly": 0}

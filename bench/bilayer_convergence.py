@@ -23,7 +23,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "tests"), str(ROOT / "tests" / "verification")]
 
 from test_bilayer_timoshenko import (  # noqa: E402
-    E_BOTTOM, E_TOP, EPS, T_BOTTOM, T_TOP, locking_error_estimate, solve_bilayer, timoshenko_curvature,
+    E_BOTTOM,
+    E_TOP,
+    EPS,
+    T_BOTTOM,
+    T_TOP,
+    locking_error_estimate,
+    solve_bilayer,
+    timoshenko_curvature,
 )
 
 

@@ -21,8 +21,15 @@ import time
 
 import numpy as np
 
-from morphofold.demos import DemoResult, demo_options, draw_figure_pictures, midline_fold, print_result, scene_dict
-from morphofold.demos import scenario_with_overrides
+from morphofold.demos import (
+    DemoResult,
+    demo_options,
+    draw_figure_pictures,
+    midline_fold,
+    print_result,
+    scenario_with_overrides,
+    scene_dict,
+)
 from morphofold.mpi_launch import mpirun_command, mpirun_environment
 
 SMALL = {"time.end_h": 2.0}

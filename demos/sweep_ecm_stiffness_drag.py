@@ -21,7 +21,13 @@ import sys
 import time
 
 from morphofold.demos import (
-    DemoResult, demo_options, midline_fold, print_result, run_ends, scene_dict, with_overrides,
+    DemoResult,
+    demo_options,
+    midline_fold,
+    print_result,
+    run_ends,
+    scene_dict,
+    with_overrides,
 )
 
 SWEEP = "sweeps/ecm_stiffness_drag"

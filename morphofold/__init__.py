@@ -13,7 +13,8 @@ fast: JAX and matplotlib load only when a simulation or a picture needs them.
 from __future__ import annotations
 
 from importlib import import_module
-from importlib.metadata import PackageNotFoundError, version as _version
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
 from typing import TYPE_CHECKING, Any
 
 try:
@@ -76,5 +77,5 @@ if TYPE_CHECKING:  # for type checkers and IDEs; never executed
         run_to_directory,
     )
     from morphofold.simulation.simulation import Simulation
-    from morphofold.state import TissueState
     from morphofold.simulation.stepper import StepFailedError, StepReport
+    from morphofold.state import TissueState

@@ -15,7 +15,6 @@ apical depth below the flat apical surface is RC + WALL + R.
 from __future__ import annotations
 
 import numpy as np
-
 from slab import slab_mesh
 
 T, W = 3.0, 4.0

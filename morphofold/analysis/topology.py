@@ -18,7 +18,6 @@ Lengths in µm.
 
 from __future__ import annotations
 
-
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components

@@ -10,7 +10,6 @@ Energies per unit grown (intermediate) volume in Pa; stresses in Pa.
 from __future__ import annotations
 
 import jax.numpy as jnp
-import numpy as np
 
 from morphofold.bespoke._jax import det3, inv3
 from morphofold.physics.elastic_constants import lame_parameters  # re-exported

@@ -11,7 +11,6 @@ import typing
 from typing import Any
 
 import annotated_types
-
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticUndefined

@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from morphofold.config.schema.contact import ContactSection
+from morphofold.constraints import ReducedDofs
 from morphofold.contact.binding import NodeElements, bind_pairs, binding_groups, collapse_candidates, element_edges
 from morphofold.contact.packing import (
     element_sharing_keys,
@@ -29,8 +31,6 @@ from morphofold.contact.packing import (
     nodal_volumes_um3,
     packing_forces_and_blocks,
 )
-from morphofold.config.schema.contact import ContactSection
-from morphofold.constraints import ReducedDofs
 from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
 from morphofold.state import TissueState
 

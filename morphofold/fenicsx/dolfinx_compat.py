@@ -414,8 +414,9 @@ def cell_kernel_of_expression(expression) -> CellKernel:
 
 def jit_cache_dir():
     """The directory of DOLFINx's JIT cache (``XDG_CACHE_HOME``/fenics unless configured)."""
-    import dolfinx.jit
     from pathlib import Path
+
+    import dolfinx.jit
 
     return Path(dolfinx.jit.get_parameters()["cache_dir"])
 

@@ -34,6 +34,7 @@ from morphofold.mesh.outline import (
     resample_outline,
     scale_outline,
 )
+from morphofold.mesh.outline_mesh import build_outline_mesh, prepare_outline
 from morphofold.mesh.prism_mesh import (
     ElementPlacement,
     InvertedElementError,
@@ -42,7 +43,6 @@ from morphofold.mesh.prism_mesh import (
     element_placement_from_nodes,
     reference_jacobian_determinants,
 )
-from morphofold.mesh.outline_mesh import build_outline_mesh, prepare_outline
 from morphofold.mesh.quality import TriangleQuality, footprint_quality
 from morphofold.mesh.tissuefolding import TF_LAYER_NAMES, read_tissuefolding_mesh
 

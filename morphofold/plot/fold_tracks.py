@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from morphofold.analysis.fold_tracks import DETECTED, FoldTracks
-from morphofold.plot.folds import fold_colour
 from morphofold.plot.common import add_axes, new_figure
+from morphofold.plot.folds import fold_colour
 
 __all__ = ["draw_track_kymograph", "plot_track_kymograph", "track_label"]
 

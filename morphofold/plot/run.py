@@ -143,9 +143,8 @@ def plot_run(
     ``run_dir/pictures``); returns the files written. ``field``: what the 3D apical and basal
     views are coloured by (``morphofold.plot.views3d.FIELDS``); ``animation``: also write a GIF
     of the apical surface over all frames at this path."""
-    from morphofold.plot.views3d import FIELDS, TissueRenderer, save_png
-
     from morphofold.analysis.run import _check_experimental
+    from morphofold.plot.views3d import FIELDS, TissueRenderer, save_png
 
     run = open_run(run_dir)
     caption = provenance_caption(read_provenance(run.path))  # engine, ranks, versions

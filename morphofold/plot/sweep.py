@@ -12,12 +12,11 @@ indentation map at its last frame, detected again here.
 
 from __future__ import annotations
 
-import textwrap
-
 import csv
 import json
 import math
 import os
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 

@@ -11,14 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from morphofold.engine import Engine
+from morphofold.physics.prism import reference_quadrature
 from morphofold.physics.remodelling import (
     intermediate_normals,
     reference_normals,
     relaxation_factor,
     remodelling_increment,
 )
-from morphofold.engine import Engine
-from morphofold.physics.prism import reference_quadrature
 from morphofold.state import TissueState
 
 __all__ = ["ECMRemodelling", "ForceRelaxation"]

@@ -44,10 +44,12 @@ from pathlib import Path
 
 import numpy as np
 
+from morphofold.compiler_output import write_details as write_compiler_details
 from morphofold.config.loader import dump_scenario_toml, load_scenario, scenario_hash
 from morphofold.config.schema import Scenario
 from morphofold.io.atomic import OutputDirError, atomic_write_text, prepare_output_dir
 from morphofold.io.checkpoint import CHECKPOINTS_DIR, CheckpointStore
+from morphofold.io.provenance import provenance_line, provenance_of
 from morphofold.io.series import SeriesWriter, export_xdmf, with_input_numbering
 from morphofold.io.summary import LOG_NAME, SUMMARY_NAME, RunLog, RunSummary, package_version
 from morphofold.io.vtk import write_vtu
@@ -62,8 +64,6 @@ from morphofold.simulation.checkpointing import (
     save_state,
 )
 from morphofold.simulation.effects import effects_line, scenario_effects
-from morphofold.compiler_output import write_details as write_compiler_details
-from morphofold.io.provenance import provenance_line, provenance_of
 from morphofold.simulation.run_log import ProgressCallback, RunProgress
 from morphofold.simulation.scenario_check import MAX_PRISMS, ScenarioCheck, check_mesh_size, check_scenario
 from morphofold.simulation.schedule import checkpoint_due, frame_due

@@ -14,20 +14,20 @@ import numpy as np
 
 from morphofold.config.errors import ScenarioError
 from morphofold.config.schema import FILE_MESH_LAYER, FileMesh, OutlineMesh, Scenario
+from morphofold.config.schema.contact import ContactSection
+from morphofold.constraints import standard_constraints
+from morphofold.engine import Engine
 from morphofold.growth import GridGrowth, GrowthPinning, RingGrowth, ScaledGrowth, UniformGrowth, clone_mask
 from morphofold.growth.grid import normalised_volume_field, relative_z_mask
 from morphofold.growth.gridmap import GrowthMapError, read_growth_map, read_scalar_map
 from morphofold.growth.rules import GrowthRules
 from morphofold.mesh import build_outline_mesh
-from morphofold.mesh.prism_mesh import ElementPlacement, NodeSurface, PrismMesh
 from morphofold.mesh.explicit_layers import APICAL_ACTIN, ECM_LAYERS, assign_explicit_layers
+from morphofold.mesh.prism_mesh import ElementPlacement, NodeSurface, PrismMesh
 from morphofold.mesh.tissuefolding import read_tissuefolding_mesh
-from morphofold.config.schema.contact import ContactSection
-from morphofold.constraints import standard_constraints
-from morphofold.engine import Engine
 from morphofold.problem import TissueProblem
-from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
 from morphofold.simulation.realignment import TissueRealignment
+from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
 
 __all__ = [
     "build_mesh", "build_problem", "engine_for", "build_engine", "element_materials", "element_drag",

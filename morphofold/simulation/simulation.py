@@ -15,9 +15,9 @@ from collections.abc import Callable
 import numpy as np
 
 from morphofold.config.schema import Scenario
+from morphofold.convergence import NewtonOptions
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.element_fields import ElementFields
-from morphofold.convergence import NewtonOptions
 from morphofold.simulation.setup import build_engine, build_mesh
 from morphofold.simulation.stepper import StepReport, advance
 from morphofold.state import TissueState

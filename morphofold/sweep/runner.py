@@ -32,7 +32,17 @@ from morphofold.io.atomic import OutputDirError
 from morphofold.io.summary import LOG_NAME, RunLog
 from morphofold.sweep.spec import SweepSpec
 from morphofold.sweep.table import CASES_CSV, SWEEP_JSON, CaseRow, read_cases_csv, write_tables
-from morphofold.sweep.worker import THREAD_ENV, Analyzer, IgnoreSigint, PinWorkerCPU, CaseOutcome, CaseTask, case_is_complete, default_analyzer, run_case
+from morphofold.sweep.worker import (
+    THREAD_ENV,
+    Analyzer,
+    CaseOutcome,
+    CaseTask,
+    IgnoreSigint,
+    PinWorkerCPU,
+    case_is_complete,
+    default_analyzer,
+    run_case,
+)
 
 __all__ = ["SweepProgress", "SweepResult", "run_sweep", "start_local_cluster", "DEFAULT_RETRIES"]
 

@@ -24,10 +24,10 @@ from mpi4py import MPI
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from morphofold.convergence import NewtonOptions  # noqa: E402
-from morphofold.constraints import DofConstraints  # noqa: E402
 from morphofold.config.schema.contact import ContactSection  # noqa: E402
+from morphofold.constraints import DofConstraints  # noqa: E402
 from morphofold.contact.model import ADHESION_KEY, COLLAPSE_KEY  # noqa: E402
+from morphofold.convergence import NewtonOptions  # noqa: E402
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.growth import UniformGrowth  # noqa: E402
 from morphofold.simulation.stepper import advance  # noqa: E402

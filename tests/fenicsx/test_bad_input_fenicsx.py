@@ -10,13 +10,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
-# DOLFINx through the compat module first: a plain `import dolfinx` makes VTK abort later
-from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402
-
 from typer.testing import CliRunner  # noqa: E402
 
 from morphofold.cli.main import app  # noqa: E402
+
+# DOLFINx through the compat module first: a plain `import dolfinx` makes VTK abort later
+from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tiny_scenario import tiny_scenario_toml  # noqa: E402

@@ -10,16 +10,14 @@ from pathlib import Path
 
 import ipctk
 import numpy as np
-
-from morphofold.mpi_launch import mpirun_command, mpirun_environment  # noqa: E402
-from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402  (DOLFINx through the compat module)
-
 from mpi_contact_scene import barrier_scene  # noqa: E402
 
 from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
-from morphofold.constraints import DofConstraints  # noqa: E402
 from morphofold.config.schema.contact import ContactSection  # noqa: E402
+from morphofold.constraints import DofConstraints  # noqa: E402
+from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402  (DOLFINx through the compat module)
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
+from morphofold.mpi_launch import mpirun_command, mpirun_environment  # noqa: E402
 from tests.contact_meshes import facing_slabs  # noqa: E402
 
 HERE = Path(__file__).resolve().parent

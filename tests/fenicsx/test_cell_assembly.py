@@ -7,13 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from morphofold.fenicsx import dolfinx_compat as compat  # noqa: F401  (DOLFINx through the compat module)
-from petsc4py import PETSc  # noqa: E402
 from jacobian_checks import reduced_jacobian_errors  # noqa: E402
+from petsc4py import PETSc  # noqa: E402
 from slab import slab_mesh  # noqa: E402
 
 from morphofold.constraints import DofConstraints  # noqa: E402
+from morphofold.fenicsx import dolfinx_compat as compat  # noqa: F401  (DOLFINx through the compat module)
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 
 

@@ -11,18 +11,17 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from mpi_contact_scene import binding_scene, packing_scene  # noqa: E402
+
+from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
+from morphofold.config.schema.contact import ContactSection  # noqa: E402
+from morphofold.constraints import DofConstraints  # noqa: E402
+from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402  (DOLFINx through the compat module)
+from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 
 # through the compat module: a plain `import dolfinx` makes its libraries RTLD_GLOBAL and
 # breaks pyvista later in the same process (morphofold/fenicsx/dolfinx_compat.py)
 from morphofold.mpi_launch import mpirun_command, mpirun_environment  # noqa: E402
-from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402  (DOLFINx through the compat module)
-
-from mpi_contact_scene import binding_scene, packing_scene  # noqa: E402
-
-from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
-from morphofold.constraints import DofConstraints  # noqa: E402
-from morphofold.config.schema.contact import ContactSection  # noqa: E402
-from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from tests.contact_meshes import facing_slabs  # noqa: E402
 
 HERE = Path(__file__).resolve().parent

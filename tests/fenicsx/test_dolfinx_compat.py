@@ -3,13 +3,12 @@ UFL-integrated volume, node positions and input indices match the bespoke mesh e
 
 from __future__ import annotations
 
+import dolfinx  # noqa: E402
 import numpy as np
 import pytest
-
-from morphofold.fenicsx import dolfinx_compat as compat  # first: DOLFINx with its libraries kept local
-import dolfinx  # noqa: E402
 import ufl  # noqa: E402
 
+from morphofold.fenicsx import dolfinx_compat as compat  # first: DOLFINx with its libraries kept local
 from morphofold.mesh import build_outline_mesh  # noqa: E402
 from morphofold.mesh.prism_mesh import reference_jacobian_determinants  # noqa: E402
 from morphofold.physics.prism import GAUSS_WEIGHTS  # noqa: E402

@@ -5,17 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module: it keeps VTK working)
-
-from scipy.optimize import brentq  # noqa: E402
 from jacobian_checks import reduced_jacobian_errors  # noqa: E402
+from scipy.optimize import brentq  # noqa: E402
 from slab import SuperLUSolver, slab_mesh  # noqa: E402
 
 from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
 from morphofold.bespoke.neohookean import lame_parameters  # noqa: E402
-from morphofold.convergence import NewtonOptions  # noqa: E402
 from morphofold.constraints import DofConstraints, standard_constraints  # noqa: E402
+from morphofold.convergence import NewtonOptions  # noqa: E402
+from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module: it keeps VTK working)
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.growth import UniformGrowth  # noqa: E402
 from morphofold.mesh import build_outline_mesh  # noqa: E402

@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import gc
 
-from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module first)
-
 from petsc4py import PETSc  # noqa: E402
-
-from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from slab import slab_mesh  # noqa: E402
+
+from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module first)
+from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 
 
 def _entries() -> int:

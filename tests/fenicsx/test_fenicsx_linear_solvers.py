@@ -6,15 +6,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-# DOLFINx through the compat module first: a plain `import dolfinx` makes VTK abort later
-from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402
-
 from slab import SuperLUSolver  # noqa: E402
 
 from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
-from morphofold.convergence import NewtonOptions  # noqa: E402
 from morphofold.constraints import standard_constraints  # noqa: E402
+from morphofold.convergence import NewtonOptions  # noqa: E402
+
+# DOLFINx through the compat module first: a plain `import dolfinx` makes VTK abort later
+from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.fenicsx.linear_solvers import (  # noqa: E402
     ITERATIVE_ABOVE_REDUCED_DOFS,

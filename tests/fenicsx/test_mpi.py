@@ -8,11 +8,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
-from morphofold.mpi_launch import mpirun_command, mpirun_environment  # noqa: E402
-from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module: it keeps VTK working)
-
 from mpi_scene import run_scene  # noqa: E402
+
+from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module: it keeps VTK working)
+from morphofold.mpi_launch import mpirun_command, mpirun_environment  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 

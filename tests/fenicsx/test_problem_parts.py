@@ -5,15 +5,13 @@ their DOFs (and their size) from one iterate to the next is assembled right."""
 from __future__ import annotations
 
 import numpy as np
-
-from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module)
-
 from jacobian_checks import reduced_jacobian_errors  # noqa: E402
 from slab import SuperLUSolver, slab_mesh  # noqa: E402
 
 from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
 from morphofold.constraints import DofConstraints  # noqa: E402
 from morphofold.convergence import NewtonOptions  # noqa: E402
+from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module)
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.growth import UniformGrowth  # noqa: E402
 from morphofold.physics.terms import SubstepContext, Tangent  # noqa: E402

@@ -13,10 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module: it keeps VTK working)
-
 from morphofold.config.errors import ScenarioError  # noqa: E402
 from morphofold.config.loader import scenario_from_dict  # noqa: E402
+from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module: it keeps VTK working)
 from morphofold.simulation.simulation import Simulation  # noqa: E402
 from morphofold.study.quantities import bilayer_analytic, bilayer_curvature  # noqa: E402
 

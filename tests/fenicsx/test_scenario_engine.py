@@ -3,18 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
-
-from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module: it keeps VTK working)
-
-from typer.testing import CliRunner  # noqa: E402
-
 from ctrl_c import ctrl_c_after_step  # noqa: E402
 from tiny_scenario import tiny_scenario_toml  # noqa: E402
+from typer.testing import CliRunner  # noqa: E402
 
 from morphofold.cli.main import app  # noqa: E402
 from morphofold.config.loader import load_scenario  # noqa: E402
-from morphofold.io.vtk import read_vtu  # noqa: E402
+from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module: it keeps VTK working)
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
+from morphofold.io.vtk import read_vtu  # noqa: E402
 from morphofold.simulation.simulation import Simulation  # noqa: E402
 
 NO_CONTACT = ""  # contact is off unless the scene names it

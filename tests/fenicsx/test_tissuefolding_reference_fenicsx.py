@@ -9,11 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module)
-
 from morphofold.analysis.tissuefolding_cases import impose_growth_rates, reference_growth_rates, run_reference_case  # noqa: E402
 from morphofold.analysis.tissuefolding_compare import compare_positions, read_reference_positions  # noqa: E402
 from morphofold.config import scenario_from_dict  # noqa: E402
+from morphofold.fenicsx import dolfinx_compat  # noqa: E402,F401  (DOLFINx through the compat module)
 from morphofold.io.tissuefolding_modelinput import convert_modelinput  # noqa: E402
 from morphofold.simulation.simulation import Simulation  # noqa: E402
 

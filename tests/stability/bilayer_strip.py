@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from slab import SuperLUSolver, slab_mesh
 
 from morphofold.constraints import DofConstraints

@@ -21,17 +21,16 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from healthy import assert_healthy
 from slab import SuperLUSolver, slab_mesh
 
-from morphofold.convergence import NewtonOptions
 from morphofold.constraints import DofConstraints
+from morphofold.convergence import NewtonOptions
 from morphofold.growth import UniformGrowth
 from morphofold.mesh.quality import footprint_quality
+from morphofold.physics.elastic_constants import lame_parameters
 from morphofold.simulation.stepper import StepFailedError, advance
 from morphofold.state import TissueState
-from morphofold.physics.elastic_constants import lame_parameters
 
 
 def _distorted(mesh, fraction: float, seed: int = 3):

@@ -27,10 +27,9 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import folded_sheet as fs
 import numpy as np
 import pytest
-
-import folded_sheet as fs
 from healthy import assert_healthy
 from slab import SuperLUSolver
 

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from bilayer_strip import solve_strip
 from healthy import assert_healthy
 

@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from healthy import assert_healthy
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from healthy import assert_healthy
 
 from morphofold.config.loader import scenario_from_dict
 from morphofold.simulation.simulation import Simulation

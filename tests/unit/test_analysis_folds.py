@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from folded_sheet import FOLD_DEPTH, H, R, RC, T, fold_centres_x, folded_sheet  # noqa: E402
+from folded_sheet import FOLD_DEPTH, RC, H, R, T, fold_centres_x, folded_sheet  # noqa: E402
 
 from morphofold.analysis import (  # noqa: E402
     detect_folds,
@@ -92,9 +92,10 @@ def test_facing_condition_rejects_the_two_flanks_of_a_tight_ridge():
     # A ridge of the apical surface: the flanks' normals are opposed (dot < 0) but point away
     # from each other. The sheet bent the other way has exactly that on its apical side.
     mesh, pos = folded_sheet(1, apical_inside=False)
-    from morphofold.analysis.folds import _facing_pairs
-    from morphofold.analysis import exposed_faces, face_normals
     from scipy.spatial import cKDTree
+
+    from morphofold.analysis import exposed_faces, face_normals
+    from morphofold.analysis.folds import _facing_pairs
 
     _, tris = exposed_faces(mesh, "apical")
     c, n = face_normals(pos, tris, "apical")

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from morphofold.config.schema.contact import ContactSection
-from morphofold.contact.model import ADHESION_KEY
-from morphofold.bespoke.engine import BespokeEngine
-from morphofold.state import TissueState
-from morphofold.simulation.stepper import advance
 from morphofold.bespoke.assembly import element_dofs
+from morphofold.bespoke.engine import BespokeEngine
+from morphofold.config.schema.contact import ContactSection
 from morphofold.constraints import DofConstraints
+from morphofold.contact.model import ADHESION_KEY
+from morphofold.simulation.stepper import advance
+from morphofold.state import TissueState
 from tests.contact_meshes import facing_slabs
 from tests.slab import SuperLUSolver
 

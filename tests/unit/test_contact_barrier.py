@@ -7,7 +7,6 @@ from __future__ import annotations
 import ipctk
 import numpy as np
 import pytest
-
 from slab import slab_mesh
 
 from morphofold.contact.barrier import BarrierSettings, BarrierTerm

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from morphofold.contact.binding import collapse_candidates, element_edges, min_det_f
-from morphofold.config.schema.contact import ContactSection
-from morphofold.contact.model import COLLAPSE_KEY
 from morphofold.bespoke.engine import BespokeEngine
-from morphofold.state import TissueState
-from morphofold.simulation.stepper import StepFailedError, advance
-from morphofold.convergence import NewtonOptions
+from morphofold.config.schema.contact import ContactSection
 from morphofold.constraints import DofConstraints
+from morphofold.contact.binding import collapse_candidates, element_edges, min_det_f
+from morphofold.contact.model import COLLAPSE_KEY
+from morphofold.convergence import NewtonOptions
+from morphofold.simulation.stepper import StepFailedError, advance
+from morphofold.state import TissueState
 from tests.slab import SuperLUSolver, slab_mesh
 
 PUSH_PN = 700.0

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from morphofold.bespoke.engine import BespokeEngine
 from morphofold.config.schema.contact import ContactSection
+from morphofold.constraints import DofConstraints
 from morphofold.contact.packing import (
     element_sharing_keys,
     find_close_pairs,
@@ -12,8 +14,6 @@ from morphofold.contact.packing import (
     packing_forces_and_blocks,
     packing_thresholds,
 )
-from morphofold.bespoke.engine import BespokeEngine
-from morphofold.constraints import DofConstraints
 from tests.contact_meshes import facing_slabs
 from tests.slab import slab_mesh
 

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from morphofold.config.schema.contact import ContactSection
-from morphofold.contact.packing import packing_thresholds
 from morphofold.bespoke.engine import BespokeEngine
-from morphofold.state import TissueState
-from morphofold.simulation.stepper import advance
+from morphofold.config.schema.contact import ContactSection
 from morphofold.constraints import DofConstraints
+from morphofold.contact.packing import packing_thresholds
+from morphofold.simulation.stepper import advance
+from morphofold.state import TissueState
 from tests.contact_meshes import facing_slabs
 from tests.slab import SuperLUSolver
 

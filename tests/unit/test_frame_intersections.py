@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 
 from morphofold.analysis.intersections import ADVICE, FrameIntersections
 from morphofold.contact.model import ADHESION_KEY
@@ -73,8 +72,9 @@ def test_half_mesh_frames_count_the_mirror_half():
 def test_a_run_with_contact_records_its_frames_check(tmp_path):
     """Facing slabs that grow into each other and adhere (tests/unit/test_contact_resume.py's
     scene): every frame is checked and none intersects (the bound nodes welded)."""
-    from morphofold.simulation.runner import run_to_directory
     from test_contact_resume import _scenario
+
+    from morphofold.simulation.runner import run_to_directory
 
     sc, _ = _scenario(tmp_path)
     run_to_directory(sc, tmp_path / "run")

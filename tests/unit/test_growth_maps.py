@@ -10,8 +10,14 @@ from typer.testing import CliRunner
 
 from morphofold.cli.main import app
 from morphofold.growth.gridmap import (
-    GrowthMap, GrowthMapError, interpolate_growth_map, interpolate_scalar_grid, read_growth_map,
-    read_scalar_map, write_growth_map, write_scalar_map,
+    GrowthMap,
+    GrowthMapError,
+    interpolate_growth_map,
+    interpolate_scalar_grid,
+    read_growth_map,
+    read_scalar_map,
+    write_growth_map,
+    write_scalar_map,
 )
 from morphofold.growth.mapbuild import build_growth_map, read_measurements
 

@@ -15,13 +15,13 @@ from morphofold.mesh import (
     build_outline_mesh,
     ellipse_outline,
     footprint_quality,
+    gmsh_mesh,
     half_outline,
     prepare_outline,
     rectangle_outline,
     reference_jacobian_determinants,
     resample_outline,
 )
-from morphofold.mesh import gmsh_mesh
 from morphofold.mesh.gmsh_mesh import build_gmsh_prism_mesh
 from morphofold.physics.prism import GAUSS_WEIGHTS
 

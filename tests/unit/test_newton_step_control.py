@@ -18,11 +18,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from slab import SuperLUSolver  # noqa: E402
 
 import morphofold.simulation.stepper as stepper
-from morphofold.state import TissueState
-from morphofold.constraints import DofConstraints
 from morphofold.bespoke.newton import Evaluation, newton_solve
+from morphofold.constraints import DofConstraints
 from morphofold.convergence import NewtonOptions
 from morphofold.engine import SubstepResult
+from morphofold.state import TissueState
 
 
 class _NoisyLinearProblem:

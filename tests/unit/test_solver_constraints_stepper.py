@@ -9,13 +9,12 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from slab import SuperLUSolver, slab_mesh  # noqa: E402
 
-from morphofold.growth import UniformGrowth
 from morphofold.bespoke.engine import BespokeEngine
-from morphofold.constraints import standard_constraints
-from morphofold.state import TissueState
-from morphofold.simulation.stepper import StepFailedError, advance
-from morphofold.constraints import ConstraintError, DofConstraints
+from morphofold.constraints import ConstraintError, DofConstraints, standard_constraints
 from morphofold.convergence import NewtonOptions
+from morphofold.growth import UniformGrowth
+from morphofold.simulation.stepper import StepFailedError, advance
+from morphofold.state import TissueState
 
 
 def test_binding_chains_resolve_to_one_master_and_fixed_groups_propagate():

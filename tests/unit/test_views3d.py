@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import pyvista as pv  # noqa: E402
 
 from morphofold.io.vtk import VTK_WEDGE_ORDER, installed_vtk_wedge_order
 from morphofold.mesh import build_outline_mesh
@@ -31,8 +32,6 @@ from morphofold.plot.views3d import (
     save_png,
     save_tissue_picture,
 )
-
-import pyvista as pv  # noqa: E402
 
 LENGTH, WIDTH, THICK = 20.0, 10.0, 4.0
 SMALL = (320, 200)  # pixels of one view in these tests

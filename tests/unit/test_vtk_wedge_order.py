@@ -12,8 +12,14 @@ import numpy as np
 import pytest
 
 from morphofold.io.series import SeriesWriter, export_xdmf
-from morphofold.io.vtk import (VTK_WEDGE_ORDER, WEDGE_ORDER_ENV, WEDGE_ORDER_FIELD, file_wedge_order,
-                               installed_vtk_wedge_order, read_vtu)
+from morphofold.io.vtk import (
+    VTK_WEDGE_ORDER,
+    WEDGE_ORDER_ENV,
+    WEDGE_ORDER_FIELD,
+    file_wedge_order,
+    installed_vtk_wedge_order,
+    read_vtu,
+)
 from tests.unit.test_io_vtk import make_tissue, morphofold_volumes
 
 

@@ -40,15 +40,14 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-
 from slab import SuperLUSolver, slab_mesh
 
-from morphofold.study.quantities import circle_curvature, timoshenko_curvature  # the study measures the same way
-from morphofold.growth import UniformGrowth
 from morphofold.bespoke.engine import BespokeEngine
-from morphofold.state import TissueState
-from morphofold.simulation.stepper import advance
 from morphofold.constraints import DofConstraints
+from morphofold.growth import UniformGrowth
+from morphofold.simulation.stepper import advance
+from morphofold.state import TissueState
+from morphofold.study.quantities import circle_curvature, timoshenko_curvature  # the study measures the same way
 
 # the configuration of the test (µm, Pa): top layer thinner and stiffer
 T_TOP, T_BOTTOM = 1.0 / 3.0, 2.0 / 3.0  # m = t1/t2 = 0.5, h = 1

@@ -39,22 +39,27 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-
-import skfem  # noqa: E402  (a test extra)
 from skfem import (  # noqa: E402
-    Basis, BilinearForm, ElementVector, ElementWedge1, Functional, LinearForm, MeshWedge1, asm, condense,
+    Basis,
+    BilinearForm,
+    ElementVector,
+    ElementWedge1,
+    Functional,
+    LinearForm,
+    MeshWedge1,
+    asm,
+    condense,
 )
 from skfem.helpers import ddot, det, grad, inv, trace, transpose  # noqa: E402
-
 from slab import SuperLUSolver, slab_mesh  # noqa: E402
 
-from morphofold.bespoke.neohookean import lame_parameters  # noqa: E402
-from morphofold.physics.prism import GAUSS_POINTS, GAUSS_WEIGHTS, shape_functions_np  # noqa: E402
 from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
-from morphofold.state import TissueState  # noqa: E402
-from morphofold.simulation.stepper import advance  # noqa: E402
+from morphofold.bespoke.neohookean import lame_parameters  # noqa: E402
 from morphofold.constraints import DofConstraints  # noqa: E402
 from morphofold.convergence import NewtonOptions  # noqa: E402
+from morphofold.physics.prism import GAUSS_POINTS, GAUSS_WEIGHTS, shape_functions_np  # noqa: E402
+from morphofold.simulation.stepper import advance  # noqa: E402
+from morphofold.state import TissueState  # noqa: E402
 
 LX, LY, LZ = 4.0, 3.0, 1.5
 TIGHT = NewtonOptions(update_tolerance_um=1e-12, residual_rtol=1e-14, residual_atol=1e-11, max_iterations=40)

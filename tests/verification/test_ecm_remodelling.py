@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from morphofold.physics.remodelling import in_plane_basis, intermediate_normals, remodelling_increment
-from morphofold.bespoke.engine import BespokeEngine
-from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
-from morphofold.state import TissueState
-from morphofold.simulation.stepper import advance
-from morphofold.constraints import DofConstraints
 from slab import SuperLUSolver, slab_mesh
+
+from morphofold.bespoke.engine import BespokeEngine
+from morphofold.constraints import DofConstraints
+from morphofold.physics.remodelling import in_plane_basis, intermediate_normals, remodelling_increment
+from morphofold.simulation.remodelling import ECMRemodelling, ForceRelaxation
+from morphofold.simulation.stepper import advance
+from morphofold.state import TissueState
 
 HALF_LIFE_S = 8 * 3600.0
 STRETCH = 1.2  # held x stretch of the membrane

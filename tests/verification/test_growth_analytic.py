@@ -3,19 +3,18 @@
 import numpy as np
 import pytest
 from scipy.optimize import brentq
-
 from slab import SuperLUSolver, slab_mesh
 
-from morphofold.growth import UniformGrowth
-from morphofold.physics.growth_kinematics import rotation_z
-from morphofold.bespoke.neohookean import lame_parameters
 from morphofold.bespoke.engine import BespokeEngine
-from morphofold.state import TissueState
-from morphofold.simulation.stepper import advance
+from morphofold.bespoke.neohookean import lame_parameters
 from morphofold.constraints import DofConstraints
 from morphofold.convergence import NewtonOptions
+from morphofold.growth import UniformGrowth
 from morphofold.mesh.prism_mesh import reference_jacobian_determinants
+from morphofold.physics.growth_kinematics import rotation_z
 from morphofold.physics.prism import GAUSS_WEIGHTS
+from morphofold.simulation.stepper import advance
+from morphofold.state import TissueState
 
 TIGHT = NewtonOptions(update_tolerance_um=1e-11, residual_rtol=1e-12)
 E_PA, NU = 100.0, 0.3

@@ -8,19 +8,27 @@ import dataclasses
 import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
-
 from slab import SuperLUSolver, slab_mesh
 from test_growth_analytic import TIGHT, procrustes_residual, support_321
 
-from morphofold.growth import GridGrowth, GrowthContext, GrowthMap, GrowthPinning, RingGrowth, ScaledGrowth, UniformGrowth, clone_mask
+from morphofold.bespoke.engine import BespokeEngine
+from morphofold.growth import (
+    GridGrowth,
+    GrowthContext,
+    GrowthMap,
+    GrowthPinning,
+    RingGrowth,
+    ScaledGrowth,
+    UniformGrowth,
+    clone_mask,
+)
 from morphofold.growth.grid import relative_z_mask
 from morphofold.growth.pinning import PINNED_AT_KEY, PINNED_REL_POSITIONS_KEY
 from morphofold.growth.ring import ring_profile
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.growth_kinematics import rotation_z
-from morphofold.bespoke.engine import BespokeEngine
-from morphofold.state import TissueState
 from morphofold.simulation.stepper import advance
+from morphofold.state import TissueState
 
 E_PA, NU = 100.0, 0.3
 H = 3600.0

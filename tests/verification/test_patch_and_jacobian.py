@@ -1,21 +1,18 @@
 """Verification 2 (patch test) and 7 (tangent = finite differences; quadratic Newton)."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from slab import SuperLUSolver, slab_mesh
 
-from morphofold.growth import UniformGrowth
 from morphofold.bespoke import elasticity
-from morphofold.bespoke.engine import BespokeEngine
-from morphofold.constraints import standard_constraints
-from morphofold.bespoke.assembly import ReducedAssembler
-from morphofold.constraints import DofConstraints
-from morphofold.bespoke.newton import newton_solve
-from morphofold.convergence import NewtonOptions
 from morphofold.bespoke._jax import enable_x64
+from morphofold.bespoke.assembly import ReducedAssembler
+from morphofold.bespoke.engine import BespokeEngine
+from morphofold.bespoke.newton import newton_solve
+from morphofold.constraints import DofConstraints, standard_constraints
+from morphofold.convergence import NewtonOptions
+from morphofold.growth import UniformGrowth
 
 
 def _jittered_mesh():

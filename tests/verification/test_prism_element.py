@@ -5,7 +5,10 @@ import pytest
 
 from morphofold.bespoke.elasticity import reference_geometry
 from morphofold.physics.prism import (
-    GAUSS_WEIGHTS, NODE_PARAMETRIC_COORDINATES, shape_function_gradients_np, shape_functions_np,
+    GAUSS_WEIGHTS,
+    NODE_PARAMETRIC_COORDINATES,
+    shape_function_gradients_np,
+    shape_functions_np,
 )
 
 rng = np.random.default_rng(1)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from slab import slab_mesh
 
 from morphofold.bespoke.engine import BespokeEngine

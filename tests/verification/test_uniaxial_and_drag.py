@@ -3,16 +3,15 @@
 import numpy as np
 import pytest
 from scipy.optimize import brentq
-
 from slab import SuperLUSolver, slab_mesh
 
-from morphofold.physics.drag import nodal_drag_coefficients
-from morphofold.bespoke.neohookean import lame_parameters
 from morphofold.bespoke.engine import BespokeEngine
-from morphofold.state import TissueState
-from morphofold.simulation.stepper import advance
+from morphofold.bespoke.neohookean import lame_parameters
 from morphofold.constraints import DofConstraints
 from morphofold.convergence import NewtonOptions
+from morphofold.physics.drag import nodal_drag_coefficients
+from morphofold.simulation.stepper import advance
+from morphofold.state import TissueState
 
 TIGHT = NewtonOptions(update_tolerance_um=1e-11, residual_rtol=1e-12)
 

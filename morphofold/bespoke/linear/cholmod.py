@@ -9,7 +9,6 @@ import scipy.sparse as sp
 from morphofold.bespoke.linear.base import DEFAULT_RESIDUAL_TOL, _BackendFailure, _Pattern, _upper_with_diagonal
 from morphofold.bespoke.linear.fallback import _FallbackBackend
 
-
 # --------------------------------------------------------------------------------------------
 # cholespy (CHOLMOD)
 

@@ -11,7 +11,6 @@ from morphofold.bespoke.linear.ldlt import QDLDLSolver
 from morphofold.bespoke.linear.pardiso import PardisoSolver, _mkl_library
 from morphofold.bespoke.linear.superlu import SuperLUSolver
 
-
 #: Installed backends are listed fastest first in this static order: the numeric
 #: refactorisation on a fixed pattern, which every Newton iteration after the first pays, as
 #: bench/bench_linear_solvers.py measures it on the prism-sheet tangents (docs/performance.md,

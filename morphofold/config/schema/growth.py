@@ -19,7 +19,6 @@ from morphofold.config.schema.base import (
     scenario_error,
 )
 
-
 # ---------------------------------------------------------------------------------------------
 # [[growth]]
 

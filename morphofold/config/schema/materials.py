@@ -9,7 +9,6 @@ from pydantic import Field, model_validator
 
 from morphofold.config.schema.base import _Model, _PlacementSelector, _Selector, scenario_error
 
-
 # ---------------------------------------------------------------------------------------------
 # [[materials]]
 
