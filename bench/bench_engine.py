@@ -146,13 +146,16 @@ def main():
             continue
         results.append(json.loads(line[0][7:]))
         print(f"done {kind}:{size}", file=sys.stderr)
-    rows = ["| case | prisms | DOF | nnz | JIT compile (s) | assembly (s) | backend | factorization (s) | first factorization (s) | assembly / factorization | Newton iteration (s) | time step (s) | Newton its | peak RSS (MiB) |",
+    rows = ["| case | prisms | DOF | nnz | JIT compile (s) | assembly (s) | backend | factorization (s) | "
+            "first factorization (s) | assembly / factorization | Newton iteration (s) | time step (s) | "
+            "Newton its | peak RSS (MiB) |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         for name, b in r["backends"].items():
             rows.append(
                 f"| {r['case']} | {r['prisms']} | {r['dofs']} | {r['nnz']} | {r['compile_s']:.2f} | {r['assembly_s']:.3f} | "
-                f"{name} | {b['factorization_s']:.3f} | {b['first_factorization_s']:.3f} | {b['assembly_over_factorization']:.2f} | "
+                f"{name} | {b['factorization_s']:.3f} | {b['first_factorization_s']:.3f} | "
+                f"{b['assembly_over_factorization']:.2f} | "
                 f"{b['newton_iteration_s']:.3f} | {b['step_s']:.3f} | {b['newton_iterations']} | {r['peak_rss_mib']:.0f} |")
     table = "\n".join(rows)
     print(table)

@@ -1,3 +1,4 @@
+# ruff: noqa: E501
 """FEniCSx engine vs bespoke engine: one 900 s step on TissueFolding's Exp48hr-noPeri_08.mesh
 (3576 nodes, 5440 prisms) with demos/wing_disc_ecm.toml's materials, drag, explicit ECM/actin,
 growth maps and boundary conditions, without contact (not on the FEniCSx engine yet), both

@@ -221,10 +221,13 @@ def matrix_case(case: str, configs: list[str], repeats: int) -> list[dict]:
             ksp.destroy()
             if failed:
                 break
-        med = (lambda a: statistics.median(a) if a else float("nan"))
+        def med(a):
+            return statistics.median(a) if a else float("nan")
+
         rows.append(dict(case=case, dofs=3 * mesh.num_nodes, reduced=n, nnz=int(info["nz_used"]),
                          config=name, setup_s=med(setups), refactor_s=med(refactors), solve_s=med(solves),
-                         iterations=int(med(its)) if its else -1, rel_residual=med(resid), peak_mib=peaks[0] if peaks else float('nan'),  # first: later ones reuse freed memory
+                         iterations=int(med(its)) if its else -1, rel_residual=med(resid),
+                         peak_mib=peaks[0] if peaks else float('nan'),  # first: later ones reuse freed memory
 
                          failed=failed, build_s=build_s, refactor_cpu_s=med(refactors_cpu), solve_cpu_s=med(solves_cpu),
                          blas=_blas()))

@@ -1,3 +1,4 @@
+# ruff: noqa: E501
 """Fig. 5G (demos/wing_disc_ecm.toml: TissueFolding's 48 h mesh, explicit ECM with remodelling,
 actin, five pinned grid maps, packing, adhesion, node collapse) on both engines: wall time and
 the midline folds at 64 and 72 h (and 84 h), in one table. A bench, not a timed test.

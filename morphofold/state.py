@@ -19,8 +19,9 @@ class TissueState:
     positions_um: np.ndarray  # (N, 3) current node positions
     growth_gradients: np.ndarray  # (E, 3, 3) total growth deformation gradient Fg per element
     # Named arrays that other parts of the model carry from step to step and that a checkpoint
-    # must keep (pinned growth-map positions, adhesion bindings, ...). Keys are "owner.name" (letters, digits, _ . -: they become checkpoint member names);
-    # values are NumPy arrays. Treat as immutable: replace the dict, never mutate it.
+    # must keep (pinned growth-map positions, adhesion bindings, ...). Keys are "owner.name"
+    # (letters, digits, _ . -: they become checkpoint member names); values are NumPy arrays.
+    # Treat as immutable: replace the dict, never mutate it.
     extras: dict[str, np.ndarray] = field(default_factory=dict)
 
     def with_extras(self, **updates: np.ndarray) -> "TissueState":

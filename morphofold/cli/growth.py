@@ -20,12 +20,19 @@ app = typer.Typer(name="growth-map", help="Build and inspect TissueFolding-forma
 
 @app.command("build")
 def build(
-    measurements: Annotated[Path, typer.Argument(help="CSV with columns x_um, y_um, rx_per_h, ry_per_h, angle_deg (rz_per_h optional).", show_default=False)],
+    measurements: Annotated[
+        Path,
+        typer.Argument(
+            help="CSV with columns x_um, y_um, rx_per_h, ry_per_h, angle_deg (rz_per_h optional).", show_default=False
+        ),
+    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Growth map file to write.", show_default=False)],
     grid: Annotated[tuple[int, int], typer.Option("--grid", help="Grid points along x and y.")] = (60, 33),
     box: Annotated[
         Optional[tuple[float, float, float, float]],
-        typer.Option("--box", help="x_min x_max y_min y_max (µm) of the grid; default the data's bounding box.", show_default=False),
+        typer.Option(
+            "--box", help="x_min x_max y_min y_max (µm) of the grid; default the data's bounding box.", show_default=False
+        ),
     ] = None,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing file.")] = False,
 ) -> None:

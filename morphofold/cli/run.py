@@ -76,7 +76,9 @@ def _execute(call: Callable, *, out: Path, quiet: bool, debug: bool, context: st
     except StepFailedError as exc:
         if debug:
             traceback.print_exception(exc)
-        print_error(f"{error_message(exc)}; the last good state is in {out} (final.vtu, checkpoint; summary.json status 'failed')")
+        print_error(
+            f"{error_message(exc)}; the last good state is in {out} (final.vtu, checkpoint; summary.json status 'failed')"
+        )
         raise typer.Exit(EXIT_FAILED) from None
     if not quiet:
         _report(result, out)

@@ -138,7 +138,9 @@ def scenario_hash(scenario: Scenario) -> str:
     same equations with the same quadrature and convergence test (tests/fenicsx), so a checkpoint
     of one resumes on the other. The version prefix and its history: docs/scenario-hash.md.
     """
-    data = scenario.model_dump(mode="json", exclude={"scenario": {"data_dir"}, "solver": {"engine", "petsc_options", "fenicsx_linear_solver"}})
+    data = scenario.model_dump(
+        mode="json", exclude={"scenario": {"data_dir"}, "solver": {"engine", "petsc_options", "fenicsx_linear_solver"}}
+    )
     text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
     return hashlib.sha256(f"{_HASH_VERSION}\n{text}".encode()).hexdigest()
 

@@ -47,6 +47,10 @@ DEFAULT_ACTIVATION_FRACTION = 0.1  # d̂ / mean surface edge length when no d̂ 
 MAX_STIFFNESS_RATIO = 100.0  # IPC's κ_max / κ_min
 FRACTION_TO_BOUNDARY = 0.5  # no Newton iterate comes closer than this x the current smallest distance
 _IPC_D0_FRACTION = 1e-8  # IPC's reference distance for κ_min, as a fraction of the bbox diagonal
+# TightInclusion's default iteration cap (1e7) costs tens of seconds on a near-degenerate pair
+# (faces moving exactly towards each other with a minimum distance); past the cap it returns a
+# conservative, smaller time of impact, so a lower cap only shortens a step, never admits a crossing
+_NARROW_PHASE_CCD = ipctk.TightInclusionCCD(tolerance=1e-6, max_iterations=100_000)
 
 
 def nodal_stiffness(reference_um: np.ndarray, elements: np.ndarray, youngs_modulus_pa) -> float:
@@ -220,7 +224,7 @@ class PreparedBarrier:
         # current smallest distance (d̂ when no pair is active), so that one Newton update does
         # not jump deep into the barrier, where its gradient is huge
         floor = FRACTION_TO_BOUNDARY * min(self.min_distance_um(x), self.term.activation_distance_um)
-        alpha = float(ipctk.compute_collision_free_stepsize(self.surface.mesh, V0, V1, floor))
+        alpha = float(ipctk.compute_collision_free_stepsize(self.surface.mesh, V0, V1, floor, None, _NARROW_PHASE_CCD))
         if alpha < 1.0:
             self.ccd_cuts += 1
         return alpha

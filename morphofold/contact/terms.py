@@ -5,10 +5,11 @@ the ``[contact.<table>]`` that switches it on, the part, and what it acts on. Th
 (``TissueProblem.build``) builds the parts of the tables that are on; ``validate``, the run log
 and summary.json describe them from the same line (``morphofold.simulation.effects``).
 
-Packing (spec section 2.6.1, eq. 24-26): the pairs are searched once per sub-step at x_{n-1} (``ContactModel.packing_terms``); at every
-Newton iterate the pair forces f_i (on the first node, -f_i on the second) are external nodal
-forces, so they enter the residual as minus the force, and their derivative is one 6 x 6 block
-[[-B, B], [B, -B]] per pair over the DOFs (x_i, x_j) (eq. 26).
+Packing (spec section 2.6.1, eq. 24-26): the pairs are searched once per sub-step at x_{n-1}
+(``ContactModel.packing_terms``); at every Newton iterate the pair forces f_i (on the first
+node, -f_i on the second) are external nodal forces, so they enter the residual as minus the
+force, and their derivative is one 6 x 6 block [[-B, B], [B, -B]] per pair over the DOFs
+(x_i, x_j) (eq. 26).
 """
 
 from __future__ import annotations

@@ -14,8 +14,9 @@ L(v) = grad v F^-1 = dFe(v) Fe^-1 (the spatial gradient of v), mu' = mu - lambda
 (first Piola stress P = mu (Fe - Fe^-T) + lambda ln Je Fe^-T pulled back through Fg; K is its
 exact linearisation, symmetric: the Hessian of the energy). FFCx's kernel of this tangent is
 cheaper than that of ``ufl.derivative`` applied twice to the energy with ``ufl.inv(Fg)`` inside
-(docs/performance.md; the element matrices agree to round-off); tests/fenicsx/test_engine.py and test_cell_assembly.py check it against finite
-differences of the residual, and the residual against the bespoke engine's to round-off.
+(docs/performance.md; the element matrices agree to round-off); tests/fenicsx/test_engine.py
+and test_cell_assembly.py check it against finite differences of the residual, and the
+residual against the bespoke engine's to round-off.
 
 Quadrature: the spec's 6-point rule (Supplementary Table 2) mapped to DOLFINx's reference prism
 (zeta in [-1, 1] -> z = (1 + zeta)/2 in [0, 1], weights halved), so both engines integrate

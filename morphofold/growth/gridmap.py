@@ -230,7 +230,8 @@ def interpolate_growth_map(
     bilinear-weighted mean over the corners whose aspect ratio is >= ANISOTROPY_THRESHOLD only
     (0 where none is), each corner's angle first shifted by a multiple of 180° to within 90° of
     the angle of the heaviest such corner (angles are axes). Where the corners' angles lie within
-    90° of each other (the usual case) this is the plain weighted mean. ``method`` "step": everything from the nearest of the four corners.
+    90° of each other (the usual case) this is the plain weighted mean. ``method`` "step":
+    everything from the nearest of the four corners.
     ``corner_quarter_turns``: first apply :func:`quarter_turn_corners` (TissueFolding's rule,
     ``[tissuefolding_compat] grid_corner_quarter_turns``), linear only.
     ``isotropic_corners`` "zero_angle_in_sum" (with the quarter turns; ``[tissuefolding_compat]

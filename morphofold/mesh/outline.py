@@ -152,8 +152,9 @@ def find_self_intersections(points: np.ndarray, *, max_pairs: int = 10) -> np.nd
     Edge i joins ``points[i]`` and ``points[(i + 1) % N]``. Consecutive edges may share their
     common point but must not fold back onto each other. Hand-written because none of the
     project's dependencies tests polygon simplicity (gmsh may mesh a crossing polygon without
-    complaint, as Triangle, the generator before it, silently inserted crossing points); edges are sorted by their smallest x so only pairs whose x ranges overlap
-    are tested, which keeps the test near-linear for outlines.
+    complaint, as Triangle, the generator before it, silently inserted crossing points); edges
+    are sorted by their smallest x so only pairs whose x ranges overlap are tested, which keeps
+    the test near-linear for outlines.
 
     Parameters
     ----------

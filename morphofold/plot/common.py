@@ -19,7 +19,8 @@ __all__ = [
 
 #: Layer fill colours: the wing-disc layers by name, other layers from :data:`LAYER_PALETTE` in order.
 NAMED_LAYER_COLOURS = {
-    "basal_ecm": "#9e9e9e", "lateral_ecm": "#6f6f6f", "ecm": "#9e9e9e", "columnar": "#a8d5a2", "apical_actin": "#e07b6a", "actin": "#e07b6a",
+    "basal_ecm": "#9e9e9e", "lateral_ecm": "#6f6f6f", "ecm": "#9e9e9e", "columnar": "#a8d5a2",
+    "apical_actin": "#e07b6a", "actin": "#e07b6a",
 }
 LAYER_PALETTE = ("#a8d5a2", "#8fb3de", "#e2c36b", "#c39bd3", "#f4a582", "#80cdc1")
 

@@ -54,7 +54,9 @@ def checkpoint_to_resume(store: CheckpointStore, *, scenario_file: Path, scenari
     """
     found = store.load_latest()
     if found is None:
-        raise CheckpointError(f"{store.checkpoint_dir}: no readable checkpoint to resume from; start the run again with --overwrite")
+        raise CheckpointError(
+            f"{store.checkpoint_dir}: no readable checkpoint to resume from; start the run again with --overwrite"
+        )
     path, arrays, meta = found
     if meta.get("scenario_hash") != scenario_hash:
         raise CheckpointError(f"{path}: written for another scenario than {scenario_file} (hash differs)")

@@ -29,7 +29,8 @@ The cost of an effect is what it touches: elements, surface nodes searched, node
 
 The table is ``effects_registry()``: one ``Effect`` per line, whether a scenario names it, what
 it touches and, for the effects that act between steps, the state updaters a run builds for it
-(``morphofold.simulation.setup.state_updaters`` reads them from here, in this order). The contact effects that are parts of the problem (packing, ...) come from
+(``morphofold.simulation.setup.state_updaters`` reads them from here, in this order). The
+contact effects that are parts of the problem (packing, ...) come from
 ``morphofold.contact.terms.CONTACT_PARTS``, the registry the problem builds its contact parts
 from, so a new part is one line there and shows up here by itself.
 """

@@ -93,7 +93,9 @@ class Simulation:
         self.reports.append(report)
         return report
 
-    def run(self, *, until_s: float | None = None, callback: Callable[["Simulation", StepReport], bool | None] | None = None) -> list[StepReport]:
+    def run(
+        self, *, until_s: float | None = None, callback: Callable[["Simulation", StepReport], bool | None] | None = None
+    ) -> list[StepReport]:
         """Step until ``until_s`` (default the scenario's end). ``callback(sim, report)`` is called
         after each step; returning True stops the run early."""
         until = self.end_s if until_s is None else min(until_s, self.end_s)

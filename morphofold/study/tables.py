@@ -105,7 +105,9 @@ def knob_efficiency(result: StudyResult) -> list[dict]:
         if len(runs) < 2:
             continue
         a, b = runs[0], runs[-1]
-        ea, eb = (a.knob_error, b.knob_error) if math.isfinite(a.knob_error) and math.isfinite(b.knob_error) else (a.error, b.error)
+        ea, eb = (
+            (a.knob_error, b.knob_error) if math.isfinite(a.knob_error) and math.isfinite(b.knob_error) else (a.error, b.error)
+        )
         slope = math.nan
         if ea > 0 and eb > 0 and b.wall_s != a.wall_s:
             slope = -math.log(eb / ea) / math.log(b.wall_s / a.wall_s)

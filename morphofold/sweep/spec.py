@@ -249,7 +249,9 @@ def _base(raw: dict[str, Any], table: dict[str, Any], source: str, base_dir: Pat
     inline = raw.get("base")
     named = table.get("base")
     if inline is not None and named is not None:
-        raise SweepError(source, "give the base scenario either as sweep.base (a file) or as a [base] table, not both", key="sweep.base")
+        raise SweepError(
+            source, "give the base scenario either as sweep.base (a file) or as a [base] table, not both", key="sweep.base"
+        )
     if inline is None and named is None:
         raise SweepError(source, "required key is missing (the base scenario file, or a [base] table)", key="sweep.base")
     if inline is not None:
@@ -306,7 +308,9 @@ def _assignments(raw: dict[str, Any], source: str) -> tuple[str, str, list[tuple
         for key, values in _flatten(grid):
             norm = _checked_key(key, source, "grid")
             if not isinstance(values, list) or not values:
-                raise SweepError(source, f"must be a non-empty array of values (got {format_value(values)})", key=f"grid.\"{key}\"")
+                raise SweepError(
+                    source, f"must be a non-empty array of values (got {format_value(values)})", key=f"grid.\"{key}\""
+                )
             if any(a[0] == norm for a in axes):
                 raise SweepError(source, "the same scenario key twice", key=f"grid.\"{key}\"")
             axes.append((norm, values))
@@ -366,7 +370,9 @@ def _assign(resolved: dict[str, Any], parts: list[str | int], value: Any, source
                 raise SweepError(source, f"'{_key_text(parts[:depth])}' is not a table in the base scenario", key=where)
             if part not in node:
                 if isinstance(nxt, int):
-                    raise SweepError(source, f"the base scenario has no array '{_key_text(parts[:depth + 1])}' to index", key=where)
+                    raise SweepError(
+                        source, f"the base scenario has no array '{_key_text(parts[:depth + 1])}' to index", key=where
+                    )
                 node[part] = {}
             node = node[part]
     last = parts[-1]

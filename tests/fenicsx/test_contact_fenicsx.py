@@ -107,7 +107,8 @@ def test_the_forms_hold_elasticity_only_whatever_the_effects():
         for form in (e.forms.residual, e.forms.jacobian):
             assert [t.name for t in form.integral_types] == ["cell"]
             assert [form.integral_ids(t) for t in form.integral_types] == [[-1]]  # one integral over all cells
-            mine = (e.u, e.growth_inverse_fn, e.growth_det_fn, e.shear_modulus_fn, e.lame_lambda_fn)  # u, Fg^-1, det Fg, mu, lambda
+            # u, Fg^-1, det Fg, mu, lambda
+            mine = (e.u, e.growth_inverse_fn, e.growth_det_fn, e.shear_modulus_fn, e.lame_lambda_fn)
             held = [next(k for k, f in enumerate(mine) if np.shares_memory(c.x.array, f.x.array))
                     for c in form.coefficients]
             assert sorted(held) == [0, 1, 2, 3, 4]

@@ -29,7 +29,11 @@ def _rigid_residual(x, y):
 
 # measured: the largest error / shape change over steps 1-5 (A 9.8e-9 to 1.27e-8, B 1.11e-8 to
 # 1.13e-8, C 6.5e-9 to 7.3e-9; C was 1.8 % before TissueFolding's isotropic-corner rule)
-@pytest.mark.parametrize("case, measured", [("caseA_prism_uniform", 1.3e-8), ("caseB_wing04_uniform", 1.2e-8), ("caseC_wing04_grid", 7.3e-9)])
+@pytest.mark.parametrize("case, measured", [
+    ("caseA_prism_uniform", 1.3e-8),
+    ("caseB_wing04_uniform", 1.2e-8),
+    ("caseC_wing04_grid", 7.3e-9),
+])
 def test_reference_case_on_the_fenicsx_engine(tf_data, data_dir, case, measured):
     folder = tf_data / "reference" / case
     mesh_file = next(folder.glob("*.mesh"))

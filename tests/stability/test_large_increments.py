@@ -34,7 +34,8 @@ def _grow_slab(engine_class, steps: int, step_s: float):
     c = c.fix(3 * np.flatnonzero(np.isclose(P[:, 0], 0.0)), 0.0).fix(3 * np.flatnonzero(np.isclose(P[:, 1], 0.0)) + 1, 0.0)
     c = c.fix(3 * np.flatnonzero(np.isclose(P[:, 2], 0.0)) + 2, 0.0)
     model = engine_class(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, constraints=c,
-                         growth_sources=[UniformGrowth((RATE_PER_H, RATE_PER_H, 0.0), 0.0, 0.0, 1e9, np.ones(mesh.num_elements, bool))])
+                         growth_sources=[UniformGrowth((RATE_PER_H, RATE_PER_H, 0.0), 0.0, 0.0, 1e9,
+                                                       np.ones(mesh.num_elements, bool))])
     state = TissueState.initial(P, mesh.num_elements)
     reports = []
     for _ in range(steps):

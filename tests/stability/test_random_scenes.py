@@ -39,7 +39,8 @@ def _scenario(p: dict, engine: str):
         "scenario": {"name": "random"},
         "mesh": {"outline": "circle", "length_x_um": p["diameter_um"], "target_side_um": p["side_um"],
                  "half_domain": p["half"],
-                 "layers": [{"name": n, "thickness_um": L["thickness_um"], "rows": L["rows"]} for n, L in zip(names, p["layers"])]},
+                 "layers": [{"name": n, "thickness_um": L["thickness_um"], "rows": L["rows"]}
+                            for n, L in zip(names, p["layers"])]},
         "materials": [{"layers": [n], "youngs_modulus_pa": L["youngs_modulus_pa"], "poisson_ratio": L["poisson_ratio"]}
                       for n, L in zip(names, p["layers"])],
         "drag": {"apical_pa_s_per_um": p["apical_drag"], "basal_pa_s_per_um": p["basal_drag"]},

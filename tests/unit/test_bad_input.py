@@ -72,7 +72,8 @@ def fails_cleanly(*args: str) -> str:
         ("[time]", "[time\n", r"TOML syntax error at line \d+"),
         # mesh.generator went with Triangle (issue 12): gmsh meshes every outline
         ("target_side_um = 5.0", 'target_side_um = 5.0\ngenerator = "triangle"',
-         r"key 'mesh\.generator': 'triangle' is no longer available \(Triangle was removed; gmsh meshes every outline\): delete the key$"),
+         (r"key 'mesh\.generator': 'triangle' is no longer available "
+          r"\(Triangle was removed; gmsh meshes every outline\): delete the key$")),
         ("target_side_um = 5.0", 'target_side_um = 5.0\ngenerator = "gmsh"',
          r"key 'mesh\.generator': the key was removed \(gmsh meshes every outline\): delete it \(got 'gmsh'\)$"),
     ],

@@ -236,12 +236,21 @@ def test_bad_value_message(tmp_path, extra, expected):
 @pytest.mark.parametrize(
     ("text", "expected"),
     [
-        (BASE.replace("outline", "outlin"), "key 'mesh': give exactly one of 'outline' (generated mesh) or 'file' (TissueFolding .mesh)"),
+        (
+            BASE.replace("outline", "outlin"),
+            "key 'mesh': give exactly one of 'outline' (generated mesh) or 'file' (TissueFolding .mesh)",
+        ),
         (BASE + "lenght_x_um = 80.0\n", "unknown key 'mesh.lenght_x_um' (did you mean 'length_x_um'?)"),
         (BASE + "[meshh]\n", "unknown key 'meshh' (did you mean 'mesh'?)"),
         (BASE + "[time]\nstep_hr = 1\n", "unknown key 'time.step_hr' (did you mean 'step_h'?)"),
-        (BASE + "[[growth]]\ntype = 'uniform'\nrates = [0, 0, 0]\n", "unknown key 'growth[0].rates' (did you mean 'rates_per_h'?)"),
-        (BASE + "[[mesh.layers]]\nname = 'a'\nthicknes_um = 1.0\n", "unknown key 'mesh.layers[0].thicknes_um' (did you mean 'thickness_um'?)"),
+        (
+            BASE + "[[growth]]\ntype = 'uniform'\nrates = [0, 0, 0]\n",
+            "unknown key 'growth[0].rates' (did you mean 'rates_per_h'?)",
+        ),
+        (
+            BASE + "[[mesh.layers]]\nname = 'a'\nthicknes_um = 1.0\n",
+            "unknown key 'mesh.layers[0].thicknes_um' (did you mean 'thickness_um'?)",
+        ),
         (BASE + "[analysis]\nzzz = 1\n", "unknown key 'analysis.zzz'"),
         (
             BASE.replace('outline = "ellipse"', 'file = "tissuefolding/meshes/Exp48hr-noPeri_04.mesh"') + "half_domain = true\n",
@@ -289,7 +298,11 @@ def test_first_error_and_count_of_others(tmp_path):
 @pytest.mark.parametrize(
     ("text", "where", "what"),
     [
-        ("[scenario]\nname = 't'\n[mesh]\noutline 'ellipse'\n", "line 4, column 9", "expected '=' after a key in a key/value pair"),
+        (
+            "[scenario]\nname = 't'\n[mesh]\noutline 'ellipse'\n",
+            "line 4, column 9",
+            "expected '=' after a key in a key/value pair",
+        ),
         ("[scenario]\nname = \"t\n", "line 2, column 10", "illegal character '\\n'"),
         ("[scenario]\nname = 't'\n[scenario]\n", "line 3, column 10", "cannot declare ('scenario',) twice"),
         ("[scenario\n", "line 1, column 10", "expected ']' at the end of a table declaration"),
@@ -319,7 +332,8 @@ def test_not_utf8(tmp_path):
 def test_missing_data_file_names_key_and_path(tmp_path, data_dir):
     text = BASE.replace('outline = "ellipse"', 'file = "tissuefolding/meshes/NoSuch.mesh"')
     message, f = error_of(tmp_path, text, data_dir=data_dir)
-    assert message.startswith(f"{f}: key 'mesh.file': data file not found: 'tissuefolding/meshes/NoSuch.mesh' (searched {data_dir.resolve()}")
+    assert message.startswith(f"{f}: key 'mesh.file': data file not found: 'tissuefolding/meshes/NoSuch.mesh' "
+                              f"(searched {data_dir.resolve()}")
     text = BASE.replace('"ellipse"', '"tissuefolding/outlines/NoOutline"')
     message, f = error_of(tmp_path, text, data_dir=data_dir)
     assert message.startswith(f"{f}: key 'mesh.outline': data file not found: 'tissuefolding/outlines/NoOutline'")
@@ -348,6 +362,7 @@ def test_dict_source_name_and_non_dict():
 
 
 def test_format_toml_writes_loadable_text(tmp_path):
-    d = {"scenario": {"name": 'quote " and \\ back'}, "mesh": {"outline": "ellipse", "layers": [{"name": "a", "thickness_um": 3.0}]}}
+    d = {"scenario": {"name": 'quote " and \\ back'},
+         "mesh": {"outline": "ellipse", "layers": [{"name": "a", "thickness_um": 3.0}]}}
     s, _ = load_text(tmp_path, format_toml(d))
     assert s.scenario.name == 'quote " and \\ back' and s.mesh.layers[0].thickness_um == 3.0

@@ -220,7 +220,8 @@ def test_load_records_the_data_dir_used(tf_data, tmp_path):
 def test_models_can_be_built_in_python():
     s = Scenario(
         scenario=ScenarioInfo(name="py"),
-        mesh=OutlineMesh(outline="circle", length_x_um=40.0, half_domain=False, layers=[Layer(name="a", thickness_um=5.0, rows=3)]),
+        mesh=OutlineMesh(outline="circle", length_x_um=40.0, half_domain=False,
+                         layers=[Layer(name="a", thickness_um=5.0, rows=3)]),
         growth=[UniformGrowth(type="uniform", rates_per_h=[0.01, 0.01, 0.0], end_h=2.0)],
         time=TimeSettings(end_h=2.0, step_h=0.25),
     )
@@ -237,7 +238,8 @@ def test_check_files_false_skips_missing_data():
 
 
 def test_input_dict_is_not_modified():
-    d = minimal(time={"step_h": 0.25}, mesh={"outline": "circle"}, growth=[{"type": "uniform", "rates_per_h": [0, 0, 0], "end_h": 1}])
+    d = minimal(time={"step_h": 0.25}, mesh={"outline": "circle"},
+                growth=[{"type": "uniform", "rates_per_h": [0, 0, 0], "end_h": 1}])
     before = copy.deepcopy(d)
     scenario_from_dict(d)
     assert d == before

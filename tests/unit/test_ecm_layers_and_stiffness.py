@@ -234,7 +234,8 @@ def test_importer_maps_the_mechanics_of_morphogenesis_36h(tf_data):
     # no AddLateralECM: TissueFolding marks no element lateral ECM; its ECM has Poisson ratio 0 and
     # its actin row no modulus of its own: the rules by placement in the cell layer give it
     # (placement_above_ecm; cases D and F, docs/verification.md)
-    assert d["ecm"] == {"youngs_modulus_pa": 1600.0, "remodelling_half_life_s": 8 * 3600.0, "lateral": False, "poisson_ratio": 0.0}
+    assert d["ecm"] == {"youngs_modulus_pa": 1600.0, "remodelling_half_life_s": 8 * 3600.0, "lateral": False,
+                        "poisson_ratio": 0.0}
     assert d["actin"] == {"enabled": True}
     assert d["tissuefolding_compat"]["placement_above_ecm"] is True
     assert "stiffness" not in d  # Noise 0

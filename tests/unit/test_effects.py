@@ -135,8 +135,8 @@ def test_validate_lists_the_effects_that_will_run(tmp_path):
     plain = runner.invoke(app, ["validate", str(_scene(tmp_path, ""))])
     assert plain.exit_code == 0, plain.output
     lines = plain.stdout.splitlines()
-    listed = lines[lines.index(next(l for l in lines if l.strip().startswith("effects"))) + 1:]
-    assert [l.split()[0] for l in listed] == ["mechanics", "drag", "growth[0]", "symmetry_line", "circumference_no_bending"]
+    listed = lines[lines.index(next(line for line in lines if line.strip().startswith("effects"))) + 1:]
+    assert [line.split()[0] for line in listed] == ["mechanics", "drag", "growth[0]", "symmetry_line", "circumference_no_bending"]
     assert "packing" not in plain.stdout
     named = runner.invoke(app, ["validate", str(_scene(tmp_path, "\n[contact.packing]\n[contact.collapse]\n"))])
     assert named.exit_code == 0, named.output
@@ -167,7 +167,8 @@ def test_the_log_and_summary_record_the_effects(tmp_path):
     ("\n[remodeling]\n", "remodeling", "unknown key"),
     ("\n[ecm]\nenabled = false\nremodelling_half_life_h = 8.0\n", "ecm.remodelling_half_life_h", "needs the ECM layer"),
     ("\n[actin]\nenabled = false\nyoungs_modulus_pa = 400.0\n", "actin.youngs_modulus_pa", "needs the actin layer"),
-    ("\n[[force_relaxation]]\ntime_s = 900.0\n[[force_relaxation]]\ntime_h = 0.25\n", "force_relaxation[1].time_s", "named twice"),
+    ("\n[[force_relaxation]]\ntime_s = 900.0\n[[force_relaxation]]\ntime_h = 0.25\n",
+     "force_relaxation[1].time_s", "named twice"),
     ("\n[[force_relaxation]]\ntime_h = 5.0\n", "force_relaxation[0].time_s", "never happen"),
     ("\n[contact]\npacking_threshold_fraction = 0.3\n", "contact.packing_threshold_fraction", "[contact.packing]"),
 ])

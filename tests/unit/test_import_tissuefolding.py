@@ -55,7 +55,8 @@ def test_parse_sections_entries_and_line_numbers(tf_data):
     # Repeated growth-function blocks.
     growth = m.section("GrowthOptions")
     assert growth.get("NumberofGrowthFunctions").int() == 5 == len(growth.blocks)
-    assert [b.get("Filename").string() for b in growth.blocks][:2] == ["../GrowthMaps/Growth48-64hr", "../GrowthMaps/Growth64-80hr"]
+    assert [b.get("Filename").string() for b in growth.blocks][:2] == ["../GrowthMaps/Growth48-64hr",
+                                                                       "../GrowthMaps/Growth64-80hr"]
     assert growth.get("PinningUpdateTimes").annotation == "number-times(sec)"
 
 
@@ -203,7 +204,8 @@ def test_morphogenesis_36h_warning_lists_the_unmapped_options(modelinputs):
     assert "ThereIsAdhesion" not in w and "CollapseNodesOnAdhesion" not in w and "ThereIsNodeCollapse" not in w
     assert "ImagesSaveDirectory(relative_path_to_od) = ./ScreenShots/" in w
     # Mapped options are not listed as unmapped.
-    for mapped in ("TimeStep", "YoungsModulusApical", "DiscProperApicalExternalViscosity", "bindCircumferenceXYToBasal", "DataSaveInterval"):
+    for mapped in ("TimeStep", "YoungsModulusApical", "DiscProperApicalExternalViscosity", "bindCircumferenceXYToBasal",
+                   "DataSaveInterval"):
         assert mapped not in w
 
 
@@ -241,7 +243,8 @@ def test_paperversion_growth_functions_and_time(modelinputs):
     # Its two uniform (type 1) functions apply to no tissue or never start, so does its ring, one
     # grid map never starts and one applies to nothing: listed, not mapped. The two other grid
     # maps are mapped with the author's file paths (warned: not in the data directory).
-    assert [(g["type"], g["start_s"], g["end_s"]) for g in d["growth"]] == [("grid", 57600.0, 115200.0), ("grid", 115200.0, 172800.0)]
+    assert [(g["type"], g["start_s"], g["end_s"]) for g in d["growth"]] == [("grid", 57600.0, 115200.0),
+                                                                            ("grid", 115200.0, 172800.0)]
     assert d["growth"][0]["file"].endswith("Growth_56-88hr_1_0_1_0_2")
     assert sum("Growth_56-88hr_1_0_1_0_2' is neither beside the modelinput" in x for x in warnings) == 1
     w = unmapped_warning(warnings)

@@ -59,7 +59,8 @@ def test_grid_options_ring_and_clone(tmp_path, data_dir):
         "  ApplyToLateralECM(bool): 0\n  Centre: 30.0 0.0\n  InnerRadius: 30.0\n  OuterRadius: 40.0\n"
         "  MaxValue(fractionPerHour-DV,AP,AB): -0.062 -0.062 0\n  Angle(degrees): 10\n"
         "MutationOptions:\n  numberOfClones(int): 1\n"
-        "  cloneInformation(double-relativeX,relativeY,micronRadius,usingAbsoluteGrowth(bool),growthRatePerHour_OR_growthFoldIncrease):\n"
+        "  cloneInformation(double-relativeX,relativeY,micronRadius,usingAbsoluteGrowth(bool),"
+        "growthRatePerHour_OR_growthFoldIncrease):\n"
         "  0.6 0.2 5 0 3.0\n"
     )
     d, warnings = convert_modelinput(f, data_dir=data_dir)
@@ -73,7 +74,8 @@ def test_grid_options_ring_and_clone(tmp_path, data_dir):
     w = " ".join(warnings)
     # the lateral-ECM target is listed (no such layer in a .mesh without explicit ECM)
     assert "growth function 1 (line 13, type 3 grid map, mapped to growth[0] without these): ApplyToLateralECM(bool) = 1" in w
-    for key in ("GridGrowthsInterpolationType", "PinningUpdateTimes", "GridGrowthsPinnedOnInitialMesh", "cloneInformation", "zRange"):
+    for key in ("GridGrowthsInterpolationType", "PinningUpdateTimes", "GridGrowthsPinnedOnInitialMesh", "cloneInformation",
+                "zRange"):
         assert key not in w
     s = scenario_from_dict(d, check_files=False)
     assert s.growth[0].z_range == (0.5, 1.0) and s.growth[2].multiplier == 3.0

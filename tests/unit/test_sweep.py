@@ -345,7 +345,8 @@ def test_a_case_with_unreadable_checkpoints_starts_again_and_a_changed_base_fail
     first = read_vtu(out / spec.cases[0].folder / "final.vtu")[0]
     for p in (out / spec.cases[0].folder / "checkpoints").iterdir():
         p.write_bytes(b"not a checkpoint")
-    (out / "cases.csv").write_text((out / "cases.csv").read_text().replace(f"{spec.cases[0].id},done", f"{spec.cases[0].id},running"))
+    (out / "cases.csv").write_text((out / "cases.csv").read_text().replace(f"{spec.cases[0].id},done",
+                                                                           f"{spec.cases[0].id},running"))
     result = run_sweep(spec, out, client=client, analyzer=None)
     assert result.counts["done"] == 2 and result.skipped == 1
     np.testing.assert_array_equal(read_vtu(out / spec.cases[0].folder / "final.vtu")[0], first)

@@ -168,8 +168,8 @@ class SkfemNeoHookean:
         for it in range(max_iterations):
             du = np.zeros_like(u)
             K, r = self.tangent(u), self.residual(u)
-            Kc, rc, _, I = condense(K, -r, D=fixed_dofs)
-            du[I] = spla.splu(Kc.tocsc()).solve(rc)
+            Kc, rc, _, free = condense(K, -r, D=fixed_dofs)
+            du[free] = spla.splu(Kc.tocsc()).solve(rc)
             u = u + du
             if np.abs(du).max() < tol:
                 return u, it + 1

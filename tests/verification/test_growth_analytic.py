@@ -158,7 +158,7 @@ def test_tilted_element_does_not_elongate_apical_basally(tilt_deg):
 def confined_closed_form(g, E, nu):
     mu, lam = lame_parameters(E, nu)
     # Fe = diag(1/g, 1/g, lz); sigma_zz = 0: mu (lz^2 - 1) + lam ln(lz / g^2) = 0
-    lz = brentq(lambda l: mu * (l * l - 1) + lam * np.log(l / g**2), 1e-3, 10.0, xtol=1e-15)
+    lz = brentq(lambda stretch: mu * (stretch * stretch - 1) + lam * np.log(stretch / g**2), 1e-3, 10.0, xtol=1e-15)
     J = lz / g**2
     sxx = (mu * (1 / g**2 - 1) + lam * np.log(J)) / J
     return lz, sxx

@@ -93,7 +93,8 @@ def test_phases_follow_their_windows_and_the_early_phase_only_pattern():
     """Fig. S6A: one map for the first 2 h, then uniform growth; Fg is the ordered product."""
     mesh = slab_mesh(2, 2, 1, lx=4.0, ly=4.0, lz=1.0)
     early = GrowthMap.constant((0.2, 0.05, 0.0), 0.0)  # along the support axes: no rigid rotation
-    sources = [GridGrowth(early, 0.0, 2 * H, all_elements(mesh)), UniformGrowth((0.05, 0.05, 0.0), 0.0, 2 * H, 1e9, all_elements(mesh))]
+    sources = [GridGrowth(early, 0.0, 2 * H, all_elements(mesh)),
+               UniformGrowth((0.05, 0.05, 0.0), 0.0, 2 * H, 1e9, all_elements(mesh))]
     model = free_model(mesh, sources)
     s2 = run(model, TissueState.initial(mesh.positions_um, mesh.num_elements), 2, 0.75 * H)
     assert np.abs(s2.growth_gradients - np.diag(np.exp([0.2 * 1.5, 0.05 * 1.5, 0.0]))).max() < 1e-12

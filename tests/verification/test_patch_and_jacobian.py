@@ -150,8 +150,10 @@ def test_estimated_error_criterion_saves_an_iteration_without_losing_accuracy():
     x0 = mesh.positions_um
     fg = model.grown(x0, np.tile(np.eye(3), (mesh.num_elements, 1, 1)), 0.0, 900.0)
     problem = model.substep_system(x0, fg, 900.0)
-    solve = lambda **kw: newton_solve(problem, x0.reshape(-1), linear_solver=SuperLUSolver(),
-                                      options=NewtonOptions(**kw))
+
+    def solve(**kw):
+        return newton_solve(problem, x0.reshape(-1), linear_solver=SuperLUSolver(), options=NewtonOptions(**kw))
+
     exact = solve(update_tolerance_um=1e-14, residual_rtol=1e-15, update_criterion="last_update")
     literal = solve(update_criterion="last_update")
     estimated = solve(update_criterion="estimated_error")

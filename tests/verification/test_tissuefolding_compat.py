@@ -60,7 +60,8 @@ def test_quarter_turn_rule_on_one_cell():
     np.testing.assert_allclose(r[0, :, :2], [[0.030, 0.0301], [0.04, 0.01], [0.02, 0.05], [0.03, 0.06]])
     # a turn with swapped rates is the same growth: the tensor R diag(r) R^T of each corner is kept
     for k in range(4):
-        before = rotation_z(np.radians(angles[0, k]))[:2, :2] @ np.diag(rates[0, k, :2]) @ rotation_z(np.radians(angles[0, k]))[:2, :2].T
+        before = (rotation_z(np.radians(angles[0, k]))[:2, :2] @ np.diag(rates[0, k, :2])
+                  @ rotation_z(np.radians(angles[0, k]))[:2, :2].T)
         after = rotation_z(np.radians(a[0, k]))[:2, :2] @ np.diag(r[0, k, :2]) @ rotation_z(np.radians(a[0, k]))[:2, :2].T
         np.testing.assert_allclose(after, before, atol=1e-15)
 

@@ -18,7 +18,8 @@ TIGHT = NewtonOptions(update_tolerance_um=1e-11, residual_rtol=1e-12)
 
 def uniaxial_closed_form(stretch, E, nu):
     mu, lam = lame_parameters(E, nu)
-    lt = brentq(lambda l: mu * (l * l - 1) + lam * np.log(stretch * l * l), 0.05, 5.0, xtol=1e-15)
+    lt = brentq(lambda lateral: mu * (lateral * lateral - 1) + lam * np.log(stretch * lateral * lateral), 0.05, 5.0,
+                xtol=1e-15)
     J = stretch * lt * lt
     return lt, (mu * (stretch**2 - 1) + lam * np.log(J)) / J
 

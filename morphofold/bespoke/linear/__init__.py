@@ -11,8 +11,9 @@ Backends
 ``"superlu"``
     ``scipy.sparse.linalg.splu``: always installed, the portable default and the fallback of
     the others. Minimum degree on ``A + A^T`` with SuperLU's symmetric mode (less fill
-    and faster than scipy's default COLAMD on prism-sheet tangents: docs/performance.md) and a small diagonal pivot threshold, so SPD matrices keep
-    diagonal pivots but an indefinite one may still pivot off the diagonal.
+    and faster than scipy's default COLAMD on prism-sheet tangents: docs/performance.md) and a
+    small diagonal pivot threshold, so SPD matrices keep diagonal pivots but an indefinite one
+    may still pivot off the diagonal.
 ``"qdldl"``
     ``qdldl.Solver``: LDL^T without pivoting, AMD ordering; wheels on all platforms, but 2-3x
     slower than SuperLU at 100k DOF.

@@ -105,7 +105,10 @@ class Boundary(_Model):
     )
     circumference_no_bending: bool = Field(
         default=False,
-        description="Bind x, y of every node of a circumference column to its basal node (no bending; an effect: off unless named).",
+        description=(
+            "Bind x, y of every node of a circumference column to its basal node "
+            "(no bending; an effect: off unless named)."
+        ),
     )
     fixed_nodes: Annotated[tuple[FixedNodes, ...], BeforeValidator(_as_tuple)] = Field(
         default=(), description="Further fixed coordinates."

@@ -1,7 +1,8 @@
 """``[contact]``: self-contact of the tissue surfaces, four effects each switched on by its own
 table: ``[contact.packing]`` (eq. 24-26), ``[contact.adhesion]`` and ``[contact.collapse]``
-(eq. 27-30), and ``[contact.barrier]`` (intersection-free contact, IPC). A table that is absent is an effect that is off: a run then never searches for
-contact pairs nor builds a contact model. ``packing = true`` is short for an empty
+(eq. 27-30), and ``[contact.barrier]`` (intersection-free contact, IPC). A table that is
+absent is an effect that is off: a run then never searches for contact pairs nor builds a
+contact model. ``packing = true`` is short for an empty
 ``[contact.packing]`` table (the paper's parameters), ``packing = false`` for none."""
 
 from __future__ import annotations
@@ -36,7 +37,10 @@ class PackingSettings(_Model):
     )
     force_per_volume_pa_per_um: float = Field(
         default=1.0, gt=0,
-        description="Packing force amplitude per µm³ of the pair's mean nodal volume (pN/µm³ = Pa/µm): the spec's ⟨mass⟩ ∝ volume.",
+        description=(
+            "Packing force amplitude per µm³ of the pair's mean nodal volume (pN/µm³ = Pa/µm): "
+            "the spec's ⟨mass⟩ ∝ volume."
+        ),
     )
 
 
@@ -69,11 +73,17 @@ class BarrierSettings(_Model):
 
     activation_distance_um: float | None = Field(
         default=None, gt=0,
-        description="Activation distance d̂ (µm): surface primitives closer than this repel. Omitted: 0.1 × the mean edge length of the boundary surface at the reference.",
+        description=(
+            "Activation distance d̂ (µm): surface primitives closer than this repel. "
+            "Omitted: 0.1 × the mean edge length of the boundary surface at the reference."
+        ),
     )
     stiffness: float | Literal["auto"] = Field(
         default="auto",
-        description="Barrier stiffness κ (pN/µm³), or \"auto\": IPC's adaptive stiffness, starting at the nodal elastic stiffness E·h̄ / d̂² and doubled (up to 100×) while the surfaces keep closing below IPC's ε.",
+        description=(
+            "Barrier stiffness κ (pN/µm³), or \"auto\": IPC's adaptive stiffness, starting at the nodal "
+            "elastic stiffness E·h̄ / d̂² and doubled (up to 100×) while the surfaces keep closing below IPC's ε."
+        ),
     )
 
     @model_validator(mode="after")
@@ -107,7 +117,11 @@ class ContactSection(_Model):
         default=None, description="Node collapse: the table [contact.collapse], or true for its defaults. Omitted: off.",
     )
     barrier: Annotated[BarrierSettings | None, BeforeValidator(_switch)] = Field(
-        default=None, description="Intersection-free contact (IPC barrier): the table [contact.barrier], or true for its defaults. Omitted: off.",
+        default=None,
+        description=(
+            "Intersection-free contact (IPC barrier): the table [contact.barrier], or true for its defaults. "
+            "Omitted: off."
+        ),
     )
 
     @model_validator(mode="before")

@@ -166,7 +166,8 @@ class OutlineMesh(_MeshBase):
             value = data["generator"]
             if value == "triangle":
                 raise scenario_error(
-                    "generator", "'triangle' is no longer available (Triangle was removed; gmsh meshes every outline): delete the key"
+                    "generator",
+                    "'triangle' is no longer available (Triangle was removed; gmsh meshes every outline): delete the key",
                 )
             raise scenario_error(
                 "generator", f"the key was removed (gmsh meshes every outline): delete it (got {format_value(value)})"

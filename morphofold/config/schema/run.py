@@ -142,7 +142,8 @@ class SolverSettings(_Model):
         default_factory=dict,
         description=(
             "PETSc options for engine = 'fenicsx' without the leading '-', e.g. "
-            "{ksp_type = \"preonly\", pc_type = \"cholesky\"} (default: newtonls, basic line search; the KSP/PC options of fenicsx_linear_solver)."
+            "{ksp_type = \"preonly\", pc_type = \"cholesky\"} (default: newtonls, basic line search; "
+            "the KSP/PC options of fenicsx_linear_solver)."
         ),
     )
     quadrature_degree: int | None = Field(

@@ -61,7 +61,10 @@ class Scenario(_Model):
     )
     contact: ContactSection = Field(
         default=ContactSection(),
-        description="Self-contact: [contact.packing], [contact.adhesion], [contact.collapse], each on when given (omitted: no contact).",
+        description=(
+            "Self-contact: [contact.packing], [contact.adhesion], [contact.collapse], each on when given "
+            "(omitted: no contact)."
+        ),
     )
     # --- tissuefolding_compat: the one field of schema/tissuefolding_compat.py
     tissuefolding_compat: TissueFoldingCompat = Field(
@@ -109,7 +112,9 @@ class Scenario(_Model):
         if self.ecm.enabled:
             ecm_layers = (BASAL_ECM_LAYER, LATERAL_ECM_LAYER) if self.ecm.lateral else (BASAL_ECM_LAYER,)
             rules.append(
-                MaterialRule(layers=ecm_layers, youngs_modulus_pa=self.ecm.youngs_modulus_pa, poisson_ratio=self.ecm.poisson_ratio)
+                MaterialRule(
+                    layers=ecm_layers, youngs_modulus_pa=self.ecm.youngs_modulus_pa, poisson_ratio=self.ecm.poisson_ratio
+                )
             )
         if self.actin.enabled and self.actin.youngs_modulus_pa is not None:
             rules.append(
