@@ -24,6 +24,7 @@ from morphofold.bespoke.newton import Evaluation, newton_solve
 from morphofold.constraints import ReducedDofs
 from morphofold.convergence import NewtonOptions
 from morphofold.engine import SubstepResult
+from morphofold.physics.terms import gathered_tangents
 from morphofold.problem import PreparedSubstep, ProblemEngine, TissueProblem, problem_of
 
 __all__ = ["BespokeEngine", "BespokeSubstep"]
@@ -73,14 +74,7 @@ class BespokeSubstep:
             nodal = np.array(r, float) if nodal is None else nodal + r
         if with_matrix:
             g_e, K_e, min_je = elastic.residual_and_tangent(x, self.growth_gradients)
-            diagonal, block_dofs, blocks = None, [], []
-            for term in self.prepared.terms:
-                t = term.tangent(positions_flat)
-                if t.diagonal is not None:
-                    diagonal = np.array(t.diagonal, float) if diagonal is None else diagonal + t.diagonal
-                if t.has_blocks:
-                    block_dofs.append(np.asarray(t.block_dofs, np.int64))
-                    blocks.append(np.asarray(t.blocks, float))
+            diagonal, block_dofs, blocks = gathered_tangents(self.prepared.terms, positions_flat)
             if block_dofs:
                 K = self._block_scatter(block_dofs).matrix(K_e, diagonal, blocks)
             else:

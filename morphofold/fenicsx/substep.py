@@ -34,7 +34,7 @@ from morphofold.convergence import (
 )
 from morphofold.engine import SubstepResult
 from morphofold.fenicsx.dofs import ReducedLayout
-from morphofold.physics.terms import term_couples_nodes
+from morphofold.physics.terms import gathered_tangents, term_couples_nodes
 from morphofold.problem import PreparedSubstep
 
 if TYPE_CHECKING:
@@ -222,14 +222,7 @@ class FenicsxSubstep:
         self._set_u(x_r)
         e.solver_for(self.rl)  # builds K_r's pattern for this layout if it is new
         x = self._positions_full(x_r)
-        diagonal, block_dofs, blocks = None, [], []
-        for term in self.prepared.terms:
-            t = term.tangent(x)
-            if t.diagonal is not None:
-                diagonal = np.array(t.diagonal, float) if diagonal is None else diagonal + t.diagonal
-            if t.has_blocks:
-                block_dofs.append(np.ascontiguousarray(t.block_dofs, np.int64))
-                blocks.append(t.blocks)
+        diagonal, block_dofs, blocks = gathered_tangents(self.prepared.terms, x)
         n_owned = self._owned_dofs.size
         e.assemble_reduced_jacobian(np.zeros(n_owned) if diagonal is None else diagonal[self._owned_dofs])
         if block_dofs:  # K_step = Pᵀ K P + Pᵀ C P, C the parts' blocks (eq. 26 for packing)

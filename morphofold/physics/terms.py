@@ -37,7 +37,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "SubstepContext", "Tangent", "PreparedTerm", "Term", "DragTerm", "AppliedForcesTerm", "term_limits_step",
-    "term_couples_nodes",
+    "term_couples_nodes", "gathered_tangents",
 ]
 
 
@@ -99,6 +99,20 @@ def term_limits_step(prepared: PreparedTerm) -> bool:
 def term_couples_nodes(prepared: PreparedTerm) -> bool:
     """Whether ``prepared``'s tangent may have blocks (``couples_nodes``, default True)."""
     return bool(getattr(prepared, "couples_nodes", True))
+
+
+def gathered_tangents(prepared_terms, positions_flat: np.ndarray):
+    """The parts' tangents at x as each engine adds them: (the summed diagonal (3N,) Pa·µm or
+    None, [block_dofs (P, k) int64 of each part with blocks], [its blocks (P, k, k)])."""
+    diagonal, block_dofs, blocks = None, [], []
+    for term in prepared_terms:
+        t = term.tangent(positions_flat)
+        if t.diagonal is not None:
+            diagonal = np.array(t.diagonal, float) if diagonal is None else diagonal + t.diagonal
+        if t.has_blocks:
+            block_dofs.append(np.ascontiguousarray(t.block_dofs, np.int64))
+            blocks.append(np.asarray(t.blocks, float))
+    return diagonal, block_dofs, blocks
 
 
 @dataclass(frozen=True, eq=False)

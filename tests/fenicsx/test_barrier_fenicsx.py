@@ -31,7 +31,7 @@ def test_barrier_residual_and_jacobian_equal_the_bespoke_engine_and_the_derivati
               contact=ContactSection(barrier={"activation_distance_um": 0.1}))
     bespoke, fenicsx = BespokeEngine(mesh, **kw), FenicsxEngine(mesh, **kw)
     fg = np.tile(np.eye(3), (mesh.num_elements, 1, 1))
-    problem = bespoke.step_problem(mesh.positions_um, fg, 60.0)
+    problem = bespoke.substep_system(mesh.positions_um, fg, 60.0)
     system = fenicsx.substep_system(mesh.positions_um, fg, 60.0)
     assert problem.prepared.counts["barrier_pairs"] >= 20
     red = problem.reduced
