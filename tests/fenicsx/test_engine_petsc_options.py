@@ -22,6 +22,9 @@ def _entries() -> int:
 
 def test_a_hundred_engines_in_one_process_leave_the_options_database_as_it_was():
     mesh = slab_mesh(1, 1, 1)
+    # engines of earlier tests that are garbage but not yet collected would drop their options
+    # in the middle of the count below: collect them first
+    gc.collect()
     before = _entries()
     for _ in range(100):  # more than the 85 the database took before
         engine = FenicsxEngine(mesh, youngs_modulus_pa=10.0, poisson_ratio=0.3)
