@@ -171,6 +171,7 @@ class _Run:
                                     fold_threshold_um=self.scenario.analysis.fold_distance_um, log=log)
         self.last_checkpoint_step: int | None = None
         self.num_steps = self.scenario.time.num_steps
+        self.warnings: list[str] = []  # the run's own warnings (self-intersecting frames); the pictures keep theirs
         # runs with any contact check every output frame for self-intersection (analysis/intersections.py)
         self.intersections = _frame_intersections(sim, out, resumed=False) if self.scenario.contact.any else None
 
@@ -352,7 +353,7 @@ class _Run:
             summary=self.out / SUMMARY_NAME, pictures=tuple(self.pictures.paths),
             wall_s=time.perf_counter() - self.t_wall0,
             newton_iterations=sum(r.newton_iterations for r in self.summary.records),
-            warnings=tuple(self.pictures.warnings),
+            warnings=tuple(self.warnings) + tuple(self.pictures.warnings),
         )
 
 
