@@ -29,17 +29,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import median_time
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
 
 
 def _checkpoints_at(out: Path, time_h: float):
@@ -101,9 +93,9 @@ def main() -> None:
 
     part = active()
     pairs = part.active_pairs
-    broad = _median_time(active, args.repeats)
-    assemble = _median_time(assembly, args.repeats) - broad
-    ccd = _median_time(lambda: part.max_step_fraction(x, update), args.repeats)
+    broad = median_time(active, args.repeats)[0]
+    assemble = median_time(assembly, args.repeats)[0] - broad
+    ccd = median_time(lambda: part.max_step_fraction(x, update), args.repeats)[0]
     alpha = part.max_step_fraction(x, update)
     per_iteration = broad + max(assemble, 0.0) + ccd
     rows = [

@@ -32,7 +32,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bench_engine import LAYERS, SIDES_UM, _median_time  # noqa: E402
+from bench_engine import LAYERS, SIDES_UM  # noqa: E402
+from timing import median_time  # noqa: E402
 
 
 def _squeezed_wing_disc(side_um: float, settings):
@@ -85,7 +86,7 @@ def main():
         contact._side_cache = None  # time the side-length grid too (it is cached per positions)
         return contact.packing_terms(x, fg, no_bindings)
 
-    detect_s, terms = _median_time(detect, args.repeats)
+    detect_s, terms = median_time(detect, args.repeats)
     assert terms is not None and terms.num_pairs > 0, "the squeezed disc should have packing pairs"
 
     binder = ContactSection(packing=False, adhesion=True, collapse=True)
@@ -97,7 +98,7 @@ def main():
         bind_model._side_cache = None  # its own grid: counted twice here, once in a real step
         return bind_model.before_step(model, state, 900.0)
 
-    bind_s, bound = _median_time(bind, args.repeats)
+    bind_s, bound = median_time(bind, args.repeats)
 
     problem = model.substep_system(x, fg, 900.0)
     xf = x.reshape(-1)
@@ -133,7 +134,7 @@ def main():
     solver = make_solver(args.backend)
     flat = TissueState.initial(mesh.positions_um, mesh.num_elements)
     advance(model, flat, 900.0, linear_solver=solver)  # warm-up (symbolic analysis, caches)
-    step_s, (_, report) = _median_time(lambda: advance(model, flat, 900.0, linear_solver=solver), args.repeats)
+    step_s, (_, report) = median_time(lambda: advance(model, flat, 900.0, linear_solver=solver), args.repeats)
     iters = report.newton_iterations
     contact_s = detect_s + bind_s + iters * pair_extra_s
     row = {

@@ -22,21 +22,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import median_time
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYERS = [("basal_ecm", 0.5, 1), ("columnar", 12.5, 2), ("apical_actin", 0.5, 1)]
 # target side lengths giving ~12k, ~48k, ~192k prisms on the 84 x 46 µm half ellipse
 SIDES_UM = {1: 1.35, 4: 0.675, 16: 0.3375}
-
-
-def _median_time(fn, repeats):
-    times = []
-    out = None
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times)), out
 
 
 def _wing_disc_model(side_um):
@@ -86,9 +77,9 @@ def run_case(kind: str, size: int, backends: list[str], repeats: int) -> dict:
     problem.evaluate(xf, with_matrix=True)
     compile_s = time.perf_counter() - t  # first call: JIT compile + one evaluation
     problem.evaluate(xf, with_matrix=False)
-    asm_s, ev = _median_time(lambda: problem.evaluate(xf, with_matrix=True), repeats)
-    kern_s, _ = _median_time(lambda: model.elastic.residual_and_tangent(x, fg), repeats)
-    res_s, _ = _median_time(lambda: problem.evaluate(xf, with_matrix=False), repeats)
+    asm_s, ev = median_time(lambda: problem.evaluate(xf, with_matrix=True), repeats)
+    kern_s, _ = median_time(lambda: model.elastic.residual_and_tangent(x, fg), repeats)
+    res_s, _ = median_time(lambda: problem.evaluate(xf, with_matrix=False), repeats)
     out = {
         "case": "Exp48hr-noPeri_08.mesh" if kind == "tf" else f"wing disc x{size}",
         "prisms": mesh.num_elements, "nodes": mesh.num_nodes, "dofs": model.reduced.num_reduced,
@@ -97,11 +88,11 @@ def run_case(kind: str, size: int, backends: list[str], repeats: int) -> dict:
     }
     for name in backends:
         solver = make_solver(name)
-        first_s, fac = _median_time(lambda: solver.factorize(ev.matrix), 1)
-        refac_s, fac = _median_time(lambda: solver.factorize(ev.matrix), repeats)
-        solve_s, dx = _median_time(lambda: fac.solve(ev.residual), repeats)
+        first_s, fac = median_time(lambda: solver.factorize(ev.matrix), 1)
+        refac_s, fac = median_time(lambda: solver.factorize(ev.matrix), repeats)
+        solve_s, dx = median_time(lambda: fac.solve(ev.residual), repeats)
         # one full time step (Newton from x_{n-1}); the first step of the run
-        step_s, (new, report) = _median_time(
+        step_s, (new, report) = median_time(
             lambda: advance(model, state, 900.0, linear_solver=solver, options=__import__(
                 "morphofold.convergence", fromlist=["NewtonOptions"]).NewtonOptions()), repeats)
         iters = report.newton_iterations

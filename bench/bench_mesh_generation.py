@@ -15,7 +15,8 @@ table to stdout. Triangle, which gmsh replaced, was measured by this script up t
 from __future__ import annotations
 
 import argparse
-import time
+
+from timing import median_time
 
 from morphofold.mesh import build_outline_mesh, footprint_quality
 
@@ -29,15 +30,6 @@ def _build(side_um: float):
         OUTLINE, length_x_um=84.0, width_y_um=46.0, target_side_um=side_um, half_domain=True,
         layers=LAYERS, compartments=COMPARTMENTS,
     )
-
-
-def _median_time(fn, repeats: int):
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return sorted(times)[len(times) // 2], out
 
 
 def main(argv=None) -> None:
@@ -56,11 +48,11 @@ def main(argv=None) -> None:
           "| max R/2r | mean R/2r | mean side µm | DOLFINx + tags s |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for side in args.sides:
-        seconds, mesh = _median_time(lambda: _build(side), args.repeats)
+        seconds, mesh = median_time(lambda: _build(side), args.repeats)
         q = footprint_quality(mesh)
         dolfinx_s = "-"
         if tagged_prism_mesh is not None:
-            dolfinx_s = f"{_median_time(lambda: tagged_prism_mesh(mesh), args.repeats)[0]:.3f}"
+            dolfinx_s = f"{median_time(lambda: tagged_prism_mesh(mesh), args.repeats)[0]:.3f}"
         print(
             f"| {side:g} | {seconds:.3f} | {mesh.num_elements} | {q.num_triangles} "
             f"| {q.min_angle_deg:.1f} | {q.mean_min_angle_deg:.1f} | {q.max_radius_ratio:.2f} "

@@ -22,15 +22,20 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from timing import median_time
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _picture_s(fn, repeats: int) -> float:
+    """Median seconds of a picture after one untimed warm-up (a process's first picture compiles
+    shaders and loads fonts)."""
+    return median_time(fn, repeats, warm_up=True)[0]
 
 
 def _reference():
@@ -39,16 +44,6 @@ def _reference():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
-
-
-def _median_s(fn, repeats: int) -> float:
-    fn()  # warm-up: first picture of a process (shader compilation, fonts)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def bench_state(label: str, mesh, positions: np.ndarray, repeats: int, out: Path) -> list[tuple[str, str, float]]:
@@ -61,20 +56,20 @@ def bench_state(label: str, mesh, positions: np.ndarray, repeats: int, out: Path
     fold = detect_folds(mesh, positions, threshold_um=3.0).element_fold
     rows = []
     with TissueRenderer(mesh, frame_spec) as renderer:
-        rows.append(("frame, reused plotter", _median_s(
+        rows.append(("frame, reused plotter", _picture_s(
             lambda: save_png(renderer.image("apical", positions, time_s=0.0, name="bench"), out / "f.png"), repeats)))
 
     def new_plotter():
         with TissueRenderer(mesh, frame_spec) as r:
             save_png(r.image("apical", positions, time_s=0.0, name="bench"), out / "g.png")
 
-    rows.append(("frame, new plotter", _median_s(new_plotter, repeats)))
+    rows.append(("frame, new plotter", _picture_s(new_plotter, repeats)))
     with TissueRenderer(mesh, final_spec) as renderer:
-        rows.append(("final sheet (3 views)", _median_s(
+        rows.append(("final sheet (3 views)", _picture_s(
             lambda: save_png(renderer.sheet(positions, views=("apical", "section", "basal")), out / "s.png"), repeats)))
-        rows.append(("plot sheet (4 views)", _median_s(
+        rows.append(("plot sheet (4 views)", _picture_s(
             lambda: save_png(renderer.sheet(positions, element_fold=fold), out / "p.png"), repeats)))
-    rows.append(("matplotlib figure, 90 dpi", _median_s(
+    rows.append(("matplotlib figure, 90 dpi", _picture_s(
         lambda: save_matplotlib(out / "m.png", mesh, positions, dpi=90, time_s=0.0), repeats)))
     return [(label, what, t) for what, t in rows]
 

@@ -10,22 +10,13 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_engine  # noqa: E402  (the same 48 h half wing disc at ~12k prisms)
-
-
-def median_s(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
+from timing import median_time  # noqa: E402
 
 
 def main() -> None:
@@ -38,9 +29,9 @@ def main() -> None:
     fg = np.tile(np.eye(3) * 1.02, (mesh.num_elements, 1, 1))
     g, K, _ = model.elastic.residual_and_tangent(x, fg)  # compiles
     drag = np.ones(mesh.num_dofs)
-    kernel = median_s(lambda: model.elastic.residual_and_tangent(x, fg), args.repeats)
-    scatter = median_s(lambda: model.assembler.matrix(K, drag), args.repeats)
-    vector = median_s(lambda: model.assembler.vector(g, drag), args.repeats)
+    kernel = median_time(lambda: model.elastic.residual_and_tangent(x, fg), args.repeats)[0]
+    scatter = median_time(lambda: model.assembler.matrix(K, drag), args.repeats)[0]
+    vector = median_time(lambda: model.assembler.vector(g, drag), args.repeats)[0]
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print(f"prisms {mesh.num_elements}, CPUs available {cpus}")
     print(f"element kernel (g, K)          {kernel:.4f} s  ({kernel / mesh.num_elements * 1e6:.1f} µs per prism)")
