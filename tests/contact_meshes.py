@@ -50,3 +50,17 @@ def write_tissuefolding_mesh(path, mesh: PrismMesh) -> None:
     lines.append("0")
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
+
+
+def facing_slab_engines(gap_um: float, contact):
+    """(mesh, bespoke engine, FEniCSx engine) of two small facing slabs ``gap_um`` apart, shifted
+    so that their nodes do not face each other, one node fixed, with the contact section given:
+    the set-up on which the engines' contact residuals and Jacobians are compared."""
+    from morphofold.bespoke.engine import BespokeEngine
+    from morphofold.constraints import DofConstraints
+    from morphofold.fenicsx.engine import FenicsxEngine
+
+    mesh = facing_slabs(3, 2, 1, lx=3.0, ly=2.0, lz=1.0, gap_um=gap_um, shift_xy=(0.25, 0.15))
+    kw = dict(youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
+              constraints=DofConstraints(mesh.num_dofs).fix([0, 1, 2], mesh.positions_um[0]), contact=contact)
+    return mesh, BespokeEngine(mesh, **kw), FenicsxEngine(mesh, **kw)

@@ -12,24 +12,17 @@ import ipctk
 import numpy as np
 from mpi_contact_scene import barrier_scene  # noqa: E402
 
-from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
 from morphofold.config.schema.contact import ContactSection  # noqa: E402
-from morphofold.constraints import DofConstraints  # noqa: E402
 from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402  (DOLFINx through the compat module)
-from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.mpi_launch import mpirun_command, mpirun_environment  # noqa: E402
-from tests.contact_meshes import facing_slabs  # noqa: E402
+from tests.contact_meshes import facing_slab_engines  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 
 
 def test_barrier_residual_and_jacobian_equal_the_bespoke_engine_and_the_derivative():
     # apical faces 0.05 µm apart, inside d̂ = 0.1 µm: vertex-face and edge-edge pairs across
-    mesh = facing_slabs(3, 2, 1, lx=3.0, ly=2.0, lz=1.0, gap_um=0.05, shift_xy=(0.25, 0.15))
-    kw = dict(youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
-              constraints=DofConstraints(mesh.num_dofs).fix([0, 1, 2], mesh.positions_um[0]),
-              contact=ContactSection(barrier={"activation_distance_um": 0.1}))
-    bespoke, fenicsx = BespokeEngine(mesh, **kw), FenicsxEngine(mesh, **kw)
+    mesh, bespoke, fenicsx = facing_slab_engines(0.05, ContactSection(barrier={"activation_distance_um": 0.1}))
     fg = np.tile(np.eye(3), (mesh.num_elements, 1, 1))
     problem = bespoke.substep_system(mesh.positions_um, fg, 60.0)
     system = fenicsx.substep_system(mesh.positions_um, fg, 60.0)

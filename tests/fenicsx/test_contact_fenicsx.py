@@ -15,24 +15,19 @@ from mpi_contact_scene import binding_scene, packing_scene  # noqa: E402
 
 from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
 from morphofold.config.schema.contact import ContactSection  # noqa: E402
-from morphofold.constraints import DofConstraints  # noqa: E402
 from morphofold.fenicsx import dolfinx_compat  # noqa: F401,E402  (DOLFINx through the compat module)
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 
 # through the compat module: a plain `import dolfinx` makes its libraries RTLD_GLOBAL and
 # breaks pyvista later in the same process (morphofold/fenicsx/dolfinx_compat.py)
 from morphofold.mpi_launch import mpirun_command, mpirun_environment  # noqa: E402
-from tests.contact_meshes import facing_slabs  # noqa: E402
+from tests.contact_meshes import facing_slab_engines, facing_slabs  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 
 
 def _pair_system():
-    mesh = facing_slabs(3, 2, 1, lx=3.0, ly=2.0, lz=1.0, gap_um=0.3, shift_xy=(0.25, 0.15))
-    kw = dict(youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
-              constraints=DofConstraints(mesh.num_dofs).fix([0, 1, 2], mesh.positions_um[0]),
-              contact=ContactSection(packing={"force_per_volume_pa_per_um": 200.0}))
-    return mesh, BespokeEngine(mesh, **kw), FenicsxEngine(mesh, **kw)
+    return facing_slab_engines(0.3, ContactSection(packing={"force_per_volume_pa_per_um": 200.0}))
 
 
 def test_packing_residual_and_jacobian_equal_the_bespoke_engine_and_the_derivative():
