@@ -2,6 +2,11 @@
 
     PYTHONPATH=$PWD python bench/bench_fenicsx_linear_solvers.py --cases tf,disc1 [--configs NAME,...]
     PYTHONPATH=$PWD python bench/bench_fenicsx_linear_solvers.py --cases disc16 --configs cg_gamg --step
+    PYTHONPATH=$PWD python bench/bench_fenicsx_linear_solvers.py --cases side0.163 --configs engine_cg_gamg --step
+
+``--configs engine_NAME`` (with ``--step``) runs the engine's own linear solver NAME (the scenario's
+``run.fenicsx_linear_solver``), e.g. ``engine_cg_gamg``: CG + GAMG at rtol 1e-6 with the rigid-body
+near-nullspace.
 
 Cases: ``tf`` = TissueFolding's Exp48hr-noPeri_08.mesh (3576 nodes, 5440 prisms, 10.7k DOF);
 ``sideH`` = the gmsh 48 h half wing disc (84 x 46 µm half ellipse; basal ECM 0.5 µm x 1 row,
@@ -121,7 +126,7 @@ def _save(row: dict) -> None:
         f.write(json.dumps(row) + "\n")
 
 
-def _engine(case: str, petsc: dict | None = None):
+def _engine(case: str, petsc: dict | None = None, linear_solver: str = "auto"):
     from morphofold.fenicsx.engine import FenicsxEngine
     from morphofold.growth import UniformGrowth
     from morphofold.mesh.prism_mesh import ElementPlacement
@@ -142,7 +147,8 @@ def _engine(case: str, petsc: dict | None = None):
     growth = UniformGrowth((0.05, 0.05, 0.0), 0.0, 0.0, 1e12, np.ones(mesh.num_elements, bool))
     t = time.perf_counter()
     engine = FenicsxEngine(mesh, youngs_modulus_pa=E, poisson_ratio=0.29, apical_viscosity_pa_s_per_um=16000.0,
-                           basal_viscosity_pa_s_per_um=10.0, growth_sources=[growth], petsc_options=petsc)
+                           basal_viscosity_pa_s_per_um=10.0, growth_sources=[growth], petsc_options=petsc,
+                           linear_solver=linear_solver)
     build_s = time.perf_counter() - t
     return mesh, engine, build_s
 
@@ -239,10 +245,13 @@ def matrix_case(case: str, configs: list[str], repeats: int) -> list[dict]:
 def step_case(case: str, config: str, steps: int) -> dict:
     from morphofold.convergence import NewtonOptions
 
-    petsc = CONFIGS.get(config) if config != "default" else None
+    # "engine_NAME": the engine's own named linear solver (run.fenicsx_linear_solver = NAME, with its
+    # options of morphofold.fenicsx.linear_solvers), not a bench option set on top of "auto"
+    engine_solver = config.removeprefix("engine_") if config.startswith("engine_") else "auto"
+    petsc = CONFIGS.get(config) if config != "default" and engine_solver == "auto" else None
     _reset_peak()
     t = time.perf_counter()
-    mesh, engine, build_s = _engine(case, petsc)
+    mesh, engine, build_s = _engine(case, petsc, engine_solver)
     mesh_s = time.perf_counter() - t - build_s
     x, fg, dt = _first_step_inputs(mesh, engine)
     fg = np.broadcast_to(np.eye(3), (mesh.num_elements, 3, 3)).copy()

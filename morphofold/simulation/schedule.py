@@ -1,11 +1,13 @@
 """When a run writes its frames and checkpoints: a function of the step alone, so that a resumed
-run writes the same ones as an uninterrupted run."""
+run writes the same ones as an uninterrupted run (with [time.adaptive], of the step's end time:
+the steps end on the output times, ``simulation.adaptive_step``)."""
 
 from __future__ import annotations
 
 import math
 
 from morphofold.config.schema import Scenario
+from morphofold.simulation.adaptive_step import is_output_time, output_times_s
 
 __all__ = ["is_finished", "frame_due", "frame_count", "checkpoint_due"]
 
@@ -20,10 +22,13 @@ def frame_due(scenario: Scenario, step_index: int, time_s: float) -> bool:
 
     A function of the step alone (the step before it ended at time_s - step_s: only the last
     step can be shorter, and it always gets a frame), so a resumed run writes the same frames.
+    With [time.adaptive] steps end exactly at the output times, and the frames are there.
     """
     t = scenario.time
     if step_index == 0 or is_finished(scenario, time_s):
         return True
+    if t.adaptive is not None:
+        return is_output_time(scenario, time_s)
 
     def slot(x: float) -> int:
         return math.floor((x - t.start_s) / scenario.output.interval_s + 1e-9)
@@ -34,6 +39,8 @@ def frame_due(scenario: Scenario, step_index: int, time_s: float) -> bool:
 def frame_count(scenario: Scenario) -> int:
     """Frames a run of the scenario writes (estimated for more than a million steps)."""
     t = scenario.time
+    if t.adaptive is not None:
+        return output_times_s(scenario).size + 2
     n = t.num_steps
     if n > 1_000_000:
         return min(n, math.floor((t.end_s - t.start_s) / scenario.output.interval_s)) + 2

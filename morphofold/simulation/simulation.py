@@ -18,6 +18,7 @@ from morphofold.config.schema import Scenario
 from morphofold.convergence import NewtonOptions
 from morphofold.mesh.prism_mesh import PrismMesh
 from morphofold.physics.element_fields import ElementFields
+from morphofold.simulation.adaptive_step import AdaptiveStepper
 from morphofold.simulation.setup import build_engine, build_mesh
 from morphofold.simulation.stepper import StepReport, advance
 from morphofold.state import TissueState
@@ -63,6 +64,8 @@ class Simulation:
         )
         self.linear_solver = self.model.make_linear_solver(s.linear_solver)  # None on the FEniCSx engine
         self.reports: list[StepReport] = []
+        #: the adaptive step of [time.adaptive] (None: fixed steps of time.step_s)
+        self.adaptive = AdaptiveStepper.of(scenario) if scenario.time.adaptive is not None else None
 
     # --- time ------------------------------------------------------------------------------
     @property
@@ -78,13 +81,21 @@ class Simulation:
         return self.state.time_s >= self.end_s - 1e-9 * self.scenario.time.step_s
 
     def next_step_length_s(self) -> float:
-        """The nominal step, shortened so that the last step ends exactly at end_s."""
+        """The nominal step, shortened so that the last step ends exactly at end_s (with
+        [time.adaptive]: the next step's length before any retry)."""
+        if self.adaptive is not None:
+            return self.adaptive.step_length_s(self.state.time_s, self.adaptive.proposal_s(self.state))[0]
         return min(self.scenario.time.step_s, self.end_s - self.state.time_s)
 
     def step(self) -> StepReport:
         """Advance one nominal time step (raises StepFailedError; the state is then unchanged)."""
         if self.finished:
             raise RuntimeError(f"the simulation already reached its end time {self.end_s:g} s")
+        if self.adaptive is not None:
+            self.state, report = self.adaptive.advance(self.model, self.state, linear_solver=self.linear_solver,
+                                                       options=self.newton_options)
+            self.reports.append(report)
+            return report
         self.state, report = advance(
             self.model, self.state, self.next_step_length_s(),
             linear_solver=self.linear_solver, options=self.newton_options,

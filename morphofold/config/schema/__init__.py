@@ -79,6 +79,7 @@ from morphofold.config.schema.mesh import (
 from morphofold.config.schema.run import (
     LINEAR_SOLVERS,
     OUTPUT_FIELDS,
+    AdaptiveStep,
     AnalysisSettings,
     LinearSolverName,
     OutputField,
@@ -112,6 +113,7 @@ __all__ = [
     "CloneGrowth",
     "GrowthSource",
     "TimeSettings",
+    "AdaptiveStep",
     "FixedNodes",
     "Boundary",
     "SolverSettings",

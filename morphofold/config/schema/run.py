@@ -32,6 +32,59 @@ LINEAR_SOLVERS: tuple[str, ...] = get_args(LinearSolverName)
 # ---------------------------------------------------------------------------------------------
 # [time]
 
+#: [time.adaptive] min_step_s / max_step_s when omitted, as fractions / multiples of [time] step_s
+ADAPTIVE_MIN_STEP_FRACTION = 1.0 / 64.0
+ADAPTIVE_MAX_STEP_MULTIPLE = 4.0
+
+
+def _adaptive_switch(value: Any) -> Any:
+    # `adaptive = true` -> the table of defaults; `adaptive = false` -> fixed steps (None)
+    if value is True:
+        return {}
+    if value is False:
+        return None
+    return value
+
+
+class AdaptiveStep(_Model):
+    """``[time.adaptive]``: the step follows Newton's convergence (on when the table is given).
+
+    Each step has the length proposed by the last one, shortened so that steps end exactly at
+    every output time and every other event time of the scene (growth windows' start and end,
+    pin times, force relaxations, the end). After a step that converged in fewer Newton
+    iterations than the target the proposal grows by ``growth_factor``, after one that needed
+    more it shrinks by ``shrink_factor``; a step that fails is retried from the same state with
+    ``shrink_factor`` times its length (instead of [solver] max_step_halvings' sub-steps), and
+    the run fails only when a step of ``min_step_s`` fails.
+    """
+
+    time_keys: ClassVar[tuple[str, ...]] = ("min_step", "max_step")
+
+    target_newton_iterations: int = Field(
+        default=5, ge=1, le=1000,
+        description=(
+            "Newton iterations per step the step length aims at: fewer, and the next step is longer; "
+            "more, and it is shorter."
+        ),
+    )
+    growth_factor: float = Field(
+        default=1.5, gt=1.0, le=4.0, description="Factor on the step after a step that took fewer iterations than the target."
+    )
+    shrink_factor: float = Field(
+        default=0.5, gt=0.0, lt=1.0,
+        description="Factor on the step after a step that took more iterations than the target, or that failed.",
+    )
+    min_step_s: float | None = Field(
+        default=None, gt=0,
+        description="Shortest step (s); or min_step_h (h). Omitted: step_s / 64.",
+        json_schema_extra={"rule": "<= step_s"},
+    )
+    max_step_s: float | None = Field(
+        default=None, gt=0,
+        description="Longest step (s); or max_step_h (h). Omitted: 4 × step_s.",
+        json_schema_extra={"rule": ">= step_s"},
+    )
+
 
 class TimeSettings(_Model):
     """``[time]``: simulated time span and step (each in seconds ``_s`` or hours ``_h``)."""
@@ -50,12 +103,38 @@ class TimeSettings(_Model):
         description="Time step Δt (s); or step_h (h).",
         json_schema_extra={"rule": "<= end - start"},
     )
+    adaptive: Annotated[AdaptiveStep | None, BeforeValidator(_adaptive_switch)] = Field(
+        default=None,
+        description=(
+            "Adaptive step: the table [time.adaptive], or true for its defaults; step_s is then the "
+            "first step. Omitted: every step is step_s (the last one shorter)."
+        ),
+    )
 
     @model_validator(mode="before")
     @classmethod
     def _check_span_raw(cls, data: Any) -> Any:
         _check_window(data, "start", "end", start_default=0.0)
         return data
+
+    @model_validator(mode="before")
+    @classmethod
+    def _adaptive_limits(cls, data: Any) -> Any:
+        # the omitted limits of [time.adaptive] resolved from the step, on the raw input, so that a
+        # scenario that writes the defaults out hashes the same as one that omits them
+        if not isinstance(data, dict):
+            return data
+        adaptive = _adaptive_switch(data.get("adaptive"))
+        step = data.get("step_s", data.get("step_h", None))
+        if not isinstance(adaptive, dict) or isinstance(step, bool) or not isinstance(step, (int, float)):
+            return data
+        step_s = float(step) * (SECONDS_PER_HOUR if "step_s" not in data and "step_h" in data else 1.0)
+        filled = dict(adaptive)
+        if "min_step_s" not in filled and "min_step_h" not in filled:
+            filled["min_step_s"] = step_s * ADAPTIVE_MIN_STEP_FRACTION
+        if "max_step_s" not in filled and "max_step_h" not in filled:
+            filled["max_step_s"] = step_s * ADAPTIVE_MAX_STEP_MULTIPLE
+        return {**data, "adaptive": filled}
 
     @model_validator(mode="after")
     def _check_step(self) -> TimeSettings:
@@ -64,6 +143,14 @@ class TimeSettings(_Model):
                 "step_s",
                 f"must be <= end - start = {self.end_s - self.start_s:g} s (got {self.step_s!r})",
             )
+        a = self.adaptive
+        if a is not None:
+            if a.min_step_s is None or a.max_step_s is None:  # built in Python without the raw step
+                raise scenario_error("adaptive", "give min_step_s and max_step_s (or build it from a scenario file)")
+            if a.min_step_s > self.step_s:
+                raise scenario_error("adaptive.min_step_s", f"must be <= step_s = {self.step_s:g} s (got {a.min_step_s:g})")
+            if a.max_step_s < self.step_s:
+                raise scenario_error("adaptive.max_step_s", f"must be >= step_s = {self.step_s:g} s (got {a.max_step_s:g})")
         return self
 
     @property
@@ -80,7 +167,8 @@ class TimeSettings(_Model):
 
     @property
     def num_steps(self) -> int:
-        """Number of steps to reach end_s (the last one may be shorter)."""
+        """Number of steps to reach end_s (the last one may be shorter); with [time.adaptive] the
+        number at the first step's length, an estimate."""
         return math.ceil((self.end_s - self.start_s) / self.step_s - 1e-9)
 
 
