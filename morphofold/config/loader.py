@@ -36,7 +36,7 @@ __all__ = [
 
 # Bump when the meaning of a resolved scenario changes, so old hashes stop matching (and add a
 # row to the version history in docs/scenario-hash.md).
-_HASH_VERSION = "morphofold-scenario/15"
+_HASH_VERSION = "morphofold-scenario/16"
 
 
 # ---------------------------------------------------------------------------------------------

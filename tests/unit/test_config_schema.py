@@ -245,4 +245,4 @@ def test_input_dict_is_not_modified():
     assert d == before
 
 
-EXPECTED_MINIMAL_HASH = "de692cfeaf829758c89e7e58035b218c8aceffba5c0b591c903937d94f99a9d2"
+EXPECTED_MINIMAL_HASH = "887d0be579a00bf26275d8f719ca3789a65009bf2dfc5d6979491076101ccb86"
