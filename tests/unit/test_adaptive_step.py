@@ -239,3 +239,27 @@ def test_defaults_written_out_hash_the_same_and_bad_values_fail_cleanly(tmp_path
         result = runner.invoke(app, ["validate", str(path)])
         lines = result.stderr.strip().splitlines()
         assert result.exit_code == 2 and len(lines) == 1 and expected in lines[0] and str(path) in lines[0], result.stderr
+
+
+def test_ecm_remodelling_over_a_variable_step_composes_like_one_step():
+    """Remodelling (eq. 21) takes each step's own length: on a frozen deformation two steps of
+    Δt/2 relax the in-plane stretches exactly as one step of Δt, 1 + (F_kk - 1)(1/2)^(Δt/t½)."""
+    from types import SimpleNamespace
+
+    from morphofold.simulation.remodelling import ECMRemodelling
+    from morphofold.state import TissueState
+
+    X = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1]], float)  # one prism, µm
+    F = np.diag([1.2, 0.9, 1.0])
+    model = SimpleNamespace(mesh=SimpleNamespace(positions_um=X, elements=np.array([[0, 1, 2, 3, 4, 5]])),
+                            deformation_gradient_at_centres=lambda x: F[None])
+    remodelling = ECMRemodelling(np.array([True]), half_life_s=8 * 3600.0)
+    start = TissueState(0.0, 0, X @ F.T, np.eye(3)[None], {})
+    dt = 5400.0
+    one = remodelling.before_step(model, start, dt).growth_gradients
+    half = remodelling.before_step(model, start, dt / 2)
+    two = remodelling.before_step(model, half, dt / 2).growth_gradients
+    np.testing.assert_allclose(two, one, rtol=0, atol=1e-14)
+    fe = F @ np.linalg.inv(one[0])
+    factor = 0.5 ** (dt / (8 * 3600.0))
+    np.testing.assert_allclose(np.diag(fe), [1 + 0.2 * factor, 1 - 0.1 * factor, 1.0], rtol=0, atol=1e-14)
