@@ -6,11 +6,13 @@ fine-step reference, and the wall time and Newton iterations, beside fixed steps
 
 Runs (each a fresh process, so that its wall time and peak memory are its own), one after the
 other: fixed steps of 900, 450 and 225 s, and the adaptive step from 900 s with the target
-Newton iterations of ``--targets``. The reference is the Richardson limit of the two finest
-fixed steps, 2 x(225) - x(450) (backward Euler is first order in the step: docs/accuracy.md);
-each run's error is the largest node distance from it, and the RMS, in µm. ``--hours`` cuts
-the scene to its first HOURS (the Fig. 5G scene: 48 -> 52 h). Rows print as markdown and go to
-bench/results/adaptive_step/SCENE.jsonl (final positions to .npz beside it).
+Newton iterations of ``--targets`` (``T`` or ``T/MAX``: also max_step_s = MAX s). The reference
+is the Richardson limit of the two finest fixed steps, 2 x(225) - x(450) (backward Euler is
+first order in the step: docs/accuracy.md); each run's error is the largest node distance from
+it, and the RMS, in µm. ``--hours`` cuts the scene to its first HOURS (the Fig. 5G scene:
+48 -> 52 h). Rows print as markdown and go to bench/results/adaptive_step/SCENE.jsonl (each
+run's final positions and row to .npy / .json beside it; ``--reuse`` takes those instead of
+running again).
 """
 
 from __future__ import annotations
@@ -29,7 +31,13 @@ RESULTS = ROOT / "bench" / "results" / "adaptive_step"
 FIXED_STEPS_S = (900.0, 450.0, 225.0)
 
 
-def _scenario(scene: str, hours: float | None, engine: str, step_s: float, target: int | None):
+def _adaptive_table(setting: str) -> dict:
+    """"T" or "T/MAX": target T Newton iterations (and max_step_s MAX s)."""
+    target, _, max_step = setting.partition("/")
+    return {"target_newton_iterations": int(target), **({"max_step_s": float(max_step)} if max_step else {})}
+
+
+def _scenario(scene: str, hours: float | None, engine: str, step_s: float, target: str | None):
     from morphofold.config.loader import load_scenario
     from morphofold.config.schema import Scenario
 
@@ -40,13 +48,13 @@ def _scenario(scene: str, hours: float | None, engine: str, step_s: float, targe
     t["step_s"] = step_s
     t.pop("adaptive", None)
     if target is not None:
-        t["adaptive"] = {"target_newton_iterations": target}
+        t["adaptive"] = _adaptive_table(target)
     raw["solver"]["engine"] = engine
     raw["output"]["pictures"] = False
     return Scenario.model_validate(raw)
 
 
-def worker(scene: str, hours: float | None, engine: str, step_s: float, target: int | None, out: Path) -> dict:
+def worker(scene: str, hours: float | None, engine: str, step_s: float, target: str | None, out: Path) -> dict:
     from morphofold.simulation.simulation import Simulation
 
     scenario = _scenario(scene, hours, engine, step_s, target)
@@ -58,7 +66,7 @@ def worker(scene: str, hours: float | None, engine: str, step_s: float, target: 
     dts = [r.dt_s for r in sim.reports]
     peak = next(int(line.split()[1]) / 1024 for line in Path("/proc/self/status").read_text().splitlines()
                 if line.startswith("VmHWM:"))
-    return dict(run="fixed" if target is None else f"adaptive, target {target}", step_s=step_s, target=target,
+    return dict(run="fixed" if target is None else f"adaptive {target}", step_s=step_s, target=target,
                 steps=len(sim.reports), newton=sum(r.newton_iterations for r in sim.reports),
                 halvings=sum(r.halvings for r in sim.reports), wall_s=wall, cpu_s=cpu, peak_mib=peak,
                 dt_min_s=min(dts), dt_max_s=max(dts), positions=str(out), engine=engine)
@@ -69,19 +77,26 @@ def main() -> None:
     ap.add_argument("scene")
     ap.add_argument("--hours", type=float, default=None, help="run only the first HOURS of the scene")
     ap.add_argument("--engine", default="fenicsx")
-    ap.add_argument("--targets", default="4,6,10", help="target Newton iterations of the adaptive runs")
+    ap.add_argument("--targets", default="5,8,12",
+                    help="adaptive runs: target Newton iterations T, or T/MAX with max_step_s MAX s")
+    ap.add_argument("--reuse", action="store_true", help="take runs already measured (their .json) instead of rerunning")
     ap.add_argument("--worker", nargs=2, metavar=("STEP_S", "TARGET"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     name = Path(args.scene).stem + (f"_{args.hours:g}h" if args.hours else "")
     RESULTS.mkdir(parents=True, exist_ok=True)
     if args.worker:
-        step_s, target = float(args.worker[0]), None if args.worker[1] == "-" else int(args.worker[1])
-        out = RESULTS / f"{name}_{args.engine}_{step_s:g}_{args.worker[1]}.npy"
-        print("ROW " + json.dumps(worker(args.scene, args.hours, args.engine, step_s, target, out)), flush=True)
+        step_s, target = float(args.worker[0]), None if args.worker[1] == "-" else args.worker[1]
+        row = worker(args.scene, args.hours, args.engine, step_s, target, _run_file(name, args.engine, step_s, args.worker[1]))
+        _run_file(name, args.engine, step_s, args.worker[1]).with_suffix(".json").write_text(json.dumps(row))
+        print("ROW " + json.dumps(row), flush=True)
         return
     runs = [(s, "-") for s in FIXED_STEPS_S] + [(FIXED_STEPS_S[0], t) for t in args.targets.split(",")]
     rows = []
     for step_s, target in runs:
+        done = _run_file(name, args.engine, step_s, target).with_suffix(".json")
+        if args.reuse and done.exists():
+            rows.append(json.loads(done.read_text()))
+            continue
         cmd = [sys.executable, __file__, args.scene, "--engine", args.engine, "--worker", str(step_s), target]
         if args.hours:
             cmd += ["--hours", str(args.hours)]
@@ -107,10 +122,15 @@ def main() -> None:
             r.update(max_error_um=float(d.max()), rms_error_um=float(np.sqrt(np.mean(d**2))),
                      relative_error=float(d.max() / scale), max_displacement_um=scale, scene=name)
             f.write(json.dumps(r) + "\n")
-            label = f"fixed {r['step_s']:g} s" if r["target"] is None else f"adaptive from 900 s, target {r['target']}"
+            label = f"fixed {r['step_s']:g} s" if r["target"] is None else \
+                f"adaptive from 900 s, target {r['target'].replace('/', ', max_step_s ')}"
             print(f"| {label} | {r['steps']} | {r['dt_min_s']:.4g}-{r['dt_max_s']:.4g} | {r['newton']} | "
                   f"{r['halvings']} | {r['wall_s']:.1f} | {r['cpu_s']:.1f} | {r['max_error_um']:.3g} | "
                   f"{r['rms_error_um']:.3g} | {r['relative_error']:.2%} |")
+
+
+def _run_file(name: str, engine: str, step_s: float, target: str) -> Path:
+    return RESULTS / f"{name}_{engine}_{step_s:g}_{target.replace('/', 'max')}.npy"
 
 
 def _initial_positions(scene: str) -> np.ndarray:

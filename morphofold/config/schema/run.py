@@ -55,7 +55,9 @@ class AdaptiveStep(_Model):
     iterations than the target the proposal grows by ``growth_factor``, after one that needed
     more it shrinks by ``shrink_factor``; a step that fails is retried from the same state with
     ``shrink_factor`` times its length (instead of [solver] max_step_halvings' sub-steps), and
-    the run fails only when a step of ``min_step_s`` fails.
+    the run fails only when a step of ``min_step_s`` fails. Growth, drag and ECM remodelling take
+    each step's own length. It bounds the Newton effort, not the time error (first order in the
+    steps taken): its accuracy cost is measured in docs/accuracy.md.
     """
 
     time_keys: ClassVar[tuple[str, ...]] = ("min_step", "max_step")
