@@ -47,7 +47,8 @@ def _adaptive_switch(value: Any) -> Any:
 
 
 class AdaptiveStep(_Model):
-    """``[time.adaptive]``: the step follows Newton's convergence (on when the table is given).
+    """``[time.adaptive]``: the step follows Newton's convergence (on when the table is given, or
+    with ``adaptive = true`` in ``[time]`` for the defaults).
 
     Each step has the length proposed by the last one, shortened so that steps end exactly at
     every output time and every other event time of the scene (growth windows' start and end,
@@ -102,7 +103,7 @@ class TimeSettings(_Model):
     step_s: float = Field(
         default=900.0,
         gt=0,
-        description="Time step Δt (s); or step_h (h).",
+        description="Time step Δt (s); or step_h (h). With [time.adaptive]: the first step.",
         json_schema_extra={"rule": "<= end - start"},
     )
     adaptive: Annotated[AdaptiveStep | None, BeforeValidator(_adaptive_switch)] = Field(
