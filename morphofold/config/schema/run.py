@@ -103,7 +103,7 @@ class TimeSettings(_Model):
     step_s: float = Field(
         default=900.0,
         gt=0,
-        description="Time step Δt (s); or step_h (h). With [time.adaptive]: the first step.",
+        description="Time step Δt (s); or step_h (h).",
         json_schema_extra={"rule": "<= end - start"},
     )
     adaptive: Annotated[AdaptiveStep | None, BeforeValidator(_adaptive_switch)] = Field(
