@@ -144,14 +144,15 @@ class AdaptiveStepper:
                                             max_halvings=0)
                 break
             except StepFailedError as exc:
+                why = exc.reason.split(" (after ")[0]  # Newton's reason, without the sub-step count
                 if length <= a.min_step_s * (1.0 + 1e-9):
                     raise StepFailedError(
                         time_s=state.time_s, step_index=state.step_index + 1, dt_s=length,
-                        reason=f"{exc.reason} at the shortest step min_step_s = {a.min_step_s:g} s "
+                        reason=f"{why}; the step is not shortened below min_step_s = {a.min_step_s:g} s "
                                f"(after {len(reasons)} shorter retries)",
                         elements=exc.elements,
                     ) from None
-                reasons.append(f"{exc.reason.split(' (after ')[0]} (step {length:.4g} s)")
+                reasons.append(f"{why} (step {length:.4g} s)")
                 proposal = max(a.min_step_s, length * a.shrink_factor)
         following = self.next_proposal_s(proposal, length, report.newton_iterations)
         # the end exactly on the event (t + (event - t) may round off it)

@@ -263,3 +263,18 @@ def test_ecm_remodelling_over_a_variable_step_composes_like_one_step():
     fe = F @ np.linalg.inv(one[0])
     factor = 0.5 ** (dt / (8 * 3600.0))
     np.testing.assert_allclose(np.diag(fe), [1 + 0.2 * factor, 1 - 0.1 * factor, 1.0], rtol=0, atol=1e-14)
+
+
+def test_a_step_that_fails_at_min_step_stops_the_run_with_its_reason():
+    """Two Newton iterations allowed, never enough for the fast-growing column: 3600 s fails, the
+    retry at 1800 s = min_step_s fails too, and the run stops there, the state unchanged."""
+    from morphofold.simulation.stepper import StepFailedError
+
+    scenario = column("bespoke", rate_per_h=2.0, growth_end_h=None, end_h=3.0, step_s=3600.0, eta=10.0,
+                      interval_s=3600.0, max_newton_iterations=2, adaptive="min_step_s = 1800.0")
+    sim = Simulation(scenario)
+    with pytest.raises(StepFailedError, match=r"no convergence in 2 Newton iterations.*not shortened below "
+                                              r"min_step_s = 1800 s \(after 1 shorter retries\)") as err:
+        sim.step()
+    assert err.value.step_index == 1 and err.value.dt_s == 1800.0
+    assert sim.state.time_s == 0.0 and not sim.reports
