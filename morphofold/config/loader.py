@@ -136,10 +136,12 @@ def scenario_hash(scenario: Scenario) -> str:
     engine, its PETSc options and linear solver (``[solver] engine``, ``petsc_options``,
     ``fenicsx_linear_solver``): both engines solve the
     same equations with the same quadrature and convergence test (tests/fenicsx), so a checkpoint
-    of one resumes on the other. The version prefix and its history: docs/scenario-hash.md.
+    of one resumes on the other; and ``[fit]``, which says what ``morphofold fit`` fits, not what
+    a run simulates. The version prefix and its history: docs/scenario-hash.md.
     """
     data = scenario.model_dump(
-        mode="json", exclude={"scenario": {"data_dir"}, "solver": {"engine", "petsc_options", "fenicsx_linear_solver"}}
+        mode="json",
+        exclude={"scenario": {"data_dir"}, "solver": {"engine", "petsc_options", "fenicsx_linear_solver"}, "fit": True},
     )
     text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
     return hashlib.sha256(f"{_HASH_VERSION}\n{text}".encode()).hexdigest()

@@ -165,9 +165,10 @@ def test_dump_load_round_trip(path, tmp_path):
     assert again == s
     assert scenario_hash(again) == scenario_hash(s)
     assert dump_scenario_toml(again) == text  # the resolved form is a fixed point
-    # The dump is resolved: hours are gone, every section is present.
+    # The dump is resolved: hours are gone, every section is present ([fit], what
+    # `morphofold fit` fits, only when the scene has one).
     parsed = tomllib.loads(text)
-    assert set(parsed) == set(Scenario.model_fields)
+    assert set(parsed) == set(Scenario.model_fields) - ({"fit"} if s.fit is None else set())
     assert "end_h" not in text and "interval_h" not in text
 
 

@@ -20,7 +20,7 @@ them into one-line :class:`morphofold.config.errors.ScenarioError` messages.
 The sections live in one module each: :mod:`.base` (what every section shares), :mod:`.mesh`
 ([scenario], [mesh]), :mod:`.materials` ([[materials]], [ecm], [actin], [stiffness],
 [[force_relaxation]]), :mod:`.growth` ([[growth]]), :mod:`.boundary` ([drag], [boundary]),
-:mod:`.contact` ([contact]), :mod:`.run` ([time], [solver], [output], [analysis]),
+:mod:`.contact` ([contact]), :mod:`.fit` ([fit]), :mod:`.run` ([time], [solver], [output], [analysis]),
 :mod:`.tissuefolding_compat` ([tissuefolding_compat], TissueFolding's own rules) and
 :mod:`.scenario` (the whole file). Import the names from here.
 """
@@ -45,6 +45,7 @@ from morphofold.config.schema.boundary import (
     FixedNodes,
 )
 from morphofold.config.schema.contact import ContactSection
+from morphofold.config.schema.fit import ControlGrid, FitOptimizer, FitParameter, FitSettings
 from morphofold.config.schema.growth import (
     GROWTH_TYPES,
     CloneGrowth,
@@ -122,6 +123,10 @@ __all__ = [
     "StiffnessSettings",
     "ForceRelaxation",
     "STIFFNESS_PATTERNS",
+    "FitSettings",
+    "FitParameter",
+    "ControlGrid",
+    "FitOptimizer",
     "Scenario",
 ]
 

@@ -11,6 +11,7 @@ from pydantic import BeforeValidator, Field, model_validator
 from morphofold.config.schema.base import PLACEMENTS, _as_tuple, _Model, scenario_error
 from morphofold.config.schema.boundary import Boundary, Drag
 from morphofold.config.schema.contact import ContactSection
+from morphofold.config.schema.fit import FitSettings
 from morphofold.config.schema.growth import GrowthSource
 from morphofold.config.schema.materials import (
     _DEFAULT_MATERIALS,
@@ -65,6 +66,9 @@ class Scenario(_Model):
             "Self-contact: [contact.packing], [contact.adhesion], [contact.collapse], each on when given "
             "(omitted: no contact)."
         ),
+    )
+    fit: FitSettings | None = Field(
+        default=None, description="What `morphofold fit` fits (omitted: nothing); ignored by a run."
     )
     # --- tissuefolding_compat: the one field of schema/tissuefolding_compat.py
     tissuefolding_compat: TissueFoldingCompat = Field(
