@@ -1,0 +1,245 @@
+"""The gradient of an objective of a run's final positions with respect to named scene parameters:
+the discrete adjoint of the backward-Euler time stepping (spec section 2.8), exact for the
+time-discrete problem.
+
+Each converged sub-step n solved the reduced residual by Newton:
+
+    x_n = A x_{n-1} + b + N_r δ_n,   N_rᵀ g(x_n; x_{n-1}, Fg_n, E, ν, η) = 0,
+    Fg_n = G(x_{n-1}, Fg_{n-1}, rates, orientations)                       (eq. 15-19)
+
+(A keeps the non-fixed DOFs of x_{n-1}: a step starts from the previous positions with the
+fixed values set; slaves move with their masters). By the implicit function theorem, with the
+adjoint load x̄_n = dJ/dx_n, the reduced adjoint λ = K_r⁻¹ N_rᵀ x̄_n (K_r symmetric: one solve
+with the sub-step's tangent at x_n) and μ = N_r λ,
+
+    x̄_{n-1} = A (x̄_n − K μ) − (∂g/∂x_{n-1})ᵀ μ + (∂G/∂x_{n-1})ᵀ F̄_n,
+    F̄_n    += −(∂g/∂Fg)ᵀ μ,   F̄_{n-1} = (∂G/∂Fg_{n-1})ᵀ F̄_n,
+    p̄      += −(∂g/∂(E, ν, η))ᵀ μ · d(E, ν, η)/dp + (∂G/∂(rates, θ_g))ᵀ F̄_n · d(rates, θ_g)/dp.
+
+The forward run is the ordinary run (``Simulation`` with the stepper's sub-steps and halvings);
+its converged sub-steps are recorded on the way (x_{n-1}, Fg_{n-1}, Fg_n, Δt, x_n: one (N, 3)
+and one (E, 3, 3) array per sub-step), then walked backwards once: per sub-step one tangent
+assembly and factorization, one solve and the pullbacks (the engine's residual: JAX; the
+growth kinematics: ``growth_adjoint``). The adjoint was chosen over forward sensitivities
+because its cost does not grow with the number of parameters (docs/fitting.md has the measured
+costs). What the run changes between steps other than by the sub-steps (ECM remodelling, force
+relaxation, the tissue's realignment) is not differentiated: such a scene is refused. Adhesion
+and collapse bindings are held as they happened (they enter as constraints of the sub-steps).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from morphofold.config.schema import Scenario
+from morphofold.growth.base import GrowthContext
+from morphofold.growth.pinning import PINNED_REL_POSITIONS_KEY
+from morphofold.physics.growth_kinematics import rigid_rotation_angle_z
+from morphofold.sensitivity.engines import sensitivity_backend
+from morphofold.sensitivity.growth_adjoint import growth_vjp
+from morphofold.sensitivity.objective import Objective
+from morphofold.sensitivity.parameters import (
+    GrowthDirections,
+    ParameterError,
+    check_differentiable,
+    material_directions,
+    parameter_value,
+    with_parameters,
+)
+
+__all__ = ["GradientResult", "gradient_of_run", "RecordedSubstep", "DEFAULT_ENGINE"]
+
+#: the engine a gradient runs on unless one is named (the one with an adjoint backend)
+DEFAULT_ENGINE = "bespoke"
+
+
+@dataclass(frozen=True)
+class GradientResult:
+    objective: float  # J of the run
+    gradient: dict[str, float] = field(default_factory=dict)  # dJ/d(key)
+    parameters: dict[str, float] = field(default_factory=dict)  # the keys' values in the run
+    final_positions_um: np.ndarray | None = None  # (N, 3) of the run
+
+
+@dataclass(frozen=True, eq=False)
+class RecordedSubstep:
+    """One converged sub-step of the forward run."""
+
+    t0_s: float
+    t1_s: float
+    previous_positions_um: np.ndarray  # (N, 3) x_{n-1}
+    previous_growth: np.ndarray  # (E, 3, 3) Fg_{n-1}
+    growth: np.ndarray  # (E, 3, 3) Fg_n
+    extras: dict
+    positions_um: np.ndarray  # (N, 3) x_n
+
+
+class _Recorder:
+    """The engine, with every converged sub-step of the stepper recorded (``grown`` is called right
+    before ``solve_substep`` with the same state; a failed sub-step is retried, not recorded)."""
+
+    def __init__(self, engine):
+        self.__dict__["_engine"] = engine
+        self.__dict__["tape"] = []
+        self.__dict__["_pending"] = None
+
+    def __getattr__(self, name):
+        return getattr(self._engine, name)
+
+    def __setattr__(self, name, value):
+        setattr(self._engine, name, value)
+
+    def grown(self, positions_um, growth_gradients, t0_s, t1_s, extras=None):
+        out = self._engine.grown(positions_um, growth_gradients, t0_s, t1_s, extras)
+        self.__dict__["_pending"] = (float(t0_s), float(t1_s), np.array(positions_um, float),
+                                     np.array(growth_gradients, float), out)
+        return out
+
+    def solve_substep(self, previous_positions_um, growth_gradients, dt_s, extras, *, linear_solver, options):
+        result, counts = self._engine.solve_substep(previous_positions_um, growth_gradients, dt_s, extras,
+                                                    linear_solver=linear_solver, options=options)
+        if result.converged:
+            t0, t1, x_prev, fg_prev, fg = self._pending
+            if fg is not growth_gradients:
+                raise RuntimeError("the recorded growth is not the sub-step's")
+            self.tape.append(RecordedSubstep(t0, t1, x_prev, fg_prev, np.array(fg, float), dict(extras or {}),
+                                             np.array(result.positions_flat, float).reshape(-1, 3)))
+        return result, counts
+
+
+def _check_tape(tape: list[RecordedSubstep], initial_positions, initial_growth, updaters) -> None:
+    """Each sub-step starts where the previous one ended: nothing between them changed x or Fg."""
+    x, fg = initial_positions, initial_growth
+    for k, sub in enumerate(tape):
+        if not (np.array_equal(sub.previous_positions_um, x) and np.array_equal(sub.previous_growth, fg)):
+            names = ", ".join(type(u).__name__ for u in updaters) or "none"
+            raise ValueError(f"the state changed between sub-steps at t = {sub.t0_s:g} s (state updaters: {names}); "
+                             "gradients through ECM remodelling, force relaxation and realignment are not implemented")
+        x, fg = sub.positions_um, sub.growth
+
+
+def _check_growth_sources(problem) -> None:
+    """Only sources whose rates do not depend on the positions (uniform, clones of them, pinned maps)."""
+    if problem.growth.rules.frame_axis_nodes is not None:
+        raise ValueError("[tissuefolding_compat] rotation_frame_basal_axis is not differentiated")
+    for source in problem.growth_sources:
+        inner = getattr(source, "inner", source)
+        kind = type(inner).__name__
+        if kind == "RingGrowth" or (kind == "GridGrowth" and not getattr(inner, "pinned", False)):
+            raise ValueError(f"{source.name} ({kind}) reads the current positions: not differentiated "
+                             "(use positions = \"pinned\" for a grid map)")
+
+
+def _growth_context(problem, sub: RecordedSubstep) -> GrowthContext:
+    """The context ``TissueGrowth.grown`` gave the sources at this sub-step."""
+    growth, mesh, x = problem.growth, problem.mesh, sub.previous_positions_um
+    return GrowthContext(sub.t0_s, sub.t1_s, mesh.num_elements, growth.element_centres_relative(x),
+                         element_centres_um=x[mesh.elements].mean(axis=1),
+                         pinned_centres_rel=sub.extras.get(PINNED_REL_POSITIONS_KEY),
+                         window_rule=growth.rules.window_rule)
+
+
+def _growth_pullback(problem, sub: RecordedSubstep, fg_bar, directions: GrowthDirections | None, grad: np.ndarray):
+    """(x̄_{n-1}, F̄_{n-1}) of the sub-step's growth; adds the rates' and orientations' part to ``grad``."""
+    growth = problem.growth
+    if not growth.growth_sources:
+        return np.zeros_like(sub.previous_positions_um), fg_bar
+    ctx = _growth_context(problem, sub)
+    E = problem.mesh.num_elements
+    z_mask = np.ones((E, 3))
+    if growth.rules.no_z_growth is not None:
+        z_mask[growth.rules.no_z_growth, 2] = 0.0
+    active = []
+    for index, source in enumerate(growth.growth_sources):
+        planar = source.growth(ctx)
+        if planar is not None:
+            active.append((index, planar))
+    if not active:
+        return np.zeros_like(sub.previous_positions_um), fg_bar
+    corrected = np.ones(E)
+    if growth.rules.rotation_correction_min_deg > 0.0:
+        theta = rigid_rotation_angle_z(growth.deformation_gradient_at_centres(sub.previous_positions_um))
+        corrected = (np.degrees(np.abs(theta)) > growth.rules.rotation_correction_min_deg).astype(float)
+    rates = np.stack([np.asarray(p.rates_per_s, float) * z_mask for _, p in active])
+    angles = np.stack([np.broadcast_to(np.asarray(p.orientation_rad, float), (E,)) for _, p in active])
+    durations = np.stack([np.broadcast_to(np.asarray(p.duration_s, float), (E,)) for _, p in active])
+    x_bar, fg_prev_bar, rates_bar, angles_bar = growth_vjp(
+        sub.previous_positions_um, sub.previous_growth, rates, angles, durations, problem.mesh.elements,
+        growth._centre_grad, corrected, fg_bar)
+    if directions is not None and directions.moved:
+        for s, (index, planar) in enumerate(active):
+            d_rates, d_angle = directions.at(ctx, index, planar)
+            grad += np.einsum("pec,ec->p", d_rates * z_mask, rates_bar[s]) + d_angle @ angles_bar[s]
+    return x_bar, fg_prev_bar
+
+
+def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objective, *, engine: str | None = None,
+                    values: dict[str, float] | None = None) -> GradientResult:
+    """J of the run of ``scene`` (with ``values`` by key path put in first) and, for each key of
+    ``parameter_keys``, dJ/d(key) by the discrete adjoint (module docstring)."""
+    from morphofold.simulation.simulation import Simulation
+
+    keys = list(parameter_keys)
+    for key in keys:
+        parameter_value(scene, key)
+        check_differentiable(key)
+    if values:
+        for key in values:
+            parameter_value(scene, key)
+        scene = with_parameters(scene, values)
+    engine = engine or DEFAULT_ENGINE
+    if scene.solver.engine != engine:
+        scene = scene.model_copy(update={"solver": scene.solver.model_copy(update={"engine": engine})})
+    sim = Simulation(scene)
+    model = sim.model
+    if keys:
+        backend = sensitivity_backend(model)
+        _check_growth_sources(model.problem)
+    recorder = _Recorder(model)
+    sim.model = recorder
+    initial_x, initial_fg = np.array(sim.state.positions_um, float), np.array(sim.state.growth_gradients, float)
+    sim.run()
+    x_final = np.array(sim.state.positions_um, float)
+    J, x_bar = objective.value_and_gradient(x_final)
+    J = float(J)
+    parameters = {key: parameter_value(scene, key) for key in keys}
+    if not keys:
+        return GradientResult(J, {}, parameters, x_final)
+    direct = {}
+    if hasattr(objective, "parameter_term"):
+        term, direct = objective.parameter_term(dict(parameters))
+        J += float(term)
+    _check_tape(recorder.tape, initial_x, initial_fg, model.state_updaters)
+
+    problem = model.problem
+    mesh = problem.mesh
+    materials = material_directions(scene, mesh, keys)
+    growth_keys = [k for k in keys if k.startswith("growth[")]
+    directions = GrowthDirections(scene, mesh, keys) if growth_keys else None
+    grad = np.zeros(len(keys))
+    element_bars = np.zeros((4, mesh.num_elements))  # Ē, ν̄, η̄_apical, η̄_basal summed over the sub-steps
+    x_bar = np.asarray(x_bar, float).reshape(-1)
+    fg_bar = np.zeros((mesh.num_elements, 3, 3))
+    for sub in reversed(recorder.tape):
+        dt = sub.t1_s - sub.t0_s
+        system, factor = backend.tangent_factor(sub.previous_positions_um, sub.growth, dt, sub.extras,
+                                                sub.positions_um.reshape(-1), sim.linear_solver)
+        reduced = system.reduced
+        mu = reduced.expand_increment(factor.solve(reduced.reduce_vector(x_bar)))
+        xn_bar, xp_bar, g_bar, *e_bars = backend.residual_pullback(
+            sub.positions_um, sub.previous_positions_um, sub.growth, problem.youngs_modulus_pa,
+            problem.poisson_ratio, problem.apical_viscosity, problem.basal_viscosity, dt, -mu)
+        element_bars += np.stack(e_bars)
+        carried = x_bar + xn_bar.reshape(-1) - backend.parts_tangent_product(system, sub.positions_um.reshape(-1), mu)
+        carried[reduced.fixed_dofs] = 0.0  # A: fixed DOFs start each sub-step at their values
+        gx_bar, fg_bar = _growth_pullback(problem, sub, fg_bar + g_bar, directions, grad)
+        x_bar = carried + xp_bar.reshape(-1) + gx_bar.reshape(-1)
+    grad += (materials.youngs_modulus @ element_bars[0] + materials.poisson_ratio @ element_bars[1]
+             + materials.apical_viscosity @ element_bars[2] + materials.basal_viscosity @ element_bars[3])
+    gradient = {key: float(grad[k]) + float(direct.get(key, 0.0)) for k, key in enumerate(keys)}
+    return GradientResult(J, gradient, parameters, x_final)
+
+
+__all__ += ["ParameterError"]

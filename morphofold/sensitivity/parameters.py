@@ -1,0 +1,192 @@
+"""Parameters of a run named by their scene key paths, as the TOML spells them.
+
+A key such as ``growth[0].rates_per_h[0]`` (the first ``[[growth]]`` table's first rate),
+``stiffness.ratio``, ``drag.apical_pa_s_per_um`` or ``materials[2].youngs_modulus_pa`` names one
+number of the scene; ``parameter_value`` reads it, ``with_parameters`` writes values back into a
+(validated) scene, so that a fitted value can be put back in the TOML.
+
+Only keys whose value enters the run through the per-element material and drag arrays (Young's
+modulus E, Poisson ratio ν, the apical and basal drag coefficients η) or through the growth
+sources' planar rates and orientations (eq. 15) are differentiable (``DIFFERENTIABLE``). Each of
+these maps a key linearly onto those arrays (a rule's value is assigned to its elements, the
+noise multiplies it, a rate is divided by 3600 s/h, a clone multiplier scales the rates), so the
+derivative of the arrays with respect to a key is the central difference of the scene set-up
+(``morphofold.simulation.setup``) at any step, exact to round-off; ``material_directions`` and
+``GrowthDirections`` compute them.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import ValidationError
+
+from morphofold.config.schema import Scenario
+from morphofold.growth.base import GrowthContext
+from morphofold.mesh.prism_mesh import PrismMesh
+
+__all__ = [
+    "ParameterError", "parse_key", "parameter_value", "with_parameters", "check_differentiable",
+    "MaterialDirections", "material_directions", "GrowthDirections", "DIFFERENTIABLE",
+]
+
+_TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")
+
+#: the differentiable keys, as patterns over the key with every index replaced by []
+DIFFERENTIABLE = (
+    "materials[].youngs_modulus_pa", "materials[].poisson_ratio",
+    "stiffness.youngs_modulus_pa", "stiffness.ratio", "stiffness.poisson_ratio",
+    "ecm.youngs_modulus_pa", "ecm.poisson_ratio", "actin.youngs_modulus_pa", "actin.poisson_ratio",
+    "drag.apical_pa_s_per_um", "drag.basal_pa_s_per_um",
+    "drag.compartments[].apical_pa_s_per_um", "drag.compartments[].basal_pa_s_per_um",
+    "growth[].rates_per_h[]", "growth[].angle_deg", "growth[].multiplier", "growth[].scale",
+)
+
+
+class ParameterError(ValueError):
+    """A key that names no number of the scene, or one that cannot be differentiated."""
+
+    def __init__(self, key: str, message: str):
+        self.key = key
+        super().__init__(f"parameter {key!r}: {message}")
+
+
+def parse_key(key: str) -> list[str | int]:
+    """``growth[0].rates_per_h[1]`` -> ['growth', 0, 'rates_per_h', 1]."""
+    path: list[str | int] = []
+    for part in key.split("."):
+        m = _TOKEN.fullmatch(part)
+        if m is None:
+            raise ParameterError(key, f"{part!r} is not a name with optional [index] suffixes")
+        path.append(m.group(1))
+        path.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
+    return path
+
+
+def _pattern(key: str) -> str:
+    return re.sub(r"\[\d+\]", "[]", key)
+
+
+def check_differentiable(key: str) -> None:
+    """Raise ParameterError unless ``key`` is one of ``DIFFERENTIABLE`` (indices aside)."""
+    if _pattern(key) not in DIFFERENTIABLE:
+        raise ParameterError(key, "not a differentiable parameter (one of: " + ", ".join(DIFFERENTIABLE) + ")")
+
+
+def parameter_value(scene: Scenario, key: str) -> float:
+    """The number the scene holds at ``key``."""
+    node = scene
+    for step in parse_key(key):
+        try:
+            if isinstance(step, int):
+                node = node[step]
+            else:
+                if not hasattr(node, step) or step.startswith("_"):
+                    raise AttributeError(step)
+                node = getattr(node, step)
+        except (IndexError, TypeError, AttributeError, KeyError):
+            raise ParameterError(key, f"the scene has no {step!r} there") from None
+    if isinstance(node, bool) or not isinstance(node, (int, float)):
+        raise ParameterError(key, f"names {type(node).__name__} {node!r}, not a number")
+    return float(node)
+
+
+def with_parameters(scene: Scenario, values: dict[str, float]) -> Scenario:
+    """A copy of the scene with each key's number replaced, validated again (a value the
+    schema refuses is a ParameterError naming the key)."""
+    if not values:
+        return scene
+    data = _lists(scene.model_dump(mode="python", exclude_none=True))
+    for key, value in values.items():
+        parameter_value(scene, key)  # the key names a number
+        path = parse_key(key)
+        node = data
+        for step in path[:-1]:
+            node = node[step]
+        node[path[-1]] = float(value)
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ParameterError(", ".join(values), str(exc).splitlines()[0] + ": " + str(exc.errors()[0]["msg"])) from None
+
+
+def _lists(node):
+    """The dump with every tuple turned into a list (so ``with_parameters`` can assign into it)."""
+    if isinstance(node, dict):
+        return {k: _lists(v) for k, v in node.items()}
+    if isinstance(node, (list, tuple)):
+        return [_lists(v) for v in node]
+    return node
+
+
+def _step(value: float) -> float:
+    """Central-difference half step for a key whose arrays are linear in it (exact to round-off;
+    small enough that a bounded value stays inside its bounds)."""
+    return 1e-3 * abs(value) if value != 0.0 else 1e-3
+
+
+@dataclass(frozen=True)
+class MaterialDirections:
+    """d(E, ν, η_apical, η_basal)/d(key) per element, (P, E) each (zero rows for other keys)."""
+
+    youngs_modulus: np.ndarray  # Pa per unit of the key
+    poisson_ratio: np.ndarray
+    apical_viscosity: np.ndarray  # Pa s/µm per unit of the key
+    basal_viscosity: np.ndarray
+
+
+def material_directions(scene: Scenario, mesh: PrismMesh, keys: list[str]) -> MaterialDirections:
+    """The element arrays' derivatives with respect to each key (central differences of the
+    scene set-up, exact for these linear maps)."""
+    from morphofold.simulation.setup import element_drag, element_materials
+
+    E = mesh.num_elements
+    out = np.zeros((4, len(keys), E))
+    for k, key in enumerate(keys):
+        if key.startswith("growth["):
+            continue
+        v = parameter_value(scene, key)
+        h = _step(v)
+        arrays = []
+        for sign in (1.0, -1.0):
+            s = with_parameters(scene, {key: v + sign * h})
+            arrays.append(np.stack([*element_materials(s, mesh), *element_drag(s, mesh)]))
+        out[:, k] = (arrays[0] - arrays[1]) / (2.0 * h)
+    return MaterialDirections(*out)
+
+
+class GrowthDirections:
+    """d(rates (E, 3) 1/s, orientation (E,) rad)/d(key) of every growth source at a step, from the
+    sources of the scene with each growth key moved by ±h (built once)."""
+
+    def __init__(self, scene: Scenario, mesh: PrismMesh, keys: list[str]):
+        from morphofold.simulation.setup import growth_sources
+
+        self.keys = keys
+        self.moved: list[tuple[int, float, list, list]] = []  # (key index, h, sources(+h), sources(-h))
+        for k, key in enumerate(keys):
+            if not key.startswith("growth["):
+                continue
+            v = parameter_value(scene, key)
+            h = _step(v)
+            plus = growth_sources(with_parameters(scene, {key: v + h}), mesh)
+            minus = growth_sources(with_parameters(scene, {key: v - h}), mesh)
+            self.moved.append((k, h, plus, minus))
+
+    def at(self, context: GrowthContext, source_index: int, base) -> tuple[np.ndarray, np.ndarray]:
+        """(P, E, 3) d rates / d key and (P, E) d orientation / d key of source ``source_index``
+        at the step of ``context``; ``base`` its planar growth there (durations must not move)."""
+        E = context.num_elements
+        d_rates = np.zeros((len(self.keys), E, 3))
+        d_angle = np.zeros((len(self.keys), E))
+        for k, h, plus, minus in self.moved:
+            p, m = plus[source_index].growth(context), minus[source_index].growth(context)
+            if p is None or m is None:
+                continue
+            if not (np.array_equal(p.duration_s, base.duration_s) and np.array_equal(m.duration_s, base.duration_s)):
+                raise ParameterError(self.keys[k], "moves a growth window (durations are not differentiated)")
+            d_rates[k] = (np.asarray(p.rates_per_s) - np.asarray(m.rates_per_s)) / (2.0 * h)
+            d_angle[k] = (np.broadcast_to(p.orientation_rad, (E,)) - np.broadcast_to(m.orientation_rad, (E,))) / (2.0 * h)
+        return d_rates, d_angle
