@@ -36,7 +36,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from morphofold.config.schema.fit import FitSettings
-from morphofold.io.atomic import OutputDirError
+from morphofold.io.atomic import OutputDirError, atomic_write_text
 
 __all__ = ["EVALUATIONS_NAME", "GradientProvider", "Evaluation", "IterationRow", "FitResult", "Scaling",
            "read_evaluations", "run_fit"]
@@ -153,6 +153,7 @@ class _Evaluator:
         self.replayed = 0
         self.by_point: dict[tuple[float, ...], Evaluation] = {}
         self.on_evaluation: Callable[[Evaluation, bool], None] | None = None
+        self.last: Evaluation | None = None
 
     def __call__(self, u: np.ndarray) -> tuple[float, np.ndarray]:
         point = tuple(float(x) for x in u)
@@ -181,6 +182,7 @@ class _Evaluator:
             replayed = False
         self.calls += 1
         self.by_point[point] = ev
+        self.last = ev
         if self.on_evaluation is not None:
             self.on_evaluation(ev, replayed)
         du = self.scaling.scale * np.array([ev.gradient[k] for k in self.scaling.keys])
@@ -204,12 +206,16 @@ def run_fit(
     scaling = Scaling.of(settings, initial)
     u0 = scaling.to_u(initial)
     path = out / EVALUATIONS_NAME
-    evaluator = _Evaluator(provider, scaling, path, read_evaluations(path))
+    stored = read_evaluations(path)
+    if path.is_file() and path.read_text(encoding="utf-8") != "".join(ev.to_json() + "\n" for ev in stored):
+        # a half-written last line (a kill): cut it off before new lines are appended
+        atomic_write_text(path, "".join(ev.to_json() + "\n" for ev in stored))
+    evaluator = _Evaluator(provider, scaling, path, stored)
     evaluator.on_evaluation = on_evaluation
     rows: list[IterationRow] = []
 
     def row_at(u: np.ndarray, iteration: int) -> IterationRow:
-        ev = evaluator.by_point[tuple(float(x) for x in u)]
+        ev = evaluator.by_point.get(tuple(float(x) for x in u), evaluator.last)
         du = scaling.scale * np.array([ev.gradient[k] for k in scaling.keys])
         row = IterationRow(iteration, evaluator.calls, ev.objective, scaling.projected_gradient(np.asarray(u), du),
                            dict(ev.values), replayed=evaluator.calls <= len(evaluator.stored))
