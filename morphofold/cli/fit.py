@@ -44,7 +44,7 @@ class _FitProgress:
         self.progress.start()
         self.started = True
         if resumed:
-            self.console.print(f"resuming: {stored} stored runs are replayed")
+            self.console.print(f"resuming: {stored} stored runs are replayed", soft_wrap=True)
 
     def on_evaluation(self, ev, replayed: bool) -> None:
         self.runs += 1
@@ -54,7 +54,8 @@ class _FitProgress:
         values = "  ".join(f"{k} = {row.values[k]:.6g}" for k in self.keys[:4])
         more = f"  (+{len(self.keys) - 4} more)" if len(self.keys) > 4 else ""
         self.console.print(f"iteration {row.iteration:3d}  J = {row.objective:.6e}  |pg| = {row.projected_gradient:.2e}  "
-                           f"runs {row.evaluations}{'  replayed' if row.replayed else ''}  {values}{more}")
+                           f"runs {row.evaluations}{'  replayed' if row.replayed else ''}  {values}{more}",
+                           soft_wrap=True)  # one line, however narrow the terminal
         self.progress.update(self.task, completed=row.iteration)
 
     def close(self, *, keep: bool = True) -> None:
