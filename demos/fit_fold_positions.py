@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from morphofold.demos import DemoResult, demo_options, print_result, scene_dict, scenario_with_overrides
+from morphofold.demos import DemoResult, demo_options, print_result, scenario_with_overrides, scene_dict
 
 SMALL = {"time.step_h": 1.0, "fit.optimizer.maxiter": 25}
 THRESHOLD_UM = 3.0

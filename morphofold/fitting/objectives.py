@@ -13,8 +13,9 @@ profile objectives is in µm² (times the weight) and that of the fold positions
   fixed (R, t). It holds where the optimum is unique (the cross-covariance's two smallest
   singular values distinct); tests check it against central differences.
 - :class:`MidlineProfile`: mean squared height difference between the apical midline points
-  and a target profile z_target(x) (a cubic spline through the target's points; x clamped to
-  the target's range, so the value is continuous where a point leaves it). A height function
+  and a target profile z_target(x) (the monotone cubic, PCHIP, through the target's points: C1
+  and without the overshoot of a cubic spline at steep walls; x clamped to the target's range,
+  so the value is continuous where a point leaves it). A height function
   of x: for dents and open folds, not for overhanging walls (use the positions then).
 - :class:`FoldPositions`: sum of squared differences between the smooth fold positions of
   :mod:`morphofold.fitting.fold_measure` and the observed relative DV positions.
@@ -29,12 +30,13 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import PchipInterpolator
 
 from morphofold.fitting.fold_measure import DEFAULT_TEMPERATURE_UM, SoftFoldPositions
 from morphofold.fitting.midline import MidlineMap
 
-__all__ = ["AlignedPositions", "MidlineProfile", "FoldPositions", "GridSmoothness", "ObjectiveSum", "kabsch"]
+__all__ = ["AlignedPositions", "MidlineProfile", "FoldPositions", "GridSmoothness", "ObjectiveSum", "kabsch",
+           "objective_from_spec"]
 
 
 def kabsch(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -93,7 +95,7 @@ class MidlineProfile:
             raise ValueError("a target profile needs at least 2 points of different x")
         object.__setattr__(self, "target_x_um", x)
         object.__setattr__(self, "target_z_um", z)
-        object.__setattr__(self, "_spline", CubicSpline(x, z))
+        object.__setattr__(self, "_spline", PchipInterpolator(x, z))
 
     def value_and_gradient(self, positions_um: np.ndarray) -> tuple[float, np.ndarray]:
         pts = self.midline.points(positions_um)  # (P, 3)
@@ -209,3 +211,11 @@ class ObjectiveSum:
 def sum_of(parts: Sequence) -> object:
     """One objective: the part itself when there is one, else their :class:`ObjectiveSum`."""
     return parts[0] if len(parts) == 1 else ObjectiveSum(tuple(parts))
+
+
+def objective_from_spec(spec: str, scene, *, data_dir=None, base_dir=None):
+    """The objective of an ``--objective`` spec (``morphofold.fitting.specs``, where it lives;
+    named here too, beside the objectives it builds)."""
+    from morphofold.fitting.specs import objective_from_spec as from_spec
+
+    return from_spec(spec, scene, data_dir=data_dir, base_dir=base_dir)

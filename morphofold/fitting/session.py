@@ -104,9 +104,22 @@ def fit_scene(scene: Scenario, out: str | os.PathLike[str], *, source: str, over
     from morphofold.fitting.driver import read_evaluations
     from morphofold.sensitivity import with_parameters
 
-    objective = fit_objective(scene, source, data_dir=data_dir, base_dir=base_dir)
+    from morphofold.sensitivity.parameters import check_differentiable, parameter_value
+
+    if scene.fit is None:
+        raise ScenarioError(source, "no [fit] section: name the parameters and the objective to fit (docs/fitting.md)")
+    for i, p in enumerate(scene.fit.parameters):
+        try:  # a key that names no number, or one without a gradient: an error before any run
+            parameter_value(scene, p.key)
+            check_differentiable(p.key)
+        except ValueError as exc:
+            raise ScenarioError(source, str(exc), key=f"fit.parameters[{i}].key") from None
     start = initial_values(scene)
-    with_parameters(scene, start)  # a key that names no number: an error before any run
+    try:
+        with_parameters(scene, start)  # initial values the schema refuses
+    except ValueError as exc:
+        raise ScenarioError(source, str(exc), key="fit.parameters") from None
+    objective = fit_objective(scene, source, data_dir=data_dir, base_dir=base_dir)
     out = Path(out)
     resumed = open_fit_dir(out, scene, overwrite=overwrite)
     if provider is None:

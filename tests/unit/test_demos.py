@@ -27,7 +27,7 @@ DEMOS = ROOT / "demos"
 SCENES = (
     "default", "wing_disc_fold", "uniform_disc", "bilayer_curl", "tissuefolding_48h",
     "wing_disc_uniform", "wing_disc_experimental", "wing_disc_clone", "wing_disc_ecm", "mpi_run",
-    "accuracy_study",
+    "accuracy_study", "fit_fold_positions",
 )
 SCRIPTS = (*SCENES, "tissuefolding_import", "sweep_ecm_stiffness_drag")
 

@@ -194,3 +194,14 @@ def test_cli_bad_objective_is_one_line_naming_the_key(tmp_path):
     line = result.stderr.strip()
     assert "\n" not in line and "key 'fit.objective'" in line and "objective 'folds:0.5,nope'" in line
     assert str(path) in line
+
+
+@pytest.mark.parametrize("key, says", [("growth[7].rates_per_h[0]", "fit.parameters[1].key"),
+                                       ("time.end_s", "not a differentiable parameter")])
+def test_cli_bad_parameter_keys_are_one_line_before_any_run(tmp_path, key, says):
+    path = scene_file(tmp_path)
+    path.write_text(path.read_text().replace(f'key = "{KEYS[1]}"', f'key = "{key}"'))
+    result = CliRunner().invoke(app, ["fit", str(path), "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2, result.output
+    assert says in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
