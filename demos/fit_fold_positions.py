@@ -7,11 +7,11 @@ folds, then `morphofold fit`s the six rates (OUT/fit) from uniform constriction 
 every stripe) to the truth's final positions after rigid alignment plus its fold positions
 (soft measure, weight 10), with the exact adjoint gradients of morphofold.sensitivity, and runs
 the fitted scene (OUT/fitted). Numbers: grid_relative_l2_error (|v - v_true| / |v_true| of the
-six rates; measured 6e-4), fold_x_error_um (largest |x_fit - x_true| of the detected folds)
+six rates; measured 5.9e-5, small 1.9e-4), fold_x_error_um (largest |x_fit - x_true| of the detected folds)
 against element_side_um (3 µm), iterations, runs.
 
 Run time here (shared 2-core machine, load ~17): full (20 steps of 0.5 h, up to 40 iterations)
-about 3 min; --small (10 steps of 1 h, up to 25 iterations) about 2 min.
+178 s; --small (10 steps of 1 h, up to 25 iterations) 109 s.
 Pictures in OUT/: fit/convergence.png (J, projected gradient, parameter error per iteration),
 fit/growth_map.png (true and fitted actin growth and their difference), profiles.png (apical
 midline of the truth, the uniform start and the fit).

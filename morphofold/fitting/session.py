@@ -103,7 +103,6 @@ def fit_scene(scene: Scenario, out: str | os.PathLike[str], *, source: str, over
     ready. KeyboardInterrupt passes through, with ``fit.json`` saying 'interrupted'."""
     from morphofold.fitting.driver import read_evaluations
     from morphofold.sensitivity import with_parameters
-
     from morphofold.sensitivity.parameters import check_differentiable, parameter_value
 
     if scene.fit is None:
