@@ -154,6 +154,8 @@ class _Evaluator:
         self.by_point: dict[tuple[float, ...], Evaluation] = {}
         self.on_evaluation: Callable[[Evaluation, bool], None] | None = None
         self.last: Evaluation | None = None
+        self.initial: dict[str, float] | None = None
+        self.u0: tuple[float, ...] = ()
 
     def __call__(self, u: np.ndarray) -> tuple[float, np.ndarray]:
         point = tuple(float(x) for x in u)
@@ -167,7 +169,8 @@ class _Evaluator:
             self.replayed += 1
             replayed = True
         else:
-            values = self.scaling.to_values(u)
+            # the starting point runs with the initial values as given (no scaling round-off)
+            values = dict(self.initial) if self.initial is not None and point == self.u0 else self.scaling.to_values(u)
             start = time.perf_counter()
             j, grad = self.provider(values)
             missing = [k for k in self.scaling.keys if k not in grad]
@@ -212,6 +215,7 @@ def run_fit(
         atomic_write_text(path, "".join(ev.to_json() + "\n" for ev in stored))
     evaluator = _Evaluator(provider, scaling, path, stored)
     evaluator.on_evaluation = on_evaluation
+    evaluator.initial, evaluator.u0 = {k: float(initial[k]) for k in scaling.keys}, tuple(float(x) for x in u0)
     rows: list[IterationRow] = []
 
     def row_at(u: np.ndarray, iteration: int) -> IterationRow:
