@@ -15,6 +15,8 @@ ENGINES = ("morphofold.bespoke", "morphofold.fenicsx")
 ENGINE_NEUTRAL = ("contact", "physics", "constraints.py", "problem.py", "convergence.py", "engine.py")
 #: the one function of the simulation layer that imports an engine (by [solver] engine)
 ENGINE_PICKER = ("simulation/setup.py", "engine_for")
+#: the one function of the sensitivity layer that imports an engine (its adjoint backend)
+SENSITIVITY_PICKER = ("sensitivity/engines.py", "sensitivity_backend")
 
 
 def _module_name(path: Path, root: Path) -> str:
@@ -105,3 +107,13 @@ def test_the_simulation_layer_imports_an_engine_only_where_the_scene_picks_it():
     # and the picker does import both (the scene's [solver] engine decides which one loads)
     picked = {m for m, function, _ in imports(PACKAGE / picker_file) if function == picker}
     assert {"morphofold.bespoke.engine", "morphofold.fenicsx.engine"} <= picked
+
+
+def test_the_sensitivity_layer_imports_an_engine_only_through_its_backend_picker():
+    picker_file, picker = SENSITIVITY_PICKER
+    others = [f for f in _files("sensitivity") if f.relative_to(PACKAGE).as_posix() != picker_file]
+    assert len(others) >= 3
+    assert _violations(others, ENGINES) == []
+    assert _violations([PACKAGE / picker_file], ENGINES, allowed_function=picker) == []
+    picked = {m for m, function, _ in imports(PACKAGE / picker_file) if function == picker}
+    assert "morphofold.bespoke.sensitivity" in picked
