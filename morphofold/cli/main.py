@@ -20,6 +20,7 @@ import typer
 from morphofold.cli.analyze import analyze, plot
 from morphofold.cli.compare import compare_tissuefolding
 from morphofold.cli.demo import demo
+from morphofold.cli.gradient import gradient
 from morphofold.cli.growth import app as growth_map_app
 from morphofold.cli.run import resume, run
 from morphofold.cli.scenario import import_tissuefolding, validate
@@ -53,6 +54,7 @@ app.command("compare-tissuefolding")(compare_tissuefolding)
 app.command("demo")(demo)
 app.add_typer(study_app, name="study")
 app.command("sweep")(sweep)
+app.command("gradient")(gradient)
 
 
 def _version_callback(value: bool) -> None:

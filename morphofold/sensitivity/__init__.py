@@ -4,9 +4,9 @@ the objective protocol (``Objective``, ``TargetPositions``). docs/fitting.md des
 
 from morphofold.sensitivity.adjoint import GradientResult, gradient_of_run
 from morphofold.sensitivity.objective import Objective, ObjectiveSpecError, TargetPositions, objective_from_spec
-from morphofold.sensitivity.parameters import ParameterError, parameter_value, with_parameters
+from morphofold.sensitivity.parameters import NotDifferentiableError, ParameterError, parameter_value, with_parameters
 
 __all__ = [
     "GradientResult", "gradient_of_run", "Objective", "ObjectiveSpecError", "TargetPositions", "objective_from_spec",
-    "ParameterError", "parameter_value", "with_parameters",
+    "NotDifferentiableError", "ParameterError", "parameter_value", "with_parameters",
 ]

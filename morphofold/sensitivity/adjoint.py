@@ -42,7 +42,7 @@ from morphofold.sensitivity.growth_adjoint import growth_vjp
 from morphofold.sensitivity.objective import Objective
 from morphofold.sensitivity.parameters import (
     GrowthDirections,
-    ParameterError,
+    NotDifferentiableError,
     check_differentiable,
     material_directions,
     parameter_value,
@@ -115,7 +115,7 @@ def _check_tape(tape: list[RecordedSubstep], initial_positions, initial_growth, 
     for k, sub in enumerate(tape):
         if not (np.array_equal(sub.previous_positions_um, x) and np.array_equal(sub.previous_growth, fg)):
             names = ", ".join(type(u).__name__ for u in updaters) or "none"
-            raise ValueError(f"the state changed between sub-steps at t = {sub.t0_s:g} s (state updaters: {names}); "
+            raise NotDifferentiableError(f"the state changed between sub-steps at t = {sub.t0_s:g} s (state updaters: {names}); "
                              "gradients through ECM remodelling, force relaxation and realignment are not implemented")
         x, fg = sub.positions_um, sub.growth
 
@@ -123,12 +123,12 @@ def _check_tape(tape: list[RecordedSubstep], initial_positions, initial_growth, 
 def _check_growth_sources(problem) -> None:
     """Only sources whose rates do not depend on the positions (uniform, clones of them, pinned maps)."""
     if problem.growth.rules.frame_axis_nodes is not None:
-        raise ValueError("[tissuefolding_compat] rotation_frame_basal_axis is not differentiated")
+        raise NotDifferentiableError("[tissuefolding_compat] rotation_frame_basal_axis is not differentiated")
     for source in problem.growth_sources:
         inner = getattr(source, "inner", source)
         kind = type(inner).__name__
         if kind == "RingGrowth" or (kind == "GridGrowth" and not getattr(inner, "pinned", False)):
-            raise ValueError(f"{source.name} ({kind}) reads the current positions: not differentiated "
+            raise NotDifferentiableError(f"{source.name} ({kind}) reads the current positions: not differentiated "
                              "(use positions = \"pinned\" for a grid map)")
 
 
@@ -241,5 +241,3 @@ def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objec
     gradient = {key: float(grad[k]) + float(direct.get(key, 0.0)) for k, key in enumerate(keys)}
     return GradientResult(J, gradient, parameters, x_final)
 
-
-__all__ += ["ParameterError"]

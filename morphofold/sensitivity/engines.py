@@ -3,16 +3,18 @@ adjoint (the factorized tangent at a converged sub-step and the pullback of its 
 
 from __future__ import annotations
 
+from morphofold.sensitivity.parameters import NotDifferentiableError
+
 __all__ = ["sensitivity_backend"]
 
 
 def sensitivity_backend(engine):
     """The adjoint backend of a built engine (``morphofold.bespoke.sensitivity.BespokeSensitivity``);
-    a ValueError for an engine without one."""
+    a NotDifferentiableError for an engine without one."""
     kind = type(engine).__name__
     if kind == "BespokeEngine":
         from morphofold.bespoke.sensitivity import BespokeSensitivity  # JAX is loaded already by the engine
 
         return BespokeSensitivity(engine)
-    raise ValueError(f"gradients are implemented on the bespoke engine only, not on {kind} "
+    raise NotDifferentiableError(f"gradients are implemented on the bespoke engine only, not on {kind} "
                      "(set [solver] engine = \"bespoke\" or pass engine=\"bespoke\")")

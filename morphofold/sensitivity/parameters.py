@@ -28,7 +28,7 @@ from morphofold.growth.base import GrowthContext
 from morphofold.mesh.prism_mesh import PrismMesh
 
 __all__ = [
-    "ParameterError", "parse_key", "parameter_value", "with_parameters", "check_differentiable",
+    "ParameterError", "NotDifferentiableError", "parse_key", "parameter_value", "with_parameters", "check_differentiable",
     "MaterialDirections", "material_directions", "GrowthDirections", "DIFFERENTIABLE",
 ]
 
@@ -51,6 +51,10 @@ class ParameterError(ValueError):
     def __init__(self, key: str, message: str):
         self.key = key
         super().__init__(f"parameter {key!r}: {message}")
+
+
+class NotDifferentiableError(ValueError):
+    """A scene whose run this build cannot differentiate (an effect without an adjoint)."""
 
 
 def parse_key(key: str) -> list[str | int]:
@@ -78,7 +82,9 @@ def check_differentiable(key: str) -> None:
 def parameter_value(scene: Scenario, key: str) -> float:
     """The number the scene holds at ``key``."""
     node = scene
+    where = ""
     for step in parse_key(key):
+        where += f"[{step}]" if isinstance(step, int) else (f".{step}" if where else step)
         try:
             if isinstance(step, int):
                 node = node[step]
@@ -87,7 +93,7 @@ def parameter_value(scene: Scenario, key: str) -> float:
                     raise AttributeError(step)
                 node = getattr(node, step)
         except (IndexError, TypeError, AttributeError, KeyError):
-            raise ParameterError(key, f"the scene has no {step!r} there") from None
+            raise ParameterError(key, f"the scene has no {where}") from None
     if isinstance(node, bool) or not isinstance(node, (int, float)):
         raise ParameterError(key, f"names {type(node).__name__} {node!r}, not a number")
     return float(node)

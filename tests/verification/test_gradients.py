@@ -4,13 +4,13 @@ central differences of the NumPy kinematics the runs use."""
 
 from __future__ import annotations
 
-import tomllib
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from morphofold.config.loader import load_scenario, scenario_from_dict
+from morphofold.config.loader import load_scenario
 from morphofold.physics.growth_kinematics import rigid_rotation_angle_z
 from morphofold.physics.tissue_growth import TissueGrowth
 from morphofold.sensitivity import (
@@ -23,76 +23,10 @@ from morphofold.sensitivity import (
 from morphofold.sensitivity.growth_adjoint import growth_vjp, rotation_angle_z_jax
 from morphofold.simulation.setup import build_mesh, growth_sources
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from gradient_scene import small_scene  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[2]
-
-#: a half ellipse (a few hundred prisms: 40 × 24 µm, sides 3 µm, three rows) whose rim is held in
-#: x, y: one compartment grows in plane, the other's apical layer shortens along a turned axis,
-#: so the tissue bends and turns (the rotation correction acts), under apical and basal drag
-#: with a per-compartment override, the no-bending rim (slave DOFs) and fixed DOFs
-SMALL = """
-[scenario]
-name = "gradient_check"
-[mesh]
-outline = "ellipse"
-length_x_um = 40.0
-width_y_um = 24.0
-target_side_um = 3.0
-half_domain = true
-[[mesh.layers]]
-name = "columnar"
-thickness_um = 6.0
-rows = 2
-[[mesh.layers]]
-name = "apical_actin"
-thickness_um = 1.0
-rows = 1
-[[mesh.compartments]]
-name = "a"
-x_rel_max = 0.45
-[[mesh.compartments]]
-name = "b"
-x_rel_max = 1.0
-[[materials]]
-youngs_modulus_pa = 50.0
-poisson_ratio = 0.3
-[[materials]]
-layers = ["apical_actin"]
-youngs_modulus_pa = 200.0
-poisson_ratio = 0.3
-[drag]
-apical_pa_s_per_um = 2000.0
-basal_pa_s_per_um = 100.0
-[[drag.compartments]]
-name = "b"
-apical_pa_s_per_um = 500.0
-[[growth]]
-type = "uniform"
-rates_per_h = [0.05, 0.02, 0.0]
-compartments = ["a"]
-[[growth]]
-type = "uniform"
-rates_per_h = [-0.1, 0.03, 0.01]
-angle_deg = 20.0
-compartments = ["b"]
-layers = ["apical_actin"]
-[boundary]
-circumference_no_bending = true
-[[boundary.fixed_nodes]]
-region = "circumference"
-axes = ["x", "y"]
-[time]
-end_s = 1800.0
-step_s = 900.0
-[solver]
-engine = "bespoke"
-update_tolerance_um = 1e-11
-residual_tolerance = 1e-13
-"""
-
-
-def small_scene():
-    return scenario_from_dict(tomllib.loads(SMALL))
-
 
 def tight(scene):
     """The scene with Newton converged to round-off (finite differences of runs need it)."""
