@@ -22,8 +22,9 @@ and one (E, 3, 3) array per sub-step), then walked backwards once: per sub-step 
 assembly and factorization, one solve and the pullbacks (the engine's residual: JAX; the
 growth kinematics: ``growth_adjoint``). The adjoint was chosen over forward sensitivities
 because its cost does not grow with the number of parameters (docs/fitting.md has the measured
-costs). What the run changes between steps other than by the sub-steps (ECM remodelling, force
-relaxation, the tissue's realignment) is not differentiated: such a scene is refused. Adhesion
+costs). Between steps, ECM remodelling (eq. 20-23) is pulled back too (``remodelling_adjoint``); other
+changes of x or Fg between steps (force relaxation, the tissue's realignment) are not
+differentiated: such a run is refused. Adhesion
 and collapse bindings are held as they happened (they enter as constraints of the sub-steps).
 """
 
@@ -49,10 +50,12 @@ from morphofold.sensitivity.parameters import (
     with_parameters,
 )
 
-__all__ = ["GradientResult", "gradient_of_run", "RecordedSubstep", "DEFAULT_ENGINE"]
+__all__ = ["GradientResult", "gradient_of_run", "RecordedSubstep", "RecordedUpdate", "DEFAULT_ENGINE"]
 
 #: the engine a gradient runs on unless one is named (the one with an adjoint backend)
 DEFAULT_ENGINE = "bespoke"
+#: the key of the ECM's remodelling half-life (enters through the remodelling's pullback)
+HALF_LIFE_KEY = "ecm.remodelling_half_life_s"
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,45 @@ class RecordedSubstep:
     positions_um: np.ndarray  # (N, 3) x_n
 
 
+@dataclass(frozen=True, eq=False)
+class RecordedUpdate:
+    """A state updater that changed x or Fg between sub-steps (``before_step`` / ``after_step``)."""
+
+    updater: object
+    dt_s: float  # the nominal step it was called for (before_step), 0 after a step
+    positions_um: np.ndarray  # (N, 3) x before
+    previous_growth: np.ndarray  # (E, 3, 3) Fg before
+    new_positions_um: np.ndarray
+    growth: np.ndarray  # (E, 3, 3) Fg after
+
+
+class _RecordingUpdater:
+    """A state updater whose changes of x or Fg are recorded."""
+
+    def __init__(self, updater, tape: list):
+        self.updater, self.tape = updater, tape
+
+    def __getattr__(self, name):
+        return getattr(self.updater, name)
+
+    def _record(self, dt_s, before, after):
+        if before.positions_um is after.positions_um and before.growth_gradients is after.growth_gradients:
+            return
+        self.tape.append(RecordedUpdate(self.updater, float(dt_s), np.array(before.positions_um, float),
+                                        np.array(before.growth_gradients, float), np.array(after.positions_um, float),
+                                        np.array(after.growth_gradients, float)))
+
+    def before_step(self, model, state, dt_s):
+        out = self.updater.before_step(model, state, dt_s)
+        self._record(dt_s, state, out)
+        return out
+
+    def after_step(self, model, previous, state):
+        out = self.updater.after_step(model, previous, state)
+        self._record(0.0, state, out)
+        return out
+
+
 class _Recorder:
     """The engine, with every converged sub-step of the stepper recorded (``grown`` is called right
     before ``solve_substep`` with the same state; a failed sub-step is retried, not recorded)."""
@@ -90,6 +132,10 @@ class _Recorder:
 
     def __setattr__(self, name, value):
         setattr(self._engine, name, value)
+
+    @property
+    def state_updaters(self):
+        return tuple(_RecordingUpdater(u, self.tape) for u in self._engine.state_updaters)
 
     def grown(self, positions_um, growth_gradients, t0_s, t1_s, extras=None):
         out = self._engine.grown(positions_um, growth_gradients, t0_s, t1_s, extras)
@@ -109,15 +155,43 @@ class _Recorder:
         return result, counts
 
 
-def _check_tape(tape: list[RecordedSubstep], initial_positions, initial_growth, updaters) -> None:
-    """Each sub-step starts where the previous one ended: nothing between them changed x or Fg."""
+def _check_tape(tape: list, initial_positions, initial_growth) -> None:
+    """Each recorded event starts where the previous one ended (nothing else changed x or Fg)."""
     x, fg = initial_positions, initial_growth
-    for k, sub in enumerate(tape):
-        if not (np.array_equal(sub.previous_positions_um, x) and np.array_equal(sub.previous_growth, fg)):
-            names = ", ".join(type(u).__name__ for u in updaters) or "none"
-            raise NotDifferentiableError(f"the state changed between sub-steps at t = {sub.t0_s:g} s (state updaters: {names}); "
-                             "gradients through ECM remodelling, force relaxation and realignment are not implemented")
-        x, fg = sub.positions_um, sub.growth
+    for event in tape:
+        start_x = event.previous_positions_um if isinstance(event, RecordedSubstep) else event.positions_um
+        if not (np.array_equal(start_x, x) and np.array_equal(event.previous_growth, fg)):
+            raise RuntimeError("the recorded run is not a chain of sub-steps and updates")
+        x = event.positions_um if isinstance(event, RecordedSubstep) else event.new_positions_um
+        fg = event.growth
+
+
+def _update_pullback(event: RecordedUpdate, remodelling, x_bar, fg_bar, grad, half_life_index):
+    """(x̄, F̄g) before a state update from those after it (ECM remodelling: eq. 20-23)."""
+    name = type(event.updater).__name__
+    if name != "ECMRemodelling" or remodelling is None or not np.array_equal(event.positions_um, event.new_positions_um):
+        raise NotDifferentiableError(f"{name} changed the state between steps: not differentiated "
+                                     "(gradients go through ECM remodelling, not force relaxation or realignment)")
+    xb, fg_prev_bar, half_life_bar = remodelling.pullback(event.positions_um, event.previous_growth, event.dt_s, fg_bar)
+    if half_life_index is not None:
+        grad[half_life_index] += half_life_bar
+    return x_bar + xb.reshape(-1), fg_prev_bar
+
+
+def _remodelling_adjoint(model):
+    """The pullback of the run's ECM remodelling, or None without one."""
+    from morphofold.physics.prism import reference_quadrature
+    from morphofold.sensitivity.remodelling_adjoint import RemodellingAdjoint
+
+    for u in model.state_updaters:
+        if type(u).__name__ == "ECMRemodelling":
+            mesh = model.mesh
+            if u.strain_point == "centre":
+                gradients = model.problem.growth._centre_grad
+            else:
+                gradients = reference_quadrature(mesh.positions_um[mesh.elements])[1][:, 0]
+            return RemodellingAdjoint(u, mesh, gradients)
+    return None
 
 
 def _check_growth_sources(problem) -> None:
@@ -211,7 +285,7 @@ def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objec
     if hasattr(objective, "parameter_term"):
         term, direct = objective.parameter_term(dict(parameters))
         J += float(term)
-    _check_tape(recorder.tape, initial_x, initial_fg, model.state_updaters)
+    _check_tape(recorder.tape, initial_x, initial_fg)
 
     problem = model.problem
     mesh = problem.mesh
@@ -222,7 +296,12 @@ def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objec
     element_bars = np.zeros((4, mesh.num_elements))  # Ē, ν̄, η̄_apical, η̄_basal summed over the sub-steps
     x_bar = np.asarray(x_bar, float).reshape(-1)
     fg_bar = np.zeros((mesh.num_elements, 3, 3))
+    remodelling = _remodelling_adjoint(model)
+    half_life_index = keys.index(HALF_LIFE_KEY) if HALF_LIFE_KEY in keys else None
     for sub in reversed(recorder.tape):
+        if isinstance(sub, RecordedUpdate):
+            x_bar, fg_bar = _update_pullback(sub, remodelling, x_bar, fg_bar, grad, half_life_index)
+            continue
         dt = sub.t1_s - sub.t0_s
         system, factor = backend.tangent_factor(sub.previous_positions_um, sub.growth, dt, sub.extras,
                                                 sub.positions_um.reshape(-1), sim.linear_solver)

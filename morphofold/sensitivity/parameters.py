@@ -7,7 +7,8 @@ number of the scene; ``parameter_value`` reads it, ``with_parameters`` writes va
 
 Only keys whose value enters the run through the per-element material and drag arrays (Young's
 modulus E, Poisson ratio ν, the apical and basal drag coefficients η) or through the growth
-sources' planar rates and orientations (eq. 15) are differentiable (``DIFFERENTIABLE``). Each of
+sources' planar rates and orientations (eq. 15), and the ECM's remodelling half-life (through
+the remodelling's own pullback) are differentiable (``DIFFERENTIABLE``). Each of
 these maps a key linearly onto those arrays (a rule's value is assigned to its elements, the
 noise multiplies it, a rate is divided by 3600 s/h, a clone multiplier scales the rates), so the
 derivative of the arrays with respect to a key is the central difference of the scene set-up
@@ -42,6 +43,7 @@ DIFFERENTIABLE = (
     "drag.apical_pa_s_per_um", "drag.basal_pa_s_per_um",
     "drag.compartments[].apical_pa_s_per_um", "drag.compartments[].basal_pa_s_per_um",
     "growth[].rates_per_h[]", "growth[].angle_deg", "growth[].multiplier", "growth[].scale",
+    "ecm.remodelling_half_life_s",
 )
 
 
@@ -151,8 +153,8 @@ def material_directions(scene: Scenario, mesh: PrismMesh, keys: list[str]) -> Ma
     E = mesh.num_elements
     out = np.zeros((4, len(keys), E))
     for k, key in enumerate(keys):
-        if key.startswith("growth["):
-            continue
+        if key.startswith("growth[") or key == "ecm.remodelling_half_life_s":
+            continue  # these enter through the growth sources / the remodelling, not the arrays
         v = parameter_value(scene, key)
         h = _step(v)
         arrays = []

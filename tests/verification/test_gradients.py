@@ -5,12 +5,13 @@ central differences of the NumPy kinematics the runs use."""
 from __future__ import annotations
 
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from morphofold.config.loader import load_scenario
+from morphofold.config.loader import load_scenario, scenario_from_dict
 from morphofold.physics.growth_kinematics import rigid_rotation_angle_z
 from morphofold.physics.tissue_growth import TissueGrowth
 from morphofold.sensitivity import (
@@ -24,7 +25,7 @@ from morphofold.sensitivity.growth_adjoint import growth_vjp, rotation_angle_z_j
 from morphofold.simulation.setup import build_mesh, growth_sources
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from gradient_scene import small_scene  # noqa: E402
+from gradient_scene import SMALL, small_scene  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -78,6 +79,50 @@ def test_the_default_demo_cut_short_matches_central_differences():
     keys = ["growth[1].rates_per_h[0]", "growth[0].rates_per_h[1]", "materials[3].youngs_modulus_pa",
             "drag.compartments[0].apical_pa_s_per_um"]
     assert_gradient_matches_differences(scene, keys, objective)
+
+
+#: the small scene with the explicit ECM (basal and lateral) remodelling with a half-life of 0.5 h
+ECM = SMALL.replace("end_s = 1800.0", "end_s = 2700.0") + """
+[ecm]
+youngs_modulus_pa = 400.0
+remodelling_half_life_h = 0.5
+lateral = true
+"""
+
+
+def test_gradients_through_ecm_remodelling_match_central_differences():
+    scene = scenario_from_dict(tomllib.loads(ECM))
+    mesh = build_mesh(scene)
+    assert {"basal_ecm", "lateral_ecm"} <= set(mesh.layer_names)
+    objective = TargetPositions(mesh.positions_um + np.random.default_rng(3).normal(size=mesh.positions_um.shape))
+    keys = ["ecm.remodelling_half_life_s", "ecm.youngs_modulus_pa", "growth[0].rates_per_h[0]"]
+    assert_gradient_matches_differences(scene, keys, objective)
+
+
+def test_the_jax_remodelling_equals_the_numpy_updater():
+    from morphofold.sensitivity.remodelling_adjoint import RemodellingAdjoint
+    from morphofold.simulation.remodelling import ECMRemodelling
+    from morphofold.state import TissueState
+
+    scene = scenario_from_dict(tomllib.loads(ECM))
+    mesh = build_mesh(scene)
+    growth = TissueGrowth(mesh)
+    ecm = np.isin(mesh.element_layer, [mesh.layer_names.index(n) for n in ("basal_ecm", "lateral_ecm")])
+    updater = ECMRemodelling(ecm, 1800.0)
+    x = _turned_configuration(mesh)
+    rng = np.random.default_rng(4)
+    fg = np.eye(3) + 0.03 * rng.normal(size=(mesh.num_elements, 3, 3))
+
+    class Model:  # what the updater reads of an engine
+        def deformation_gradient_at_centres(self, positions):
+            return growth.deformation_gradient_at_centres(positions)
+
+    Model.mesh = mesh
+    state = TissueState(0.0, 0, x, fg)
+    expected = updater.before_step(Model(), state, 900.0).growth_gradients
+    assert not np.allclose(expected[ecm], fg[ecm])  # it remodels
+    got = RemodellingAdjoint(updater, mesh, growth._centre_grad).value(x, fg, 900.0)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-13)
 
 
 def test_without_parameters_only_the_objective_is_computed():
