@@ -75,6 +75,7 @@ class GridGrowth:
     name: str = "grid"
     corner_quarter_turns: bool = False  # TissueFolding's ±45° corner rule (gridmap.quarter_turn_corners)
     isotropic_corners: str = "dropped"  # gridmap.ISOTROPIC_CORNER_RULES (TissueFolding: "zero_angle_in_sum")
+    control: np.ndarray | None = None  # (k, m) rate multipliers over the relative box, bilinear (a fit's control grid)
 
     def __post_init__(self) -> None:
         if self.interpolation not in ("linear", "step"):
@@ -103,6 +104,8 @@ class GridGrowth:
         factor = np.full(len(rel), float(self.scale))
         if self.volume_field is not None:
             factor = factor * interpolate_scalar_grid(self.volume_field, rel)
+        if self.control is not None:
+            factor = factor * interpolate_scalar_grid(self.control, rel)
         return rates * factor[:, None], angles
 
     def growth(self, context: GrowthContext) -> PlanarGrowth | None:

@@ -158,6 +158,11 @@ class _Recorder:
 def _check_tape(tape: list, initial_positions, initial_growth) -> None:
     """Each recorded event starts where the previous one ended (nothing else changed x or Fg)."""
     x, fg = initial_positions, initial_growth
+    pins = [e.extras.get(PINNED_REL_POSITIONS_KEY) for e in tape if isinstance(e, RecordedSubstep)]
+    if any(p is not None and not np.array_equal(p, pins[0]) for p in pins):
+        # pins taken again during the run are positions of that time: not differentiated
+        raise NotDifferentiableError("grid-map positions were pinned again during the run (pin_times): "
+                                     "not differentiated; end the run before the first pin time")
     for event in tape:
         start_x = event.previous_positions_um if isinstance(event, RecordedSubstep) else event.positions_um
         if not (np.array_equal(start_x, x) and np.array_equal(event.previous_growth, fg)):

@@ -30,10 +30,10 @@ from morphofold.mesh.prism_mesh import PrismMesh
 
 __all__ = [
     "ParameterError", "NotDifferentiableError", "parse_key", "parameter_value", "with_parameters", "check_differentiable",
-    "MaterialDirections", "material_directions", "GrowthDirections", "DIFFERENTIABLE",
+    "normalised_key", "MaterialDirections", "material_directions", "GrowthDirections", "DIFFERENTIABLE",
 ]
 
-_TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")
+_TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+(?:,\d+)*\])*)")
 
 #: the differentiable keys, as patterns over the key with every index replaced by []
 DIFFERENTIABLE = (
@@ -43,7 +43,7 @@ DIFFERENTIABLE = (
     "drag.apical_pa_s_per_um", "drag.basal_pa_s_per_um",
     "drag.compartments[].apical_pa_s_per_um", "drag.compartments[].basal_pa_s_per_um",
     "growth[].rates_per_h[]", "growth[].angle_deg", "growth[].multiplier", "growth[].scale",
-    "ecm.remodelling_half_life_s",
+    "ecm.remodelling_half_life_s", "growth[].control[][]",
 )
 
 
@@ -59,10 +59,16 @@ class NotDifferentiableError(ValueError):
     """A scene whose run this build cannot differentiate (an effect without an adjoint)."""
 
 
+def normalised_key(key: str) -> str:
+    """The key with every multi-index [a,b] written [a][b] (``growth[1].control[3,2]`` is
+    ``growth[1].control[3][2]``)."""
+    return re.sub(r"\[(\d+(?:\s*,\s*\d+)+)\]", lambda m: "".join(f"[{i.strip()}]" for i in m.group(1).split(",")), key)
+
+
 def parse_key(key: str) -> list[str | int]:
     """``growth[0].rates_per_h[1]`` -> ['growth', 0, 'rates_per_h', 1]."""
     path: list[str | int] = []
-    for part in key.split("."):
+    for part in normalised_key(key).split("."):
         m = _TOKEN.fullmatch(part)
         if m is None:
             raise ParameterError(key, f"{part!r} is not a name with optional [index] suffixes")
@@ -72,7 +78,7 @@ def parse_key(key: str) -> list[str | int]:
 
 
 def _pattern(key: str) -> str:
-    return re.sub(r"\[\d+\]", "[]", key)
+    return re.sub(r"\[\d+\]", "[]", normalised_key(key))
 
 
 def check_differentiable(key: str) -> None:

@@ -281,6 +281,7 @@ def _extra_growth_source(scenario: Scenario, mesh: PrismMesh, source: str, i: in
     return GridGrowth(growth_map, g.start_s, g.end_or_inf_s, mask, interpolation=g.interpolation,
                       pinned=g.positions == "pinned", scale=g.scale, isotropic=g.isotropic,
                       volume_field=volume, name=name,
+                      control=None if g.control is None else np.asarray(g.control, float),
                       corner_quarter_turns=scenario.tissuefolding_compat.grid_corner_quarter_turns,
                       isotropic_corners=scenario.tissuefolding_compat.grid_isotropic_corners)
 

@@ -125,6 +125,41 @@ def test_the_jax_remodelling_equals_the_numpy_updater():
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-13)
 
 
+def grid_scene(data_dir):
+    """The small scene grown by the experimental 48-64 h map read at pinned positions, under a 3 × 4
+    control grid (not flat, so every control value matters differently)."""
+    text = SMALL.split("[[growth]]")[0] + """
+[[growth]]
+type = "grid"
+file = "tissuefolding/growth_maps/Growth48-64hr"
+positions = "pinned"
+layers = ["columnar"]
+control = [[1.0, 1.5, 0.5, 1.0], [0.8, 1.2, 2.0, 1.0], [1.0, 0.6, 1.0, 1.4]]
+
+[[growth]]
+type = "uniform"
+rates_per_h = [-0.1, 0.03, 0.0]
+layers = ["apical_actin"]
+compartments = ["b"]
+""" + "[boundary]" + SMALL.split("[boundary]")[1]
+    return scenario_from_dict(tomllib.loads(text), data_dir=data_dir)
+
+
+def test_gradients_over_a_grid_map_control_grid_match_central_differences(data_dir):
+    scene = grid_scene(data_dir)
+    mesh = build_mesh(scene)
+    objective = TargetPositions(mesh.positions_um + np.random.default_rng(5).normal(size=mesh.positions_um.shape))
+    keys = ["growth[0].control[0,1]", "growth[0].control[1][2]", "growth[0].control[2,3]", "growth[0].scale"]
+    result = assert_gradient_matches_differences(scene, keys, objective)
+    assert result.parameters["growth[0].control[1][2]"] == 2.0
+    # the control grid multiplies the map's rates: with all of it at c, the run is that of scale c
+    flat = with_parameters(scene, {f"growth[0].control[{a},{b}]": 1.0 for a in range(3) for b in range(4)})
+    scaled = with_parameters(flat, {"growth[0].scale": 1.3})
+    flat = with_parameters(flat, {f"growth[0].control[{a},{b}]": 1.3 for a in range(3) for b in range(4)})
+    np.testing.assert_allclose(gradient_of_run(flat, [], objective).final_positions_um,
+                               gradient_of_run(scaled, [], objective).final_positions_um, atol=1e-9)
+
+
 def test_without_parameters_only_the_objective_is_computed():
     scene = small_scene()
     mesh = build_mesh(scene)

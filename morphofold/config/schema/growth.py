@@ -23,6 +23,13 @@ from morphofold.config.schema.base import (
 # [[growth]]
 
 
+def _as_rows(value: Any) -> Any:
+    """A TOML array of arrays as a tuple of tuples."""
+    if isinstance(value, (list, tuple)):
+        return tuple(tuple(row) if isinstance(row, list) else row for row in value)
+    return value
+
+
 class _WindowedGrowth(_Model):
     """Keys every growth source shares: its time window and the layer/compartment selectors."""
 
@@ -116,6 +123,16 @@ class GridGrowth(_WindowedGrowth):
         ),
     )
 
+    control: Annotated[tuple[tuple[float, ...], ...] | None, BeforeValidator(_as_rows)] = Field(
+        default=None,
+        description=(
+            "A coarse k × m grid of rate multipliers (k ≥ 2 rows along the relative x of the bounding "
+            "box, m ≥ 2 columns along y, corners at 0 and 1), interpolated bilinearly at the positions "
+            "the map is read at and multiplying its rates: the control grid a fit adjusts "
+            "(keys growth[i].control[a][b], docs/fitting.md). Omitted: 1 everywhere."
+        ),
+    )
+
     @model_validator(mode="before")
     @classmethod
     def _pin_hours(cls, data: Any) -> Any:
@@ -130,6 +147,10 @@ class GridGrowth(_WindowedGrowth):
             raise scenario_error("pin_times_s", "only with positions = 'pinned'")
         if self.volume_map is not None and not self.volume_map:
             raise scenario_error("volume_map", "must not be empty")
+        if self.control is not None:
+            widths = {len(row) for row in self.control}
+            if len(self.control) < 2 or len(widths) != 1 or min(widths) < 2:
+                raise scenario_error("control", "must be k ≥ 2 rows of the same m ≥ 2 numbers")
         return self
 
 
