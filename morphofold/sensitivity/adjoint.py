@@ -296,7 +296,7 @@ def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objec
     mesh = problem.mesh
     materials = material_directions(scene, mesh, keys)
     growth_keys = [k for k in keys if k.startswith("growth[")]
-    directions = GrowthDirections(scene, mesh, keys) if growth_keys else None
+    directions = GrowthDirections(scene, problem.growth_sources, keys) if growth_keys else None
     grad = np.zeros(len(keys))
     element_bars = np.zeros((4, mesh.num_elements))  # Ē, ν̄, η̄_apical, η̄_basal summed over the sub-steps
     x_bar = np.asarray(x_bar, float).reshape(-1)

@@ -10,14 +10,16 @@ modulus E, Poisson ratio ν, the apical and basal drag coefficients η) or throu
 sources' planar rates and orientations (eq. 15), and the ECM's remodelling half-life (through
 the remodelling's own pullback) are differentiable (``DIFFERENTIABLE``). Each of
 these maps a key linearly onto those arrays (a rule's value is assigned to its elements, the
-noise multiplies it, a rate is divided by 3600 s/h, a clone multiplier scales the rates), so the
-derivative of the arrays with respect to a key is the central difference of the scene set-up
-(``morphofold.simulation.setup``) at any step, exact to round-off; ``material_directions`` and
-``GrowthDirections`` compute them.
+noise multiplies it, a rate is divided by 3600 s/h, a clone multiplier, a map's scale and its
+control grid multiply the rates), so the derivative of the arrays with respect to a key is a
+central difference, exact to round-off: of the scene set-up (``morphofold.simulation.setup``)
+for the element arrays (``material_directions``), of the run's growth sources with the key's
+field moved (``moved_source``) at each step for the rates (``GrowthDirections``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from dataclasses import dataclass
 
@@ -30,7 +32,7 @@ from morphofold.mesh.prism_mesh import PrismMesh
 
 __all__ = [
     "ParameterError", "NotDifferentiableError", "parse_key", "parameter_value", "with_parameters", "check_differentiable",
-    "normalised_key", "MaterialDirections", "material_directions", "GrowthDirections", "DIFFERENTIABLE",
+    "normalised_key", "moved_source", "MaterialDirections", "material_directions", "GrowthDirections", "DIFFERENTIABLE",
 ]
 
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+(?:,\d+)*\])*)")
@@ -171,22 +173,49 @@ def material_directions(scene: Scenario, mesh: PrismMesh, keys: list[str]) -> Ma
     return MaterialDirections(*out)
 
 
+def moved_source(source, index: int, field_path: list, value_change: float):
+    """``source`` (a built growth source) with the field of ``growth[index]`` at ``field_path``
+    (e.g. ['rates_per_h', 0], ['control', 2, 1], ['multiplier']) moved by ``value_change``, or the
+    source itself where the key does not touch it. A clone's multiplier is the multiplier of
+    every source it wraps (named ``growth[c](...)``)."""
+    name, field, rest = f"growth[{index}]", field_path[0], field_path[1:]
+    if hasattr(source, "inner"):  # a clone's wrapper
+        if field == "multiplier" and source.name.startswith(name + "("):
+            return dataclasses.replace(source, multiplier=source.multiplier + value_change)
+        inner = moved_source(source.inner, index, field_path, value_change)
+        return source if inner is source else dataclasses.replace(source, inner=inner)
+    if source.name != name:
+        return source
+    current = getattr(source, field)
+    if field == "control":
+        moved = np.array(current, float)
+        moved[tuple(rest)] += value_change
+    elif rest:
+        moved = list(current)
+        moved[rest[0]] += value_change
+        moved = tuple(moved)
+    else:
+        moved = current + value_change
+    return dataclasses.replace(source, **{field: moved})
+
+
 class GrowthDirections:
     """d(rates (E, 3) 1/s, orientation (E,) rad)/d(key) of every growth source at a step, from the
-    sources of the scene with each growth key moved by ±h (built once)."""
+    run's sources with each growth key's field moved by ±h (``moved_source``: no scene or map is
+    built again)."""
 
-    def __init__(self, scene: Scenario, mesh: PrismMesh, keys: list[str]):
-        from morphofold.simulation.setup import growth_sources
-
+    def __init__(self, scene: Scenario, sources, keys: list[str]):
         self.keys = keys
         self.moved: list[tuple[int, float, list, list]] = []  # (key index, h, sources(+h), sources(-h))
         for k, key in enumerate(keys):
             if not key.startswith("growth["):
                 continue
-            v = parameter_value(scene, key)
-            h = _step(v)
-            plus = growth_sources(with_parameters(scene, {key: v + h}), mesh)
-            minus = growth_sources(with_parameters(scene, {key: v - h}), mesh)
+            path = parse_key(key)
+            h = _step(parameter_value(scene, key))
+            plus = [moved_source(src, path[1], path[2:], h) for src in sources]
+            minus = [moved_source(src, path[1], path[2:], -h) for src in sources]
+            if all(p is src for p, src in zip(plus, sources)):
+                raise ParameterError(key, "names no field of the run's growth sources")
             self.moved.append((k, h, plus, minus))
 
     def at(self, context: GrowthContext, source_index: int, base) -> tuple[np.ndarray, np.ndarray]:
@@ -196,6 +225,8 @@ class GrowthDirections:
         d_rates = np.zeros((len(self.keys), E, 3))
         d_angle = np.zeros((len(self.keys), E))
         for k, h, plus, minus in self.moved:
+            if plus[source_index] is minus[source_index]:
+                continue  # the key does not touch this source
             p, m = plus[source_index].growth(context), minus[source_index].growth(context)
             if p is None or m is None:
                 continue
