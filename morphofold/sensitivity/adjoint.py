@@ -249,8 +249,7 @@ def _growth_pullback(problem, sub: RecordedSubstep, fg_bar, directions: GrowthDi
         growth._centre_grad, corrected, fg_bar)
     if directions is not None and directions.moved:
         for s, (index, planar) in enumerate(active):
-            d_rates, d_angle = directions.at(ctx, index, planar)
-            grad += np.einsum("pec,ec->p", d_rates * z_mask, rates_bar[s]) + d_angle @ angles_bar[s]
+            grad += directions.pullback(ctx, index, planar, rates_bar[s], angles_bar[s], z_mask)
     return x_bar, fg_prev_bar
 
 

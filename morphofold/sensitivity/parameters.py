@@ -28,6 +28,7 @@ from pydantic import ValidationError
 
 from morphofold.config.schema import Scenario
 from morphofold.growth.base import GrowthContext
+from morphofold.growth.gridmap import _corners
 from morphofold.mesh.prism_mesh import PrismMesh
 
 __all__ = [
@@ -187,7 +188,9 @@ def moved_source(source, index: int, field_path: list, value_change: float):
     if source.name != name:
         return source
     current = getattr(source, field)
-    if field == "control":
+    if field == "control" and value_change is None:  # the map without its control grid
+        moved = None
+    elif field == "control":
         moved = np.array(current, float)
         moved[tuple(rest)] += value_change
     elif rest:
@@ -206,6 +209,8 @@ class GrowthDirections:
 
     def __init__(self, scene: Scenario, sources, keys: list[str]):
         self.keys = keys
+        self.sources = list(sources)
+        self._paths = {k: parse_key(key) for k, key in enumerate(keys)}
         self.moved: list[tuple[int, float, list, list]] = []  # (key index, h, sources(+h), sources(-h))
         for k, key in enumerate(keys):
             if not key.startswith("growth["):
@@ -218,20 +223,46 @@ class GrowthDirections:
                 raise ParameterError(key, "names no field of the run's growth sources")
             self.moved.append((k, h, plus, minus))
 
-    def at(self, context: GrowthContext, source_index: int, base) -> tuple[np.ndarray, np.ndarray]:
-        """(P, E, 3) d rates / d key and (P, E) d orientation / d key of source ``source_index``
-        at the step of ``context``; ``base`` its planar growth there (durations must not move)."""
+    def pullback(self, context: GrowthContext, source_index: int, base, rates_bar: np.ndarray,
+                 angles_bar: np.ndarray, rates_mask: np.ndarray) -> np.ndarray:
+        """(P,) Σ r̄ · d rates/d key + θ̄ · d θ_g/d key of source ``source_index`` at the step of
+        ``context``, for the cotangents r̄ (E, 3) of its rates (times ``rates_mask``) and θ̄ (E,) of its
+        orientations; ``base`` its planar growth there (durations must not move)."""
         E = context.num_elements
-        d_rates = np.zeros((len(self.keys), E, 3))
-        d_angle = np.zeros((len(self.keys), E))
+        out = np.zeros(len(self.keys))
+        control = [(k, h) for k, h, plus, minus in self.moved
+                   if plus[source_index] is not minus[source_index] and self._paths[k][2] == "control"]
+        if control:
+            # linear in the control grid: d rates / d control[a, b] = the rates without the grid
+            # times the bilinear weight of node (a, b) at the positions the map is read at
+            plain = moved_source(self.sources[source_index], self._paths[control[0][0]][1], ["control"], None)
+            grid = _grid_source(plain)
+            rel, shape = grid.positions(context), np.shape(_grid_source(self.sources[source_index]).control)
+            weighted = np.sum(np.asarray(plain.growth(context).rates_per_s) * rates_mask * rates_bar, axis=1)  # (E,)
+            i0, f = _corners(shape, rel)
+            for (dx, wx) in ((0, 1 - f[:, 0]), (1, f[:, 0])):
+                for (dy, wy) in ((0, 1 - f[:, 1]), (1, f[:, 1])):
+                    node = np.ravel_multi_index((i0[:, 0] + dx, i0[:, 1] + dy), shape)  # (E,)
+                    per_node = np.bincount(node, weights=weighted * wx * wy, minlength=shape[0] * shape[1])
+                    for k, _ in control:
+                        a, b = self._paths[k][3:5]
+                        out[k] += per_node[a * shape[1] + b]
         for k, h, plus, minus in self.moved:
-            if plus[source_index] is minus[source_index]:
-                continue  # the key does not touch this source
+            if plus[source_index] is minus[source_index] or self._paths[k][2] == "control":
+                continue  # the key does not touch this source / was done above
             p, m = plus[source_index].growth(context), minus[source_index].growth(context)
             if p is None or m is None:
                 continue
             if not (np.array_equal(p.duration_s, base.duration_s) and np.array_equal(m.duration_s, base.duration_s)):
                 raise ParameterError(self.keys[k], "moves a growth window (durations are not differentiated)")
-            d_rates[k] = (np.asarray(p.rates_per_s) - np.asarray(m.rates_per_s)) / (2.0 * h)
-            d_angle[k] = (np.broadcast_to(p.orientation_rad, (E,)) - np.broadcast_to(m.orientation_rad, (E,))) / (2.0 * h)
-        return d_rates, d_angle
+            d_rates = (np.asarray(p.rates_per_s) - np.asarray(m.rates_per_s)) / (2.0 * h)
+            d_angle = (np.broadcast_to(p.orientation_rad, (E,)) - np.broadcast_to(m.orientation_rad, (E,))) / (2.0 * h)
+            out[k] += np.sum(d_rates * rates_mask * rates_bar) + np.dot(d_angle, angles_bar)
+        return out
+
+
+def _grid_source(source):
+    """The grid map inside a source (a clone's wrappers unwrapped)."""
+    while hasattr(source, "inner"):
+        source = source.inner
+    return source
