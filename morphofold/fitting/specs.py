@@ -70,6 +70,18 @@ def _split(part: str) -> tuple[str, str, dict[str, str]]:
     return kind, argument.strip(), options
 
 
+def _split_outside_brackets(text: str) -> list[str]:
+    """``a[0],b[1,2]`` -> ['a[0]', 'b[1,2]']: commas inside [...] belong to a key's index."""
+    parts, depth, start = [], 0, 0
+    for i, c in enumerate(text):
+        depth += (c == "[") - (c == "]")
+        if c == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    parts.append(text[start:])
+    return parts
+
+
 def read_profile_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """(x_um, z_um) of a profile CSV (header ``x_um,z_um``), sorted by x."""
     with open(path, newline="", encoding="utf-8") as f:
@@ -114,7 +126,7 @@ def _build(kind: str, argument: str, options: dict[str, str], mesh: PrismMesh, b
             k, m = (int(v) for v in shape.lower().split("x"))
         except ValueError:
             raise ValueError(f"shape must be KxM (e.g. 2x3), got '{shape}'") from None
-        keys = tuple(key.strip() for key in argument.split(","))
+        keys = tuple(key.strip() for key in _split_outside_brackets(argument))
         return GridSmoothness(((keys, (k, m)),), weight, mesh.num_nodes)
     path = Path(argument).expanduser()
     path = path if path.is_absolute() else base / path

@@ -237,6 +237,9 @@ def test_spec_sum_of_parts_and_errors(tmp_path):
     j_prof = objective_from_mesh(f"profile:{csv}", mesh).value_and_gradient(pos)[0]
     assert j == pytest.approx(2 * j_folds + 0.1 * j_prof, rel=1e-12)
     assert obj.parameter_term({"a": 1.0, "b": 3.0}) == (4.0, {"a": -4.0, "b": 4.0})
+    # control-grid keys with [a,b] indices keep their commas
+    grid = objective_from_mesh("smoothness:g.control[0,0],g.control[0,1];shape=1x2", mesh)
+    assert grid.parameter_term({"g.control[0,0]": 1.0, "g.control[0,1]": 2.0})[0] == 1.0
     for bad, says in [("folds:0.3,x", "must be a number"), ("fold:0.3", "KIND one of"), ("folds:1.5", "[0, 1]"),
                       ("folds:0.3;tau=1", "unknown option"), ("positions:nowhere", "not an output folder"),
                       ("smoothness:a,b;shape=3", "KxM"), ("folds:0.5;weight=-1", ">= 0")]:

@@ -20,7 +20,8 @@ from morphofold.config.schema.base import _as_tuple, _Model, scenario_error
 
 __all__ = ["FitParameter", "ControlGrid", "FitOptimizer", "FitSettings"]
 
-_KEY_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*)*$"
+# names with [i] or [a,b] indices joined by dots: growth[0].rates_per_h[1], growth[2].control[1,3]
+_KEY_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+(,\d+)*\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+(,\d+)*\])*)*$"
 
 
 class FitParameter(_Model):
