@@ -5,6 +5,7 @@ both fold positions within one element side."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from morphofold.demos import load_demo, scenario_with_overrides, scene_dict
@@ -58,3 +59,35 @@ def test_fit_recovers_the_stripe_rates_and_both_fold_positions(tmp_path):
         image = imread(p)
         assert image.shape[0] >= 200 and image[..., :3].std() > 0.02, p
     assert {p.name for p in result.pictures} == {"convergence.png", "growth_map.png", "profiles.png"}
+
+
+def test_soft_fold_positions_agree_with_the_detector_on_a_run(small_scene, tmp_path):
+    """On a real run (the truth of the small setting: two folds, section 3.1 at 3 µm), the cold
+    soft measure gives the detector's relative positions, the default one within a tenth of an
+    element side."""
+    from morphofold.analysis.run import analyze_run, open_run
+    from morphofold.fitting.midline import midline_map
+    from morphofold.fitting.objectives import FoldPositions
+    from morphofold.fitting.specs import _run_frame
+    from morphofold.sensitivity import with_parameters
+    from morphofold.simulation.runner import run_to_directory
+
+    truth = {p.key: p.truth for p in small_scene.fit.parameters}
+    run_to_directory(with_parameters(small_scene, truth), tmp_path / "truth", overwrite=True)
+    r_det = analyze_run(tmp_path / "truth", threshold_um=3.0).to_dict()["final"]["fold_relative_positions"]
+    assert len(r_det) == 2
+    mesh = open_run(tmp_path / "truth").mesh
+    final, _ = _run_frame(tmp_path / "truth", None)
+    line = midline_map(mesh)
+    warm = FoldPositions(line, (0.3, 0.7))
+    z = line.points(final)[:, 2]
+    gap = min(np.diff(np.unique(z[warm.measure.window == k])[:2])[0] for k in range(2))
+    # the two lowest points of a trough differ by 2.6e-4 µm here (its collapsed bottom): close,
+    # but far above the solver tolerance, so the deepest point is well defined
+    assert gap > 1e-5
+    cold = FoldPositions(line, (0.3, 0.7), temperature_um=gap / 50)
+    np.testing.assert_allclose(cold.positions(final), r_det, atol=1e-12)
+    span = np.ptp(line.points(final)[:, 0])
+    # default temperature: within a tenth of an element side (measured 0.19 and 0.17 µm)
+    np.testing.assert_allclose(warm.positions(final) * span, np.array(r_det) * span,
+                               atol=0.1 * small_scene.mesh.target_side_um)
