@@ -205,3 +205,62 @@ def test_cli_bad_parameter_keys_are_one_line_before_any_run(tmp_path, key, says)
     assert result.exit_code == 2, result.output
     assert says in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_fit_of_a_control_grid_with_smoothness_and_its_growth_map(tmp_path, data_dir):
+    """[fit] over the 2 x 3 control grid of a grid map (keys growth[0].control[a,b]) with a
+    smoothness term: the keys reach the driver and the fitted scene; the growth map of the
+    picture is the map's mean rates times the interpolated control values."""
+    from morphofold.fitting.outputs import mean_planar_growth_per_h
+    from morphofold.fitting.session import fit_objective
+    from morphofold.sensitivity import with_parameters
+    from morphofold.simulation.setup import build_mesh
+
+    keys = [f"growth[0].control[{a},{b}]" for a in range(2) for b in range(3)]
+    truth = [1.0, 1.5, 0.5, 0.8, 1.2, 2.0]
+    grid = tiny_scenario_toml(end_s=1800.0, interval_s=900.0, checkpoint_every=2).replace(
+        'type = "uniform"\nrates_per_h = [0.05, 0.05, 0.0]',
+        'type = "grid"\nfile = "tissuefolding/growth_maps/Growth48-64hr"\ncontrol = [[1.0, 1.0, 1.0], [1.0, 1.0, 1.0]]')
+    grid += '\n[fit]\nobjective = "folds:0.5"\nsmoothness_weight = 0.01\n'
+    grid += f"[[fit.control_grids]]\nparameters = {keys!r}\nshape = [2, 3]\n".replace("'", '"')
+    for key, t in zip(keys, truth):
+        grid += f'[[fit.parameters]]\nkey = "{key}"\nlower = 0.0\nupper = 3.0\ntruth = {t!r}\n'
+    path = tmp_path / "grid.toml"
+    path.write_text(grid)
+    scene = load_scenario(path, data_dir=data_dir)
+    objective = fit_objective(scene, str(path), data_dir=data_dir)
+    # the smoothness term of the control grid is part of the objective: rows [1 1.5 0.5] and
+    # [0.8 1.2 2]; along the rows 0.5² + 1² + 0.4² + 0.8², across them 0.2² + 0.3² + 1.5²
+    j, _ = objective.parameter_term(dict(zip(keys, truth)))
+    assert j == pytest.approx(0.01 * (0.25 + 1 + 0.16 + 0.64 + 0.04 + 0.09 + 2.25), rel=1e-12)
+
+    def provider(values):  # the truth's quadratic well plus the smoothness term, as gradient_of_run adds it
+        d = np.array([values[k] for k in keys]) - np.array(truth)
+        s, gs = objective.parameter_term(values)
+        return float(d @ d) + s, {k: 2 * x + gs[k] for k, x in zip(keys, d)}
+
+    from morphofold.fitting.session import fit_scene
+
+    result, written = fit_scene(scene, tmp_path / "fit", source=str(path), provider=provider, data_dir=data_dir)
+    assert result.converged
+    # the minimum of |v - t|^2 + w S(v): (I + w L) v = t with L the grid Laplacian, near t
+    v = np.array([result.values[k] for k in keys])
+    assert 0 < np.linalg.norm(v - truth) / np.linalg.norm(truth) < 0.05
+    assert load_scenario(tmp_path / "fit" / FITTED_TOML, data_dir=data_dir).growth[0].control == (
+        tuple(v[:3]), tuple(v[3:]))
+    mesh = build_mesh(scene, data_dir=data_dir)
+    flat = mean_planar_growth_per_h(scene, mesh)
+    doubled = mean_planar_growth_per_h(with_parameters(scene, {k: 2.0 for k in keys}), mesh)
+    np.testing.assert_allclose(doubled, 2 * flat, rtol=1e-12)
+    # under the truth's grid each element's rate is the flat one times the bilinear interpolation
+    # of the control values at its relative centre (rows along x, columns along y)
+    ratio = mean_planar_growth_per_h(with_parameters(scene, dict(zip(keys, truth))), mesh) / flat
+    centres = mesh.positions_um[mesh.elements].mean(axis=1)[:, :2]
+    lo, hi = mesh.positions_um[:, :2].min(axis=0), mesh.positions_um[:, :2].max(axis=0)
+    rx, ry = ((centres - lo) / (hi - lo)).T
+    c = np.array(truth).reshape(2, 3)
+    j = np.minimum((ry * 2).astype(int), 1)  # the column interval of each centre
+    ty = ry * 2 - j
+    along_y = lambda row: row[j] * (1 - ty) + row[j + 1] * ty  # noqa: E731
+    np.testing.assert_allclose(ratio, along_y(c[0]) * (1 - rx) + along_y(c[1]) * rx, rtol=1e-9)
+    assert (tmp_path / "fit" / GROWTH_MAP_PNG) in written
