@@ -46,6 +46,11 @@ def scene_and_keys(steps: int, grid: tuple[int, int]):
     return scene, keys[: k * m - len(OTHER_KEYS)] + OTHER_KEYS if k * m > len(OTHER_KEYS) else keys
 
 
+def _cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
 def measure(mode: str, steps: int, grid: tuple[int, int]) -> dict:
     from morphofold.sensitivity import TargetPositions, gradient_of_run
     from morphofold.simulation.setup import build_mesh
@@ -56,10 +61,11 @@ def measure(mode: str, steps: int, grid: tuple[int, int]) -> dict:
     objective = TargetPositions(target)
     use = keys if mode == "gradient" else []
     out = {"mode": mode, "prisms": mesh.num_elements, "parameters": len(use), "steps": steps}
-    for label in ("cold_s", "warm_s"):
-        t = time.perf_counter()
+    for label in ("cold", "warm"):
+        t, cpu = time.perf_counter(), _cpu_s()
         result = gradient_of_run(scene, use, objective)
-        out[label] = time.perf_counter() - t
+        out[label + "_s"] = time.perf_counter() - t
+        out[label + "_cpu_s"] = _cpu_s() - cpu  # all threads: less affected by a loaded machine than wall time
     out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     out["objective"] = result.objective
     if use:
@@ -86,11 +92,12 @@ def main(argv=None) -> None:
             rows.append(json.loads(child.stdout.strip().splitlines()[-1]))
             print(json.dumps(rows[-1]), flush=True)
     forward = rows[0]
-    print(f"\n{'run':<10} {'P':>4} {'cold s':>8} {'warm s':>8} {'peak MiB':>9} {'time/fwd (warm)':>16} {'mem/fwd':>8}")
+    print(f"\n{'run':<10} {'P':>4} {'cold s':>8} {'warm s':>8} {'warm CPU s':>11} {'peak MiB':>9} "
+          f"{'warm/fwd':>9} {'CPU/fwd':>8} {'mem/fwd':>8}")
     for r in rows:
-        print(f"{r['mode']:<10} {r['parameters']:>4} {r['cold_s']:>8.1f} {r['warm_s']:>8.1f} {r['peak_rss_mib']:>9.0f} "
-              f"{r['warm_s'] / forward['warm_s']:>16.2f} {r['peak_rss_mib'] / forward['peak_rss_mib']:>8.2f}")
-
+        print(f"{r['mode']:<10} {r['parameters']:>4} {r['cold_s']:>8.1f} {r['warm_s']:>8.1f} {r['warm_cpu_s']:>11.1f} "
+              f"{r['peak_rss_mib']:>9.0f} {r['warm_s'] / forward['warm_s']:>9.2f} "
+              f"{r['warm_cpu_s'] / forward['warm_cpu_s']:>8.2f} {r['peak_rss_mib'] / forward['peak_rss_mib']:>8.2f}")
 
 if __name__ == "__main__":
     main()

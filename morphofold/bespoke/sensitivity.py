@@ -6,8 +6,9 @@ For one converged backward-Euler sub-step the adjoint needs
   ``BespokeSubstep.evaluate``; K_r is symmetric, so Kᵣᵀ λ = b is K_r λ = b), and
 - the pullback of the full residual g(x_n; x_{n-1}, Fg_n, E, ν, η) = g_elast + c(x_{n-1})/Δt (x_n − x_{n-1})
   (eq. 4-14) with respect to all of its inputs for a cotangent −μ: the elastic element residual
-  of ``morphofold.bespoke.elasticity`` and the drag coefficients of eq. 14 written in JAX and
-  pulled back by ``jax.vjp`` (the Lamé parameters from E, ν inside, eq. 8).
+  of ``morphofold.bespoke.elasticity`` pulled back per element by ``jax.vjp`` (batched with
+  ``vmap``), the Lamé parameters of eq. 8 and the drag of eq. 14 (triangle areas at x_{n-1}) by
+  hand.
 
 The other parts (packing, applied forces) enter through their tangents at x_n; their dependence
 on x_{n-1} (packing's pair set and nodal volumes) is held as it happened.
@@ -28,32 +29,36 @@ from morphofold.physics.terms import gathered_tangents
 __all__ = ["BespokeSensitivity"]
 
 
-def _triangle_areas(x, triangles):
-    p = x[triangles]  # (T, 3, 3)
-    return 0.5 * jnp.linalg.norm(jnp.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
-
-
-def _full_residual(x_n, x_prev, fg, youngs, poisson, eta_apical, eta_basal, *, dt, elements, dN_dX, vol_q,
-                   apical_triangles, apical_elements, basal_triangles, basal_elements):
-    """(3N,) g_elast(x_n; Fg, μ, λ) + c(x_{n-1}; η)/Δt (x_n − x_{n-1}), pN."""
-    mu = youngs / (2.0 * (1.0 + poisson))
-    lam = youngs * poisson / ((1.0 + poisson) * (1.0 - 2.0 * poisson))
-    g_e, _ = jax.vmap(_element_residual)(x_n[elements], dN_dX, vol_q, fg, mu, lam)  # (E, 18)
-    n = x_n.shape[0]
-    dofs = (3 * elements[:, :, None] + jnp.arange(3)).reshape(-1)
-    g = jnp.zeros(3 * n).at[dofs].add(g_e.reshape(-1))
-    c = jnp.zeros(n)
-    for tri, el, eta in ((apical_triangles, apical_elements, eta_apical), (basal_triangles, basal_elements, eta_basal)):
-        share = eta[el] * _triangle_areas(x_prev, tri) / 3.0
-        c = c.at[tri.reshape(-1)].add(jnp.repeat(share, 3))
-    return g + jnp.repeat(c / dt, 3) * (x_n - x_prev).reshape(-1)
-
-
-@jax.jit
-def _pullback(x_n, x_prev, fg, youngs, poisson, eta_apical, eta_basal, cotangent, dt, geometry):
-    f = functools.partial(_full_residual, dt=dt, **geometry)
-    _, pull = jax.vjp(f, x_n, x_prev, fg, youngs, poisson, eta_apical, eta_basal)
+def _element_pullback(x_e, dN_dX, vol_q, fg, mu, lam, cotangent):
+    """Cotangents (x̄_e (6, 3), F̄g (3, 3), μ̄, λ̄) of one element's residual (18,) for ``cotangent`` (18,)."""
+    f = functools.partial(_element_residual, dN_dX=dN_dX, vol_q=vol_q)
+    _, pull = jax.vjp(lambda x_, fg_, mu_, lam_: f(x_, growth_gradient=fg_, mu=mu_, lam=lam_)[0], x_e, fg, mu, lam)
     return pull(cotangent)
+
+
+_batched_pullback = jax.jit(jax.vmap(_element_pullback))
+
+
+def _triangle_area_gradients(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Areas (T,) µm² of triangles p (T, 3, 3) and dA/dp (T, 3, 3)."""
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    n = np.cross(e1, e2)
+    norm = np.linalg.norm(n, axis=1)
+    unit = n / norm[:, None]
+    d1 = 0.5 * np.cross(e2, unit)  # dA/dp1 = ½ (p2 − p0) × n̂
+    d2 = 0.5 * np.cross(unit, e1)  # dA/dp2 = ½ n̂ × (p1 − p0)
+    return 0.5 * norm, np.stack([-(d1 + d2), d1, d2], axis=1)
+
+
+def exact_hessians(prepared_terms) -> None:
+    """Switch off the PSD projection of the prepared parts that have one (the barrier's: IPC's
+    clamp keeps Newton's matrix positive definite, the implicit function theorem needs the
+    Hessian itself)."""
+    for term in prepared_terms:
+        if hasattr(term, "psd_projection"):
+            import ipctk
+
+            term.psd_projection = ipctk.PSDProjectionMethod.NONE
 
 
 class BespokeSensitivity:
@@ -67,21 +72,33 @@ class BespokeSensitivity:
         apical = np.flatnonzero(mesh.element_has_exposed_apical_face & (problem.apical_viscosity > 0))
         basal = np.flatnonzero(mesh.element_has_exposed_basal_face & (problem.basal_viscosity > 0))
         geometry = engine.elastic.geometry
+        self._elements = el
+        self._dofs = (3 * el[:, :, None] + np.arange(3)).reshape(len(el), 18)
+        # the triangles' elements are those with an exposed face and η > 0 in the run; a key that
+        # makes η > 0 elsewhere would add triangles (not differentiated: η = 0 there)
+        self._drag_faces = ((el[apical, 3:], apical), (el[basal, :3], basal))
         with enable_x64(True):
-            # the triangles' elements are those with an exposed face and η > 0 in the run; a
-            # key that makes η > 0 elsewhere would add triangles (not differentiated: η = 0 there)
-            self._geometry = {
-                "elements": jnp.asarray(el), "dN_dX": jnp.asarray(geometry.shape_gradients_ref),
-                "vol_q": jnp.asarray(geometry.quadrature_volumes_um3),
-                "apical_triangles": jnp.asarray(el[apical, 3:]), "apical_elements": jnp.asarray(apical),
-                "basal_triangles": jnp.asarray(el[basal, :3]), "basal_elements": jnp.asarray(basal),
-            }
+            self._dN_dX = jnp.asarray(geometry.shape_gradients_ref)
+            self._vol_q = jnp.asarray(geometry.quadrature_volumes_um3)
 
     def tangent_factor(self, previous_positions_um, growth_gradients, dt_s: float, extras, positions_flat,
-                       linear_solver):
-        """(the sub-step's system, the factorized K_r at x_n)."""
-        system = self.engine.substep_system(previous_positions_um, growth_gradients, dt_s, extras)
-        ev = system.evaluate(np.asarray(positions_flat, float), with_matrix=True)
+                       linear_solver, part_stiffness: dict | None = None):
+        """(the sub-step's system, the factorized K_r at x_n). ``part_stiffness`` {part index: κ}
+        puts back the parts' stiffness of the forward sub-step (the barrier's adaptive κ); a
+        part's Hessian that the run projected onto PSD (the barrier's) is taken exact here."""
+        terms = self.engine.problem.terms
+        adaptive = {index: terms[index].adaptive for index in part_stiffness or {}}
+        try:
+            for index in adaptive:
+                terms[index].adaptive = False  # κ as it was in the forward sub-step, not raised again
+            system = self.engine.substep_system(previous_positions_um, growth_gradients, dt_s, extras)
+            for index, kappa in (part_stiffness or {}).items():
+                terms[index].stiffness = kappa
+            exact_hessians(system.prepared.terms)
+            ev = system.evaluate(np.asarray(positions_flat, float), with_matrix=True)
+        finally:
+            for index, flag in adaptive.items():
+                terms[index].adaptive = flag
         return system, linear_solver.factorize(ev.matrix)
 
     def parts_tangent_product(self, system, positions_flat, vector_full) -> np.ndarray:
@@ -98,10 +115,37 @@ class BespokeSensitivity:
     def residual_pullback(self, positions_um, previous_positions_um, growth_gradients, youngs_modulus_pa,
                           poisson_ratio, apical_viscosity, basal_viscosity, dt_s: float, cotangent_full):
         """The cotangents (x̄_n (N, 3), x̄_{n-1} (N, 3), F̄g (E, 3, 3), Ē, ν̄, η̄_apical, η̄_basal (E,))
-        of the full residual (elasticity + drag) for the cotangent (3N,)."""
+        of the full residual g_elast(x_n; Fg, μ(E, ν), λ(E, ν)) + c(x_{n-1}; η)/Δt (x_n − x_{n-1})
+        (eq. 4-14) for the cotangent (3N,): the elastic part by JAX (per element), the drag by hand."""
+        x, x_prev = np.asarray(positions_um, float), np.asarray(previous_positions_um, float)
+        w = np.asarray(cotangent_full, float)
+        E, nu = np.asarray(youngs_modulus_pa, float), np.asarray(poisson_ratio, float)
+        mu = E / (2.0 * (1.0 + nu))
+        lam = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
         with enable_x64(True):
-            f64 = functools.partial(jnp.asarray, dtype=jnp.float64)
-            out = _pullback(f64(positions_um), f64(previous_positions_um), f64(growth_gradients),
-                            f64(youngs_modulus_pa), f64(poisson_ratio), f64(apical_viscosity), f64(basal_viscosity),
-                            f64(cotangent_full), f64(dt_s), self._geometry)
-            return tuple(np.asarray(o) for o in out)
+            xe_bar, fg_bar, mu_bar, lam_bar = (np.asarray(o) for o in _batched_pullback(
+                jnp.asarray(x[self._elements]), self._dN_dX, self._vol_q, jnp.asarray(growth_gradients, jnp.float64),
+                jnp.asarray(mu), jnp.asarray(lam), jnp.asarray(w[self._dofs])))
+        n = x.shape[0]
+        xn_bar = np.bincount(self._dofs.reshape(-1), weights=xe_bar.reshape(-1), minlength=3 * n).reshape(n, 3)
+        # eq. 8: μ = E / (2 (1 + ν)), λ = E ν / ((1 + ν)(1 − 2ν))
+        e_bar = mu_bar / (2.0 * (1.0 + nu)) + lam_bar * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
+        nu_bar = -mu_bar * E / (2.0 * (1.0 + nu) ** 2) + lam_bar * E * (1.0 + 2.0 * nu**2) / ((1.0 + nu) * (1.0 - 2.0 * nu)) ** 2
+        # drag (eq. 14): w · (c/Δt)(x_n − x_{n-1}), c_i = Σ_triangles∋i η A(x_{n-1}) / 3
+        w = w.reshape(n, 3)
+        c = np.zeros(n)
+        eta_bars = []
+        xp_bar = np.zeros((n, 3))
+        s = np.sum(w * (x - x_prev), axis=1) / dt_s  # (N,) d(w·r)/dc_i
+        for (tri, el), eta in zip(self._drag_faces, (apical_viscosity, basal_viscosity)):
+            eta = np.asarray(eta, float)
+            area, d_area = _triangle_area_gradients(x_prev[tri])
+            c += np.bincount(tri.reshape(-1), weights=np.repeat(eta[el] * area / 3.0, 3), minlength=n)
+            per_triangle = s[tri].sum(axis=1) / 3.0  # (T,)
+            bar = np.zeros(len(eta))
+            np.add.at(bar, el, per_triangle * area)
+            eta_bars.append(bar)
+            np.add.at(xp_bar, tri.reshape(-1), (eta[el] * per_triangle)[:, None, None].repeat(3, 1).reshape(-1, 1)
+                      * d_area.reshape(-1, 3))
+        drag = (c / dt_s)[:, None] * w
+        return xn_bar + drag, xp_bar - drag, fg_bar, e_bar, nu_bar, eta_bars[0], eta_bars[1]

@@ -77,6 +77,7 @@ class RecordedSubstep:
     growth: np.ndarray  # (E, 3, 3) Fg_n
     extras: dict
     positions_um: np.ndarray  # (N, 3) x_n
+    part_stiffness: dict = field(default_factory=dict)  # {part index: κ} of adaptive parts (the barrier)
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,8 +151,10 @@ class _Recorder:
             t0, t1, x_prev, fg_prev, fg = self._pending
             if fg is not growth_gradients:
                 raise RuntimeError("the recorded growth is not the sub-step's")
+            kappa = {i: float(t.stiffness) for i, t in enumerate(self._engine.problem.terms)
+                     if getattr(t, "adaptive", False)}
             self.tape.append(RecordedSubstep(t0, t1, x_prev, fg_prev, np.array(fg, float), dict(extras or {}),
-                                             np.array(result.positions_flat, float).reshape(-1, 3)))
+                                             np.array(result.positions_flat, float).reshape(-1, 3), kappa))
         return result, counts
 
 
@@ -308,7 +311,7 @@ def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objec
             continue
         dt = sub.t1_s - sub.t0_s
         system, factor = backend.tangent_factor(sub.previous_positions_um, sub.growth, dt, sub.extras,
-                                                sub.positions_um.reshape(-1), sim.linear_solver)
+                                                sub.positions_um.reshape(-1), sim.linear_solver, sub.part_stiffness)
         reduced = system.reduced
         mu = reduced.expand_increment(factor.solve(reduced.reduce_vector(x_bar)))
         xn_bar, xp_bar, g_bar, *e_bars = backend.residual_pullback(

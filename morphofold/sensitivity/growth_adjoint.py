@@ -44,9 +44,8 @@ def _inv_transpose3(a):
 
 def rotation_angle_z_jax(F):
     """θ_z = atan2(−R01, R00) of the polar rotation R of F (E, 3, 3) (eq. 18-19)."""
-    R = F
-    for _ in range(_POLAR_ITERATIONS):
-        R = 0.5 * (R + _inv_transpose3(R))
+    # a loop, not unrolled: the compiled pullback stays small (compile time)
+    R = jax.lax.fori_loop(0, _POLAR_ITERATIONS, lambda _, r: 0.5 * (r + _inv_transpose3(r)), F)
     return jnp.arctan2(-R[..., 0, 1], R[..., 0, 0])
 
 
@@ -71,7 +70,7 @@ def grown_jax(x_prev, fg_prev, rates, orientations, durations, elements, centre_
     return fg
 
 
-@functools.partial(jax.jit, static_argnums=())
+@jax.jit
 def _vjp(x_prev, fg_prev, rates, orientations, durations, elements, centre_gradients, corrected, fg_bar):
     f = functools.partial(grown_jax, durations=durations, elements=elements, centre_gradients=centre_gradients,
                           corrected=corrected)
