@@ -5,7 +5,8 @@ and the gradient of an objective of its final positions with respect to the name
 The objective spec is read by ``morphofold.fitting.objectives.objective_from_spec`` when that
 module is installed, else by ``morphofold.sensitivity.objective.objective_from_spec``
 (``positions:RUN_DIR``). Without ``--param`` only J is computed. A key that names no number of
-the scene, one that cannot be differentiated, or a bad spec: one line on stderr, exit code 2.
+the scene, one that cannot be differentiated, or a bad spec: one line on stderr, exit code 2; a
+step of the run that fails: one line, exit code 1.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Annotated, Optional
 import typer
 
 from morphofold.cli.common import DataDirOption, DebugOption, fail, guard, resolve_data_dir
+from morphofold.cli.exit_codes import EXIT_FAILED
 
 __all__ = ["gradient"]
 
@@ -48,6 +50,7 @@ def gradient(
     from morphofold.config.loader import load_scenario
     from morphofold.sensitivity import gradient_of_run
     from morphofold.sensitivity.parameters import NotDifferentiableError, ParameterError, check_differentiable, parameter_value
+    from morphofold.simulation.stepper import StepFailedError
 
     data = resolve_data_dir(data_dir)
     scene = guard(lambda: load_scenario(scene_file, data_dir=data), debug=debug)
@@ -66,6 +69,8 @@ def gradient(
         result = guard(lambda: gradient_of_run(scene, keys, obj, engine=engine), debug=debug, context=str(scene_file))
     except (ParameterError, NotDifferentiableError) as exc:
         fail(f"{scene_file}: {exc}")
+    except StepFailedError as exc:  # the run itself failed: one line, exit 1 (as morphofold run)
+        fail(f"{scene_file}: {exc}", EXIT_FAILED)
     out = {"objective": result.objective}
     if keys:
         out["gradient"] = result.gradient
