@@ -160,11 +160,46 @@ def test_gradients_over_a_grid_map_control_grid_match_central_differences(data_d
                                gradient_of_run(scaled, [], objective).final_positions_um, atol=1e-9)
 
 
+def test_gradients_through_the_barrier_match_central_differences():
+    """The IPC barrier active between the boundary's primitives (d̂ 2 µm on 3 µm sides: hundreds of
+    pairs from the start); the run's Hessian is PSD-projected, the adjoint's is exact. Newton is
+    converged less tightly than elsewhere (the projected Hessian converges linearly)."""
+    text = SMALL.replace("end_s = 1800.0", "end_s = 900.0").replace(
+        "update_tolerance_um = 1e-11", "update_tolerance_um = 1e-9\nmax_newton_iterations = 80").replace(
+        "residual_tolerance = 1e-13", "residual_tolerance = 1e-11")
+    scene = scenario_from_dict(tomllib.loads(text + "\n[contact.barrier]\nactivation_distance_um = 2.0\nstiffness = 10.0\n"))
+    mesh = build_mesh(scene)
+    objective = TargetPositions(mesh.positions_um + np.random.default_rng(0).normal(size=mesh.positions_um.shape))
+    from morphofold.simulation.simulation import Simulation
+
+    sim = Simulation(scene.model_copy(update={"solver": scene.solver.model_copy(update={"engine": "bespoke"})}))
+    sim.run()
+    assert sim.reports[-1].counts["barrier_pairs"] > 100
+    assert_gradient_matches_differences(scene, ["growth[1].rates_per_h[0]"], objective)
+
+
 def test_without_parameters_only_the_objective_is_computed():
     scene = small_scene()
     mesh = build_mesh(scene)
     result = gradient_of_run(scene, [], TargetPositions(mesh.positions_um))
     assert result.gradient == {} and result.parameters == {} and result.objective > 0
+
+
+def test_an_objective_s_parameter_term_adds_to_the_objective_and_the_gradient():
+    scene = small_scene()
+    mesh = build_mesh(scene)
+    target = mesh.positions_um + 0.3
+    key = "growth[0].rates_per_h[0]"
+
+    class Regularised(TargetPositions):
+        def parameter_term(self, values):  # ½ 100 (r − 0.04)², (1/h)⁻²
+            r = values[key]
+            return 50.0 * (r - 0.04) ** 2, {key: 100.0 * (r - 0.04)}
+
+    plain = gradient_of_run(scene, [key], TargetPositions(target))
+    regularised = gradient_of_run(scene, [key], Regularised(target))
+    assert regularised.objective == pytest.approx(plain.objective + 50.0 * 0.01**2, rel=1e-12)
+    assert regularised.gradient[key] == pytest.approx(plain.gradient[key] + 1.0, rel=1e-12)
 
 
 def test_parameter_keys_read_and_write_the_scene_values():
