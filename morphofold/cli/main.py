@@ -1,9 +1,9 @@
 """The ``morphofold`` command line: run, resume, validate, import-tissuefolding, analyze, plot, sweep,
-growth-map, compare-tissuefolding, demo, study.
+growth-map, compare-tissuefolding, demo, study, gradient.
 
 This module only assembles the typer app; each command lives in its own module of
 ``morphofold.cli`` (run.py: run and resume; scenario.py: validate and import-tissuefolding;
-analyze.py: analyze and plot; sweep.py; growth.py; compare.py; demo.py; study.py), the shared
+analyze.py: analyze and plot; sweep.py; growth.py; compare.py; demo.py; study.py; gradient.py), the shared
 error handling in common.py and the exit codes in exit_codes.py: 0 success; 2 bad input, one
 line on stderr naming the file and the key or line (``--debug`` adds the traceback); 1 a step
 that failed or an internal error; 130 interrupted (resume with ``morphofold resume DIR``).
