@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 
 from morphofold.cli.main import app
 from morphofold.config.loader import load_scenario
-from morphofold.sensitivity import TargetPositions, gradient_of_run
-from morphofold.sensitivity.objective import final_positions_of_run
+from morphofold.fitting import objective_from_spec
+from morphofold.sensitivity import gradient_of_run
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from gradient_scene import SMALL  # noqa: E402
@@ -48,7 +48,9 @@ def test_gradient_prints_the_objective_gradient_and_values_as_json(scenes):
     result = runner.invoke(app, args + [a for k in keys for a in ("--param", k)])
     assert result.exit_code == 0, result.output
     out = json.loads(result.stdout)
-    expected = gradient_of_run(load_scenario(scene), keys, TargetPositions(final_positions_of_run(target)))
+    scenario = load_scenario(scene)
+    # The CLI parses SPEC with the fitting objectives: positions:RUN_DIR is the rigidly aligned one.
+    expected = gradient_of_run(scenario, keys, objective_from_spec(f"positions:{target}", scenario))
     assert out["objective"] == pytest.approx(expected.objective, rel=1e-12) and out["objective"] > 0
     assert out["gradient"] == pytest.approx(expected.gradient, rel=1e-9)
     assert out["gradient"]["growth[0].rates_per_h[0]"] < 0  # a faster rate moves towards the target
