@@ -46,6 +46,8 @@ __all__ = ["BarrierSettings", "BarrierTerm", "PreparedBarrier", "DEFAULT_ACTIVAT
 DEFAULT_ACTIVATION_FRACTION = 0.1  # d̂ / mean surface edge length when no d̂ is given
 MAX_STIFFNESS_RATIO = 100.0  # IPC's κ_max / κ_min
 FRACTION_TO_BOUNDARY = 0.5  # no Newton iterate comes closer than this x the current smallest distance
+EXACT_WHEN_SETTLED = True  # the exact barrier Hessian once Newton has settled (PreparedBarrier._settled)
+SETTLED_MOVE_FRACTION = 0.01  # settled: the surface moved less than this x the smallest distance
 _IPC_D0_FRACTION = 1e-8  # IPC's reference distance for κ_min, as a fraction of the bbox diagonal
 # TightInclusion's default iteration cap (1e7) costs tens of seconds on a near-degenerate pair
 # (faces moving exactly towards each other with a minimum distance); past the cap it returns a
@@ -149,6 +151,13 @@ class PreparedBarrier:
         self._min_distance_sq = np.inf
         # CLAMP: IPC's PSD projection of each pair's Hessian; NONE gives the exact Hessian (tests)
         self.psd_projection = ipctk.PSDProjectionMethod.CLAMP
+        # the exact Hessian once Newton has settled (``_settled``); False: always projected
+        self.exact_when_settled = EXACT_WHEN_SETTLED
+        self._last_tangent_vertices: np.ndarray | None = None
+        self._last_step_cut = False
+        self._last_move = np.inf
+        self._last_exact = False
+        self.exact_tangents = 0  # tangents with the exact Hessian in this sub-step
 
     # --- the active set at an iterate --------------------------------------------------------
     def _active(self, positions_flat: np.ndarray):
@@ -188,6 +197,24 @@ class PreparedBarrier:
         g = self._potential().gradient(collisions, self.surface.mesh, V)
         return self.surface.to_full(g)
 
+    def _settled(self, V: np.ndarray) -> bool:
+        """Whether Newton has settled near a solution (V: the surface at this tangent's iterate):
+        the surface moved less than ``SETTLED_MOVE_FRACTION`` x the smallest distance since the
+        last tangent, that update was not cut by the CCD, and, if it came from an exact tangent,
+        it was less than half the update before (Newton contracting). Then the barrier's
+        linearisation holds over the next update and its exact Hessian restores Newton's
+        quadratic convergence; farther away the exact Hessian's negative curvature (b' < 0 times
+        the Hessian of d²) sends updates into the barrier, and the projected one is used."""
+        last, self._last_tangent_vertices = self._last_tangent_vertices, V
+        if last is None or last.shape != V.shape:
+            return False
+        moved = float(np.max(np.linalg.norm(V - last, axis=1), initial=0.0))
+        previous, self._last_move = self._last_move, moved
+        contracting = not self._last_exact or moved < 0.5 * previous
+        self._last_exact = (contracting and not self._last_step_cut
+                            and moved < SETTLED_MOVE_FRACTION * np.sqrt(self._min_distance_sq))
+        return self._last_exact
+
     def tangent(self, positions_flat: np.ndarray) -> Tangent:
         """PSD-projected Hessian of B: one (12, 12) block per active pair (pN/µm), in input DOFs.
 
@@ -195,12 +222,17 @@ class PreparedBarrier:
         on its first vertex's DOFs; on a half mesh a block may name a DOF twice (a node and its
         mirror image in one pair): entries at a repeated DOF add, as in any assembly."""
         V, collisions = self._active(positions_flat)
+        settled = self._settled(V)
         P = len(collisions)
         dofs = np.zeros((P, 12), np.int64)
         blocks = np.zeros((P, 12, 12))
         if P == 0:
             return Tangent(block_dofs=dofs, blocks=blocks)
-        potential, mesh, psd = self._potential(), self.surface.mesh, self.psd_projection
+        psd = self.psd_projection
+        if settled and self.exact_when_settled:
+            psd = ipctk.PSDProjectionMethod.NONE
+            self.exact_tangents += 1
+        potential, mesh = self._potential(), self.surface.mesh
         E, F = mesh.edges, mesh.faces
         for k in range(P):
             c = collisions[k]
@@ -225,6 +257,7 @@ class PreparedBarrier:
         # not jump deep into the barrier, where its gradient is huge
         floor = FRACTION_TO_BOUNDARY * min(self.min_distance_um(x), self.term.activation_distance_um)
         alpha = float(ipctk.compute_collision_free_stepsize(self.surface.mesh, V0, V1, floor, None, _NARROW_PHASE_CCD))
+        self._last_step_cut = alpha < 1.0
         if alpha < 1.0:
             self.ccd_cuts += 1
         return alpha

@@ -120,6 +120,45 @@ def test_projected_hessian_is_positive_semidefinite():
     assert w.min() > -1e-9 * w.max()
 
 
+def _assembled(t, n):
+    K = np.zeros((n, n))
+    np.add.at(K, (t.block_dofs[:, :, None], t.block_dofs[:, None, :]), t.blocks)
+    return K
+
+
+def test_exact_hessian_once_newton_has_settled():
+    """The first tangent of a sub-step is projected; once the surface moves less than 1 % of the
+    smallest distance between tangents (and the update was not cut) it is the exact Hessian, the
+    derivative of the residual; a larger move, a CCD cut, or an exact update that did not
+    contract give the projected one again."""
+    x0, el, _ = two_sheets(GAP_UM, jitter=0.2)
+    x = x0.reshape(-1)
+    _, exact = prepared(x0, el)
+    exact.psd_projection = ipctk.PSDProjectionMethod.NONE
+    K_exact = _assembled(exact.tangent(x), x.size)
+    _, part = prepared(x0, el)
+    K_proj = _assembled(part.tangent(x), x.size)
+    assert np.linalg.eigvalsh(K_exact).min() < -1e-3 * np.abs(K_exact).max()  # the exact one is indefinite
+    d = part.min_distance_um(x)
+    small = 1e-3 * d * np.random.default_rng(4).uniform(-1, 1, x.size)  # < 1 % of d per vertex
+    x1 = x + small
+    K1 = _assembled(part.tangent(x1), x.size)
+    _, ref = prepared(x0, el)
+    ref.psd_projection = ipctk.PSDProjectionMethod.NONE
+    np.testing.assert_allclose(K1, _assembled(ref.tangent(x1), x.size), rtol=0, atol=1e-12 * np.abs(K1).max())
+    assert part.exact_tangents == 1
+    # the exact update did not contract (the same move again): projected
+    K2 = _assembled(part.tangent(x1 + small), x.size)
+    assert np.linalg.eigvalsh(K2).min() > -1e-9 * np.abs(K2).max() and part.exact_tangents == 1
+    # a large move: projected; a CCD cut: projected
+    x3 = x1 + small + 0.05 * d
+    assert np.linalg.eigvalsh(_assembled(part.tangent(x3), x.size)).min() > -1e-9 * np.abs(K_proj).max()
+    part.max_step_fraction(x3, np.tile([0.0, 0.0, -2.0], x.size // 3) * (np.arange(x.size) >= x.size // 2))
+    assert part.ccd_cuts == 1
+    part.tangent(x3 + 1e-4 * small)
+    assert part.exact_tangents == 1
+
+
 def test_mirror_pairs_map_back_with_the_reflection():
     """A node close to y = 0 meets its own mirror image: the barrier pushes it to y > 0, and the
     gradient and Hessian of the mapped energy still match central differences."""
