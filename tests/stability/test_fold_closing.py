@@ -74,14 +74,15 @@ def _closing_fold(engine_class, *, packing: bool | None, barrier: bool = False, 
     apical = mesh.node_surface == 1
     a1, a2 = np.flatnonzero(apical & wall1), np.flatnonzero(apical & wall2)
     check = FrameIntersections.of_mesh(mesh)
-    halvings, gaps, crossed = 0, [], []
+    halvings, iterations, gaps, crossed = 0, 0, [], []
     for _ in range(steps):
         state, report = advance(model, state, DT_S, linear_solver=SuperLUSolver(), options=options or NewtonOptions())
         halvings += report.halvings
+        iterations += report.newton_iterations
         x = state.positions_um
         gaps.append(float((x[a2, 0].mean() - x[a1, 0].mean())))  # signed: < 0 when the walls crossed
         crossed.append(check.intersects(x, state.extras))  # the whole surface, mirror half included
-    return model, state, np.array(gaps), halvings, np.array(crossed)
+    return model, state, np.array(gaps), halvings, np.array(crossed), iterations
 
 
 @pytest.fixture(scope="module")
@@ -90,10 +91,10 @@ def with_packing(engine_class):
 
 
 def test_closing_fold_with_packing_completes_and_packing_resists(engine_class, with_packing):
-    model, state, gaps, halvings, _ = with_packing
+    model, state, gaps, halvings, _, _ = with_packing
     assert_healthy(model, state)
     assert halvings <= 3  # measured 2
-    _, _, free, _, _ = _closing_fold(engine_class, packing=False)
+    _, _, free, _, _, _ = _closing_fold(engine_class, packing=False)
     # packing stalls the closure near 0.45 µm: at step 9 the walls are 0.16 µm further apart
     # than without contact (measured 0.45 against 0.29)
     assert gaps[8] - free[8] > 0.1
@@ -103,12 +104,12 @@ def test_closing_fold_with_packing_completes_and_packing_resists(engine_class, w
 @pytest.mark.xfail(strict=True, reason="defect: packing lets a fold pushed shut with 1 pN per node pass through "
                    "itself (gap -0.23 µm at step 16); see the module docstring")
 def test_closing_fold_with_packing_never_crosses(with_packing):
-    _, _, gaps, _, crossed = with_packing
+    _, _, gaps, _, crossed, _ = with_packing
     assert gaps.min() > 0.0 and not crossed.any()
 
 
 def test_closing_fold_without_contact_passes_through_itself(engine_class):
-    model, state, gaps, halvings, crossed = _closing_fold(engine_class, packing=False)
+    model, state, gaps, halvings, crossed, _ = _closing_fold(engine_class, packing=False)
     assert_healthy(model, state)
     assert halvings == 0
     assert crossed[-1]  # the frame check sees it
@@ -117,10 +118,14 @@ def test_closing_fold_without_contact_passes_through_itself(engine_class):
 
 
 # --- the IPC barrier ([contact.barrier], issue 21) -----------------------------------------------
-# The barrier's PSD-projected Hessian makes Newton converge linearly once the walls touch (about
-# 15-25 iterations a step at 1 pN, 40-70 at 10 pN): the pushed-harder case gets 80 iterations, so
-# that no step is halved, and the 3 steps in which its walls meet.
-_HARDER = dict(push_pn=10.0, steps=3, options=NewtonOptions(max_iterations=80))
+# Newton with the barrier: the PSD-projected pair Hessians converge linearly once the walls touch;
+# the exact ones, used once Newton has settled (contact/barrier.py, PreparedBarrier._settled),
+# restore quadratic convergence near the solution. Measured (both engines alike): 1 pN 99 Newton
+# iterations in 16 steps (at most 19 a step; projected only: 195, at most 31), 10 pN 61 in
+# 3 steps (29, 18, 14; projected only: 146, 67 in the first). The pushed-harder case gets 40
+# iterations a sub-step, so that no step is halved, and the 3 steps in which its walls meet.
+_HARDER = dict(push_pn=10.0, steps=3, options=NewtonOptions(max_iterations=40))
+_MAX_ITERATIONS = {"1 pN": 130, "10 pN": 90}  # measured 99 and 61 (projected Hessian only: 195, 146)
 
 
 @pytest.mark.parametrize("push", ["1 pN", "10 pN"])
@@ -131,9 +136,10 @@ def test_closing_fold_with_the_barrier_never_crosses(engine_class, push):
     steps 1, 4, 8, 9, 12, 16, the smallest surface distance 0.091 µm (d̂ = 0.095 µm); 10 pN gap
     0.145, 0.088, 0.086 µm."""
     kw = _HARDER if push == "10 pN" else {}
-    model, state, gaps, _, crossed = _closing_fold(engine_class, packing=None, barrier=True, **kw)
+    model, state, gaps, halvings, crossed, iterations = _closing_fold(engine_class, packing=None, barrier=True, **kw)
     assert_healthy(model, state)
     assert not crossed.any()
+    assert halvings == 0 and iterations <= _MAX_ITERATIONS[push]
     assert gaps.min() > 0.05  # the mean wall gap; packing let it reach -0.23 µm
     x = state.positions_um.reshape(-1)
     barrier = model.problem.substep(state.positions_um, state.growth_gradients, DT_S, state.extras).term("barrier")
