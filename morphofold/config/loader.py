@@ -134,12 +134,14 @@ def scenario_hash(scenario: Scenario) -> str:
     thing however they were written (hours or seconds, defaults given or not). The data
     directory is left out: it says where the inputs are, not what is simulated; so are the
     engine, its PETSc options and linear solver (``[solver] engine``, ``petsc_options``,
-    ``fenicsx_linear_solver``): both engines solve the
+    ``fenicsx_linear_solver``, ``factorization_reuse``, ``first_iterate``: how the same sub-step
+    is solved, not what it is, to the Newton tolerance): both engines solve the
     same equations with the same quadrature and convergence test (tests/fenicsx), so a checkpoint
     of one resumes on the other. The version prefix and its history: docs/scenario-hash.md.
     """
     data = scenario.model_dump(
-        mode="json", exclude={"scenario": {"data_dir"}, "solver": {"engine", "petsc_options", "fenicsx_linear_solver"}}
+        mode="json", exclude={"scenario": {"data_dir"}, "solver": {"engine", "petsc_options", "fenicsx_linear_solver",
+                                                                   "factorization_reuse", "first_iterate"}}
     )
     text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
     return hashlib.sha256(f"{_HASH_VERSION}\n{text}".encode()).hexdigest()

@@ -45,6 +45,7 @@ from morphofold.fenicsx.cell_assembly import CellKernels, ReducedMatrix
 from morphofold.fenicsx.dofs import DofLayout, ReducedLayout
 from morphofold.fenicsx.forms import grown_neo_hookean_forms
 from morphofold.fenicsx.linear_solvers import linear_solver_options, rigid_body_modes, set_near_nullspace
+from morphofold.fenicsx.reuse import LAGGED_KSP_OPTIONS, LAGGED_SNES_OPTIONS, FactorizationReuse, StepHistory
 from morphofold.fenicsx.substep import FenicsxSubstep
 from morphofold.physics.elastic_constants import lame_parameters
 from morphofold.physics.element_fields import ElementFields, element_fields
@@ -60,6 +61,9 @@ DEFAULT_PETSC_OPTIONS = {
 }
 
 _prefix_counter = itertools.count()
+
+#: the values of ``first_iterate``
+FIRST_ITERATES = ("previous", "extrapolated")
 
 
 class LayoutSolver(NamedTuple):
@@ -84,12 +88,23 @@ class FenicsxEngine(ProblemEngine):
     comm: the MPI communicator to distribute the mesh over.
     quadrature_degree, reduced_volumetric: see ``morphofold.fenicsx.forms.grown_neo_hookean_forms``
         (default: the spec's 6-point rule for every term).
+    factorization_reuse: "off" (a factorization per Newton iteration) or "lagged" (the last one
+        preconditions GMRES on the current K_r, ``morphofold.fenicsx.reuse.FactorizationReuse``).
+    first_iterate: "previous" (Newton starts at x_{n-1}) or "extrapolated" (at x_{n-1} + (dt_n /
+        dt_{n-1}) (x_{n-1} - x_{n-2}) when that inverts no element and the parts allow the step
+        to it, else at x_{n-1}: ``morphofold.fenicsx.reuse.StepHistory``).
     """
 
     def __init__(self, problem: TissueProblem | object, *, petsc_options: dict | None = None,
                  comm: MPI.Comm = MPI.COMM_WORLD, quadrature_degree: int | None = None,
-                 reduced_volumetric: bool = False, linear_solver: str = "auto", **problem_keywords):
+                 reduced_volumetric: bool = False, linear_solver: str = "auto", factorization_reuse: str = "off",
+                 first_iterate: str = "previous", **problem_keywords):
         self.problem = problem_of(problem, problem_keywords)
+        self.factorization_reuse = FactorizationReuse(factorization_reuse)
+        if first_iterate not in FIRST_ITERATES:
+            raise ValueError(f"first_iterate must be one of {', '.join(FIRST_ITERATES)}, not {first_iterate!r}")
+        self.first_iterate = first_iterate
+        self.step_history = StepHistory()
         self.quadrature_degree = None if quadrature_degree is None else int(quadrature_degree)
         self.reduced_volumetric = bool(reduced_volumetric)
         #: seconds of each rebuild of P and the reduced system after the binding set changed
@@ -139,6 +154,12 @@ class FenicsxEngine(ProblemEngine):
                 raise RuntimeError("the residual vector's local DOFs are not those of the DOF layout")
         #: the linear solver's resolved name ("mumps", "cg_gamg", ...; "auto" picks by size)
         self.linear_solver_name, solver_options = linear_solver_options(linear_solver, self.reduced.num_reduced)
+        if self.factorization_reuse.lagged and solver_options.get("ksp_type") == "preonly":
+            solver_options.update(LAGGED_KSP_OPTIONS)  # the factorization preconditions GMRES
+        if self.factorization_reuse.lagged:
+            # SNES sets the PC's reuse flag after each Jacobian from its lag: -1 keeps the last
+            # factorization, which FenicsxSubstep.jacobian refreshes itself when it is due
+            solver_options.update(LAGGED_SNES_OPTIONS)
         self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **solver_options,
                               **{k: str(v) for k, v in (petsc_options or {}).items()}}
         self._prefix = f"morphofold_fenicsx_{next(_prefix_counter)}_"
@@ -199,6 +220,11 @@ class FenicsxEngine(ProblemEngine):
             snes = PETSc.SNES().create(self.comm)
             snes.setOptionsPrefix(self._prefix)
             snes.setFromOptions()
+            if self.factorization_reuse.lagged:
+                # a Krylov solve that fails (a stale factorization) is redone after a fresh one in
+                # the pre-check (FenicsxSubstep.precheck), so SNES must not stop on it
+                snes.setMaxLinearSolveFailures(10 ** 6)
+            self.factorization_reuse.forget()
             if self.petsc_options.get("pc_type") == "gamg":  # elasticity's near-nullspace for AMG
                 set_near_nullspace(K_r, rigid_body_modes(reduced_layout, self.mesh.positions_um))
             self._solver = LayoutSolver(reduced_layout, snes, K_r, g_r)

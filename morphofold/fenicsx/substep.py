@@ -100,6 +100,11 @@ class FenicsxSubstep:
         self.slave_offset_owned = engine.layout.owned(offset)
         self.timing = {k: 0.0 for k in ("assembly", "factorization", "solve", "assembly_cpu", "factorization_cpu",
                                         "solve_cpu")}
+        self.timing["factorizations"] = 0  # numeric factorizations (or AMG set-ups) of K_r
+        self.timing["linear_iterations_redone"] = 0  # Krylov iterations after a failed lagged solve
+        self.timing["extrapolated_start"] = 0  # 1: Newton started from the extrapolated iterate
+        self.dt_s = float(prepared.context.dt_s)
+        self._snes: PETSc.SNES | None = None
         self.residual_norms: list[float] = []
         self.update_norms: list[float] = []
         self.r0 = None
@@ -215,7 +220,30 @@ class FenicsxSubstep:
             with self._timed("factorization"):
                 ksp = snes.getKSP()
                 ksp.setOperators(K_r)
-                ksp.getPC().setUp()  # numeric only while the Mat's nonzero pattern is unchanged
+                reuse = self.engine.factorization_reuse
+                if reuse.refactorize(self.dt_s):  # else the last one preconditions the Krylov solve
+                    self._factorize(ksp.getPC())
+
+    def _factorize(self, pc) -> None:
+        pc.setReusePreconditioner(False)
+        pc.setUp()  # numeric only while the Mat's nonzero pattern is unchanged
+        self.engine.factorization_reuse.factorized(self.dt_s)
+        self.timing["factorizations"] += 1
+
+    def _check_krylov_solve(self, y) -> None:
+        """With a lagged factorization: note how the Krylov solve went, and redo a failed one
+        after a fresh factorization (SNES would otherwise give the sub-step up)."""
+        reuse = self.engine.factorization_reuse
+        if not reuse.lagged or self._snes is None:
+            return
+        ksp = self._snes.getKSP()
+        converged = ksp.getConvergedReason() > 0
+        reuse.after_krylov_solve(ksp.getIterationNumber(), converged)
+        if not converged:
+            with self._timed("factorization"):
+                self._factorize(ksp.getPC())
+            ksp.solve(self._snes.getFunction()[0], y)
+            self.timing["linear_iterations_redone"] += int(ksp.getIterationNumber())
 
     def _jacobian(self, x_r):
         e = self.engine
@@ -234,6 +262,7 @@ class FenicsxSubstep:
     def precheck(self, x_r, y, *args):
         """Shorten the update to the parts' step limit, then halve it while it inverts an element
         (det Fe <= 0), as the bespoke Newton; SNES steps x <- x - y."""
+        self._check_krylov_solve(y)
         with self._timed("assembly"):  # step limits and det Fe checks count as assembly
             self.last_damped = False
             self._limit(x_r, y)
@@ -306,6 +335,26 @@ class FenicsxSubstep:
             return R.DIVERGED_MAX_IT
         return R.ITERATING
 
+    def _start_extrapolated(self, x_r: PETSc.Vec) -> None:
+        """x_r = the extrapolated first iterate (``StepHistory``) when every element keeps
+        det Fe > 0 there and the parts allow the whole step to it from x_{n-1} (a contact
+        barrier's collision-free fraction, packing's limit); else x_r stays x_{n-1}."""
+        guess = self.engine.step_history.extrapolated(self.x_prev_flat, self.dt_s)
+        if guess is None:
+            return
+        trial = x_r.duplicate()
+        self.rl.set_reduced_from_positions(trial, guess)
+        start = self._positions_full(x_r)
+        if self.prepared.limits_step:
+            alpha = self.prepared.max_step_fraction(start, self._positions_full(trial) - start)
+            if self.engine.comm.allreduce(alpha, op=MPI.MIN) < 1.0:
+                return
+        self._set_u(trial)
+        if self._any_bad():
+            return
+        trial.copy(x_r)
+        self.timing["extrapolated_start"] = 1
+
     def run(self) -> SubstepResult:
         e, rl = self.engine, self.rl
         solver = e.solver_for(rl)
@@ -316,8 +365,11 @@ class FenicsxSubstep:
         snes.setConvergenceTest(self.converged)
         snes.setLineSearchPreCheck(self.precheck)
         snes.setTolerances(max_it=self.options.max_iterations + 1)
+        self._snes = snes
         x_r = rl.create_reduced_vector()
         rl.set_reduced_from_positions(x_r, self.x_prev_flat)  # x0 = x_{n-1} with the constraints enforced
+        if e.first_iterate == "extrapolated":
+            self._start_extrapolated(x_r)
         t, c = time.perf_counter(), time.process_time()
         error = ""
         try:
@@ -337,6 +389,8 @@ class FenicsxSubstep:
             if not (self.failure or error):
                 self.failure = f"SNES diverged ({_reason_name(reason)})"
         positions = rl.positions_from_reduced(x_r) + self.slave_offset_flat
+        if converged:
+            e.step_history.remember(self.x_prev_flat, positions, self.dt_s)
         if not converged and not np.all(np.isfinite(positions)):
             positions = rl.reduced.with_fixed_values(self.x_prev_flat)  # never hand back NaN
         return SubstepResult(bool(converged), int(snes.getIterationNumber()), positions, self.residual_norms,

@@ -213,7 +213,8 @@ def engine_for(scenario: Scenario, problem: TissueProblem) -> Engine:
 
         return FenicsxEngine(problem, petsc_options=dict(solver.petsc_options),
                              linear_solver=solver.fenicsx_linear_solver, quadrature_degree=solver.quadrature_degree,
-                             reduced_volumetric=solver.volumetric_integration == "reduced")
+                             reduced_volumetric=solver.volumetric_integration == "reduced",
+                             factorization_reuse=solver.factorization_reuse, first_iterate=solver.first_iterate)
     from morphofold.bespoke.engine import BespokeEngine  # JAX loads here only
 
     return BespokeEngine(problem)

@@ -63,6 +63,10 @@ def test_the_engine_does_not_change_the_scenario_hash(tmp_path):
 
     assert scenario_hash(load_scenario(_scene(tmp_path, "fenicsx", petsc='petsc_options = {pc_type = "cholesky"}\n'))) \
         == scenario_hash(load_scenario(_scene(tmp_path, "bespoke")))
+    # nor do the reuse options: the same sub-steps, solved to the same Newton tolerance (issue 25)
+    reuse = 'factorization_reuse = "lagged"\nfirst_iterate = "extrapolated"\n'
+    assert scenario_hash(load_scenario(_scene(tmp_path, "fenicsx", petsc=reuse))) \
+        == scenario_hash(load_scenario(_scene(tmp_path, "bespoke")))
 
 
 # --- the default engine, and the bespoke one where a scene names it ---------------------------

@@ -155,6 +155,24 @@ class SolverSettings(_Model):
             "nothing (docs/accuracy.md)."
         ),
     )
+    factorization_reuse: Literal["off", "lagged"] = Field(
+        default="off",
+        description=(
+            "engine = 'fenicsx' only: 'off' factorizes K_r at every Newton iteration; 'lagged' "
+            "keeps the last factorization as the preconditioner of GMRES on the current K_r "
+            "(relative residual 1e-10) and refactorizes when GMRES needs more than 8 iterations or "
+            "the sub-step's dt changes. Same equations and convergence test (not hashed)."
+        ),
+    )
+    first_iterate: Literal["previous", "extrapolated"] = Field(
+        default="previous",
+        description=(
+            "engine = 'fenicsx' only: where Newton starts a sub-step: 'previous' at x_{n-1}; "
+            "'extrapolated' at x_{n-1} + (dt_n/dt_{n-1})(x_{n-1} - x_{n-2}) when that inverts no "
+            "element and the contact parts allow the step to it (else at x_{n-1}). The solution "
+            "is the same to the Newton tolerance (not hashed)."
+        ),
+    )
     volumetric_integration: Literal["full", "reduced"] = Field(
         default="full",
         description=(
@@ -170,6 +188,11 @@ class SolverSettings(_Model):
             if self.quadrature_degree is not None:
                 raise scenario_error("quadrature_degree", "needs engine = 'fenicsx' (the bespoke engine has the "
                                      "specification's 6-point rule only)")
+            if self.factorization_reuse != "off":
+                raise scenario_error("factorization_reuse", "'lagged' needs engine = 'fenicsx' (the bespoke "
+                                     "engine factorizes at every Newton iteration)")
+            if self.first_iterate != "previous":
+                raise scenario_error("first_iterate", "'extrapolated' needs engine = 'fenicsx'")
             if self.volumetric_integration != "full":
                 raise scenario_error("volumetric_integration", "'reduced' needs engine = 'fenicsx' (the bespoke "
                                      "engine integrates every term at the 6 points)")
