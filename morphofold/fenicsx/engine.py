@@ -173,6 +173,8 @@ class FenicsxEngine(ProblemEngine):
         self._solver: LayoutSolver | None = None
         self._reduced_matrix: ReducedMatrix | None = None  # K_r of _solver's layout
         self._binding_layout: tuple[ReducedDofs, ReducedLayout] | None = None
+        #: K_step and the block patterns of the current layout (``substep.StepBlocks``), kept across sub-steps
+        self.step_blocks = None
 
     def fields(self, positions_um, growth_gradients) -> ElementFields:
         """Per-element stress and strain on the 6-point rule, for every input element (NumPy:

@@ -82,6 +82,25 @@ class _BlockPattern:
         self.matrix.assemble()
 
 
+class StepBlocks:
+    """K_step (K_r's pattern + the blocks') and the block patterns of one reduced layout, kept
+    across sub-steps while the layout is: K_step's pattern only grows (the union of the block
+    patterns seen), so MUMPS's symbolic analysis of it is redone only when new block DOFs
+    extend it, not at every sub-step."""
+
+    def __init__(self, layout: ReducedLayout):
+        self.layout = layout
+        self.step_matrix: PETSc.Mat | None = None
+        self.patterns: dict[bytes, _BlockPattern] = {}
+        self.merged: set[bytes] = set()  # block patterns step_matrix already holds
+
+    def destroy(self) -> None:
+        for pattern in self.patterns.values():
+            pattern.matrix.destroy()
+        if self.step_matrix is not None:
+            self.step_matrix.destroy()
+
+
 class FenicsxSubstep:
     """One sub-step's reduced system and its SNES callbacks (``run`` solves it)."""
 
@@ -116,9 +135,12 @@ class FenicsxSubstep:
         self.u_full = rl.prolongation.createVecLeft()
         self._owned_dofs = engine.layout.owned_input_dofs
         self._couples = any(term_couples_nodes(t) for t in prepared.terms)
-        self._step_matrix: PETSc.Mat | None = None  # K_step, when a part has blocks
-        self._patterns: dict[bytes, _BlockPattern] = {}
-        self._merged: set[bytes] = set()  # block patterns K_step already holds
+        blocks = engine.step_blocks
+        if blocks is None or blocks.layout is not rl:
+            if blocks is not None:
+                blocks.destroy()
+            blocks = engine.step_blocks = StepBlocks(rl)
+        self._blocks = blocks  # K_step, when a part has blocks, and the block patterns
 
     @property
     def packing(self):
@@ -141,27 +163,28 @@ class FenicsxSubstep:
         K_r = self.engine.solver_for(self.rl).jacobian
         if not self._couples:
             return K_r
-        if self._step_matrix is None:
-            self._step_matrix = K_r.copy()
-        return self._step_matrix
+        if self._blocks.step_matrix is None:
+            self._blocks.step_matrix = K_r.copy()
+        return self._blocks.step_matrix
 
     def _add_blocks(self, block_dofs: list[np.ndarray], blocks: list[np.ndarray]) -> None:
         """K_step = K_r + C_r of these blocks; K_step's pattern grows when the block DOFs are new."""
         K_r = self.engine.solver_for(self.rl).jacobian
         key = b"".join(d.tobytes() + bytes(str(d.shape), "ascii") for d in block_dofs)
-        pattern = self._patterns.get(key)
+        patterns = self._blocks.patterns
+        pattern = patterns.get(key)
         if pattern is None:
-            if len(self._patterns) >= _KEPT_BLOCK_PATTERNS:
-                self._patterns.pop(next(iter(self._patterns))).matrix.destroy()  # K_step keeps its entries
-            pattern = self._patterns[key] = _BlockPattern(self.rl, block_dofs, K_r, self.engine.comm)
+            if len(patterns) >= _KEPT_BLOCK_PATTERNS:
+                patterns.pop(next(iter(patterns))).matrix.destroy()  # K_step keeps its entries
+            pattern = patterns[key] = _BlockPattern(self.rl, block_dofs, K_r, self.engine.comm)
         pattern.set_values(blocks)
         K_step = self._jacobian_matrix()
         K_r.copy(K_step, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-        if key in self._merged:
+        if key in self._blocks.merged:
             K_step.axpy(1.0, pattern.matrix, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
         else:  # the union of the patterns, in the same Mat object that SNES holds
             K_step.axpy(1.0, pattern.matrix, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
-            self._merged.add(key)
+            self._blocks.merged.add(key)
 
     # --- checks (serial) ---------------------------------------------------------------------------
     def reduced_residual(self, positions_flat: np.ndarray) -> np.ndarray:
@@ -255,8 +278,8 @@ class FenicsxSubstep:
         e.assemble_reduced_jacobian(np.zeros(n_owned) if diagonal is None else diagonal[self._owned_dofs])
         if block_dofs:  # K_step = Pᵀ K P + Pᵀ C P, C the parts' blocks (eq. 26 for packing)
             self._add_blocks(block_dofs, blocks)
-        elif self._step_matrix is not None:
-            e.solver_for(self.rl).jacobian.copy(self._step_matrix,
+        elif self._couples and self._blocks.step_matrix is not None:
+            e.solver_for(self.rl).jacobian.copy(self._blocks.step_matrix,
                                                 structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
 
     def precheck(self, x_r, y, *args):
