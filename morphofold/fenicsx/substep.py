@@ -16,6 +16,7 @@ it inverts an element, halved (``inversion_damping``), in the line search's pre-
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import time
 from typing import TYPE_CHECKING
 
@@ -43,6 +44,7 @@ if TYPE_CHECKING:
 __all__ = ["FenicsxSubstep"]
 
 _KEPT_BLOCK_PATTERNS = 4  # C_r patterns kept per sub-step (an active set that flips back and forth)
+_STEP_PATTERN_GROWTH = 2.0  # K_step's pattern restarts from K_r's when it holds more than this x K_r's nonzeros
 
 
 class _BlockPattern:
@@ -83,22 +85,34 @@ class _BlockPattern:
 
 
 class StepBlocks:
-    """K_step (K_r's pattern + the blocks') and the block patterns of one reduced layout, kept
-    across sub-steps while the layout is: K_step's pattern only grows (the union of the block
-    patterns seen), so MUMPS's symbolic analysis of it is redone only when new block DOFs
-    extend it, not at every sub-step."""
+    """K_step (K_r's pattern + the blocks') and the block patterns of one reduced layout. With
+    ``factorization_reuse = "lagged"`` kept across sub-steps while the layout is: K_step's
+    pattern only grows (the union of the block patterns seen; a barrier's pairs change from
+    iterate to iterate), so MUMPS's symbolic analysis of it is redone only when new block DOFs
+    extend it, and only at a refactorization. Otherwise one per sub-step (the pattern, and so
+    MUMPS's ordering and round-off, of the sub-step's own blocks only)."""
 
     def __init__(self, layout: ReducedLayout):
         self.layout = layout
         self.step_matrix: PETSc.Mat | None = None
         self.patterns: dict[bytes, _BlockPattern] = {}
-        self.merged: set[bytes] = set()  # block patterns step_matrix already holds
+        self.merged: set[bytes] = set()  # digests of the block patterns step_matrix already holds
+        self.layout_nonzeros = float("inf")  # K_r's, set with step_matrix
+
+    def outgrown(self) -> bool:
+        """K_step holds more than ``_STEP_PATTERN_GROWTH`` x K_r's nonzeros (blocks of old contacts)."""
+        if self.step_matrix is None:
+            return False
+        return self.step_matrix.getInfo()["nz_allocated"] > _STEP_PATTERN_GROWTH * self.layout_nonzeros
 
     def destroy(self) -> None:
         for pattern in self.patterns.values():
             pattern.matrix.destroy()
         if self.step_matrix is not None:
             self.step_matrix.destroy()
+        self.patterns.clear()
+        self.merged.clear()
+        self.step_matrix = None
 
 
 class FenicsxSubstep:
@@ -136,7 +150,7 @@ class FenicsxSubstep:
         self._owned_dofs = engine.layout.owned_input_dofs
         self._couples = any(term_couples_nodes(t) for t in prepared.terms)
         blocks = engine.step_blocks
-        if blocks is None or blocks.layout is not rl:
+        if blocks is None or blocks.layout is not rl or not engine.factorization_reuse.lagged or blocks.outgrown():
             if blocks is not None:
                 blocks.destroy()
             blocks = engine.step_blocks = StepBlocks(rl)
@@ -165,12 +179,17 @@ class FenicsxSubstep:
             return K_r
         if self._blocks.step_matrix is None:
             self._blocks.step_matrix = K_r.copy()
+            self._blocks.layout_nonzeros = K_r.getInfo()["nz_allocated"]
         return self._blocks.step_matrix
 
     def _add_blocks(self, block_dofs: list[np.ndarray], blocks: list[np.ndarray]) -> None:
         """K_step = K_r + C_r of these blocks; K_step's pattern grows when the block DOFs are new."""
         K_r = self.engine.solver_for(self.rl).jacobian
-        key = b"".join(d.tobytes() + bytes(str(d.shape), "ascii") for d in block_dofs)
+        digest = hashlib.blake2b(digest_size=16)
+        for d in block_dofs:
+            digest.update(bytes(str(d.shape), "ascii"))
+            digest.update(np.ascontiguousarray(d).tobytes())
+        key = digest.digest()  # 16 bytes a pattern: K_step's history of patterns stays small
         patterns = self._blocks.patterns
         pattern = patterns.get(key)
         if pattern is None:

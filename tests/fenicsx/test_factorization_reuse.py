@@ -2,7 +2,8 @@
 ``first_iterate = "extrapolated"``) solve the same sub-steps: final positions equal those of a
 factorization per Newton iteration from x_{n-1} within the Newton tolerance, on the default demo
 and on the contact scenes (packing blocks, adhesion/collapse bindings: new K_r patterns and new
-prolongations), with fewer factorizations and no more Newton iterations."""
+prolongations; the IPC barrier, whose block pattern changes between Newton iterates), with fewer
+factorizations, fewer MUMPS symbolic analyses and no more Newton iterations."""
 
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ import morphofold  # noqa: E402
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.fenicsx.reuse import FactorizationReuse, StepHistory  # noqa: E402
 from morphofold.simulation.simulation import Simulation  # noqa: E402
-from mpi_contact_scene import OPTIONS, binding_scene, packing_scene  # noqa: E402
+from mpi_contact_scene import OPTIONS, barrier_scene, binding_scene, packing_scene  # noqa: E402
+from petsc4py import PETSc  # noqa: E402
 
 DEMO = Path(__file__).resolve().parents[2] / "demos" / "default.toml"
 
@@ -51,15 +53,39 @@ def test_default_demo_reuse_gives_todays_positions_with_fewer_factorizations():
     assert _total(new_reports, "extrapolated_start") == steps - 1
 
 
-@pytest.mark.parametrize("scene", [packing_scene, binding_scene], ids=["packing", "bindings"])
+@pytest.mark.parametrize("scene", [packing_scene, binding_scene, barrier_scene], ids=["packing", "bindings", "barrier"])
 def test_contact_scenes_reuse_gives_todays_positions(scene):
     ref, ref_pairs, ref_bindings, _ = scene(FenicsxEngine)
     lagged = functools.partial(FenicsxEngine, factorization_reuse="lagged", first_iterate="extrapolated")
     new, pairs, bindings, engine = scene(lagged)
     # the same bindings (their order is that of near-equal distances: round-off may swap two)
     assert pairs == ref_pairs and set(map(tuple, bindings)) == set(map(tuple, ref_bindings))
-    assert (ref_pairs > 0) or ref_bindings.size > 0  # contact is active
     assert np.max(np.abs(new - ref)) < 10 * OPTIONS.update_tolerance_um
+    # contact is active: packing pairs, bindings, or the barrier holding the walls apart (the
+    # forces push each node 0.25 µm or more)
+    assert ref_pairs > 0 or ref_bindings.size > 0 or np.max(np.abs(ref - engine.mesh.positions_um)) > 0.2
+
+
+def _factorizations(engine_class, scene):
+    """(symbolic analyses, numeric factorizations) MUMPS made in ``scene`` (PETSc's event log)."""
+    PETSc.Log.begin()
+    symbolic, numeric = PETSc.Log.Event("MatCholFctrSym"), PETSc.Log.Event("MatCholFctrNum")
+    before = symbolic.getPerfInfo()["count"], numeric.getPerfInfo()["count"]
+    scene(engine_class)
+    return symbolic.getPerfInfo()["count"] - before[0], numeric.getPerfInfo()["count"] - before[1]
+
+
+def test_barrier_pairs_changing_between_iterates_need_few_analyses_with_the_lagged_factorization():
+    """The barrier's pairs, and so K_step's pattern, change between Newton iterates; the reduced
+    unknowns do not, so the last factorization stays a valid preconditioner and K_step's
+    pattern (kept across sub-steps, the union of the pairs seen) needs a new symbolic analysis
+    only at a refactorization that meets new pairs."""
+    off = _factorizations(FenicsxEngine, barrier_scene)
+    lagged = _factorizations(functools.partial(FenicsxEngine, factorization_reuse="lagged",
+                                               first_iterate="extrapolated"), barrier_scene)
+    assert off[1] > 50 and off[0] > 12  # a factorization per iterate, an analysis per sub-step or more (12 steps)
+    assert lagged[1] < off[1] / 3
+    assert lagged[0] <= lagged[1] and lagged[0] < off[0] / 2
 
 
 def test_an_extrapolated_iterate_that_inverts_an_element_falls_back_to_the_previous_positions():
