@@ -24,6 +24,7 @@ from morphofold.bespoke.newton import Evaluation, newton_solve
 from morphofold.constraints import ReducedDofs
 from morphofold.convergence import NewtonOptions
 from morphofold.engine import SubstepResult
+from morphofold.first_iterate import StepHistory, check_first_iterate
 from morphofold.physics.terms import gathered_tangents
 from morphofold.problem import PreparedSubstep, ProblemEngine, TissueProblem, problem_of
 
@@ -93,8 +94,11 @@ class BespokeEngine(ProblemEngine):
     constraints, growth_sources, applied_forces_pn, state_updaters, contact, growth_rules, terms).
     """
 
-    def __init__(self, problem: TissueProblem | object, **problem_keywords):
+    def __init__(self, problem: TissueProblem | object, *, first_iterate: str = "previous", **problem_keywords):
         self.problem = problem_of(problem, problem_keywords)
+        #: where Newton starts a sub-step ("previous" or "extrapolated": ``morphofold.first_iterate``)
+        self.first_iterate = check_first_iterate(first_iterate)
+        self.step_history = StepHistory()
         mesh = self.problem.mesh
         mu, lam = lame_parameters(self.problem.youngs_modulus_pa, self.problem.poisson_ratio)
         self.elastic = ElasticModel(mesh.positions_um, mesh.elements, mu, lam)
@@ -123,10 +127,28 @@ class BespokeEngine(ProblemEngine):
 
     def solve_substep(self, previous_positions_um, growth_gradients, dt_s: float, extras: dict | None, *,
                       linear_solver, options: NewtonOptions) -> tuple[SubstepResult, dict]:
-        """One backward-Euler sub-step solved by Newton from x_{n-1} (``morphofold.engine.Engine``)."""
+        """One backward-Euler sub-step solved by Newton from x_{n-1}, or from the extrapolated
+        first iterate (``first_iterate``) (``morphofold.engine.Engine``)."""
         problem = self.substep_system(previous_positions_um, growth_gradients, dt_s, extras)
-        x0 = np.asarray(previous_positions_um, float).reshape(-1)
-        return newton_solve(problem, x0, linear_solver=linear_solver, options=options), problem.counts
+        x_prev = np.asarray(previous_positions_um, float).reshape(-1)
+        x0 = self._first_iterate(problem, x_prev, dt_s)
+        result = newton_solve(problem, x0, linear_solver=linear_solver, options=options)
+        result.timings_s["extrapolated_start"] = int(x0 is not x_prev)
+        if result.converged:
+            self.step_history.remember(x_prev, result.positions_flat, dt_s)
+        return result, problem.counts
+
+    def _first_iterate(self, problem: BespokeSubstep, x_prev: np.ndarray, dt_s: float) -> np.ndarray:
+        """The extrapolated iterate when it is admissible (det Fe > 0 everywhere and the parts
+        allow the whole step to it from x_{n-1}), else x_{n-1} itself."""
+        if self.first_iterate != "extrapolated":
+            return x_prev
+        guess = self.step_history.extrapolated(x_prev, dt_s, problem.reduced)
+        if guess is None or problem.max_step_fraction(x_prev, guess - x_prev) < 1.0:
+            return x_prev
+        if not np.all(problem.evaluate(guess, with_matrix=False).min_det_fe > 0):
+            return x_prev
+        return guess
 
     def make_linear_solver(self, name: str):
         """The scenario's [solver] linear_solver (``morphofold.bespoke.linear``)."""

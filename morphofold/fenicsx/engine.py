@@ -45,8 +45,9 @@ from morphofold.fenicsx.cell_assembly import CellKernels, ReducedMatrix
 from morphofold.fenicsx.dofs import DofLayout, ReducedLayout
 from morphofold.fenicsx.forms import grown_neo_hookean_forms
 from morphofold.fenicsx.linear_solvers import linear_solver_options, rigid_body_modes, set_near_nullspace
-from morphofold.fenicsx.reuse import LAGGED_KSP_OPTIONS, LAGGED_SNES_OPTIONS, FactorizationReuse, StepHistory
+from morphofold.fenicsx.reuse import LAGGED_KSP_OPTIONS, LAGGED_SNES_OPTIONS, FactorizationReuse
 from morphofold.fenicsx.substep import FenicsxSubstep
+from morphofold.first_iterate import StepHistory, check_first_iterate
 from morphofold.physics.elastic_constants import lame_parameters
 from morphofold.physics.element_fields import ElementFields, element_fields
 from morphofold.problem import ProblemEngine, TissueProblem, problem_of
@@ -61,9 +62,6 @@ DEFAULT_PETSC_OPTIONS = {
 }
 
 _prefix_counter = itertools.count()
-
-#: the values of ``first_iterate``
-FIRST_ITERATES = ("previous", "extrapolated")
 
 
 class LayoutSolver(NamedTuple):
@@ -92,7 +90,7 @@ class FenicsxEngine(ProblemEngine):
         preconditions GMRES on the current K_r, ``morphofold.fenicsx.reuse.FactorizationReuse``).
     first_iterate: "previous" (Newton starts at x_{n-1}) or "extrapolated" (at x_{n-1} + (dt_n /
         dt_{n-1}) (x_{n-1} - x_{n-2}) when that inverts no element and the parts allow the step
-        to it, else at x_{n-1}: ``morphofold.fenicsx.reuse.StepHistory``).
+        to it, else at x_{n-1}: ``morphofold.first_iterate``).
     """
 
     def __init__(self, problem: TissueProblem | object, *, petsc_options: dict | None = None,
@@ -101,9 +99,7 @@ class FenicsxEngine(ProblemEngine):
                  first_iterate: str = "previous", **problem_keywords):
         self.problem = problem_of(problem, problem_keywords)
         self.factorization_reuse = FactorizationReuse(factorization_reuse)
-        if first_iterate not in FIRST_ITERATES:
-            raise ValueError(f"first_iterate must be one of {', '.join(FIRST_ITERATES)}, not {first_iterate!r}")
-        self.first_iterate = first_iterate
+        self.first_iterate = check_first_iterate(first_iterate)
         self.step_history = StepHistory()
         self.quadrature_degree = None if quadrature_degree is None else int(quadrature_degree)
         self.reduced_volumetric = bool(reduced_volumetric)

@@ -1,6 +1,6 @@
 """What the FEniCSx engine carries from one Newton iteration or sub-step to the next: the last
-factorization of K_r as the preconditioner of a Krylov solve (``FactorizationReuse``), and an
-extrapolated first iterate for each sub-step (``StepHistory``).
+factorization of K_r as the preconditioner of a Krylov solve (``FactorizationReuse``; the
+extrapolated first iterate of a sub-step is engine-neutral: ``morphofold.first_iterate``).
 
 Neither changes the equations or the convergence test (``morphofold.convergence``): with
 ``factorization_reuse = "lagged"`` the operator of every linear solve is still the current K_r
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FACTORIZATION_REUSE", "LAGGED_KSP_OPTIONS", "LAGGED_SNES_OPTIONS", "FactorizationReuse", "StepHistory"]
+__all__ = ["FACTORIZATION_REUSE", "LAGGED_KSP_OPTIONS", "LAGGED_SNES_OPTIONS", "FactorizationReuse"]
 
 #: the values of ``[solver] factorization_reuse``
 FACTORIZATION_REUSE = ("off", "lagged")
@@ -72,24 +72,3 @@ class FactorizationReuse:
 
     def factorized(self, dt_s: float) -> None:
         self.factored_dt_s, self.stale = float(dt_s), False
-
-
-@dataclass
-class StepHistory:
-    """The last converged sub-step (x_{n-2} -> x_{n-1} over dt_{n-1}), for the extrapolated first
-    iterate x0 = x_{n-1} + (dt_n / dt_{n-1}) (x_{n-1} - x_{n-2}) of the next one."""
-
-    start_um: np.ndarray | None = None  # (3 N,) x_{n-2}
-    end_um: np.ndarray | None = None  # (3 N,) x_{n-1}
-    dt_s: float = 0.0
-
-    def remember(self, start_flat: np.ndarray, end_flat: np.ndarray, dt_s: float) -> None:
-        self.start_um, self.end_um, self.dt_s = np.array(start_flat, float), np.array(end_flat, float), float(dt_s)
-
-    def extrapolated(self, previous_flat: np.ndarray, dt_s: float) -> np.ndarray | None:
-        """x0 for a sub-step of length dt_s from ``previous_flat``, or None when the last
-        converged sub-step did not end there (a state updater moved the nodes between steps, a
-        resumed run, the first step): then Newton starts from x_{n-1}."""
-        if self.end_um is None or self.dt_s <= 0 or not np.array_equal(self.end_um, previous_flat):
-            return None
-        return previous_flat + (dt_s / self.dt_s) * (previous_flat - self.start_um)

@@ -381,7 +381,7 @@ class FenicsxSubstep:
         """x_r = the extrapolated first iterate (``StepHistory``) when every element keeps
         det Fe > 0 there and the parts allow the whole step to it from x_{n-1} (a contact
         barrier's collision-free fraction, packing's limit); else x_r stays x_{n-1}."""
-        guess = self.engine.step_history.extrapolated(self.x_prev_flat, self.dt_s)
+        guess = self.engine.step_history.extrapolated(self.x_prev_flat, self.dt_s, self.rl.reduced)
         if guess is None:
             return
         trial = x_r.duplicate()

@@ -17,7 +17,8 @@ from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through th
 
 import morphofold  # noqa: E402
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
-from morphofold.fenicsx.reuse import FactorizationReuse, StepHistory  # noqa: E402
+from morphofold.fenicsx.reuse import FactorizationReuse  # noqa: E402
+from morphofold.first_iterate import StepHistory  # noqa: E402
 from morphofold.simulation.simulation import Simulation  # noqa: E402
 from mpi_contact_scene import OPTIONS, barrier_scene, binding_scene, packing_scene  # noqa: E402
 from petsc4py import PETSc  # noqa: E402

@@ -73,7 +73,6 @@ def test_reduced_volumetric_integration_relieves_locking_only_where_there_is_a_v
     ("quadrature_degree", 1, "key 'solver.quadrature_degree': needs engine = 'fenicsx'"),
     ("volumetric_integration", "reduced", "key 'solver.volumetric_integration': 'reduced' needs engine = 'fenicsx'"),
     ("factorization_reuse", "lagged", "key 'solver.factorization_reuse': 'lagged' needs engine = 'fenicsx'"),
-    ("first_iterate", "extrapolated", "key 'solver.first_iterate': 'extrapolated' needs engine = 'fenicsx'"),
 ])
 def test_the_bespoke_engine_refuses_the_fenicsx_only_keys(key, value, message):
     with pytest.raises(ScenarioError) as info:

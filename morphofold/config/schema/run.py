@@ -167,7 +167,7 @@ class SolverSettings(_Model):
     first_iterate: Literal["previous", "extrapolated"] = Field(
         default="previous",
         description=(
-            "engine = 'fenicsx' only: where Newton starts a sub-step: 'previous' at x_{n-1}; "
+            "Where Newton starts a sub-step (both engines): 'previous' at x_{n-1}; "
             "'extrapolated' at x_{n-1} + (dt_n/dt_{n-1})(x_{n-1} - x_{n-2}) when that inverts no "
             "element and the contact parts allow the step to it (else at x_{n-1}). The solution "
             "is the same to the Newton tolerance (not hashed)."
@@ -191,8 +191,6 @@ class SolverSettings(_Model):
             if self.factorization_reuse != "off":
                 raise scenario_error("factorization_reuse", "'lagged' needs engine = 'fenicsx' (the bespoke "
                                      "engine factorizes at every Newton iteration)")
-            if self.first_iterate != "previous":
-                raise scenario_error("first_iterate", "'extrapolated' needs engine = 'fenicsx'")
             if self.volumetric_integration != "full":
                 raise scenario_error("volumetric_integration", "'reduced' needs engine = 'fenicsx' (the bespoke "
                                      "engine integrates every term at the 6 points)")
