@@ -14,8 +14,8 @@ first case's. A bench, not a timed test.
 Each case runs in a fresh subprocess (its peak RSS is its own: ``resource.getrusage``),
 ``--steps`` steps of 900 s from 48 h, or from the checkpoint of ``--state`` (a folder written by
 ``--make-state``, the project's checkpoint format: positions, Fg, contact extras), no outputs
-written. "baseline" is the default solver options on the code of the ``--baseline`` tree; the
-other cases are FACTORIZATION_REUSE/FIRST_ITERATE on this tree. Medians of ``--repeats`` runs,
+written. "baseline" is the ``--baseline`` tree's code on its own demo file; the other cases are
+FACTORIZATION_REUSE/FIRST_ITERATE on this tree ("off/previous": the code's defaults). Medians of ``--repeats`` runs,
 interleaved; each ratio against the first case. The development machine is shared: CPU seconds
 (this process's user + system time) are the primary figure, wall seconds are upper bounds.
 """
@@ -101,7 +101,8 @@ def run_case(case: str, args, folder: Path, tag: str) -> dict:
     out = str(folder / tag)
     env = {**os.environ, "PYTHONPATH": str(tree)}
     state = "-" if args.state is None else str(args.state)
-    subprocess.run([sys.executable, "-c", _CHILD, str(SCENE), str(args.steps), reuse, first, out, state], check=True,
+    scene = tree / SCENE.relative_to(ROOT)  # the tree's own demo (the base may not know this tree's keys)
+    subprocess.run([sys.executable, "-c", _CHILD, str(scene), str(args.steps), reuse, first, out, state], check=True,
                    cwd=tree, env=env)
     result = json.loads(Path(out + ".json").read_text())
     result["positions"] = np.load(out + ".npy")
@@ -119,21 +120,26 @@ def main() -> None:
     ap.add_argument("--state", type=Path, default=None, help="start from this --make-state folder")
     ap.add_argument("--make-state", type=Path, default=None, help="write the state at --until-h here, then stop")
     ap.add_argument("--until-h", type=float, default=70.0)
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="keep each case's final positions (.npy) and numbers (.json) in this folder")
     args = ap.parse_args()
     if args.make_state is not None:
         tree = args.baseline or ROOT
-        subprocess.run([sys.executable, "-c", _MAKE_STATE, str(SCENE), str(args.until_h), str(args.make_state)],
+        subprocess.run([sys.executable, "-c", _MAKE_STATE, str(tree / SCENE.relative_to(ROOT)), str(args.until_h),
+                        str(args.make_state)],
                        check=True, cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)})
         return
-    if args.baseline is not None:
+    if args.baseline is not None and "baseline" not in args.cases:
         args.cases = ["baseline", *args.cases]
     keys = ("wall_s", "cpu_s", "newton", "factorizations", "analyses", "krylov", "halvings", "extrapolated", "peak_rss_mib")
     medians, reference = {}, None
     with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) if args.keep is None else args.keep
+        folder.mkdir(parents=True, exist_ok=True)
         runs = {case: [] for case in args.cases}
         for r in range(args.repeats):  # interleaved, so that a change of load hits every case alike
             for i, case in enumerate(args.cases):
-                runs[case].append(run_case(case, args, Path(tmp), f"c{i}_r{r}"))
+                runs[case].append(run_case(case, args, folder, f"{case.replace('/', '_')}_r{r}"))
                 print(case, {k: runs[case][-1][k] for k in keys}, flush=True)
         for case in args.cases:
             medians[case] = {k: statistics.median(run[k] for run in runs[case]) for k in keys}
@@ -149,7 +155,8 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for case, m in medians.items():
         print(f"| {case} | {m['span_h']} | {m['cpu_s']:.1f} | {m['wall_s']:.1f} | {m['newton']:.0f} | "
-              f"{m['factorizations']:.0f} | {m['analyses']:.0f} | {m['krylov']:.0f} | {m['halvings']:.0f} | {m['extrapolated']:.0f} | "
+              f"{m['factorizations']:.0f} | {m['analyses']:.0f} | {m['krylov']:.0f} | "
+              f"{m['halvings']:.0f} | {m['extrapolated']:.0f} | "
               f"{m['peak_rss_mib']:.0f} | {m['cpu_s'] / base['cpu_s']:.2f} | {m['wall_s'] / base['wall_s']:.2f} | "
               f"{m['max_dx_um']:.2e} |")
 

@@ -12,16 +12,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module)
+from mpi_contact_scene import OPTIONS, barrier_scene, binding_scene, packing_scene  # noqa: E402
+from petsc4py import PETSc  # noqa: E402
 
 import morphofold  # noqa: E402
+from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx through the compat module)
 from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.fenicsx.reuse import FactorizationReuse  # noqa: E402
 from morphofold.first_iterate import StepHistory  # noqa: E402
 from morphofold.simulation.simulation import Simulation  # noqa: E402
-from mpi_contact_scene import OPTIONS, barrier_scene, binding_scene, packing_scene  # noqa: E402
-from petsc4py import PETSc  # noqa: E402
 
 DEMO = Path(__file__).resolve().parents[2] / "demos" / "default.toml"
 
@@ -93,6 +92,7 @@ def test_an_extrapolated_iterate_that_inverts_an_element_falls_back_to_the_previ
     mesh = packing_scene(FenicsxEngine, steps=0)[3].mesh
     fg = np.tile(np.eye(3), (mesh.num_elements, 1, 1))
     x = mesh.positions_um.reshape(-1)
+    positions = {}
     for first in ("extrapolated", "previous"):
         engine = packing_scene(functools.partial(FenicsxEngine, first_iterate=first), steps=0)[3]
         # a "last step" whose extrapolation mirrors z about the mean (z -> 2 m - z): every prism inverted
@@ -102,10 +102,8 @@ def test_an_extrapolated_iterate_that_inverts_an_element_falls_back_to_the_previ
         result, _ = engine.solve_substep(mesh.positions_um, fg, 0.1, None, options=OPTIONS)
         assert result.converged
         assert result.timings_s["extrapolated_start"] == 0
-        if first == "previous":
-            np.testing.assert_array_equal(result.positions_flat, reference)
-        else:
-            reference = result.positions_flat
+        positions[first] = result.positions_flat
+    np.testing.assert_array_equal(positions["extrapolated"], positions["previous"])
 
 
 def test_step_history_extrapolates_linearly_and_only_from_where_it_ended():
