@@ -8,6 +8,8 @@ factorizations, fewer MUMPS symbolic analyses and no more Newton iterations."""
 from __future__ import annotations
 
 import functools
+import gc
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -131,3 +133,26 @@ def test_factorization_reuse_refactorizes_on_new_dt_and_slow_krylov():
     with pytest.raises(ValueError, match="factorization_reuse"):
         FactorizationReuse("sometimes")
 
+
+
+def test_caches_keyed_by_binding_set_keep_only_the_current_one():
+    """Each new binding set (adhesion, collapse) builds its reduced DOFs, P, K_r's pattern, a
+    SNES and a MUMPS analysis; the caches keyed by binding set (``TissueProblem.reduced_for``,
+    ``FenicsxEngine.reduced_layout_for`` and ``solver_for``) hold the current one only, so the
+    late contact steps of a long run do not keep every old system alive."""
+    engine = binding_scene(FenicsxEngine, steps=0)[3]
+    free = np.flatnonzero(engine.mesh.node_surface != 0)  # not the held basal nodes
+    layouts, reduced = [], []
+    for k in range(4):  # four binding sets, one after the other (each builds P, K_r's pattern, a SNES)
+        bindings = np.array([[free[k], free[k + 4]]])
+        layout = engine.reduced_layout_for(bindings)
+        assert layout.reduced is engine.problem.reduced_for(bindings)  # the same system, not a rebuild
+        layouts.append(weakref.ref(layout))
+        reduced.append(weakref.ref(layout.reduced))
+        del layout
+    gc.collect()
+    assert len(engine.binding_rebuild_s) == 4
+    # the last binding set's layout and reduced DOFs live; the three before are freed
+    assert [r() is not None for r in layouts] == [False, False, False, True]
+    assert [r() is not None for r in reduced] == [False, False, False, True]
+    assert engine._solver.layout is layouts[-1]()
