@@ -28,7 +28,6 @@ in the master's, so master and slave may sit on different ranks.
 
 from __future__ import annotations
 
-import ctypes
 import itertools
 import time
 import weakref
@@ -234,9 +233,7 @@ class FenicsxEngine(ProblemEngine):
         """One backward-Euler sub-step solved by SNES from x_{n-1} (``morphofold.engine.Engine``).
         ``linear_solver`` is ignored: the linear solver is PETSc's (``petsc_options``)."""
         step = self.substep_system(previous_positions_um, growth_gradients, dt_s, extras, options=options)
-        result = step.run()
-        _release_free_heap()
-        return result, step.prepared.counts
+        return step.run(), step.prepared.counts
 
     def substep_system(self, previous_positions_um, growth_gradients, dt_s: float, extras: dict | None = None, *,
                        options: NewtonOptions = NewtonOptions()) -> FenicsxSubstep:
@@ -297,27 +294,6 @@ class FenicsxEngine(ProblemEngine):
         as the bespoke engine's ``Evaluation.force_scale``: the element vectors of g_elast,
         sum_q V_q dPsi/dF grad_X N_a."""
         return float(self.comm.allreduce(float(np.max(np.abs(self.element_forces), initial=0.0)), op=MPI.MAX))
-
-
-def _release_free_heap() -> None:
-    """Hand the C heap's free pages back to the system (glibc's ``malloc_trim``; elsewhere
-    nothing). MUMPS's analyses and factorizations, the barrier's pair lists and the sub-step's
-    PETSc objects free tens of MiB of mixed-size blocks at every sub-step, which glibc would keep
-    (the measurement: docs/performance.md, Fig. 5G memory)."""
-    if _LIBC is not None:
-        _LIBC.malloc_trim(0)
-
-
-def _glibc():
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        libc.malloc_trim  # noqa: B018  (glibc only)
-    except (OSError, AttributeError):
-        return None
-    return libc
-
-
-_LIBC = _glibc()
 
 
 def _delete_options(names: list[str]) -> None:
