@@ -16,6 +16,7 @@ it inverts an element, halved (``inversion_damping``), in the line search's pre-
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import time
 from typing import TYPE_CHECKING
 
@@ -43,6 +44,7 @@ if TYPE_CHECKING:
 __all__ = ["FenicsxSubstep"]
 
 _KEPT_BLOCK_PATTERNS = 4  # C_r patterns kept per sub-step (an active set that flips back and forth)
+_STEP_PATTERN_GROWTH = 2.0  # K_step's pattern restarts from K_r's when it holds more than this x K_r's nonzeros
 
 
 class _BlockPattern:
@@ -82,6 +84,37 @@ class _BlockPattern:
         self.matrix.assemble()
 
 
+class StepBlocks:
+    """K_step (K_r's pattern + the blocks') and the block patterns of one reduced layout. With
+    ``factorization_reuse = "lagged"`` kept across sub-steps while the layout is: K_step's
+    pattern only grows (the union of the block patterns seen; a barrier's pairs change from
+    iterate to iterate), so MUMPS's symbolic analysis of it is redone only when new block DOFs
+    extend it, and only at a refactorization. Otherwise one per sub-step (the pattern, and so
+    MUMPS's ordering and round-off, of the sub-step's own blocks only)."""
+
+    def __init__(self, layout: ReducedLayout):
+        self.layout = layout
+        self.step_matrix: PETSc.Mat | None = None
+        self.patterns: dict[bytes, _BlockPattern] = {}
+        self.merged: set[bytes] = set()  # digests of the block patterns step_matrix already holds
+        self.layout_nonzeros = float("inf")  # K_r's, set with step_matrix
+
+    def outgrown(self) -> bool:
+        """K_step holds more than ``_STEP_PATTERN_GROWTH`` x K_r's nonzeros (blocks of old contacts)."""
+        if self.step_matrix is None:
+            return False
+        return self.step_matrix.getInfo()["nz_allocated"] > _STEP_PATTERN_GROWTH * self.layout_nonzeros
+
+    def destroy(self) -> None:
+        for pattern in self.patterns.values():
+            pattern.matrix.destroy()
+        if self.step_matrix is not None:
+            self.step_matrix.destroy()
+        self.patterns.clear()
+        self.merged.clear()
+        self.step_matrix = None
+
+
 class FenicsxSubstep:
     """One sub-step's reduced system and its SNES callbacks (``run`` solves it)."""
 
@@ -100,6 +133,11 @@ class FenicsxSubstep:
         self.slave_offset_owned = engine.layout.owned(offset)
         self.timing = {k: 0.0 for k in ("assembly", "factorization", "solve", "assembly_cpu", "factorization_cpu",
                                         "solve_cpu")}
+        self.timing["factorizations"] = 0  # numeric factorizations (or AMG set-ups) of K_r
+        self.timing["linear_iterations_redone"] = 0  # Krylov iterations after a failed lagged solve
+        self.timing["extrapolated_start"] = 0  # 1: Newton started from the extrapolated iterate
+        self.dt_s = float(prepared.context.dt_s)
+        self._snes: PETSc.SNES | None = None
         self.residual_norms: list[float] = []
         self.update_norms: list[float] = []
         self.r0 = None
@@ -111,9 +149,12 @@ class FenicsxSubstep:
         self.u_full = rl.prolongation.createVecLeft()
         self._owned_dofs = engine.layout.owned_input_dofs
         self._couples = any(term_couples_nodes(t) for t in prepared.terms)
-        self._step_matrix: PETSc.Mat | None = None  # K_step, when a part has blocks
-        self._patterns: dict[bytes, _BlockPattern] = {}
-        self._merged: set[bytes] = set()  # block patterns K_step already holds
+        blocks = engine.step_blocks
+        if blocks is None or blocks.layout is not rl or not engine.factorization_reuse.lagged or blocks.outgrown():
+            if blocks is not None:
+                blocks.destroy()
+            blocks = engine.step_blocks = StepBlocks(rl)
+        self._blocks = blocks  # K_step, when a part has blocks, and the block patterns
 
     @property
     def packing(self):
@@ -136,27 +177,33 @@ class FenicsxSubstep:
         K_r = self.engine.solver_for(self.rl).jacobian
         if not self._couples:
             return K_r
-        if self._step_matrix is None:
-            self._step_matrix = K_r.copy()
-        return self._step_matrix
+        if self._blocks.step_matrix is None:
+            self._blocks.step_matrix = K_r.copy()
+            self._blocks.layout_nonzeros = K_r.getInfo()["nz_allocated"]
+        return self._blocks.step_matrix
 
     def _add_blocks(self, block_dofs: list[np.ndarray], blocks: list[np.ndarray]) -> None:
         """K_step = K_r + C_r of these blocks; K_step's pattern grows when the block DOFs are new."""
         K_r = self.engine.solver_for(self.rl).jacobian
-        key = b"".join(d.tobytes() + bytes(str(d.shape), "ascii") for d in block_dofs)
-        pattern = self._patterns.get(key)
+        digest = hashlib.blake2b(digest_size=16)
+        for d in block_dofs:
+            digest.update(bytes(str(d.shape), "ascii"))
+            digest.update(np.ascontiguousarray(d).tobytes())
+        key = digest.digest()  # 16 bytes a pattern: K_step's history of patterns stays small
+        patterns = self._blocks.patterns
+        pattern = patterns.get(key)
         if pattern is None:
-            if len(self._patterns) >= _KEPT_BLOCK_PATTERNS:
-                self._patterns.pop(next(iter(self._patterns))).matrix.destroy()  # K_step keeps its entries
-            pattern = self._patterns[key] = _BlockPattern(self.rl, block_dofs, K_r, self.engine.comm)
+            if len(patterns) >= _KEPT_BLOCK_PATTERNS:
+                patterns.pop(next(iter(patterns))).matrix.destroy()  # K_step keeps its entries
+            pattern = patterns[key] = _BlockPattern(self.rl, block_dofs, K_r, self.engine.comm)
         pattern.set_values(blocks)
         K_step = self._jacobian_matrix()
         K_r.copy(K_step, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-        if key in self._merged:
+        if key in self._blocks.merged:
             K_step.axpy(1.0, pattern.matrix, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
         else:  # the union of the patterns, in the same Mat object that SNES holds
             K_step.axpy(1.0, pattern.matrix, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
-            self._merged.add(key)
+            self._blocks.merged.add(key)
 
     # --- checks (serial) ---------------------------------------------------------------------------
     def reduced_residual(self, positions_flat: np.ndarray) -> np.ndarray:
@@ -215,7 +262,30 @@ class FenicsxSubstep:
             with self._timed("factorization"):
                 ksp = snes.getKSP()
                 ksp.setOperators(K_r)
-                ksp.getPC().setUp()  # numeric only while the Mat's nonzero pattern is unchanged
+                reuse = self.engine.factorization_reuse
+                if reuse.refactorize(self.dt_s):  # else the last one preconditions the Krylov solve
+                    self._factorize(ksp.getPC())
+
+    def _factorize(self, pc) -> None:
+        pc.setReusePreconditioner(False)
+        pc.setUp()  # numeric only while the Mat's nonzero pattern is unchanged
+        self.engine.factorization_reuse.factorized(self.dt_s)
+        self.timing["factorizations"] += 1
+
+    def _check_krylov_solve(self, y) -> None:
+        """With a lagged factorization: note how the Krylov solve went, and redo a failed one
+        after a fresh factorization (SNES would otherwise give the sub-step up)."""
+        reuse = self.engine.factorization_reuse
+        if not reuse.lagged or self._snes is None:
+            return
+        ksp = self._snes.getKSP()
+        converged = ksp.getConvergedReason() > 0
+        reuse.after_krylov_solve(ksp.getIterationNumber(), converged)
+        if not converged:
+            with self._timed("factorization"):
+                self._factorize(ksp.getPC())
+            ksp.solve(self._snes.getFunction()[0], y)
+            self.timing["linear_iterations_redone"] += int(ksp.getIterationNumber())
 
     def _jacobian(self, x_r):
         e = self.engine
@@ -227,13 +297,14 @@ class FenicsxSubstep:
         e.assemble_reduced_jacobian(np.zeros(n_owned) if diagonal is None else diagonal[self._owned_dofs])
         if block_dofs:  # K_step = Pᵀ K P + Pᵀ C P, C the parts' blocks (eq. 26 for packing)
             self._add_blocks(block_dofs, blocks)
-        elif self._step_matrix is not None:
-            e.solver_for(self.rl).jacobian.copy(self._step_matrix,
+        elif self._couples and self._blocks.step_matrix is not None:
+            e.solver_for(self.rl).jacobian.copy(self._blocks.step_matrix,
                                                 structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
 
     def precheck(self, x_r, y, *args):
         """Shorten the update to the parts' step limit, then halve it while it inverts an element
         (det Fe <= 0), as the bespoke Newton; SNES steps x <- x - y."""
+        self._check_krylov_solve(y)
         with self._timed("assembly"):  # step limits and det Fe checks count as assembly
             self.last_damped = False
             self._limit(x_r, y)
@@ -306,6 +377,26 @@ class FenicsxSubstep:
             return R.DIVERGED_MAX_IT
         return R.ITERATING
 
+    def _start_extrapolated(self, x_r: PETSc.Vec) -> None:
+        """x_r = the extrapolated first iterate (``StepHistory``) when every element keeps
+        det Fe > 0 there and the parts allow the whole step to it from x_{n-1} (a contact
+        barrier's collision-free fraction, packing's limit); else x_r stays x_{n-1}."""
+        guess = self.engine.step_history.extrapolated(self.x_prev_flat, self.dt_s, self.rl.reduced)
+        if guess is None:
+            return
+        trial = x_r.duplicate()
+        self.rl.set_reduced_from_positions(trial, guess)
+        start = self._positions_full(x_r)
+        if self.prepared.limits_step:
+            alpha = self.prepared.max_step_fraction(start, self._positions_full(trial) - start)
+            if self.engine.comm.allreduce(alpha, op=MPI.MIN) < 1.0:
+                return
+        self._set_u(trial)
+        if self._any_bad():
+            return
+        trial.copy(x_r)
+        self.timing["extrapolated_start"] = 1
+
     def run(self) -> SubstepResult:
         e, rl = self.engine, self.rl
         solver = e.solver_for(rl)
@@ -316,8 +407,11 @@ class FenicsxSubstep:
         snes.setConvergenceTest(self.converged)
         snes.setLineSearchPreCheck(self.precheck)
         snes.setTolerances(max_it=self.options.max_iterations + 1)
+        self._snes = snes
         x_r = rl.create_reduced_vector()
         rl.set_reduced_from_positions(x_r, self.x_prev_flat)  # x0 = x_{n-1} with the constraints enforced
+        if e.first_iterate == "extrapolated":
+            self._start_extrapolated(x_r)
         t, c = time.perf_counter(), time.process_time()
         error = ""
         try:
@@ -337,6 +431,8 @@ class FenicsxSubstep:
             if not (self.failure or error):
                 self.failure = f"SNES diverged ({_reason_name(reason)})"
         positions = rl.positions_from_reduced(x_r) + self.slave_offset_flat
+        if converged:
+            e.step_history.remember(self.x_prev_flat, positions, self.dt_s)
         if not converged and not np.all(np.isfinite(positions)):
             positions = rl.reduced.with_fixed_values(self.x_prev_flat)  # never hand back NaN
         return SubstepResult(bool(converged), int(snes.getIterationNumber()), positions, self.residual_norms,
