@@ -72,9 +72,17 @@ def test_reduced_volumetric_integration_relieves_locking_only_where_there_is_a_v
 @pytest.mark.parametrize("key, value, message", [
     ("quadrature_degree", 1, "key 'solver.quadrature_degree': needs engine = 'fenicsx'"),
     ("volumetric_integration", "reduced", "key 'solver.volumetric_integration': 'reduced' needs engine = 'fenicsx'"),
-    ("factorization_reuse", "lagged", "key 'solver.factorization_reuse': 'lagged' needs engine = 'fenicsx'"),
 ])
 def test_the_bespoke_engine_refuses_the_fenicsx_only_keys(key, value, message):
     with pytest.raises(ScenarioError) as info:
         scenario_from_dict(_scene(engine="bespoke", **{key: value}), str(SCENE), base_dir=str(SCENE.parent))
     assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_the_bespoke_engine_takes_a_scene_with_the_lagged_factorization():
+    """factorization_reuse says how the FEniCSx engine solves the same sub-step, not what it is: a
+    scene that sets it (demos/wing_disc_ecm.toml does) runs on the bespoke engine by changing only
+    its engine."""
+    scenario = scenario_from_dict(_scene(engine="bespoke", factorization_reuse="lagged"), str(SCENE),
+                                  base_dir=str(SCENE.parent))
+    assert scenario.solver.engine == "bespoke" and scenario.solver.factorization_reuse == "lagged"

@@ -249,10 +249,12 @@ class SolverSettings(_Model):
     factorization_reuse: Literal["off", "lagged"] = Field(
         default="off",
         description=(
-            "engine = 'fenicsx' only: 'off' factorizes K_r at every Newton iteration; 'lagged' "
-            "keeps the last factorization as the preconditioner of GMRES on the current K_r "
-            "(relative residual 1e-10) and refactorizes when GMRES needs more than 8 iterations or "
-            "the sub-step's dt changes. Same equations and convergence test (not hashed)."
+            "How the FEniCSx engine solves each Newton system: 'off' factorizes K_r at every Newton "
+            "iteration; 'lagged' keeps the last factorization as the preconditioner of GMRES on the "
+            "current K_r (relative residual 1e-10) and refactorizes when GMRES needs more than 8 "
+            "iterations or the sub-step's dt changes. Same equations and convergence test (not "
+            "hashed). The bespoke engine factorizes at every iteration whatever this says, so a "
+            "scene with 'lagged' runs there unchanged."
         ),
     )
     first_iterate: Literal["previous", "extrapolated"] = Field(
@@ -279,9 +281,6 @@ class SolverSettings(_Model):
             if self.quadrature_degree is not None:
                 raise scenario_error("quadrature_degree", "needs engine = 'fenicsx' (the bespoke engine has the "
                                      "specification's 6-point rule only)")
-            if self.factorization_reuse != "off":
-                raise scenario_error("factorization_reuse", "'lagged' needs engine = 'fenicsx' (the bespoke "
-                                     "engine factorizes at every Newton iteration)")
             if self.volumetric_integration != "full":
                 raise scenario_error("volumetric_integration", "'reduced' needs engine = 'fenicsx' (the bespoke "
                                      "engine integrates every term at the 6 points)")
