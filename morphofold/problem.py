@@ -127,8 +127,11 @@ class TissueProblem:
 
             vol_q, dN_dX = problem.reference_quadrature()
             problem.contact = ContactModel(mesh, contact, problem.reduced, dN_dX, vol_q.sum(axis=1))
-            parts.extend(contact_parts(problem))  # packing, ... (the registry CONTACT_PARTS)
-            if contact.adhesion_on or contact.collapse_on:
+            contact_terms = contact_parts(problem)  # packing, ... (the registry CONTACT_PARTS)
+            parts.extend(contact_terms)
+            # the barrier's adaptive κ is state: the contact model keeps it in the extras
+            problem.contact.barrier = next((p for p in contact_terms if getattr(p, "name", None) == "barrier"), None)
+            if contact.adhesion_on or contact.collapse_on or problem.contact.barrier is not None:
                 problem.state_updaters = problem.state_updaters + (problem.contact,)
         problem.terms = tuple(parts) + tuple(terms)
         return problem

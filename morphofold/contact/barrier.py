@@ -25,8 +25,8 @@ that the barrier's stiffness in the middle of its range is that of a node of tis
 κ_min (IPC's rule with no energy gradient given: the rule's projection needs the other parts'
 gradient, which a part does not see) and doubles, up to IPC's κ_max = 100 κ_min, whenever the
 minimum distance is below IPC's ε (1e-9 x the bounding-box diagonal) and still decreasing between
-iterates. κ is kept across sub-steps for the run (not in checkpoints: a resumed run starts again
-at κ_min).
+iterates. κ is kept across sub-steps for the run and in the state (``ContactModel`` writes it to
+``TissueState.extras`` after every step), so checkpoints keep it and a resumed run continues with it.
 
 Bound nodes (adhesion, collapse) are their masters in the collision mesh (``surface.py``), rebuilt
 when the binding set changes; on a half mesh the mirror half is part of the collision mesh.

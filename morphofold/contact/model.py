@@ -10,6 +10,9 @@ Where each part happens (spec 2.8):
   kept in ``TissueState.extras`` (``contact.adhesion_pairs``, ``contact.collapse_pairs``: (k, 2)
   int64 rows (master, slave)), so checkpoints keep them and a resumed run rebinds them; the
   bindings become constraints of the sub-step (``constraints_with_bindings``).
+- With ``[contact.barrier]`` and κ "auto": the barrier's adaptive stiffness κ (pN/µm³) is kept in
+  ``TissueState.extras`` too (``contact.barrier_stiffness``, written by ``after_step``, read back
+  by ``before_step``), so a resumed run continues with the κ the run had reached.
 - ``ContactModel.packing_terms`` (from the packing part, ``morphofold.contact.terms.PackingTerm``,
   prepared before the Newton loop): detect the packing pairs at x_{n-1}; the forces and
   Jacobian blocks of eq. (24)-(26) are then evaluated at every Newton iterate.
@@ -34,10 +37,11 @@ from morphofold.contact.packing import (
 from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
 from morphofold.state import TissueState
 
-__all__ = ["ContactModel", "PackingTerms", "ADHESION_KEY", "COLLAPSE_KEY"]
+__all__ = ["ContactModel", "PackingTerms", "ADHESION_KEY", "COLLAPSE_KEY", "BARRIER_STIFFNESS_KEY"]
 
 ADHESION_KEY = "contact.adhesion_pairs"
 COLLAPSE_KEY = "contact.collapse_pairs"
+BARRIER_STIFFNESS_KEY = "contact.barrier_stiffness"  # () float: the adaptive barrier κ, pN/µm³
 _NO_PAIRS = np.zeros((0, 2), np.int64)
 
 
@@ -105,6 +109,9 @@ class ContactModel:
         constrained[base_reduced.master_dofs] = True
         self._constrained = constrained.reshape(N, 3).any(axis=1)
         self._side_cache: tuple[np.ndarray, np.ndarray] | None = None
+        # the barrier part (contact/barrier.py BarrierTerm) with [contact.barrier]: its adaptive κ
+        # goes into the state (set by TissueProblem.build, which makes this model a state updater)
+        self.barrier = None
 
     def _side_lengths(self, positions_um: np.ndarray) -> np.ndarray:
         """(N,) local side length per node, kept for the last positions seen: the adhesion search
@@ -134,6 +141,7 @@ class ContactModel:
     # --- StateUpdater: adhesion and collapse between steps (spec 2.8) -----------------------
     def before_step(self, model: Any, state: "TissueState", dt_s: float) -> "TissueState":
         s = self.settings
+        self._restore_barrier_stiffness(state)
         if not (s.adhesion_on or s.collapse_on):
             return state
         bound = self.bindings(state.extras)
@@ -177,7 +185,15 @@ class ContactModel:
         return admissible
 
     def after_step(self, model: Any, previous: "TissueState", state: "TissueState") -> "TissueState":
-        return state
+        if self.barrier is None or not self.barrier.adaptive:
+            return state
+        return state.with_extras(**{BARRIER_STIFFNESS_KEY: np.array(float(self.barrier.stiffness))})
+
+    def _restore_barrier_stiffness(self, state: "TissueState") -> None:
+        """κ from the state (a checkpoint's, on resume; in a running run the value ``after_step``
+        just wrote, so nothing changes); a state without it (the first step) keeps κ_min."""
+        if self.barrier is not None and self.barrier.adaptive and BARRIER_STIFFNESS_KEY in state.extras:
+            self.barrier.stiffness = float(np.asarray(state.extras[BARRIER_STIFFNESS_KEY]))
 
     # --- packing: once per step, before the Newton loop (spec 2.8) --------------------------
     def packing_terms(self, positions_um: np.ndarray, growth_gradients: np.ndarray,
