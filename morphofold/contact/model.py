@@ -112,6 +112,7 @@ class ContactModel:
         # the barrier part (contact/barrier.py BarrierTerm) with [contact.barrier]: its adaptive κ
         # goes into the state (set by TissueProblem.build, which makes this model a state updater)
         self.barrier = None
+        self._surface_triangles: np.ndarray | None = None  # the collision surface's, unwelded (barrier on)
 
     def _side_lengths(self, positions_um: np.ndarray) -> np.ndarray:
         """(N,) local side length per node, kept for the last positions seen: the adhesion search
@@ -153,7 +154,7 @@ class ContactModel:
             thresholds = s.adhesion.threshold_fraction * self._side_lengths(x)
             candidates, _ = find_close_pairs(x, self._groups, thresholds, self._sharing_keys)
             x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
-                                self._constrained, self._surface_stays_clean(bound))
+                                self._constrained, self._surface_stays_clean(bound, x))
             eligible[new.ravel()] = False
             bound = np.concatenate([bound, new])
             updates[ADHESION_KEY] = np.concatenate([self.pairs_in(state.extras, ADHESION_KEY), new])
@@ -161,28 +162,27 @@ class ContactModel:
             candidates, _ = collapse_candidates(x, self.mesh.positions_um, self._edges, s.collapse.edge_fraction,
                                                 self._edge_reference_squared)
             x, new = bind_pairs(x, candidates, eligible, self._node_elements, self._elements, self._shape_gradients_ref,
-                                self._constrained, self._surface_stays_clean(bound))
+                                self._constrained, self._surface_stays_clean(bound, x))
             updates[COLLAPSE_KEY] = np.concatenate([self.pairs_in(state.extras, COLLAPSE_KEY), new])
         moved = TissueState(state.time_s, state.step_index, x, state.growth_gradients, state.extras)
         return moved.with_extras(**updates)
 
-    def _surface_stays_clean(self, held: np.ndarray):
+    def _surface_stays_clean(self, held: np.ndarray, positions_um: np.ndarray):
         """With [contact.barrier]: a binding is accepted only if, after its move, the boundary
         surface (the bindings welded, ``contact/surface.py``) does not intersect itself, since
-        the barrier's collision-free steps start from an intersection-free x_{n-1}. None otherwise."""
+        the barrier's collision-free steps start from an intersection-free x_{n-1}. Checked on the
+        patch of faces the move touches (``BindingSurfaceCheck``). None otherwise."""
         if not self.settings.barrier_on:
             return None
-        from morphofold.analysis.intersections import surface_intersects
-        from morphofold.contact.surface import CollisionSurface
+        from morphofold.contact.surface import BindingSurfaceCheck, surface_triangles
 
         mesh = self.mesh
-
-        def admissible(x: np.ndarray, accepted: list) -> bool:
-            pairs = np.concatenate([held, np.asarray(accepted, np.int64).reshape(-1, 2)])
-            surface = CollisionSurface(mesh.positions_um, self._elements, mesh.node_on_symmetry_line, pairs)
-            return not surface_intersects(surface, x)
-
-        return admissible
+        if self._surface_triangles is None:
+            self._surface_triangles = surface_triangles(self._elements, mesh.node_on_symmetry_line)
+        held_surface = None if self.barrier is None else self.barrier.surface(held)  # cached per binding set
+        check = BindingSurfaceCheck(mesh.positions_um, self._elements, mesh.node_on_symmetry_line, held, positions_um,
+                                    triangles=self._surface_triangles, held_surface=held_surface)
+        return check.admits
 
     def after_step(self, model: Any, previous: "TissueState", state: "TissueState") -> "TissueState":
         if self.barrier is None or not self.barrier.adaptive:

@@ -25,7 +25,8 @@ from __future__ import annotations
 import ipctk
 import numpy as np
 
-__all__ = ["boundary_triangles", "binding_representatives", "CollisionSurface"]
+__all__ = ["boundary_triangles", "surface_triangles", "binding_representatives", "CollisionSurface",
+           "BindingSurfaceCheck"]
 
 # prism faces in the node order of Fig. S1H (0-2 basal, 3-5 apical above them)
 _TRIANGLES = np.array([[0, 2, 1], [3, 4, 5]])
@@ -66,21 +67,38 @@ def binding_representatives(bindings: np.ndarray, num_nodes: int) -> np.ndarray:
     return rep
 
 
+def _symmetry(on_symmetry_line: np.ndarray | None, num_nodes: int) -> np.ndarray:
+    return np.zeros(num_nodes, bool) if on_symmetry_line is None else np.asarray(on_symmetry_line, bool)
+
+
+def surface_triangles(elements: np.ndarray, on_symmetry_line: np.ndarray | None) -> np.ndarray:
+    """(T, 3) the collision surface's triangles in full node numbering, before welding: the
+    boundary triangles less, on a half mesh, the lateral faces on y = 0 (inside the whole tissue)."""
+    tri = boundary_triangles(elements)
+    if on_symmetry_line is not None and np.any(on_symmetry_line):
+        tri = tri[~np.all(np.asarray(on_symmetry_line, bool)[tri], axis=1)]
+    return tri
+
+
+def _welded(triangles: np.ndarray, representatives: np.ndarray) -> np.ndarray:
+    """The triangles with every node replaced by its representative, degenerate ones dropped."""
+    tri = representatives[triangles]
+    return tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
+
+
 class CollisionSurface:
     """The collision mesh of one binding set, with its map to and from the full DOFs."""
 
     def __init__(self, reference_um: np.ndarray, elements: np.ndarray, on_symmetry_line: np.ndarray | None,
-                 bindings: np.ndarray | None = None):
+                 bindings: np.ndarray | None = None, *, triangles: np.ndarray | None = None):
+        """``triangles``: ``surface_triangles(elements, on_symmetry_line)`` when the caller has it
+        (it is the costly part of a rebuild)."""
         N = reference_um.shape[0]
-        sym = np.zeros(N, bool) if on_symmetry_line is None else np.asarray(on_symmetry_line, bool)
+        sym = _symmetry(on_symmetry_line, N)
         self.mirrored = bool(sym.any())
-        tri = boundary_triangles(elements)
-        if self.mirrored:  # the lateral faces on y = 0 are inside the whole tissue
-            tri = tri[~np.all(sym[tri], axis=1)]
+        tri = surface_triangles(elements, sym) if triangles is None else triangles
         rep = binding_representatives(np.zeros((0, 2)) if bindings is None else bindings, N)
-        tri = rep[tri]
-        ok = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
-        tri = tri[ok]
+        tri = _welded(tri, rep)
         _, first = np.unique(np.sort(tri, axis=1), axis=0, return_index=True)
         tri = tri[np.sort(first)]  # merged duplicates dropped, order kept
         nodes = np.unique(tri)
@@ -121,3 +139,70 @@ class CollisionSurface:
         out = np.zeros((self.num_nodes, 3))
         np.add.at(out, self.vertex_node, v)
         return out.reshape(-1)
+
+
+class BindingSurfaceCheck:
+    """Does a binding's move leave the welded surface intersection-free? (``bind_pairs``'s
+    ``admissible`` with [contact.barrier], ``ContactModel``.)
+
+    Built once per binding update from the positions before it and the bindings held. When that
+    surface is intersection-free, each candidate is checked locally: a binding moves its two nodes
+    onto one point and welds the slave's faces onto the master, so every face that moves or
+    changes its vertices holds the master; any new crossing has one of these faces (or, on a half
+    mesh, their mirror images, which cross the mirror of whatever they cross) on one side and a
+    face whose bounding box overlaps theirs on the other. The test is IPC's ``has_intersections``
+    on that patch (the master's faces, the faces and mirror faces near them), so a candidate is
+    refused exactly when the whole welded surface would intersect: the faces left out are the
+    previous accepted state's, intersection-free by induction. When the surface before the update
+    already intersects, every candidate gets the whole-surface test instead.
+    """
+
+    def __init__(self, reference_um: np.ndarray, elements: np.ndarray, on_symmetry_line: np.ndarray | None,
+                 held: np.ndarray, positions_um: np.ndarray, *, triangles: np.ndarray | None = None,
+                 held_surface: CollisionSurface | None = None):
+        self._reference, self._elements = reference_um, elements
+        N = reference_um.shape[0]
+        self._sym = _symmetry(on_symmetry_line, N)
+        self._triangles = surface_triangles(elements, self._sym) if triangles is None else triangles
+        self._held = np.asarray(held, np.int64).reshape(-1, 2)
+        start = held_surface or CollisionSurface(reference_um, elements, self._sym, self._held,
+                                                 triangles=self._triangles)
+        self.starts_clean = not ipctk.has_intersections(start.mesh, start.vertices(positions_um))
+        self.patch_faces: list[int] = []  # faces of each local test (for the bench and tests)
+
+    def admits(self, positions_um: np.ndarray, accepted) -> bool:
+        """True if the surface welded with the held bindings, the ``accepted`` ones and the
+        candidate (the last of ``accepted``, as (master, slave)) is intersection-free at
+        ``positions_um`` (the candidate's move made)."""
+        x = np.asarray(positions_um, float).reshape(-1, 3)
+        pairs = np.concatenate([self._held, np.asarray(accepted, np.int64).reshape(-1, 2)])
+        if not self.starts_clean:
+            whole = CollisionSurface(self._reference, self._elements, self._sym, pairs, triangles=self._triangles)
+            return not ipctk.has_intersections(whole.mesh, whole.vertices(x))
+        rep = binding_representatives(pairs, x.shape[0])
+        tri = _welded(self._triangles, rep)
+        moved = np.any(tri == rep[pairs[-1, 0]], axis=1)
+        if not moved.any():  # two interior nodes (a collapse inside the tissue): no face changes
+            return True
+        corners = x[tri]  # (T, 3, 3)
+        lo, hi = corners.min(axis=1), corners.max(axis=1)
+        pad = 1e-9 * float(np.abs(x).max())
+        box_lo, box_hi = lo[moved].min(axis=0) - pad, hi[moved].max(axis=0) + pad
+        near = np.all((hi >= box_lo) & (lo <= box_hi), axis=1)
+        keys = [tri[near]]  # vertex key: the node, or N + node for the mirror image of a node off y = 0
+        if self._sym.any():
+            mlo, mhi = lo * _MIRROR, hi * _MIRROR  # y bounds swap under y -> -y
+            mlo[:, 1], mhi[:, 1] = -hi[:, 1], -lo[:, 1]
+            mirror_near = np.all((mhi >= box_lo) & (mlo <= box_hi), axis=1)
+            m = tri[mirror_near][:, ::-1]
+            keys.append(np.where(self._sym[m], m, m + x.shape[0]))
+        patch = np.concatenate(keys)
+        _, first = np.unique(np.sort(patch, axis=1), axis=0, return_index=True)
+        patch = patch[np.sort(first)]
+        vertex_keys, faces = np.unique(patch, return_inverse=True)
+        faces = np.ascontiguousarray(faces.reshape(-1, 3), np.int32)
+        N = x.shape[0]
+        V = x[vertex_keys % N] * np.where((vertex_keys >= N)[:, None], _MIRROR, 1.0)
+        V = np.asfortranarray(V)
+        self.patch_faces.append(int(faces.shape[0]))
+        return not ipctk.has_intersections(ipctk.CollisionMesh(V, ipctk.edges(faces), faces), V)
