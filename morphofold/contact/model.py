@@ -179,9 +179,8 @@ class ContactModel:
         mesh = self.mesh
         if self._surface_triangles is None:
             self._surface_triangles = surface_triangles(self._elements, mesh.node_on_symmetry_line)
-        held_surface = None if self.barrier is None else self.barrier.surface(held)  # cached per binding set
         check = BindingSurfaceCheck(mesh.positions_um, self._elements, mesh.node_on_symmetry_line, held, positions_um,
-                                    triangles=self._surface_triangles, held_surface=held_surface)
+                                    triangles=self._surface_triangles)
         return check.admits
 
     def after_step(self, model: Any, previous: "TissueState", state: "TissueState") -> "TissueState":

@@ -165,10 +165,20 @@ class BindingSurfaceCheck:
         self._sym = _symmetry(on_symmetry_line, N)
         self._triangles = surface_triangles(elements, self._sym) if triangles is None else triangles
         self._held = np.asarray(held, np.int64).reshape(-1, 2)
-        start = held_surface or CollisionSurface(reference_um, elements, self._sym, self._held,
-                                                 triangles=self._triangles)
-        self.starts_clean = not ipctk.has_intersections(start.mesh, start.vertices(positions_um))
+        self._start = (held_surface, np.asarray(positions_um, float))
+        self._starts_clean: bool | None = None
         self.patch_faces: list[int] = []  # faces of each local test (for the bench and tests)
+
+    @property
+    def starts_clean(self) -> bool:
+        """Whether the surface before the update (the held bindings) is intersection-free; tested
+        at the first candidate (most steps have none)."""
+        if self._starts_clean is None:
+            surface, x = self._start
+            surface = surface or CollisionSurface(self._reference, self._elements, self._sym, self._held,
+                                                  triangles=self._triangles)
+            self._starts_clean = not ipctk.has_intersections(surface.mesh, surface.vertices(x))
+        return self._starts_clean
 
     def admits(self, positions_um: np.ndarray, accepted) -> bool:
         """True if the surface welded with the held bindings, the ``accepted`` ones and the
