@@ -243,6 +243,22 @@ def _node_fold(mesh: PrismMesh, element_fold: np.ndarray) -> np.ndarray:
     return out
 
 
+def midline_cut_edges(mesh: PrismMesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The apical edges that the midline plane y = (y_min + y_max)/2 of the reference cuts, on a
+    whole mesh: (E, 2) node pairs, (E,) fraction t of the cut from the first node, (E,) reference
+    x of the cut (µm). An edge with one node on the plane counts once (from that node)."""
+    ref = mesh.positions_um
+    y_cut = 0.5 * (ref[:, 1].min() + ref[:, 1].max())
+    tris = mesh.elements[mesh.element_has_exposed_apical_face][:, 3:]  # (F, 3) apical triangles
+    edges = np.unique(np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1), axis=0)
+    ya, yb = ref[edges[:, 0], 1] - y_cut, ref[edges[:, 1], 1] - y_cut
+    hit = (ya * yb < 0) | ((ya == 0) & (yb != 0))
+    edges, ya, yb = edges[hit], ya[hit], yb[hit]
+    t = ya / (ya - yb)
+    ref_x = ref[edges[:, 0], 0] + t * (ref[edges[:, 1], 0] - ref[edges[:, 0], 0])
+    return edges, t, ref_x
+
+
 def midline_apical_points(mesh: PrismMesh, positions_um: np.ndarray, element_fold: np.ndarray | None = None) -> MidlineApical:
     """Current (x, z) of the apical midline line and each point's fold id (module docstring)."""
     ref = mesh.positions_um
@@ -252,14 +268,7 @@ def midline_apical_points(mesh: PrismMesh, positions_um: np.ndarray, element_fol
         nodes = np.flatnonzero(mesh.node_on_symmetry_line & (mesh.node_surface == NodeSurface.APICAL))
         nodes = nodes[np.argsort(ref[nodes, 0], kind="stable")]
         return MidlineApical(x[nodes, 0], x[nodes, 2], node_fold[nodes])
-    y_cut = 0.5 * (ref[:, 1].min() + ref[:, 1].max())
-    tris = mesh.elements[mesh.element_has_exposed_apical_face][:, 3:]
-    edges = np.unique(np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1), axis=0)
-    ya, yb = ref[edges[:, 0], 1] - y_cut, ref[edges[:, 1], 1] - y_cut
-    hit = (ya * yb < 0) | ((ya == 0) & (yb != 0))
-    edges, ya, yb = edges[hit], ya[hit], yb[hit]
-    t = ya / (ya - yb)
-    ref_x = ref[edges[:, 0], 0] + t * (ref[edges[:, 1], 0] - ref[edges[:, 0], 0])
+    edges, t, ref_x = midline_cut_edges(mesh)
     cur = x[edges[:, 0]] + t[:, None] * (x[edges[:, 1]] - x[edges[:, 0]])
     near, far = np.where(t <= 0.5, edges[:, 0], edges[:, 1]), np.where(t <= 0.5, edges[:, 1], edges[:, 0])
     fold = np.where(node_fold[near] >= 0, node_fold[near], node_fold[far])

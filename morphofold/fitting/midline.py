@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from morphofold.analysis.folds import midline_cut_edges
 from morphofold.mesh.prism_mesh import NodeSurface, PrismMesh
 
 __all__ = ["MidlineMap", "midline_map"]
@@ -75,14 +76,7 @@ def midline_map(mesh: PrismMesh) -> MidlineMap:
         out = MidlineMap(nodes, nodes, np.zeros(nodes.size), ref[nodes, 0].copy(), mesh.num_nodes)
     else:
         # the same edges and fractions as morphofold.analysis.folds.midline_apical_points
-        y_cut = 0.5 * (ref[:, 1].min() + ref[:, 1].max())
-        tris = mesh.elements[mesh.element_has_exposed_apical_face][:, 3:]  # (F, 3) apical triangles
-        edges = np.unique(np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1), axis=0)
-        ya, yb = ref[edges[:, 0], 1] - y_cut, ref[edges[:, 1], 1] - y_cut
-        hit = (ya * yb < 0) | ((ya == 0) & (yb != 0))
-        edges, ya, yb = edges[hit], ya[hit], yb[hit]
-        t = ya / (ya - yb)
-        ref_x = ref[edges[:, 0], 0] + t * (ref[edges[:, 1], 0] - ref[edges[:, 0], 0])
+        edges, t, ref_x = midline_cut_edges(mesh)
         order = np.argsort(ref_x, kind="stable")
         out = MidlineMap(edges[order, 0], edges[order, 1], t[order], ref_x[order], mesh.num_nodes)
     if out.num_points == 0:
