@@ -64,3 +64,23 @@ def facing_slab_engines(gap_um: float, contact):
     kw = dict(youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
               constraints=DofConstraints(mesh.num_dofs).fix([0, 1, 2], mesh.positions_um[0]), contact=contact)
     return mesh, BespokeEngine(mesh, **kw), FenicsxEngine(mesh, **kw)
+
+
+def pushed_slab_engine(engine_class, contact, *, gap_um: float, shift_xy=(0.0, 0.0), **engine_kw):
+    """(mesh, engine) of two 4 x 4 x 1 µm facing slabs ``gap_um`` apart pushed into each other by
+    2 pN per node (A up, B down), their basal nodes held in x and y, E 100 Pa, ν 0.3, drag
+    10 Pa·s/µm on both surfaces, with the contact section given (None: no contact)."""
+    from morphofold.constraints import DofConstraints
+
+    mesh = facing_slabs(4, 4, 1, lx=4.0, ly=4.0, lz=1.0, gap_um=gap_um, shift_xy=shift_xy)
+    n_a = mesh.num_nodes // 2
+    forces = np.zeros((mesh.num_nodes, 3))
+    forces[:n_a, 2], forces[n_a:, 2] = 2.0, -2.0
+    basal = np.flatnonzero(mesh.node_surface == 0)
+    constraints = DofConstraints(mesh.num_dofs)
+    for k in (0, 1):
+        constraints = constraints.fix(3 * basal + k, mesh.positions_um[basal, k])
+    engine = engine_class(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
+                          basal_viscosity_pa_s_per_um=10.0, constraints=constraints, applied_forces_pn=forces,
+                          contact=contact, **engine_kw)
+    return mesh, engine

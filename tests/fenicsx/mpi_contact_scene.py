@@ -32,7 +32,7 @@ from morphofold.fenicsx.engine import FenicsxEngine  # noqa: E402
 from morphofold.growth import UniformGrowth  # noqa: E402
 from morphofold.simulation.stepper import advance  # noqa: E402
 from morphofold.state import TissueState  # noqa: E402
-from tests.contact_meshes import facing_slabs  # noqa: E402
+from tests.contact_meshes import facing_slabs, pushed_slab_engine  # noqa: E402
 
 OPTIONS = NewtonOptions(update_tolerance_um=1e-11, residual_rtol=1e-12)
 
@@ -56,32 +56,16 @@ def _run(engine, mesh, steps: int, dt_s: float):
     return state.positions_um, most_pairs, bindings, engine
 
 
-def _pushed_slabs(engine_class, contact: ContactSection, **slab_kw):
-    """Two facing slabs pushed into each other by 2 pN per node, their basal nodes held in x, y."""
-    mesh = facing_slabs(4, 4, 1, lx=4.0, ly=4.0, lz=1.0, **slab_kw)
-    n_a = mesh.num_nodes // 2
-    forces = np.zeros((mesh.num_nodes, 3))
-    forces[:n_a, 2], forces[n_a:, 2] = 2.0, -2.0
-    basal = np.flatnonzero(mesh.node_surface == 0)
-    constraints = DofConstraints(mesh.num_dofs)
-    for k in (0, 1):
-        constraints = constraints.fix(3 * basal + k, mesh.positions_um[basal, k])
-    engine = engine_class(mesh, youngs_modulus_pa=100.0, poisson_ratio=0.3, apical_viscosity_pa_s_per_um=10.0,
-                          basal_viscosity_pa_s_per_um=10.0, constraints=constraints, applied_forces_pn=forces,
-                          contact=contact)
-    return mesh, engine
-
-
 def packing_scene(engine_class=FenicsxEngine, steps: int = 30):
     """(final positions (N, 3) µm, most packing pairs of a step, bindings (k, 2), engine)."""
-    mesh, engine = _pushed_slabs(engine_class, ContactSection(packing={"force_per_volume_pa_per_um": 100.0}),
+    mesh, engine = pushed_slab_engine(engine_class, ContactSection(packing={"force_per_volume_pa_per_um": 100.0}),
                                  gap_um=1.0)
     return _run(engine, mesh, steps, 0.1)
 
 
 def barrier_scene(engine_class=FenicsxEngine, steps: int = 12):
     """As ``packing_scene``, the walls held apart by the IPC barrier (d̂ = 0.1 µm) instead."""
-    mesh, engine = _pushed_slabs(engine_class, ContactSection(barrier={"activation_distance_um": 0.1}),
+    mesh, engine = pushed_slab_engine(engine_class, ContactSection(barrier={"activation_distance_um": 0.1}),
                                  gap_um=0.4, shift_xy=(0.13, 0.07))
     return _run(engine, mesh, steps, 0.1)
 

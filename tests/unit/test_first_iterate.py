@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from contact_meshes import facing_slabs  # noqa: E402
+from contact_meshes import pushed_slab_engine  # noqa: E402
 from slab import SuperLUSolver  # noqa: E402
 
 from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
@@ -30,18 +30,9 @@ def _pushed_slabs(first_iterate: str, barrier: bool, steps: int = 12):
     """Two facing slabs pushed together by 2 pN per node, against the barrier (d̂ = 0.1 µm) or
     through each other without contact: (final positions (N, 3) µm, Newton iterations,
     extrapolated starts, the mesh)."""
-    mesh = facing_slabs(4, 4, 1, lx=4.0, ly=4.0, lz=1.0, gap_um=0.4, shift_xy=(0.13, 0.07))
-    n_a = mesh.num_nodes // 2
-    forces = np.zeros((mesh.num_nodes, 3))
-    forces[:n_a, 2], forces[n_a:, 2] = 2.0, -2.0
-    basal = np.flatnonzero(mesh.node_surface == 0)
-    constraints = DofConstraints(mesh.num_dofs)
-    for k in (0, 1):
-        constraints = constraints.fix(3 * basal + k, mesh.positions_um[basal, k])
-    engine = BespokeEngine(mesh, first_iterate=first_iterate, youngs_modulus_pa=100.0, poisson_ratio=0.3,
-                           apical_viscosity_pa_s_per_um=10.0, basal_viscosity_pa_s_per_um=10.0,
-                           constraints=constraints, applied_forces_pn=forces,
-                           contact=ContactSection(barrier={"activation_distance_um": 0.1}) if barrier else None)
+    contact = ContactSection(barrier={"activation_distance_um": 0.1}) if barrier else None
+    mesh, engine = pushed_slab_engine(BespokeEngine, contact, gap_um=0.4, shift_xy=(0.13, 0.07),
+                                      first_iterate=first_iterate)
     state = TissueState.initial(mesh.positions_um, mesh.num_elements)
     its = starts = 0
     for _ in range(steps):
