@@ -84,7 +84,7 @@ def test_resumed_barrier_run_continues_with_its_stiffness(tmp_path, engine):
     last = max(step for step, _ in list_checkpoints(out / "checkpoints"))
     # κ is raised once per new iterate, so one Newton iterate more or less (round-off of a
     # threaded direct solver on a loaded machine, at the tolerance's edge) moves it by 2 %; a
-    # resume that lost κ would be a factor 2 off (κ_min, against 2.2 κ_min at the end here)
+    # resume that lost κ restarts at κ_min, more than 20 % below (asserted above at the stop)
     assert _stiffness_at(out, last) == pytest.approx(_stiffness_at(tmp_path / "straight", last), rel=0.03)
 
     # the same interruption, its checkpoint stripped of κ (a resume that restarts at κ_min):
