@@ -33,9 +33,10 @@ def _rotation(axis, angle):
     return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
 
 
-def central_difference_check(objective, x, *, h=1e-5, directions=4, seed=0, rtol=1e-6):
-    """Directional derivatives (J(x + h v) - J(x - h v)) / 2h against <dJ/dx, v>, for random v
-    and for the single coordinates of largest gradient."""
+def central_difference_errors(objective, x, *, h=1e-5, directions=4, seed=0) -> tuple[np.ndarray, float]:
+    """Relative errors of <dJ/dx, v> against (J(x + h v) - J(x - h v)) / 2h for random v and for
+    the single coordinates of largest gradient (each against max(|exact|, 1e-3 |dJ/dx|)), and
+    |dJ/dx|: a test asserts both (a zero gradient would pass any derivative check)."""
     _, g = objective.value_and_gradient(x)
     rng = np.random.default_rng(seed)
     vs = [rng.standard_normal(x.shape) for _ in range(directions)]
@@ -43,10 +44,12 @@ def central_difference_check(objective, x, *, h=1e-5, directions=4, seed=0, rtol
         v = np.zeros(x.size)
         v[flat] = 1.0
         vs.append(v.reshape(x.shape))
+    errors = []
     for v in vs:
         fd = (objective.value_and_gradient(x + h * v)[0] - objective.value_and_gradient(x - h * v)[0]) / (2 * h)
         exact = float(np.sum(g * v))
-        assert abs(fd - exact) <= rtol * max(abs(exact), 1e-3 * np.linalg.norm(g)), (fd, exact)
+        errors.append(abs(fd - exact) / max(abs(exact), 1e-3 * np.linalg.norm(g)))
+    return np.array(errors), float(np.linalg.norm(g))
 
 
 # --------------------------------------------------------------------------------------------
@@ -86,7 +89,8 @@ def test_aligned_positions_gradient_by_the_envelope_theorem_matches_central_diff
     target = (pos + rng.normal(0, 0.5, pos.shape)) @ _rotation([0.3, 1, 0.2], 0.4).T + 5.0
     sel = None if nodes == "all" else np.flatnonzero(mesh.node_surface == 1)
     obj = AlignedPositions(target, 2.5, sel)
-    central_difference_check(obj, pos)
+    errors, gradient_norm = central_difference_errors(obj, pos)
+    assert gradient_norm > 1e-3 and errors.max() < 1e-6, (gradient_norm, errors)
     if sel is not None:  # nodes outside the set do not count
         assert np.all(obj.value_and_gradient(pos)[1][mesh.node_surface != 1] == 0)
 
@@ -115,7 +119,8 @@ def test_midline_profile_value_and_gradient(half):
     expected = np.mean((3.0 * np.exp(-((x - 20) / 4) ** 2) - 2.0 * np.exp(-((x - 23) / 4) ** 2)) ** 2)
     assert obj.value_and_gradient(moved)[0] == pytest.approx(0.7 * expected, rel=1e-4)
     rng = np.random.default_rng(2)
-    central_difference_check(obj, moved + rng.normal(0, 0.05, moved.shape))
+    errors, gradient_norm = central_difference_errors(obj, moved + rng.normal(0, 0.05, moved.shape))
+    assert gradient_norm > 1e-3 and errors.max() < 1e-6, (gradient_norm, errors)
 
 
 # --------------------------------------------------------------------------------------------
@@ -183,7 +188,12 @@ def test_fold_positions_gradient_matches_central_differences(temperature):
     rng = np.random.default_rng(3)
     pos = pos + rng.normal(0, 0.02, pos.shape)  # no symmetric trough: a generic point
     obj = FoldPositions(midline_map(mesh), (0.3, 0.6), weight=3.0, temperature_um=temperature)
-    central_difference_check(obj, pos, h=1e-6)
+    # J = 3 sum_k (r_k - r_k_obs)^2: its gradient is that of the soft positions, which move with
+    # the trough nodes (a node at the bottom moved by dx along DV moves r by about dx / span)
+    r = obj.positions(pos)
+    assert np.all(np.abs(r - np.array([0.3, 0.6])) > 1e-3)  # J is not at its minimum here
+    errors, gradient_norm = central_difference_errors(obj, pos, h=1e-6)
+    assert gradient_norm > 1e-3 and errors.max() < 1e-6, (gradient_norm, errors)
 
 
 def test_folds_moved_by_four_elements_move_the_measure_by_four_elements():
