@@ -20,3 +20,18 @@ def reduced_jacobian_errors(system, reduced, x, rng, *, directions: int, h: floa
         fd = (system.reduced_residual(x + h * step) - system.reduced_residual(x - h * step)) / (2 * h)
         fd_error = max(fd_error, np.abs(K @ d - fd).max() / np.abs(K @ d).max())
     return K, asymmetry, fd_error
+
+
+def central_difference_jacobian(system, reduced, x, *, h: float, order=None) -> np.ndarray:
+    """The dense central-difference derivative of ``system.reduced_residual`` at positions ``x``,
+    one reduced unknown at a time (step ``h``), rows and columns permuted by ``order`` if given:
+    the whole matrix, for small systems whose every entry is compared with K_r's."""
+    n = reduced.num_reduced
+    order = np.arange(n) if order is None else order
+    fd = np.empty((n, n))
+    for k in range(n):
+        dx = np.zeros(n)
+        dx[k] = h
+        fd[:, k] = (system.reduced_residual(x + reduced.expand_increment(dx))[order]
+                    - system.reduced_residual(x - reduced.expand_increment(dx))[order]) / (2 * h)
+    return fd

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import ipctk
 import numpy as np
+from jacobian_checks import central_difference_jacobian  # noqa: E402
 from mpi_contact_scene import barrier_scene  # noqa: E402
 
 from morphofold.config.schema.contact import ContactSection  # noqa: E402
@@ -42,13 +43,7 @@ def test_barrier_residual_and_jacobian_equal_the_bespoke_engine_and_the_derivati
     for part in (barrier, system.prepared.term("barrier")):
         part.psd_projection = ipctk.PSDProjectionMethod.NONE
     K = system.reduced_jacobian(x0).toarray()[np.ix_(order, order)]
-    h = 1e-7
-    fd = np.empty_like(K)
-    for k in range(red.num_reduced):
-        dx = np.zeros(red.num_reduced)
-        dx[k] = h
-        fd[:, k] = (system.reduced_residual(x0 + red.expand_increment(dx))[order]
-                    - system.reduced_residual(x0 - red.expand_increment(dx))[order]) / (2 * h)
+    fd = central_difference_jacobian(system, red, x0, h=1e-7, order=order)
     np.testing.assert_allclose(K, fd, rtol=0, atol=1e-5 * np.abs(K).max())
 
 

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from jacobian_checks import central_difference_jacobian  # noqa: E402
 from mpi_contact_scene import binding_scene, packing_scene  # noqa: E402
 
 from morphofold.bespoke.engine import BespokeEngine  # noqa: E402
@@ -45,13 +46,7 @@ def test_packing_residual_and_jacobian_equal_the_bespoke_engine_and_the_derivati
     np.testing.assert_allclose(g, ev.residual, rtol=0, atol=1e-12 * np.abs(ev.residual).max())
     np.testing.assert_allclose(K, ev.matrix.toarray(), rtol=0, atol=1e-12 * np.abs(K).max())
     # and K is the derivative of g (central differences on the FEniCSx residual)
-    h = 1e-6
-    fd = np.empty_like(K)
-    for k in range(red.num_reduced):
-        dx = np.zeros(red.num_reduced)
-        dx[k] = h
-        fd[:, k] = (system.reduced_residual(x0 + red.expand_increment(dx))[order]
-                    - system.reduced_residual(x0 - red.expand_increment(dx))[order]) / (2 * h)
+    fd = central_difference_jacobian(system, red, x0, h=1e-6, order=order)
     np.testing.assert_allclose(K, fd, rtol=0, atol=1e-6 * np.abs(K).max())
     # the pair blocks couple the two slabs (which share no element)
     n_a = mesh.num_nodes // 2
