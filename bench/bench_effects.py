@@ -18,21 +18,7 @@ two steps with timers on every contact piece (adhesion/collapse binding between 
 packing search, the pair forces and blocks in each residual/Jacobian, the rebuild of the
 reduced system for a new binding set), against the wall time of the steps.
 
-Measured 2026-12-15 on the 2-core development machine shared with other jobs (load 5-12):
-
-    speed --before <checkout of 2d09719> --repeats 5 (bespoke engine, 19 steps after warm-up)
-    | code                | contact model | state updaters | min wall s | min CPU s |
-    | after (this tree)   | no            | none           | 4.21       | 1.09      |
-    | before, defaults    | yes           | ContactModel   | 6.08       | 1.14      |
-    | before, contact off | no            | none           | 7.06       | 1.11      |
-
-    contact-share --checkpoint <Fig. 5G run>/checkpoints/step_00000120.npz (78 h, 38 adhesions,
-    2 packing pairs), 2 steps, 11 Newton iterations each engine:
-    | engine  | steps wall s | contact s | share | of which: rebuild for the new binding set |
-    | bespoke | 9.18         | 0.44      | 4.8 % | 0.36 s                                    |
-    | fenicsx | 16.98        | 0.74      | 4.4 % | 0.57 s (2 rebuilds: 0.35 s, 0.22 s)       |
-    (pair search 0.02 s, pair forces/blocks 0.02-0.03 s, adhesion/collapse 0.05 s; the bespoke
-    engine's whole-K assembly with the pair pattern, 0.97 s, is not counted as contact.)
+The figures it gave are in docs/bench_measurements.md.
 """
 
 from __future__ import annotations

@@ -16,39 +16,7 @@ cache load; ``--jit`` also builds it in two fresh processes with an empty DOLFIN
 call is printed (Debian's default is the reference netlib BLAS; OpenBLAS makes MUMPS's and
 CHOLMOD's dense kernels 2-3x faster: see docs/performance.md).
 
-Measured 2026-12-15 on the shared 2-core development machine, both engines in the same run,
-3 Newton iterations each, positions agreeing to 1e-14 µm, Fg exactly. Earlier runs (MUMPS LU,
-load 2.5-5; +-50 % between runs):
-
-| PETSc options | FEniCSx step s | bespoke step s | ratio | FEniCSx assembly s/it | FEniCSx linear s/it | iteration / linear solve |
-|---|---|---|---|---|---|---|
-| MUMPS LU | 1.12 | 0.70 | 1.61 | 0.072 | 0.29 | 1.28 |
-| MUMPS LU | 2.36 | 1.35 | 1.76 | 0.152 | 0.62 | 1.28 |
-| MUMPS LU, load 2.5 | 1.11 | 0.86 | 1.29 | 0.073 | 0.29 | 1.29 |
-
-With the linear solver of morphofold.fenicsx.linear_solvers ("auto" = MUMPS Cholesky, METIS),
-load 6-10 (`python bench/bench_fenicsx_engine.py --repeats 3 --jit`, then the same with
-OpenBLAS preloaded):
-
-| BLAS | FEniCSx step s | bespoke step s (PARDISO) | ratio (wall) | ratio (CPU) | FEniCSx assembly / factorization / solve s/it | iteration / linear solve |
-|---|---|---|---|---|---|---|
-| Debian's netlib | 2.47 | 1.30 | 1.90 | 1.94 | 0.184 / 0.599 / 0.016 | 1.34 |
-| OpenBLAS 0.3.15 | 0.97 | 1.32 | 0.73 | 0.74 | 0.158 / 0.132 / 0.014 | 2.22 |
-| OpenBLAS 0.3.15, --repeats 5 | 0.675 | 0.631 | 1.07 | 0.87 | 0.115 / 0.087 / 0.008 | 2.37 |
-| Debian's netlib, --repeats 5 | 1.403 | 0.739 | 1.90 | 1.80 | 0.103 / 0.335 / 0.012 | 1.35 |
-
-JIT: first compile of the forms and expressions 5.1-7.4 s, a cached start 2.2-3.9 s (the
-engine's whole build, load 6-10; 6 s and 1 s on a quieter machine).
-
-Issue 12 (the FFCx kernels of a closed-form tangent run cell by cell into K_r by
-MatSetValuesCOO, morphofold/fenicsx/cell_assembly.py), 2026-12-20, before (9ffabf2) and after
-run back to back, OpenBLAS, load 4; CPU s per Newton iteration (the comparable figures; the
-engine now records ``*_cpu`` timings beside the wall ones):
-
-| commit | assembly | factorization | solve | Newton iteration / linear solve (CPU) | FEniCSx / bespoke step (CPU) |
-|---|---|---|---|---|---|
-| 9ffabf2 | 0.0911 | 0.0644 | 0.0062 | 2.29 | 0.53 |
-| speed | 0.0413 | 0.0685 | 0.0064 | 1.55 | 0.44 |
+The figures it gave are in docs/bench_measurements.md.
 """
 
 from __future__ import annotations

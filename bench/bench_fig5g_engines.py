@@ -12,22 +12,7 @@ prints the table; ``--table`` prints it from existing output folders. The folds 
 midline), each with its current x (µm) and relative DV position; "how close" is the largest
 difference of the relative positions to the first engine's at the same time, fold by fold.
 
-Measured 2026-12-15 on the 2-core development machine while other jobs ran (load average
-5-12, the three runs partly at the same time: the wall times are upper bounds and only roughly
-comparable with each other; the bespoke run is main's code at 2d09719, whose bespoke path this
-change leaves as it was):
-
-| engine | status | wall s | Newton its | folds at 64 h (relative DV positions) | at 72 h | at 84 h |
-|---|---|---|---|---|---|---|
-| bespoke | completed 84 h | 850 | 896 | 3: 0.467, 0.679, 0.938 | 3: 0.490, 0.675, 0.938 | 3: 0.450, 0.490, 0.933 |
-| fenicsx | completed 84 h | 2509 | 898 | 3: same (max Δx 1.8e-14 µm) | 3: same (max Δx 2.1e-14 µm) | 3: same (max Δx 2.5e-13 µm) |
-| fenicsx, 2 ranks | completed 84 h | 1824 | 977 | 3: same (max Δx 1.4e-14 µm) | 3: same (max Δx 1.4e-14 µm) | 2: 0.451, 0.933 |
-
-The 2-rank run follows the serial one to round-off until 80 h, where one sub-step needed a
-halving the serial run did not (MUMPS' parallel factorization rounds differently and that
-Newton solve sat at the edge of its 25 iterations); from 81.5 h it holds one node collapse
-fewer (1 against 2), its last step took 24 halvings (389 s; serial: 2) and at 84 h one of the
-two neighbouring folds at 0.45-0.49 is not detected. 64 and 72 h are unaffected.
+The figures it gave are in docs/bench_measurements.md.
 """
 
 from __future__ import annotations
@@ -45,10 +30,14 @@ TIMES_H = (64.0, 72.0, 84.0)
 
 
 def _scene_for(engine: str, folder: Path) -> Path:
-    """The demo with [solver] engine set (the demo file itself names no engine: bespoke)."""
+    """The demo with ``engine`` set in its own [solver] table (a second [solver] table would be
+    a TOML error; the demo's table names no engine: the schema's default, FEniCSx)."""
+    name = "fenicsx" if engine.startswith("fenicsx") else "bespoke"
     text = SCENE.read_text()
-    if engine.startswith("fenicsx"):
-        text = re.sub(r"^\[boundary\]", '[solver]\nengine = "fenicsx"\n\n[boundary]', text, count=1, flags=re.M)
+    if re.search(r"^\[solver\]", text, flags=re.M):
+        text = re.sub(r"^\[solver\]\n", f'[solver]\nengine = "{name}"\n', text, count=1, flags=re.M)
+    else:
+        text += f'\n[solver]\nengine = "{name}"\n'
     path = folder / f"wing_disc_ecm_{engine}.toml"
     path.write_text(text)
     return path
