@@ -22,6 +22,7 @@ def validate(
     """Check a scenario without running it: load it, build the mesh and the model, and list the
     effects that will run with what each touches."""
     from morphofold.config.loader import load_scenario
+    from morphofold.simulation import run_log
     from morphofold.simulation.runner import check_scenario
 
     data = resolve_data_dir(data_dir)
@@ -37,8 +38,8 @@ def validate(
     typer.echo("  layers    " + ", ".join(f"{n} {k}" for n, k in check.layers.items()))
     typer.echo("  compart.  " + ", ".join(f"{n} {k}" for n, k in check.compartments.items()))
     typer.echo(
-        f"  time      {check.start_s / 3600:g} h to {check.end_s / 3600:g} h, step {check.step_s:g} s: "
-        f"{check.num_steps} steps, {check.num_frames} frames"
+        f"  time      {check.start_s / 3600:g} h to {check.end_s / 3600:g} h: "
+        f"{run_log.steps_phrase(scenario.time)}, {check.num_frames} frames"
     )
     typer.echo(f"  effects   {len(check.effects)} (nothing else is built or called):")
     for effect in check.effects:

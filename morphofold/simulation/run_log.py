@@ -45,11 +45,17 @@ def started_line(scenario, *, version: str, source: str, digest: str, mesh) -> s
     return (
         f"started {scenario.scenario.name!r} (morphofold {version}, scenario {source}, "
         f"hash {digest[:12]}): {mesh.num_nodes} nodes, {mesh.num_elements} prisms, "
-        + (f"{t.num_steps} steps of {t.step_s:g} s" if t.adaptive is None else
-           f"adaptive steps from {t.step_s:g} s (in [{t.adaptive.min_step_s:g}, {t.adaptive.max_step_s:g}] s, "
-           f"{t.adaptive.target_newton_iterations} Newton iterations aimed at)")
-        + f" to t = {t.end_s:g} s"
+        + steps_phrase(t) + f" to t = {t.end_s:g} s"
     )
+
+
+def steps_phrase(t) -> str:
+    """How ``[time]`` steps: "N steps of Δt s", or the adaptive step's range and target."""
+    if t.adaptive is None:
+        return f"{t.num_steps} steps of {t.step_s:g} s"
+    a = t.adaptive
+    return (f"adaptive steps from {t.step_s:g} s (in [{a.min_step_s:g}, {a.max_step_s:g}] s, "
+            f"{a.target_newton_iterations} Newton iterations aimed at)")
 
 
 def numbering_line(mesh) -> str:

@@ -78,7 +78,17 @@ def test_validate_prints_a_summary(tmp_path):
     assert result.exit_code == 0, result.output
     text = result.stdout
     assert "OK, scenario 'tiny'" in text and "nodes" in text and "prisms" in text and "DOFs" in text
-    assert "2 steps" in text and "3 frames" in text
+    assert "2 steps of 900 s" in text and "3 frames" in text
+
+
+def test_validate_of_an_adaptive_scene_prints_the_step_range_not_a_count(tmp_path):
+    text = tiny_file(tmp_path).read_text().replace("[time]\n", "[time]\nadaptive = true\n", 1)
+    (tmp_path / "tiny.toml").write_text(text)
+    result = invoke("validate", str(tmp_path / "tiny.toml"))
+    assert result.exit_code == 0, result.output
+    # the defaults of [time.adaptive]: from step_s = 900 s, in [900/64, 4 × 900] s
+    assert "adaptive steps from 900 s (in [14.0625, 3600] s, 5 Newton iterations aimed at)" in result.stdout
+    assert "2 steps" not in result.stdout
 
 
 def test_a_failed_step_exits_1_with_one_line(tmp_path):
