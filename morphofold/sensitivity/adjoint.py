@@ -36,11 +36,19 @@ import numpy as np
 
 from morphofold.config.schema import Scenario
 from morphofold.growth.base import GrowthContext
-from morphofold.growth.pinning import PINNED_REL_POSITIONS_KEY
+from morphofold.growth.pinning import PINNED_AT_KEY, PINNED_REL_POSITIONS_KEY
 from morphofold.physics.growth_kinematics import rigid_rotation_angle_z
 from morphofold.sensitivity.engines import sensitivity_backend
 from morphofold.sensitivity.growth_adjoint import growth_vjp
 from morphofold.sensitivity.objective import Objective
+from morphofold.sensitivity.source_position_adjoint import (
+    POSITION_DEPENDENT,
+    POSITION_FREE,
+    SourcePositionCotangents,
+    centres_pullback,
+    relative_positions_pullback,
+    source_position_pullback,
+)
 from morphofold.sensitivity.parameters import (
     GrowthDirections,
     NotDifferentiableError,
@@ -158,20 +166,51 @@ class _Recorder:
         return result, counts
 
 
-def _check_tape(tape: list, initial_positions, initial_growth) -> None:
-    """Each recorded event starts where the previous one ended (nothing else changed x or Fg)."""
+def _check_tape(tape: list, initial_positions, initial_growth) -> "_PinnedPositions":
+    """Each recorded event starts where the previous one ended (nothing else changed x or Fg);
+    the grid-map pins the sub-steps read, grouped by the time they were taken at."""
     x, fg = initial_positions, initial_growth
-    pins = [e.extras.get(PINNED_REL_POSITIONS_KEY) for e in tape if isinstance(e, RecordedSubstep)]
-    if any(p is not None and not np.array_equal(p, pins[0]) for p in pins):
-        # pins taken again during the run are positions of that time: not differentiated
-        raise NotDifferentiableError("grid-map positions were pinned again during the run (pin_times): "
-                                     "not differentiated; end the run before the first pin time")
     for event in tape:
         start_x = event.previous_positions_um if isinstance(event, RecordedSubstep) else event.positions_um
         if not (np.array_equal(start_x, x) and np.array_equal(event.previous_growth, fg)):
             raise RuntimeError("the recorded run is not a chain of sub-steps and updates")
         x = event.positions_um if isinstance(event, RecordedSubstep) else event.new_positions_um
         fg = event.growth
+    return _PinnedPositions([e for e in tape if isinstance(e, RecordedSubstep)])
+
+
+class _PinnedPositions:
+    """The pinned relative positions of a run's grid maps, as the adjoint carries them back.
+
+    Pins taken at time t_p (``GrowthPinning``: at the first step and at each pin time) are
+    ρ(x) of the positions the first sub-step starting at t_p starts from, and are read by every
+    sub-step until the next pin. Walking backwards, their cotangent is summed over the sub-steps
+    that read them and added, through ρ, to x̄_{n-1} of the sub-step where they were taken."""
+
+    def __init__(self, substeps: list):
+        self.taken_at: set[int] = set()  # id of the first sub-step that reads each pin
+        self._bar: np.ndarray | None = None
+        seen = set()
+        for sub in substeps:
+            at = sub.extras.get(PINNED_AT_KEY)
+            if sub.extras.get(PINNED_REL_POSITIONS_KEY) is None or at is None:
+                continue
+            if float(at[0]) not in seen:
+                seen.add(float(at[0]))
+                self.taken_at.add(id(sub))
+
+    def pullback(self, growth, sub: RecordedSubstep, pinned_bar: np.ndarray) -> np.ndarray | None:
+        """Add the pins' cotangent read at ``sub``; at the sub-step that took them, their x̄_{n-1} (N, 3)."""
+        if np.any(pinned_bar):
+            self._bar = pinned_bar.copy() if self._bar is None else self._bar + pinned_bar
+        if id(sub) not in self.taken_at or self._bar is None:
+            return None
+        pins = sub.extras[PINNED_REL_POSITIONS_KEY]
+        if not np.array_equal(growth.element_centres_relative(sub.previous_positions_um), pins):
+            raise NotDifferentiableError("grid-map pins were not taken at the positions their first sub-step "
+                                         "starts from: not differentiated")
+        bar, self._bar = self._bar, None
+        return relative_positions_pullback(growth, sub.previous_positions_um, bar)
 
 
 def _update_pullback(event: RecordedUpdate, remodelling, x_bar, fg_bar, grad, half_life_index):
@@ -203,15 +242,17 @@ def _remodelling_adjoint(model):
 
 
 def _check_growth_sources(problem) -> None:
-    """Only sources whose rates do not depend on the positions (uniform, clones of them, pinned maps)."""
+    """Sources this adjoint pulls back: uniform, ring, grid maps (current or pinned positions)
+    and clones of them; not in TissueFolding's rotating tissue frame."""
     if problem.growth.rules.frame_axis_nodes is not None:
         raise NotDifferentiableError("[tissuefolding_compat] rotation_frame_basal_axis is not differentiated")
     for source in problem.growth_sources:
-        inner = getattr(source, "inner", source)
+        inner = source
+        while hasattr(inner, "inner"):
+            inner = inner.inner
         kind = type(inner).__name__
-        if kind == "RingGrowth" or (kind == "GridGrowth" and not getattr(inner, "pinned", False)):
-            raise NotDifferentiableError(f"{source.name} ({kind}) reads the current positions: not differentiated "
-                             "(use positions = \"pinned\" for a grid map)")
+        if kind not in POSITION_DEPENDENT + POSITION_FREE:
+            raise NotDifferentiableError(f"{source.name} ({kind}): a growth source without an adjoint")
 
 
 def _growth_context(problem, sub: RecordedSubstep) -> GrowthContext:
@@ -223,8 +264,12 @@ def _growth_context(problem, sub: RecordedSubstep) -> GrowthContext:
                          window_rule=growth.rules.window_rule)
 
 
-def _growth_pullback(problem, sub: RecordedSubstep, fg_bar, directions: GrowthDirections | None, grad: np.ndarray):
-    """(x̄_{n-1}, F̄_{n-1}) of the sub-step's growth; adds the rates' and orientations' part to ``grad``."""
+def _growth_pullback(problem, sub: RecordedSubstep, fg_bar, directions: GrowthDirections | None, grad: np.ndarray,
+                     pins: "_PinnedPositions | None" = None):
+    """(x̄_{n-1}, F̄_{n-1}) of the sub-step's growth; adds the rates' and orientations' part to ``grad``.
+    x̄_{n-1} holds the kinematics' part (θ_z, eq. 16-19), the sources' dependence on the positions
+    they are read at (``source_position_adjoint``) and, at a sub-step that took grid-map pins, the
+    pins' cotangent summed over the later sub-steps that read them (``pins``)."""
     growth = problem.growth
     if not growth.growth_sources:
         return np.zeros_like(sub.previous_positions_um), fg_bar
@@ -253,7 +298,27 @@ def _growth_pullback(problem, sub: RecordedSubstep, fg_bar, directions: GrowthDi
     if directions is not None and directions.moved:
         for s, (index, planar) in enumerate(active):
             grad += directions.pullback(ctx, index, planar, rates_bar[s], angles_bar[s], z_mask)
+    x_bar = np.array(x_bar) + _source_positions_pullback(problem, sub, ctx, active, rates_bar * z_mask, angles_bar, pins)
     return x_bar, fg_prev_bar
+
+
+def _source_positions_pullback(problem, sub, ctx, active, rates_bar, angles_bar, pins) -> np.ndarray:
+    """(N, 3) x̄_{n-1} of the active sources' rates and orientations through the positions they read."""
+    growth, mesh = problem.growth, problem.mesh
+    E, N = mesh.num_elements, sub.previous_positions_um.shape[0]
+    bars = SourcePositionCotangents(np.zeros((E, 3)), np.zeros((E, 2)), np.zeros((E, 2)))
+    for s, (index, _) in enumerate(active):
+        source_position_pullback(growth.growth_sources[index], ctx, rates_bar[s], angles_bar[s], bars)
+    x_bar = centres_pullback(mesh.elements, N, bars.centres_um)
+    if np.any(bars.relative):
+        x_bar += relative_positions_pullback(growth, sub.previous_positions_um, bars.relative)
+    if pins is not None:
+        pinned = pins.pullback(growth, sub, bars.pinned)
+        if pinned is not None:
+            x_bar += pinned
+    elif np.any(bars.pinned):
+        raise RuntimeError("pinned grid-map cotangents without the run's pins (_check_tape)")
+    return x_bar
 
 
 def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objective, *, engine: str | None = None,
@@ -292,7 +357,7 @@ def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objec
     if hasattr(objective, "parameter_term"):
         term, direct = objective.parameter_term(dict(parameters))
         J += float(term)
-    _check_tape(recorder.tape, initial_x, initial_fg)
+    pins = _check_tape(recorder.tape, initial_x, initial_fg)
 
     problem = model.problem
     mesh = problem.mesh
@@ -320,7 +385,7 @@ def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objec
         element_bars += np.stack(e_bars)
         carried = x_bar + xn_bar.reshape(-1) - backend.parts_tangent_product(system, sub.positions_um.reshape(-1), mu)
         carried[reduced.fixed_dofs] = 0.0  # A: fixed DOFs start each sub-step at their values
-        gx_bar, fg_bar = _growth_pullback(problem, sub, fg_bar + g_bar, directions, grad)
+        gx_bar, fg_bar = _growth_pullback(problem, sub, fg_bar + g_bar, directions, grad, pins)
         x_bar = carried + xp_bar.reshape(-1) + gx_bar.reshape(-1)
     grad += (materials.youngs_modulus @ element_bars[0] + materials.poisson_ratio @ element_bars[1]
              + materials.apical_viscosity @ element_bars[2] + materials.basal_viscosity @ element_bars[3])
