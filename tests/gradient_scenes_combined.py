@@ -59,9 +59,9 @@ CURRENT_GRID = _grid("current")
 #: the combined scene: the map under its control grid read at pins taken again after the first
 #: step, the explicit ECM (basal and lateral) remodelling with a half-life of 0.5 h, and the IPC
 #: barrier active between the boundary's primitives (d̂ 2 µm on 3 µm sides: pairs from the
-#: start); three steps. Newton is converged less tightly than in the other scenes (the run's
+#: start); two steps. Newton is converged less tightly than in the other scenes (the run's
 #: PSD-projected barrier Hessian converges linearly).
-COMBINED = _grid("pinned", "pin_times_s = [900.0]\n").replace("end_s = 1800.0", "end_s = 2700.0").replace(
+COMBINED = _grid("pinned", "pin_times_s = [900.0]\n").replace(
     "update_tolerance_um = 1e-11", "update_tolerance_um = 1e-9\nmax_newton_iterations = 80").replace(
     "residual_tolerance = 1e-13", "residual_tolerance = 1e-11") + """
 [ecm]

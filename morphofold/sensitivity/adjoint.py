@@ -20,7 +20,10 @@ The forward run is the ordinary run (``Simulation`` with the stepper's sub-steps
 its converged sub-steps are recorded on the way (x_{n-1}, Fg_{n-1}, Fg_n, Δt, x_n: one (N, 3)
 and one (E, 3, 3) array per sub-step), then walked backwards once: per sub-step one tangent
 assembly and factorization, one solve and the pullbacks (the engine's residual: JAX; the
-growth kinematics: ``growth_adjoint``). The adjoint was chosen over forward sensitivities
+growth kinematics: ``growth_adjoint``; the sources' rates and orientations as functions of the
+positions they are read at, ring sources and grid maps at current or pinned relative positions,
+pins taken again during the run carried back to the sub-step that took them:
+``source_position_adjoint``). The adjoint was chosen over forward sensitivities
 because its cost does not grow with the number of parameters (docs/fitting.md has the measured
 costs). Between steps, ECM remodelling (eq. 20-23) is pulled back too (``remodelling_adjoint``); other
 changes of x or Fg between steps (force relaxation, the tissue's realignment) are not
