@@ -53,11 +53,14 @@ def random_target(mesh, seed):
 
 
 def _deformed(mesh):
-    """The reference turned, sheared and bent a little: relative positions and distances change."""
+    """The reference turned, sheared and bent a little: relative positions and distances change, and
+    no two nodes tie for an extreme of the bounding box (a central difference across a tie sees
+    half the one-sided slope)."""
     c, s = np.cos(0.3), np.sin(0.3)
     X = mesh.positions_um
     x = X @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]).T
-    x[:, 0] += 0.1 * X[:, 1] + 0.003 * X[:, 0] ** 2
+    x[:, 0] += 0.1 * X[:, 1] + 0.003 * X[:, 0] ** 2 + 0.05 * X[:, 2]  # z: a prism column's nodes apart
+    x[:, 1] += 0.03 * X[:, 2]
     x[:, 2] += 0.01 * X[:, 1] ** 2
     return x
 
@@ -116,7 +119,7 @@ def test_the_jax_grid_map_equals_the_numpy_interpolation(options, data_dir):
     with enable_x64(True):
         jax_rates, jax_angles = (np.asarray(a) for a in grid_rates_and_angles_jax(source, rel)(rel))
     np.testing.assert_allclose(jax_rates, rates, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(jax_angles, angles, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(jax_angles, angles, rtol=1e-14, atol=1e-13)  # degrees, up to 180
     assert np.ptp(angles) > 1.0 or options.get("isotropic")  # the map is oriented
 
 
