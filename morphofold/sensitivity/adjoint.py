@@ -44,14 +44,6 @@ from morphofold.physics.growth_kinematics import rigid_rotation_angle_z
 from morphofold.sensitivity.engines import sensitivity_backend
 from morphofold.sensitivity.growth_adjoint import growth_vjp
 from morphofold.sensitivity.objective import Objective
-from morphofold.sensitivity.source_position_adjoint import (
-    POSITION_DEPENDENT,
-    POSITION_FREE,
-    SourcePositionCotangents,
-    centres_pullback,
-    relative_positions_pullback,
-    source_position_pullback,
-)
 from morphofold.sensitivity.parameters import (
     GrowthDirections,
     NotDifferentiableError,
@@ -59,6 +51,14 @@ from morphofold.sensitivity.parameters import (
     material_directions,
     parameter_value,
     with_parameters,
+)
+from morphofold.sensitivity.source_position_adjoint import (
+    POSITION_DEPENDENT,
+    POSITION_FREE,
+    SourcePositionCotangents,
+    centres_pullback,
+    relative_positions_pullback,
+    source_position_pullback,
 )
 
 __all__ = ["GradientResult", "gradient_of_run", "RecordedSubstep", "RecordedUpdate", "DEFAULT_ENGINE"]

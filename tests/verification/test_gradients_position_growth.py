@@ -18,6 +18,7 @@ from morphofold.physics.tissue_growth import TissueGrowth
 from morphofold.sensitivity import TargetPositions, gradient_of_run, parameter_value
 from morphofold.sensitivity.source_position_adjoint import (
     SourcePositionCotangents,
+    centres_pullback,
     grid_rates_and_angles_jax,
     relative_positions_pullback,
     source_position_pullback,
@@ -89,7 +90,7 @@ def test_the_position_pullbacks_match_central_differences_of_the_numpy_sources(t
     bars = SourcePositionCotangents(np.zeros((mesh.num_elements, 3)), np.zeros((mesh.num_elements, 2)),
                                     np.zeros((mesh.num_elements, 2)))
     source_position_pullback(growth.growth_sources[0], _context(growth, x), w_r, w_a, bars)
-    x_bar = adjoint.centres_pullback(mesh.elements, mesh.num_nodes, bars.centres_um)
+    x_bar = centres_pullback(mesh.elements, mesh.num_nodes, bars.centres_um)
     x_bar += relative_positions_pullback(growth, x, bars.relative)
     value = _objective_of_sources(growth, w_r, w_a)
     h = 1e-6  # µm: the sources are piecewise polynomial in x, cells and extreme nodes held
