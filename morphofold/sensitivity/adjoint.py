@@ -192,6 +192,7 @@ class _PinnedPositions:
 
     def __init__(self, substeps: list):
         self.taken_at: set[int] = set()  # id of the first sub-step that reads each pin
+        self._carried: set[int] = set()  # id of the sub-steps that read pins taken after the start
         self._bar: np.ndarray | None = None
         seen = set()
         for sub in substeps:
@@ -201,6 +202,13 @@ class _PinnedPositions:
             if float(at[0]) not in seen:
                 seen.add(float(at[0]))
                 self.taken_at.add(id(sub))
+            if sub is not substeps[0] and float(at[0]) > substeps[0].t0_s:
+                self._carried.add(id(sub))
+
+    def carried(self, sub: RecordedSubstep) -> bool:
+        """Whether the pins ``sub`` reads are carried back: those taken at the start are ρ(x₀) of
+        the initial positions, which no parameter moves (their cotangent would end in x̄₀)."""
+        return id(sub) in self._carried
 
     def pullback(self, growth, sub: RecordedSubstep, pinned_bar: np.ndarray) -> np.ndarray | None:
         """Add the pins' cotangent read at ``sub``; at the sub-step that took them, their x̄_{n-1} (N, 3)."""
@@ -310,17 +318,16 @@ def _source_positions_pullback(problem, sub, ctx, active, rates_bar, angles_bar,
     growth, mesh = problem.growth, problem.mesh
     E, N = mesh.num_elements, sub.previous_positions_um.shape[0]
     bars = SourcePositionCotangents(np.zeros((E, 3)), np.zeros((E, 2)), np.zeros((E, 2)))
+    pinned = pins is not None and pins.carried(sub)
     for s, (index, _) in enumerate(active):
-        source_position_pullback(growth.growth_sources[index], ctx, rates_bar[s], angles_bar[s], bars)
+        source_position_pullback(growth.growth_sources[index], ctx, rates_bar[s], angles_bar[s], bars, pinned=pinned)
     x_bar = centres_pullback(mesh.elements, N, bars.centres_um)
     if np.any(bars.relative):
         x_bar += relative_positions_pullback(growth, sub.previous_positions_um, bars.relative)
-    if pins is not None:
-        pinned = pins.pullback(growth, sub, bars.pinned)
-        if pinned is not None:
-            x_bar += pinned
-    elif np.any(bars.pinned):
-        raise RuntimeError("pinned grid-map cotangents without the run's pins (_check_tape)")
+    if pinned:
+        taken = pins.pullback(growth, sub, bars.pinned)
+        if taken is not None:
+            x_bar += taken
     return x_bar
 
 

@@ -61,18 +61,20 @@ class SourcePositionCotangents:
 
 
 def source_position_pullback(source, context: GrowthContext, rates_bar: np.ndarray, angles_bar: np.ndarray,
-                             out: SourcePositionCotangents) -> None:
+                             out: SourcePositionCotangents, *, pinned: bool = True) -> None:
     """Add to ``out`` the pullback of Σ r̄·r + θ̄·θ_g of ``source`` at the sub-step of ``context``
-    (``rates_bar`` (E, 3) per 1/s, ``angles_bar`` (E,) per rad)."""
+    (``rates_bar`` (E, 3) per 1/s, ``angles_bar`` (E,) per rad); ``pinned`` False: not that of
+    pinned maps (their pins do not depend on the parameters)."""
     kind = type(source).__name__
     if hasattr(source, "inner"):  # a clone: rates times a factor of the durations only
         source_position_pullback(source.inner, context, rates_bar * _clone_factor(source, context)[:, None],
-                                 angles_bar, out)
+                                 angles_bar, out, pinned=pinned)
     elif kind == "RingGrowth":
         out.centres_um[:, :2] += _ring_centre_bar(source, context, rates_bar)
     elif kind == "GridGrowth":
-        rel = source.positions(context)
-        rel_bar = _grid_relative_bar(source, rel, rates_bar, angles_bar)
+        if source.pinned and not pinned:
+            return
+        rel_bar = _grid_relative_bar(source, source.positions(context), rates_bar, angles_bar)
         if source.pinned:
             out.pinned += rel_bar
         else:
