@@ -8,7 +8,7 @@ For one converged backward-Euler sub-step the adjoint needs
   (eq. 4-14) with respect to all of its inputs for a cotangent −μ: the elastic element residual
   of ``morphofold.bespoke.elasticity`` pulled back per element by ``jax.vjp`` (batched with
   ``vmap``), the Lamé parameters of eq. 8 and the drag of eq. 14 (triangle areas at x_{n-1}) by
-  hand.
+  hand (``morphofold.sensitivity.drag_adjoint``).
 
 The other parts (packing, applied forces) enter through their tangents at x_n; their dependence
 on x_{n-1} (packing's pair set and nodal volumes) is held as it happened.
@@ -24,7 +24,8 @@ import numpy as np
 
 from morphofold.bespoke._jax import enable_x64
 from morphofold.bespoke.elasticity import _element_residual
-from morphofold.physics.terms import gathered_tangents
+from morphofold.sensitivity.drag_adjoint import DragAdjoint
+from morphofold.sensitivity.parts_adjoint import exact_hessians, parts_tangent_product
 
 __all__ = ["BespokeSensitivity"]
 
@@ -39,28 +40,6 @@ def _element_pullback(x_e, dN_dX, vol_q, fg, mu, lam, cotangent):
 _batched_pullback = jax.jit(jax.vmap(_element_pullback))
 
 
-def _triangle_area_gradients(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Areas (T,) µm² of triangles p (T, 3, 3) and dA/dp (T, 3, 3)."""
-    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    n = np.cross(e1, e2)
-    norm = np.linalg.norm(n, axis=1)
-    unit = n / norm[:, None]
-    d1 = 0.5 * np.cross(e2, unit)  # dA/dp1 = ½ (p2 − p0) × n̂
-    d2 = 0.5 * np.cross(unit, e1)  # dA/dp2 = ½ n̂ × (p1 − p0)
-    return 0.5 * norm, np.stack([-(d1 + d2), d1, d2], axis=1)
-
-
-def exact_hessians(prepared_terms) -> None:
-    """Switch off the PSD projection of the prepared parts that have one (the barrier's: IPC's
-    clamp keeps Newton's matrix positive definite, the implicit function theorem needs the
-    Hessian itself)."""
-    for term in prepared_terms:
-        if hasattr(term, "psd_projection"):
-            import ipctk
-
-            term.psd_projection = ipctk.PSDProjectionMethod.NONE
-
-
 class BespokeSensitivity:
     """What the adjoint of a run needs from a ``BespokeEngine`` (one sub-step at a time)."""
 
@@ -69,14 +48,10 @@ class BespokeSensitivity:
         problem = engine.problem
         mesh = problem.mesh
         el = np.asarray(mesh.elements, np.int64)
-        apical = np.flatnonzero(mesh.element_has_exposed_apical_face & (problem.apical_viscosity > 0))
-        basal = np.flatnonzero(mesh.element_has_exposed_basal_face & (problem.basal_viscosity > 0))
         geometry = engine.elastic.geometry
         self._elements = el
         self._dofs = (3 * el[:, :, None] + np.arange(3)).reshape(len(el), 18)
-        # the triangles' elements are those with an exposed face and η > 0 in the run; a key that
-        # makes η > 0 elsewhere would add triangles (not differentiated: η = 0 there)
-        self._drag_faces = ((el[apical, 3:], apical), (el[basal, :3], basal))
+        self._drag = DragAdjoint(problem)
         with enable_x64(True):
             self._dN_dX = jnp.asarray(geometry.shape_gradients_ref)
             self._vol_q = jnp.asarray(geometry.quadrature_volumes_um3)
@@ -103,14 +78,7 @@ class BespokeSensitivity:
 
     def parts_tangent_product(self, system, positions_flat, vector_full) -> np.ndarray:
         """(3N,) the parts' tangent (all but drag, which the pullback holds) times a full vector."""
-        terms = [t for t, name in zip(system.prepared.terms, system.prepared.names) if name != "drag"]
-        diagonal, block_dofs, blocks = gathered_tangents(terms, np.asarray(positions_flat, float))
-        out = np.zeros_like(vector_full)
-        if diagonal is not None:
-            out += diagonal * vector_full
-        for dofs, b in zip(block_dofs, blocks):
-            np.add.at(out, dofs, np.einsum("pij,pj->pi", b, vector_full[dofs]))
-        return out
+        return parts_tangent_product(system.prepared, positions_flat, vector_full)
 
     def residual_pullback(self, positions_um, previous_positions_um, growth_gradients, youngs_modulus_pa,
                           poisson_ratio, apical_viscosity, basal_viscosity, dt_s: float, cotangent_full):
@@ -131,21 +99,7 @@ class BespokeSensitivity:
         # eq. 8: μ = E / (2 (1 + ν)), λ = E ν / ((1 + ν)(1 − 2ν))
         e_bar = mu_bar / (2.0 * (1.0 + nu)) + lam_bar * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
         nu_bar = -mu_bar * E / (2.0 * (1.0 + nu) ** 2) + lam_bar * E * (1.0 + 2.0 * nu**2) / ((1.0 + nu) * (1.0 - 2.0 * nu)) ** 2
-        # drag (eq. 14): w · (c/Δt)(x_n − x_{n-1}), c_i = Σ_triangles∋i η A(x_{n-1}) / 3
-        w = w.reshape(n, 3)
-        c = np.zeros(n)
-        eta_bars = []
-        xp_bar = np.zeros((n, 3))
-        s = np.sum(w * (x - x_prev), axis=1) / dt_s  # (N,) d(w·r)/dc_i
-        for (tri, el), eta in zip(self._drag_faces, (apical_viscosity, basal_viscosity)):
-            eta = np.asarray(eta, float)
-            area, d_area = _triangle_area_gradients(x_prev[tri])
-            c += np.bincount(tri.reshape(-1), weights=np.repeat(eta[el] * area / 3.0, 3), minlength=n)
-            per_triangle = s[tri].sum(axis=1) / 3.0  # (T,)
-            bar = np.zeros(len(eta))
-            np.add.at(bar, el, per_triangle * area)
-            eta_bars.append(bar)
-            np.add.at(xp_bar, tri.reshape(-1), (eta[el] * per_triangle)[:, None, None].repeat(3, 1).reshape(-1, 1)
-                      * d_area.reshape(-1, 3))
-        drag = (c / dt_s)[:, None] * w
-        return xn_bar + drag, xp_bar - drag, fg_bar, e_bar, nu_bar, eta_bars[0], eta_bars[1]
+        # drag (eq. 14), shared with the FEniCSx engine (morphofold.sensitivity.drag_adjoint)
+        xn_drag, xp_bar, eta_apical_bar, eta_basal_bar = self._drag.pullback(
+            x, x_prev, apical_viscosity, basal_viscosity, dt_s, w)
+        return xn_bar + xn_drag, xp_bar, fg_bar, e_bar, nu_bar, eta_apical_bar, eta_basal_bar

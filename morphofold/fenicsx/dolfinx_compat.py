@@ -465,3 +465,12 @@ def set_values_coo(A: PETSc.Mat, values: np.ndarray) -> None:
     err = _petsc_library().MatSetValuesCOO(A.handle, values.ctypes.data, int(PETSc.InsertMode.INSERT_VALUES))
     if err:
         raise RuntimeError(f"MatSetValuesCOO failed with PETSc error {err}")
+
+
+# --- the adjoint's forms (morphofold.fenicsx.sensitivity) --------------------------------------
+def cell_dg0_vector_space(mesh: dolfinx.mesh.Mesh, size: int) -> dolfinx.fem.FunctionSpace:
+    """``size`` values per cell (DG0 vector): basix's TensorElement of 0.5 takes rank-2 shapes
+    only, so a flat list of values per cell is a VectorElement."""
+    element = ufl.VectorElement("DG", mesh.ufl_cell(), 0, dim=int(size))
+    with quiet_jit(mesh.comm):
+        return dolfinx.fem.FunctionSpace(mesh, element)

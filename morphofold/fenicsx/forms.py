@@ -48,6 +48,7 @@ class GrownNeoHookeanForms:
     residual: object  # elastic nodal forces g(u), pN
     jacobian: object  # dg/du, Pa µm
     det_fe: object  # Expression: det Fe at the 6 quadrature points of each cell
+    residual_ufl: object = None  # the UFL form of ``residual`` (its derivatives: morphofold.fenicsx.sensitivity)
 
 
 def grown_neo_hookean_forms(u, growth_inverse, growth_det, mu, lam, *, quadrature_degree: int | None = None,
@@ -87,4 +88,5 @@ def grown_neo_hookean_forms(u, growth_inverse, growth_det, mu, lam, *, quadratur
         residual=compat.compile_form(residual),
         jacobian=compat.compile_form(jacobian),
         det_fe=compat.compile_expression(ufl.det(Fe), QUADRATURE_POINTS),
+        residual_ufl=residual,
     )

@@ -52,8 +52,9 @@ from morphofold.sensitivity.parameters import (
 
 __all__ = ["GradientResult", "gradient_of_run", "RecordedSubstep", "RecordedUpdate", "DEFAULT_ENGINE"]
 
-#: the engine a gradient runs on unless one is named (the one with an adjoint backend)
-DEFAULT_ENGINE = "bespoke"
+#: the engine a gradient runs on unless one is named: None, the scene's own ([solver] engine;
+#: both engines have an adjoint backend and their gradients agree, docs/fitting.md)
+DEFAULT_ENGINE = None
 #: the key of the ECM's remodelling half-life (enters through the remodelling's pullback)
 HALF_LIFE_KEY = "ecm.remodelling_half_life_s"
 
@@ -270,7 +271,7 @@ def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objec
         for key in values:
             parameter_value(scene, key)
         scene = with_parameters(scene, values)
-    engine = engine or DEFAULT_ENGINE
+    engine = engine or DEFAULT_ENGINE or scene.solver.engine
     if scene.solver.engine != engine:
         scene = scene.model_copy(update={"solver": scene.solver.model_copy(update={"engine": engine})})
     sim = Simulation(scene)

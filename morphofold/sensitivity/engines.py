@@ -9,12 +9,17 @@ __all__ = ["sensitivity_backend"]
 
 
 def sensitivity_backend(engine):
-    """The adjoint backend of a built engine (``morphofold.bespoke.sensitivity.BespokeSensitivity``);
-    a NotDifferentiableError for an engine without one."""
+    """The adjoint backend of a built engine (``morphofold.bespoke.sensitivity.BespokeSensitivity``,
+    ``morphofold.fenicsx.sensitivity.FenicsxSensitivity``); a NotDifferentiableError for an
+    engine without one."""
     kind = type(engine).__name__
     if kind == "BespokeEngine":
         from morphofold.bespoke.sensitivity import BespokeSensitivity  # JAX is loaded already by the engine
 
         return BespokeSensitivity(engine)
-    raise NotDifferentiableError(f"gradients are implemented on the bespoke engine only, not on {kind} "
-                     "(set [solver] engine = \"bespoke\" or pass engine=\"bespoke\")")
+    if kind == "FenicsxEngine":
+        from morphofold.fenicsx.sensitivity import FenicsxSensitivity  # UFL and PETSc are loaded by the engine
+
+        return FenicsxSensitivity(engine)
+    raise NotDifferentiableError(f"gradients are implemented on the bespoke and FEniCSx engines, not on {kind} "
+                     "(set [solver] engine = \"bespoke\" or \"fenicsx\")")
