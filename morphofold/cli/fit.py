@@ -10,12 +10,13 @@ rank 0 writes and prints.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
-from morphofold.cli.common import DataDirOption, DebugOption, QuietOption, guard, resolve_data_dir
+from morphofold.cli.common import DataDirOption, DebugOption, QuietOption, fail, guard, resolve_data_dir
 from morphofold.cli.exit_codes import EXIT_INTERRUPTED
+from morphofold.cli.gradient import ENGINES
 from morphofold.cli.progress import sigterm_as_interrupt
 from morphofold.cli.ranks import rank_output
 
@@ -71,6 +72,10 @@ def fit(
         "--out", "-o", help="Fit folder (created; an earlier fit of the same scene there is resumed).", show_default=False
     )],
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Start again in a folder holding another fit.")] = False,
+    engine: Annotated[Optional[str], typer.Option(
+        "--engine", help="Engine of the runs and gradients: bespoke or fenicsx (default: \\[fit] engine, else the "
+        "scene's \\[solver] engine). It is part of the fit: a folder fitted on the other engine is another fit.",
+        show_default=False)] = None,
     quiet: QuietOption = False,
     data_dir: DataDirOption = None,
     debug: DebugOption = False,
@@ -79,8 +84,12 @@ def fit(
     from morphofold.config.loader import load_scenario
     from morphofold.fitting.session import fit_scene
 
+    if engine not in (None, *ENGINES):
+        fail(f"--engine {engine}: not an engine (bespoke or fenicsx)")
     data = resolve_data_dir(data_dir)
     scene = guard(lambda: load_scenario(file, data_dir=data), debug=debug)
+    if engine is not None and scene.fit is not None:
+        scene = scene.model_copy(update={"fit": scene.fit.model_copy(update={"engine": engine})})
     with rank_output(out) as rank_out:
         show = not quiet and rank_out == out
         bar = _FitProgress(scene.scenario.name, scene.fit.optimizer.maxiter, scene.fit.keys) if show and scene.fit else None

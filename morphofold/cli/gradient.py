@@ -20,7 +20,10 @@ import typer
 from morphofold.cli.common import DataDirOption, DebugOption, fail, guard, resolve_data_dir
 from morphofold.cli.exit_codes import EXIT_FAILED
 
-__all__ = ["gradient"]
+__all__ = ["gradient", "ENGINES"]
+
+#: the engines with an adjoint (``morphofold.sensitivity.engines``)
+ENGINES = ("bespoke", "fenicsx")
 
 
 def _objective(spec: str, scene):
@@ -40,8 +43,9 @@ def gradient(
     param: Annotated[Optional[list[str]], typer.Option(
         "--param", help="Scene key path of a parameter, e.g. growth[0].rates_per_h[0] (repeatable).",
         show_default=False)] = None,
-    engine: Annotated[Optional[str], typer.Option("--engine", help="Engine of the run (default bespoke).",
-                                                  show_default=False)] = None,
+    engine: Annotated[Optional[str], typer.Option(
+        "--engine", help="Engine of the run and its adjoint: bespoke or fenicsx (default: the scene's \\[solver] engine).",
+        show_default=False)] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print {objective, gradient, parameters} as JSON.")] = False,
     data_dir: DataDirOption = None,
     debug: DebugOption = False,
@@ -52,6 +56,8 @@ def gradient(
     from morphofold.sensitivity.parameters import NotDifferentiableError, ParameterError, check_differentiable, parameter_value
     from morphofold.simulation.stepper import StepFailedError
 
+    if engine not in (None, *ENGINES):
+        fail(f"--engine {engine}: not an engine (bespoke or fenicsx)")
     data = resolve_data_dir(data_dir)
     scene = guard(lambda: load_scenario(scene_file, data_dir=data), debug=debug)
     keys = list(param or [])
