@@ -4,12 +4,13 @@ experimental growth maps, the explicit ECM with remodelling, packing, adhesion a
 cut to a few steps, with P parameters: a k × m control grid over the first growth map plus the
 ECM's modulus and half-life and the drag coefficients.
 
-    PYTHONPATH=. python bench/bench_gradient.py [--steps 3] [--grids 4x5,20x20]
+    PYTHONPATH=. python bench/bench_gradient.py [--steps 3] [--grids 4x5,20x20] [--engine bespoke|fenicsx]
 
 Each measurement runs in its own process (peak memory: the process's maximum resident set, which
 includes JAX's compilation), once cold (the JIT compiles in the timed call, as in a run of
 `morphofold run` or `morphofold gradient`) and once warm (the same call again in that process).
 The targets of docs/fitting.md: gradient time <= 3x and peak memory <= 2x the forward run's.
+``--engine`` picks the engine of both (default bespoke); the forward run is that of the same engine.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ def _cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def measure(mode: str, steps: int, grid: tuple[int, int]) -> dict:
+def measure(mode: str, steps: int, grid: tuple[int, int], engine: str = "bespoke") -> dict:
     from morphofold.sensitivity import TargetPositions, gradient_of_run
     from morphofold.simulation.setup import build_mesh
 
@@ -60,10 +61,10 @@ def measure(mode: str, steps: int, grid: tuple[int, int]) -> dict:
     target = mesh.positions_um + np.random.default_rng(0).normal(scale=0.5, size=mesh.positions_um.shape)
     objective = TargetPositions(target)
     use = keys if mode == "gradient" else []
-    out = {"mode": mode, "prisms": mesh.num_elements, "parameters": len(use), "steps": steps}
+    out = {"mode": mode, "engine": engine, "prisms": mesh.num_elements, "parameters": len(use), "steps": steps}
     for label in ("cold", "warm"):
         t, cpu = time.perf_counter(), _cpu_s()
-        result = gradient_of_run(scene, use, objective)
+        result = gradient_of_run(scene, use, objective, engine=engine)
         out[label + "_s"] = time.perf_counter() - t
         out[label + "_cpu_s"] = _cpu_s() - cpu  # all threads: less affected by a loaded machine than wall time
     out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -77,17 +78,19 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3)
     parser.add_argument("--grids", default="4x6,20x20", help="control grids k x m, comma-separated")
+    parser.add_argument("--engine", default="bespoke", choices=("bespoke", "fenicsx"))
     parser.add_argument("--measure", help=argparse.SUPPRESS)  # mode:k:m (the child process)
     args = parser.parse_args(argv)
     if args.measure:
         mode, k, m = args.measure.split(":")
-        print(json.dumps(measure(mode, args.steps, (int(k), int(m)))))
+        print(json.dumps(measure(mode, args.steps, (int(k), int(m)), args.engine)))
         return
     rows = []
     for i, grid in enumerate(args.grids.split(",")):
         k, m = (int(v) for v in grid.split("x"))
         for mode in (["forward"] if i == 0 else []) + ["gradient"]:
-            child = subprocess.run([sys.executable, __file__, "--steps", str(args.steps), "--measure", f"{mode}:{k}:{m}"],
+            child = subprocess.run([sys.executable, __file__, "--steps", str(args.steps), "--engine", args.engine,
+                                    "--measure", f"{mode}:{k}:{m}"],
                                    capture_output=True, text=True, check=True)
             rows.append(json.loads(child.stdout.strip().splitlines()[-1]))
             print(json.dumps(rows[-1]), flush=True)
