@@ -154,6 +154,7 @@ class FenicsxSensitivity:
         solver = self.engine._solver
         if solver is not None:
             solver.snes.getKSP().reset()
+            self.engine.factorization_reuse.forget()  # a later sub-step factorizes afresh
 
     # --- the parts and the residual's pullback ---------------------------------------------------
     def parts_tangent_product(self, system: AdjointSystem, positions_flat, vector_full) -> np.ndarray:
