@@ -112,3 +112,32 @@ def test_the_ufl_pullback_equals_central_differences_of_the_fenicsx_residual():
     check(np.sum(fg_bar * dfg), lambda h: w_dot_residual(x, fg + h * dfg))
     check(e_bar @ dE, lambda h: w_dot_residual(x, fg, E + h * dE))
     check(nu_bar @ dnu, lambda h: w_dot_residual(x, fg, E, nu + h * dnu))
+
+
+def test_morphofold_gradient_and_fit_take_the_engine(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from gradient_scene import SMALL
+    from morphofold.cli.main import app
+    from morphofold.config.loader import load_scenario
+    from morphofold.fitting import objective_from_spec
+
+    runner = CliRunner()
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SMALL.replace("end_s = 1800.0", "end_s = 900.0"))
+    target = tmp_path / "target.toml"
+    target.write_text(scene.read_text().replace("rates_per_h = [0.05, 0.02, 0.0]", "rates_per_h = [0.08, 0.02, 0.0]"))
+    assert runner.invoke(app, ["run", str(target), "--out", str(tmp_path / "target"), "--quiet"]).exit_code == 0
+    key, spec = "growth[0].rates_per_h[0]", f"positions:{tmp_path / 'target'}"
+    result = runner.invoke(app, ["gradient", str(scene), "--objective", spec, "--param", key, "--engine", "fenicsx",
+                                 "--json"])
+    assert result.exit_code == 0, result.output
+    scenario = load_scenario(scene)
+    expected = gradient_of_run(scenario, [key], objective_from_spec(spec, scenario), engine="fenicsx")
+    assert json.loads(result.stdout)["gradient"][key] == pytest.approx(expected.gradient[key], rel=1e-12)
+    assert expected.gradient[key] < 0  # a faster rate moves towards the target
+    for command in (["gradient", str(scene), "--objective", spec], ["fit", str(scene), "--out", str(tmp_path / "fit")]):
+        bad = runner.invoke(app, command + ["--engine", "jax"])
+        assert bad.exit_code == 2 and bad.stderr.strip().splitlines() == ["error: --engine jax: not an engine (bespoke or fenicsx)"]
