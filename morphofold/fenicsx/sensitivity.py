@@ -95,8 +95,9 @@ class FenicsxSensitivity:
                             + ufl.derivative(action, engine.shear_modulus_fn, q[10])
                             + ufl.derivative(action, engine.lame_lambda_fn, q[11]))
         positions_form = ufl.derivative(action, engine.u, ufl.TestFunction(V))  # Kᵀ w
-        self._coefficient_kernel = compat.cell_kernel_of_form(compat.compile_form(coefficient_form))
-        self._positions_kernel = compat.cell_kernel_of_form(compat.compile_form(positions_form))
+        # the compiled forms are kept: their kernels' addresses point into the forms' JIT modules
+        self._forms = compat.compile_form(coefficient_form), compat.compile_form(positions_form)
+        self._coefficient_kernel, self._positions_kernel = (compat.cell_kernel_of_form(f) for f in self._forms)
         cells = engine.cells
         #: (local cells, 18) input DOF of each row of a cell's P1 vector
         self._cell_input_dofs = engine.layout.local_input_dofs[cells.cell_dofs]
