@@ -200,7 +200,8 @@ class FenicsxSensitivity:
         nu_bar = -mu_bar * E / (2.0 * (1.0 + nu) ** 2) + lam_bar * E * (1.0 + 2.0 * nu**2) / ((1.0 + nu) * (1.0 - 2.0 * nu)) ** 2
         # the DG0 μ, λ the forms hold are those of E, ν (the run's): the derivative above is at them
         mu, lam = lame_parameters(E, nu)
-        if not (np.allclose(mu, engine._lame_pa[0], rtol=1e-14, atol=0) and np.allclose(lam, engine._lame_pa[1], rtol=1e-14, atol=0)):
+        held_mu, held_lam = engine._lame_pa
+        if not (np.allclose(mu, held_mu, rtol=1e-14, atol=0) and np.allclose(lam, held_lam, rtol=1e-14, atol=0)):
             raise ValueError("the pullback's E, ν are not the engine's")
         xn_drag, xp_bar, eta_apical_bar, eta_basal_bar = self._drag.pullback(
             x, x_prev, apical_viscosity, basal_viscosity, dt_s, w)

@@ -117,9 +117,9 @@ def test_the_ufl_pullback_equals_central_differences_of_the_fenicsx_residual():
 def test_morphofold_gradient_and_fit_take_the_engine(tmp_path):
     import json
 
+    from gradient_scene import SMALL
     from typer.testing import CliRunner
 
-    from gradient_scene import SMALL
     from morphofold.cli.main import app
     from morphofold.config.loader import load_scenario
     from morphofold.fitting import objective_from_spec
@@ -140,4 +140,23 @@ def test_morphofold_gradient_and_fit_take_the_engine(tmp_path):
     assert expected.gradient[key] < 0  # a faster rate moves towards the target
     for command in (["gradient", str(scene), "--objective", spec], ["fit", str(scene), "--out", str(tmp_path / "fit")]):
         bad = runner.invoke(app, command + ["--engine", "jax"])
-        assert bad.exit_code == 2 and bad.stderr.strip().splitlines() == ["error: --engine jax: not an engine (bespoke or fenicsx)"]
+        assert bad.exit_code == 2
+        assert bad.stderr.strip().splitlines() == ["error: --engine jax: not an engine (bespoke or fenicsx)"]
+
+
+def test_morphofold_fit_runs_on_the_engine_it_is_given(tmp_path):
+    import json
+
+    from tiny_scenario import tiny_scenario_toml
+    from typer.testing import CliRunner
+
+    from morphofold.cli.main import app
+
+    scene = tmp_path / "scene.toml"
+    scene.write_text(tiny_scenario_toml(end_s=900.0, interval_s=900.0, checkpoint_every=0)
+                     + '\n[solver]\nengine = "bespoke"\n[fit]\nobjective = "folds:0.5"\nengine = "bespoke"\n'
+                     + '[fit.optimizer]\nmaxiter = 1\n[[fit.parameters]]\nkey = "growth[0].rates_per_h[0]"\n'
+                     + 'lower = 0.0\nupper = 0.06\n')
+    result = CliRunner().invoke(app, ["fit", str(scene), "--out", str(tmp_path / "fit"), "--engine", "fenicsx", "--quiet"])
+    assert result.exit_code == 0, result.output
+    assert json.loads((tmp_path / "fit" / "fit.json").read_text())["fit"]["engine"] == "fenicsx"
