@@ -103,6 +103,7 @@ class FenicsxSensitivity:
         self._cell_input_dofs = engine.layout.local_input_dofs[cells.cell_dofs]
         self._local_cells = engine.local_cells
         self._ksp: PETSc.KSP | None = None
+        self._ksp_matrix: PETSc.Mat | None = None
 
     # --- the factorized tangent ----------------------------------------------------------------
     def tangent_factor(self, previous_positions_um, growth_gradients, dt_s: float, extras, positions_flat,
@@ -145,6 +146,11 @@ class FenicsxSensitivity:
             else:
                 ksp.setTolerances(rtol=1e-12, atol=0.0, max_it=10000)
             self._ksp = ksp
+        elif self._ksp_matrix is not K:
+            # another Mat (a new binding layout's K_r, a sub-step's K_step), perhaps of another
+            # size: the KSP's work vectors and the factorization's analysis are rebuilt
+            self._ksp.reset()
+        self._ksp_matrix = K
         self._ksp.setOperators(K)
         self._ksp.setUp()  # the factorization (numeric only while K's nonzero pattern is the same)
         return self._ksp

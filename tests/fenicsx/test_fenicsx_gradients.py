@@ -160,3 +160,36 @@ def test_morphofold_fit_runs_on_the_engine_it_is_given(tmp_path):
     result = CliRunner().invoke(app, ["fit", str(scene), "--out", str(tmp_path / "fit"), "--engine", "fenicsx", "--quiet"])
     assert result.exit_code == 0, result.output
     assert json.loads((tmp_path / "fit" / "fit.json").read_text())["fit"]["engine"] == "fenicsx"
+
+
+
+def test_the_factorized_tangent_solves_k_r_of_each_binding_set_in_turn():
+    """tangent_factor's solve against NumPy's with the sub-step's K_r, for binding sets (adhesion)
+    of other sizes one after the other: each new layout's K_r is factorized afresh."""
+    from mpi_contact_scene import binding_scene
+
+    from morphofold.contact.model import ADHESION_KEY
+    from morphofold.fenicsx.engine import FenicsxEngine
+    from morphofold.fenicsx.sensitivity import FenicsxSensitivity
+
+    engine = binding_scene(FenicsxEngine, steps=0)[3]
+    mesh = engine.mesh
+    backend = FenicsxSensitivity(engine)
+    free = np.flatnonzero(mesh.node_surface != 0)
+    rng = np.random.default_rng(3)
+    fg = np.tile(np.eye(3), (mesh.num_elements, 1, 1))
+    none = np.zeros((0, 2), np.int64)
+    sizes = []
+    for bindings in (none, np.array([[free[0], free[4]]]), np.array([[free[1], free[5]], [free[2], free[6]]]), none):
+        extras = {ADHESION_KEY: bindings}
+        reduced = engine.problem.reduced_for(bindings)
+        x = reduced.enforce(mesh.positions_um.reshape(-1) + 0.01 * rng.normal(size=mesh.num_dofs))
+        system, factor = backend.tangent_factor(mesh.positions_um, fg, 360.0, extras, x)
+        assert system.reduced is reduced
+        order = system.substep.rl.petsc_index  # K_r's rows in PETSc's order
+        K = system.substep.reduced_jacobian(x).toarray()[np.ix_(order, order)]
+        b = rng.normal(size=reduced.num_reduced)
+        expected = np.linalg.solve(K, b)
+        np.testing.assert_allclose(factor.solve(b), expected, rtol=0, atol=1e-10 * np.abs(expected).max())
+        sizes.append(reduced.num_reduced)
+    assert len(set(sizes)) == 3
