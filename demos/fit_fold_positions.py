@@ -1,20 +1,24 @@
-"""Fit the growth that puts two folds where they are: six stripe rates recovered from uniform growth.
+"""Fit the growth map that puts two folds where they are: a 9 x 2 control grid recovered from uniform growth.
 
-Scene demos/fit_fold_positions.toml: a 60 x 12 µm strip in six stripes along DV; the truth has
-the apical actin of stripes s1 and s4 constricting (-40 %/h), which sinks them into two folds
-(section 3.1 at 3 µm) at r = 0.254 and 0.747. The demo runs the truth (OUT/truth), measures its
-folds, then `morphofold fit`s the six rates (OUT/fit) from uniform constriction (-13.3 %/h in
-every stripe) to the truth's final positions after rigid alignment plus its fold positions
-(soft measure, weight 10), with the exact adjoint gradients of morphofold.sensitivity, and runs
-the fitted scene (OUT/fitted). Numbers: grid_relative_l2_error (|v - v_true| / |v_true| of the
-six rates; measured 5.9e-5, small 1.9e-4), fold_x_error_um (largest |x_fit - x_true| of the detected folds)
-against element_side_um (3 µm), iterations, runs.
+Scene demos/fit_fold_positions.toml: a 60 x 12 µm strip (half domain, 172 prisms) whose apical
+actin grows by a grid map (a constant -60 %/h along x, written by the demo into
+OUT/inputs/actin_map.txt, read at positions pinned at the start) times a 9 x 2 control grid
+(rows every 1/8 of the relative x, columns at relative y = 0 and 1, bilinear): the fitted
+parameters growth[0].control[a,b]. The truth (1 at rows 2 and 6, x = 1/4 and 3/4, 0 elsewhere)
+sinks two constricting bands into two folds (section 3.1 at 3 µm). The demo runs the truth
+(OUT/truth), measures its folds, then `morphofold fit`s the 18 control values (OUT/fit) from
+uniform control (2/9 everywhere, the truth's mean) to the truth's final positions after rigid
+alignment plus its fold positions (soft measure, weight 1), with the exact adjoint gradients of
+morphofold.sensitivity, and runs the fitted scene (OUT/fitted). Numbers: grid_relative_l2_error
+(|c - c_true| / |c_true| of the 18 control values), fold_x_error_um (largest |x_fit - x_true| of
+the detected folds) against element_side_um (3 µm), iterations, runs.
 
-Run time here (shared 2-core machine, load ~17): full (20 steps of 0.5 h, up to 40 iterations)
-178 s; --small (10 steps of 1 h, up to 25 iterations) 109 s.
-Pictures in OUT/: fit/convergence.png (J, projected gradient, parameter error per iteration),
-fit/growth_map.png (true and fitted actin growth and their difference), profiles.png (apical
-midline of the truth, the uniform start and the fit).
+Run time here (shared 2-core machine, load ~16): full (20 steps of 0.5 h, up to 40 iterations)
+FULLTIME s; --small (5 steps of 2 h, up to 20 iterations) 78 s.
+Pictures in OUT/: fit/convergence.png (J, projected gradient, control-grid error per iteration),
+fit/growth_map.png (true and fitted actin growth of the map times the control grid, their
+difference, and the control values along x), profiles.png (apical midline of the truth, the
+uniform start and the fit).
 """
 
 import sys
@@ -25,8 +29,33 @@ import numpy as np
 
 from morphofold.demos import DemoResult, demo_options, print_result, scenario_with_overrides, scene_dict
 
-SMALL = {"time.step_h": 1.0, "fit.optimizer.maxiter": 25}
+SMALL = {"time.step_h": 2.0, "fit.optimizer.maxiter": 20}
 THRESHOLD_UM = 3.0
+#: the actin map's rates (1/h) along the local x, y, z of angle 0: constant, so that the control
+#: grid alone makes the pattern
+ACTIN_MAP_RATES_PER_H = (-0.6, 0.0, 0.0)
+MAP_NAME = "actin_map.txt"
+#: weight of the fold-position term against the aligned positions (µm²): the soft measure lies
+#: ~0.01 of the DV length from the detector at the truth, a bias that this weight scales
+FOLD_WEIGHT = 1.0
+
+
+def write_actin_map(folder: Path) -> Path:
+    """The scene's actin growth map (TissueFolding's format, 2 x 2 points, constant) in ``folder``."""
+    from morphofold.growth.gridmap import GrowthMap, write_growth_map
+
+    folder.mkdir(parents=True, exist_ok=True)
+    return write_growth_map(GrowthMap.constant(ACTIN_MAP_RATES_PER_H, 0.0, (2, 2)), folder / MAP_NAME)
+
+
+def demo_scene(out: Path, *, small: bool, data_dir=None, overrides=None):
+    """(raw TOML, path, overrides) of the demo's scene with its map written into OUT/inputs and
+    ``growth[0].file`` pointing at it, and the validated scene."""
+    raw, path = scene_dict(Path(__file__).stem)
+    assert raw["growth"][0]["type"] == "grid"
+    every = {**(SMALL if small else {}), "growth.0.file": str(write_actin_map(out / "inputs")), **(overrides or {})}
+    scene = scenario_with_overrides(raw, every, source=str(path), base_dir=path.parent, data_dir=data_dir)
+    return raw, path, every, scene
 
 
 def detected_folds(run_dir: Path):
@@ -69,10 +98,8 @@ def main(argv=None) -> DemoResult:
 
     started = time.perf_counter()
     opts = demo_options(Path(__file__).stem, __doc__, argv)
-    raw, path = scene_dict(opts.name)
     out = opts.out.absolute()
-    overrides = SMALL if opts.small else {}
-    truth_scene = scenario_with_overrides(raw, overrides, source=str(path), base_dir=path.parent, data_dir=opts.data_dir)
+    raw, path, overrides, truth_scene = demo_scene(out, small=opts.small, data_dir=opts.data_dir)
     fit = truth_scene.fit
     truth = {p.key: p.truth for p in fit.parameters}
     start = {p.key: p.initial for p in fit.parameters}
@@ -84,7 +111,7 @@ def main(argv=None) -> DemoResult:
         raise RuntimeError(f"the truth run has {len(folds_true)} folds at the midline, not 2")
     observed = ",".join(f"{f.relative_position!r}" for f in folds_true)
 
-    objective = f"positions:{out / 'truth'} + folds:{observed};weight=10"
+    objective = f"positions:{out / 'truth'} + folds:{observed};weight={FOLD_WEIGHT:g}"
     scene = scenario_with_overrides(raw, {**overrides, "fit.objective": objective}, source=str(path),
                                     base_dir=path.parent, data_dir=opts.data_dir)
 

@@ -1,9 +1,16 @@
 """The fitting objectives through whole runs (gradients of morphofold.sensitivity against central
 differences of the runs) and the synthetic truth of demos/fit_fold_positions.py on its small
-setting: from uniform growth the fit recovers the six stripe rates within 5 % (relative L2) and
-both fold positions within one element side."""
+setting: from uniform growth the fit recovers the 9 x 2 control grid of the actin's growth map
+within 5 % (relative L2) and both fold positions within one element side.
+
+The objectives and the soft fold measure are checked on a scene of the same strip whose actin is
+cut into six stripes, each with its own uniform rate (s1 and s4 constricting at -40 %/h): its two
+folds end in one lowest midline point each, away from the ties that the demo's wider bulb-shaped
+troughs make (two lowest points 1.3 µm apart, 0.05 µm in height)."""
 
 from __future__ import annotations
+
+import copy
 
 import numpy as np
 import pytest
@@ -11,11 +18,22 @@ import pytest
 from morphofold.demos import load_demo, scenario_with_overrides, scene_dict
 
 SMALL = {"time.step_h": 1.0}
+STRIPE_RATES_PER_H = (0.0, -0.4, 0.0, 0.0, -0.4, 0.0)
+STRIPE_ENDS_REL = (0.1667, 0.3333, 0.5, 0.6667, 0.8333, 1.0)
 
 
 @pytest.fixture(scope="module")
 def small_scene():
+    """The demo's strip with six actin stripes of uniform rates instead of the growth map."""
     raw, path = scene_dict("fit_fold_positions")
+    raw = copy.deepcopy(raw)
+    columnar = [g for g in raw["growth"] if g["layers"] == ["columnar"]]
+    raw["mesh"]["compartments"] = [{"name": f"s{i}", "x_rel_max": x} for i, x in enumerate(STRIPE_ENDS_REL)]
+    raw["growth"] = [{"type": "uniform", "rates_per_h": [0.0, 0.0, 0.0], "compartments": [f"s{i}"],
+                      "layers": ["apical_actin"]} for i in range(len(STRIPE_RATES_PER_H))] + columnar
+    raw["fit"] = {"objective": "folds:0.25,0.75", "parameters": [
+        {"key": f"growth[{i}].rates_per_h[0]", "lower": -0.6, "upper": 0.2, "initial": sum(STRIPE_RATES_PER_H) / 6,
+         "truth": r} for i, r in enumerate(STRIPE_RATES_PER_H)]}
     return scenario_with_overrides(raw, SMALL, source=str(path), base_dir=path.parent, data_dir=None)
 
 
@@ -46,12 +64,12 @@ def test_objectives_through_a_run_match_central_differences_of_the_run(small_sce
             assert result.gradient[key] == pytest.approx(fd, rel=1e-5, abs=1e-7 * abs(result.objective)), (spec, key)
 
 
-def test_fit_recovers_the_stripe_rates_and_both_fold_positions(tmp_path):
+def test_fit_recovers_the_control_grid_and_both_fold_positions(tmp_path):
     from matplotlib.image import imread
 
     result = load_demo("fit_fold_positions").main(["--small", "--out", str(tmp_path / "demo")])
     n = result.numbers
-    assert n["start_relative_l2_error"] > 0.5  # uniform growth is far from the stripes
+    assert n["start_relative_l2_error"] > 0.5  # uniform control is far from the two bands
     assert n["grid_relative_l2_error"] < 0.05
     assert n["folds_true"] == 2 and n["folds_fitted"] == 2
     assert n["fold_x_error_um"] < n["element_side_um"]
@@ -59,6 +77,33 @@ def test_fit_recovers_the_stripe_rates_and_both_fold_positions(tmp_path):
         image = imread(p)
         assert image.shape[0] >= 200 and image[..., :3].std() > 0.02, p
     assert {p.name for p in result.pictures} == {"convergence.png", "growth_map.png", "profiles.png"}
+
+
+def test_gradient_of_the_demo_objective_with_respect_to_its_control_grid(tmp_path):
+    """The demo's fit objective (aligned positions + fold positions) at its uniform start: the
+    adjoint derivatives with respect to a constricting and a flat control node against central
+    differences of the runs."""
+    from morphofold.fitting.specs import objective_from_spec
+    from morphofold.sensitivity import gradient_of_run, with_parameters
+    from morphofold.simulation.runner import run_to_directory
+
+    demo = load_demo("fit_fold_positions")
+    _, _, _, scene = demo.demo_scene(tmp_path, small=True)
+    truth = {p.key: p.truth for p in scene.fit.parameters}
+    start = {p.key: p.initial for p in scene.fit.parameters}
+    run_to_directory(with_parameters(scene, truth), tmp_path / "truth", overwrite=True)
+    objective = objective_from_spec(f"positions:{tmp_path / 'truth'} + folds:0.26,0.74", scene)
+    keys = ["growth[0].control[2,0]", "growth[0].control[4,1]"]
+    result = gradient_of_run(scene, keys, objective, values=start)
+    for key in keys:
+        h = 1e-4
+        up, dn = dict(start), dict(start)
+        up[key] += h
+        dn[key] -= h
+        fd = (gradient_of_run(scene, [], objective, values=up).objective
+              - gradient_of_run(scene, [], objective, values=dn).objective) / (2 * h)
+        assert abs(fd) > 1e-3 * result.objective  # the key moves J
+        assert result.gradient[key] == pytest.approx(fd, rel=1e-5), key
 
 
 def test_soft_fold_positions_agree_with_the_detector_on_a_run(small_scene, tmp_path):
