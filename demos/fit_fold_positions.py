@@ -14,7 +14,7 @@ morphofold.sensitivity, and runs the fitted scene (OUT/fitted). Numbers: grid_re
 the detected folds) against element_side_um (3 µm), iterations, runs.
 
 Run time here (shared 2-core machine, load ~16): full (20 steps of 0.5 h, up to 40 iterations)
-FULLTIME s; --small (5 steps of 2 h, up to 20 iterations) 78 s.
+256 s (60 s CPU); --small (5 steps of 2 h, up to 20 iterations) 78 s.
 Pictures in OUT/: fit/convergence.png (J, projected gradient, control-grid error per iteration),
 fit/growth_map.png (true and fitted actin growth of the map times the control grid, their
 difference, and the control values along x), profiles.png (apical midline of the truth, the
