@@ -136,3 +136,25 @@ def test_soft_fold_positions_agree_with_the_detector_on_a_run(small_scene, tmp_p
     # default temperature: within a tenth of an element side (measured 0.19 and 0.17 µm)
     np.testing.assert_allclose(warm.positions(final) * span, np.array(r_det) * span,
                                atol=0.1 * small_scene.mesh.target_side_um)
+
+
+def test_growth_map_picture_of_the_pinned_map_is_its_rate_times_the_control_grid(tmp_path):
+    """The picture's map (mean r_x + r_y, 1/h) of the demo's truth: in the actin the map's -0.6 1/h
+    times the bilinear control grid at the element centres' relative positions in the reference
+    box (where the pinned map reads them), in the columnar layer its uniform 0.06 1/h."""
+    from morphofold.fitting.outputs import control_grids, mean_planar_growth_per_h
+    from morphofold.growth.gridmap import interpolate_scalar_grid
+    from morphofold.simulation.setup import build_mesh
+
+    demo = load_demo("fit_fold_positions")
+    _, _, _, scene = demo.demo_scene(tmp_path, small=True)
+    mesh = build_mesh(scene)
+    grid = control_grids(scene, scene.fit.keys)[0]
+    assert grid.shape == (9, 2) and grid[2, 0] == 1.0 and grid[3, 1] == 0.0
+    x = mesh.positions_um
+    lo, hi = x[:, :2].min(axis=0), x[:, :2].max(axis=0)
+    rel = (x[mesh.elements].mean(axis=1)[:, :2] - lo) / (hi - lo)
+    actin = mesh.element_layer == mesh.layer_names.index("apical_actin")
+    expected = np.where(actin, demo.ACTIN_MAP_RATES_PER_H[0] * interpolate_scalar_grid(grid, rel), 0.06)
+    np.testing.assert_allclose(mean_planar_growth_per_h(scene, mesh), expected, rtol=1e-12, atol=1e-15)
+    assert expected[actin].min() == pytest.approx(-0.6, rel=0.2)  # elements near the band rows constrict
