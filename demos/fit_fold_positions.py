@@ -1,8 +1,8 @@
 """Fit the growth map that puts two folds where they are: a 9 x 2 control grid recovered from uniform growth.
 
 Scene demos/fit_fold_positions.toml: a 60 x 12 µm strip (half domain, 172 prisms) whose apical
-actin grows by a grid map (a constant -60 %/h along x, written by the demo into
-OUT/inputs/actin_map.txt, read at positions pinned at the start) times a 9 x 2 control grid
+actin grows by a grid map (a constant -60 %/h along x, read at positions pinned at the
+start) times a 9 x 2 control grid
 (rows every 1/8 of the relative x, columns at relative y = 0 and 1, bilinear): the fitted
 parameters growth[0].control[a,b]. The truth (1 at rows 2 and 6, x = 1/4 and 3/4, 0 elsewhere)
 sinks two constricting bands into two folds (section 3.1 at 3 µm). The demo runs the truth
@@ -34,26 +34,17 @@ THRESHOLD_UM = 3.0
 #: the actin map's rates (1/h) along the local x, y, z of angle 0: constant, so that the control
 #: grid alone makes the pattern
 ACTIN_MAP_RATES_PER_H = (-0.6, 0.0, 0.0)
-MAP_NAME = "actin_map.txt"
 #: weight of the fold-position term against the aligned positions (µm²): the soft measure lies
 #: ~0.01 of the DV length from the detector at the truth, a bias that this weight scales
 FOLD_WEIGHT = 1.0
 
 
-def write_actin_map(folder: Path) -> Path:
-    """The scene's actin growth map (TissueFolding's format, 2 x 2 points, constant) in ``folder``."""
-    from morphofold.growth.gridmap import GrowthMap, write_growth_map
-
-    folder.mkdir(parents=True, exist_ok=True)
-    return write_growth_map(GrowthMap.constant(ACTIN_MAP_RATES_PER_H, 0.0, (2, 2)), folder / MAP_NAME)
-
-
 def demo_scene(out: Path, *, small: bool, data_dir=None, overrides=None):
-    """(raw TOML, path, overrides) of the demo's scene with its map written into OUT/inputs and
-    ``growth[0].file`` pointing at it, and the validated scene."""
+    """(raw TOML, path, overrides, the validated scene) of the demo (``out`` is where the demo
+    writes; the scene itself reads no file: its map is constant)."""
     raw, path = scene_dict(Path(__file__).stem)
-    assert raw["growth"][0]["type"] == "grid"
-    every = {**(SMALL if small else {}), "growth.0.file": str(write_actin_map(out / "inputs")), **(overrides or {})}
+    assert raw["growth"][0]["type"] == "grid" and tuple(raw["growth"][0]["rates_per_h"]) == ACTIN_MAP_RATES_PER_H
+    every = {**(SMALL if small else {}), **(overrides or {})}
     scene = scenario_with_overrides(raw, every, source=str(path), base_dir=path.parent, data_dir=data_dir)
     return raw, path, every, scene
 

@@ -19,7 +19,7 @@ from morphofold.constraints import standard_constraints
 from morphofold.engine import Engine
 from morphofold.growth import GridGrowth, GrowthPinning, RingGrowth, ScaledGrowth, UniformGrowth, clone_mask
 from morphofold.growth.grid import normalised_volume_field, relative_z_mask
-from morphofold.growth.gridmap import GrowthMapError, read_growth_map, read_scalar_map
+from morphofold.growth.gridmap import GrowthMap, GrowthMapError, read_growth_map, read_scalar_map
 from morphofold.growth.rules import GrowthRules
 from morphofold.mesh import build_outline_mesh
 from morphofold.mesh.explicit_layers import APICAL_ACTIN, ECM_LAYERS, assign_explicit_layers
@@ -271,7 +271,10 @@ def _extra_growth_source(scenario: Scenario, mesh: PrismMesh, source: str, i: in
                                 f"{g.radius_um:g} µm of {tuple(float(c) for c in centre)})", key=f"{name}.radius_um")
         return members, g.multiplier, g.start_s, g.end_or_inf_s, name
     try:
-        growth_map = read_growth_map(scenario.data_path(g.file))
+        if g.file is None:  # a constant map (2 x 2 grid points): the pattern is the control grid's
+            growth_map = GrowthMap.constant(g.rates_per_h, g.angle_deg or 0.0, (2, 2))
+        else:
+            growth_map = read_growth_map(scenario.data_path(g.file))
         volume = None
         if g.volume_map is not None:
             volume = normalised_volume_field(read_scalar_map(scenario.data_path(g.volume_map)))

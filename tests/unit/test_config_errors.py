@@ -160,8 +160,18 @@ CASES = [
     ),
     pytest.param(
         "[[growth]]\ntype = 'grid'\n",
-        "key 'growth[0].file': required key is missing",
+        "key 'growth[0].file': give either file (a growth map) or rates_per_h (a constant map), not neither",
         id="growth-grid-file-missing",
+    ),
+    pytest.param(
+        "[[growth]]\ntype = 'grid'\nfile = 'm.txt'\nrates_per_h = [0.1, 0.0, 0.0]\n",
+        "key 'growth[0].file': give either file (a growth map) or rates_per_h (a constant map), not both",
+        id="growth-grid-file-and-rates",
+    ),
+    pytest.param(
+        "[[growth]]\ntype = 'grid'\nfile = 'm.txt'\nangle_deg = 30\n",
+        "key 'growth[0].angle_deg': only with rates_per_h: a map file has its own orientations",
+        id="growth-grid-file-and-angle",
     ),
     pytest.param(
         "[[growth]]\nrates_per_h = [0.1, 0.1, 0.0]\n",
@@ -366,3 +376,29 @@ def test_format_toml_writes_loadable_text(tmp_path):
          "mesh": {"outline": "ellipse", "layers": [{"name": "a", "thickness_um": 3.0}]}}
     s, _ = load_text(tmp_path, format_toml(d))
     assert s.scenario.name == 'quote " and \\ back' and s.mesh.layers[0].thickness_um == 3.0
+
+
+def test_a_constant_grid_map_grows_as_the_same_map_read_from_a_file(tmp_path):
+    """``rates_per_h`` without ``file``: the constant map that file would hold (the control grid
+    makes the pattern), element by element the same rates and orientations."""
+    import numpy as np
+
+    from morphofold.growth.base import GrowthContext
+    from morphofold.growth.gridmap import GrowthMap, write_growth_map
+    from morphofold.simulation.setup import build_mesh, build_problem
+
+    write_growth_map(GrowthMap.constant((-0.3, 0.1, 0.0), 20.0, (2, 2)), tmp_path / "const.txt")
+    common = (BASE + "\n[[growth]]\ntype = 'grid'\npositions = 'pinned'\n"
+              "control = [[1.0, 0.5], [0.0, 2.0]]\n")
+    inline, _ = load_text(tmp_path, common + "rates_per_h = [-0.3, 0.1, 0.0]\nangle_deg = 20.0\n")
+    from_file, _ = load_text(tmp_path, common + "file = 'const.txt'\n", data_dir=tmp_path)
+    rates = []
+    for scene in (inline, from_file):
+        problem = build_problem(scene, build_mesh(scene, data_dir=tmp_path))
+        mesh, source = problem.mesh, problem.growth_sources[0]
+        centres = problem.growth.element_centres_relative(mesh.positions_um)
+        planar = source.growth(GrowthContext(0.0, 900.0, mesh.num_elements, centres, pinned_centres_rel=centres))
+        rates.append((np.asarray(planar.rates_per_s), np.broadcast_to(planar.orientation_rad, (mesh.num_elements,))))
+    assert np.ptp(rates[0][0][:, 0]) > 1e-5  # the control grid makes a pattern
+    np.testing.assert_allclose(rates[0][0], rates[1][0], rtol=1e-12, atol=0.0)
+    np.testing.assert_allclose(rates[0][1], rates[1][1], rtol=0.0, atol=1e-12)

@@ -70,9 +70,6 @@ def run_small(name: str, out: Path) -> DemoResult:
 def test_every_scene_validates_and_has_its_script(tmp_path):
     assert sorted(p.stem for p in DEMOS.glob("*.toml")) == sorted(SCENES)
     for name in SCENES:
-        if name == "fit_fold_positions":  # its growth map is written by the demo into its --out
-            assert load_demo(name).demo_scene(tmp_path, small=False)[3].scenario.name == name
-            continue
         assert load_scenario(DEMOS / f"{name}.toml").scenario.name == name
     assert sorted(d.name for d in list_demos()) == sorted(SCRIPTS)
 

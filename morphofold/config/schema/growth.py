@@ -90,8 +90,19 @@ class GridGrowth(_WindowedGrowth):
     kind_tag: ClassVar[str] = "grid"
 
     type: Literal["grid"] = Field(description="Growth source kind.")
-    file: DataPath = Field(
-        description="Data-relative path of the growth map (e.g. tissuefolding/growth_maps/Growth48-64hr)."
+    file: Annotated[str | None, Field(min_length=1), DataPathMarker()] = Field(
+        default=None,
+        description=(
+            "Data-relative path of the growth map (e.g. tissuefolding/growth_maps/Growth48-64hr); "
+            "or omitted, with rates_per_h: a constant map (a pattern then comes from control)."
+        ),
+    )
+    rates_per_h: Annotated[tuple[float, float, float] | None, BeforeValidator(_as_tuple)] = Field(
+        default=None,
+        description="Without file: the rates [r_x, r_y, r_z] (1/h) of a constant map, in the axes of angle_deg.",
+    )
+    angle_deg: float | None = Field(
+        default=None, description="Without file: the constant map's growth orientation about z (degrees); omitted: 0."
     )
     interpolation: Literal["linear", "step"] = Field(
         default="linear", description="'linear' (bilinear in the 4 surrounding grid points) or 'step' (nearest corner)."
@@ -137,6 +148,15 @@ class GridGrowth(_WindowedGrowth):
     @classmethod
     def _pin_hours(cls, data: Any) -> Any:
         return _times_h_to_s(data, "pin_times")
+
+    @model_validator(mode="after")
+    def _check_map(self) -> "GridGrowth":
+        if (self.file is None) == (self.rates_per_h is None):
+            raise scenario_error("file", "give either file (a growth map) or rates_per_h (a constant map), not "
+                                 + ("both" if self.file is not None else "neither"))
+        if self.file is not None and self.angle_deg is not None:
+            raise scenario_error("angle_deg", "only with rates_per_h: a map file has its own orientations")
+        return self
 
     @model_validator(mode="after")
     def _check(self) -> "GridGrowth":
