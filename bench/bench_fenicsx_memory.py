@@ -52,6 +52,14 @@ def _heap_top() -> str:
     return "; ".join(f"{Path(st.traceback[0].filename).name} {st.size / 2**20:.0f} MiB" for st in top)
 
 
+def _garbage(engine) -> int:
+    """Dropped PETSc objects waiting for ``garbage_cleanup`` on the engine's communicators (its
+    own and the DOLFINx mesh's duplicate: PETSc keeps one list per communicator)."""
+    from morphofold.fenicsx import dolfinx_compat as compat
+
+    return sum(compat.petsc_garbage_count(c) for c in (engine.comm, engine.dolfinx_mesh.comm))
+
+
 def stages(args) -> None:
     if args.trace:
         tracemalloc.start()
@@ -61,6 +69,7 @@ def stages(args) -> None:
     print("|---|---|---|---|---|")
     _line("start (Python, psutil)")
     import morphofold
+    from morphofold.fenicsx import dolfinx_compat as compat
     from morphofold.io.checkpoint import CheckpointStore
     from morphofold.simulation.checkpointing import restored_state
     from morphofold.simulation.simulation import Simulation
@@ -91,7 +100,8 @@ def stages(args) -> None:
                   f"MUMPS INFOG(17) {factor.getMumpsInfog(17)} MB allocated, INFOG(22) {factor.getMumpsInfog(22)} MB used")
         elif (i + 1) % args.every == 0 or i + 1 == args.steps:
             counts = {k: v for k, v in report.counts.items() if isinstance(v, (int, float))}
-            extra = (f"{time.perf_counter() - t:.0f} s; {counts}; {len(engine.binding_rebuild_s)} layout rebuilds"
+            extra = (f"{time.perf_counter() - t:.0f} s; {counts}; {len(engine.binding_rebuild_s)} layout rebuilds; "
+                     f"{_garbage(engine)} PETSc objects on the garbage lists"
                      + (f"; largest heap: {_heap_top()}" if args.trace else ""))
             _line(f"step {i + 1} ({sim.time_s / 3600:g} h)", extra)
 

@@ -108,6 +108,8 @@ __all__ = [
     "assemble_matrix_into",
     "assemble_vector_into",
     "scatter_forward",
+    "collect_petsc_garbage",
+    "petsc_garbage_count",
     "num_local_entities",
     "num_owned_entities",
     "entity_vertices",
@@ -290,6 +292,52 @@ def assemble_vector_into(b: PETSc.Vec, form) -> None:
 def scatter_forward(function: dolfinx.fem.Function) -> None:
     """Copy owned values of a Function to the ghost copies on other ranks."""
     function.x.scatter_forward()
+
+
+# --- PETSc objects that Python dropped ---------------------------------------------------------
+def collect_petsc_garbage(comm: MPI.Comm) -> None:
+    """Destroy the PETSc objects on ``comm`` that Python has dropped. Collective: every rank of
+    ``comm`` calls it at the same point.
+
+    petsc4py 3.18 does not destroy a PETSc object when its Python wrapper is freed: it moves it
+    to PETSc's garbage list of its communicator (any communicator, COMM_SELF and 1-rank
+    COMM_WORLD included; measured), because destroying a parallel object is collective and
+    Python frees wrappers at different moments on different ranks. The list is emptied only by
+    ``PETSc.garbage_cleanup(comm)``, which destroys the entries that every rank holds. Objects
+    released with an explicit ``destroy()`` never enter it."""
+    PETSc.garbage_cleanup(comm)
+
+
+def petsc_garbage_count(comm: MPI.Comm) -> int:
+    """The most dropped PETSc objects waiting on ``comm``'s garbage list on any rank, on every
+    rank (collective; for checks and benches: petsc4py 3.18 can only print the list, so rank 0
+    reads ``PETSc.garbage_view``'s report of all ranks back from its standard output)."""
+    import ctypes
+    import os
+    import re
+    import tempfile
+
+    libc = ctypes.CDLL(None)
+    sys.stdout.flush()
+    libc.fflush(None)
+    saved = os.dup(1)
+    with tempfile.TemporaryFile() as out:
+        os.dup2(out.fileno(), 1)
+        try:
+            PETSc.garbage_view(comm)
+            libc.fflush(None)
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+        out.seek(0)
+        report = out.read().decode(errors="replace")
+    counts = [int(n) for n in re.findall(r"Rank \d+:: Total entries: (\d+)", report)]
+    if comm.rank == 0 and len(counts) != comm.size:
+        raise RuntimeError(f"PETSc.garbage_view printed {len(counts)} entry counts for {comm.size} ranks: "
+                           f"{report[:200]!r}")
+    return int(comm.bcast(max(counts, default=0), root=0))
+
+
 # --- entities and mesh tags ------------------------------------------------------------------
 def num_local_entities(mesh: dolfinx.mesh.Mesh, dim: int) -> int:
     """Entities of dimension ``dim`` on this rank, owned and ghosts (creates them if needed)."""

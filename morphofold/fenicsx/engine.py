@@ -208,8 +208,9 @@ class FenicsxEngine(ProblemEngine):
         pattern: every element-matrix entry and the owned diagonal, in the reduced unknowns, the
         pattern of Pᵀ (K + D) P); kept while the layout is."""
         if self._solver is None or self._solver.layout is not reduced_layout:
-            if self._solver is not None:
-                self._solver.snes.destroy()
+            if self._solver is not None:  # its MUMPS factors, K_r (with its COO maps) and g_r now
+                for obj in (self._solver.snes, self._solver.jacobian, self._solver.residual):
+                    obj.destroy()
             self._reduced_matrix = ReducedMatrix(reduced_layout.local_reduced_index, self.cells.cell_dofs,
                                                  self.layout.owned_input_dofs.size, reduced_layout.owned_reduced.size,
                                                  self.comm)
@@ -233,7 +234,18 @@ class FenicsxEngine(ProblemEngine):
         """One backward-Euler sub-step solved by SNES from x_{n-1} (``morphofold.engine.Engine``).
         ``linear_solver`` is ignored: the linear solver is PETSc's (``petsc_options``)."""
         step = self.substep_system(previous_positions_um, growth_gradients, dt_s, extras, options=options)
-        return step.run(), step.prepared.counts
+        result = step.run()
+        self.collect_petsc_garbage()  # every rank ends every sub-step here: a collective point
+        return result, step.prepared.counts
+
+    def collect_petsc_garbage(self) -> None:
+        """Destroy the PETSc objects that Python dropped on the engine's communicators (its own
+        and the DOLFINx mesh's duplicate, on which P and its vectors live; PETSc keeps one list
+        per communicator): petsc4py only queues them (``dolfinx_compat.collect_petsc_garbage``),
+        and a Fig. 5G run queued a K_r with its COO maps (~30 MiB) at every new binding set.
+        Collective."""
+        for comm in (self.comm, self.dolfinx_mesh.comm):
+            compat.collect_petsc_garbage(comm)
 
     def substep_system(self, previous_positions_um, growth_gradients, dt_s: float, extras: dict | None = None, *,
                        options: NewtonOptions = NewtonOptions()) -> FenicsxSubstep:

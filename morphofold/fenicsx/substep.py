@@ -317,6 +317,7 @@ class FenicsxSubstep:
         trial.waxpy(-1.0, y, x_r)
         x = self._positions_full(x_r)
         alpha = self.prepared.max_step_fraction(x, self._positions_full(trial) - x)
+        trial.destroy()  # now, not on PETSc's garbage list (dolfinx_compat.collect_petsc_garbage)
         alpha = self.engine.comm.allreduce(alpha, op=MPI.MIN)  # every rank sees the same arrays; to be sure
         if alpha < 1.0:
             y.scale(alpha)
@@ -327,17 +328,20 @@ class FenicsxSubstep:
         if self.options.inversion_backtracks <= 0:
             return
         trial = x_r.duplicate()
-        trial.waxpy(-1.0, y, x_r)
-        self._set_u(trial)
-        if not self._any_bad():
-            return
-
-        def admissible(alpha: float) -> bool:
-            trial.waxpy(-alpha, y, x_r)
+        try:
+            trial.waxpy(-1.0, y, x_r)
             self._set_u(trial)
-            return not self._any_bad()
+            if not self._any_bad():
+                return
 
-        alpha = inversion_damping(admissible, self.options)
+            def admissible(alpha: float) -> bool:
+                trial.waxpy(-alpha, y, x_r)
+                self._set_u(trial)
+                return not self._any_bad()
+
+            alpha = inversion_damping(admissible, self.options)
+        finally:
+            trial.destroy()
         if alpha is not None:
             y.scale(alpha)
             if not self.last_damped:
@@ -385,17 +389,20 @@ class FenicsxSubstep:
         if guess is None:
             return
         trial = x_r.duplicate()
-        self.rl.set_reduced_from_positions(trial, guess)
-        start = self._positions_full(x_r)
-        if self.prepared.limits_step:
-            alpha = self.prepared.max_step_fraction(start, self._positions_full(trial) - start)
-            if self.engine.comm.allreduce(alpha, op=MPI.MIN) < 1.0:
+        try:
+            self.rl.set_reduced_from_positions(trial, guess)
+            start = self._positions_full(x_r)
+            if self.prepared.limits_step:
+                alpha = self.prepared.max_step_fraction(start, self._positions_full(trial) - start)
+                if self.engine.comm.allreduce(alpha, op=MPI.MIN) < 1.0:
+                    return
+            self._set_u(trial)
+            if self._any_bad():
                 return
-        self._set_u(trial)
-        if self._any_bad():
-            return
-        trial.copy(x_r)
-        self.timing["extrapolated_start"] = 1
+            trial.copy(x_r)
+            self.timing["extrapolated_start"] = 1
+        finally:
+            trial.destroy()
 
     def run(self) -> SubstepResult:
         e, rl = self.engine, self.rl
