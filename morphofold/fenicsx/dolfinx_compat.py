@@ -310,9 +310,12 @@ def collect_petsc_garbage(comm: MPI.Comm) -> None:
 
 def petsc_garbage_count(comm: MPI.Comm) -> int:
     """The most dropped PETSc objects waiting on ``comm``'s garbage list on any rank, on every
-    rank (collective; for checks and benches: petsc4py 3.18 can only print the list, so rank 0
-    reads ``PETSc.garbage_view``'s report of all ranks back from its standard output)."""
+    rank (collective; for checks and benches). petsc4py 3.18 can only print the list: rank 0
+    prints the report of all ranks through PETSc's printf, which petsc4py routes to Python's
+    ``sys.stdout`` (or, without that hook, to file descriptor 1); both are read back here."""
+    import contextlib
     import ctypes
+    import io
     import os
     import re
     import tempfile
@@ -321,16 +324,18 @@ def petsc_garbage_count(comm: MPI.Comm) -> int:
     sys.stdout.flush()
     libc.fflush(None)
     saved = os.dup(1)
-    with tempfile.TemporaryFile() as out:
-        os.dup2(out.fileno(), 1)
+    python_out = io.StringIO()
+    with tempfile.TemporaryFile() as fd_out:
+        os.dup2(fd_out.fileno(), 1)
         try:
-            PETSc.garbage_view(comm)
+            with contextlib.redirect_stdout(python_out):
+                PETSc.garbage_view(comm)
             libc.fflush(None)
         finally:
             os.dup2(saved, 1)
             os.close(saved)
-        out.seek(0)
-        report = out.read().decode(errors="replace")
+        fd_out.seek(0)
+        report = python_out.getvalue() + fd_out.read().decode(errors="replace")
     counts = [int(n) for n in re.findall(r"Rank \d+:: Total entries: (\d+)", report)]
     if comm.rank == 0 and len(counts) != comm.size:
         raise RuntimeError(f"PETSc.garbage_view printed {len(counts)} entry counts for {comm.size} ranks: "
