@@ -9,7 +9,9 @@ Stages (one process, in order): the imports; the Simulation (mesh, TissueProblem
 DOLFINx mesh, forms JIT, cell kernels, P, K_r's pattern, the SNES); the first step (MUMPS's
 analysis and factors: its own report INFOG(17)/(22) is printed beside the RSS); then every
 ``--every`` steps: RSS, peak RSS so far (``resource.getrusage``), the step's counts (bindings,
-barrier pairs, rebuilds of the reduced layout), and with ``--trace`` the Python heap traced by
+barrier pairs, rebuilds of the reduced layout), the PETSc objects Python dropped that wait on
+petsc4py's garbage lists (``dolfinx_compat.petsc_garbage_count``: 0 while the engine collects
+them at every sub-step), and with ``--trace`` the Python heap traced by
 ``tracemalloc`` (NumPy arrays included; PETSc's, MUMPS's and DOLFINx's C++ allocations are not:
 they are RSS minus the heap) and its three largest files. ``--state``: start from a
 ``bench/bench_fig5g_speed.py --make-state`` checkpoint (the late contact steps). ``--reuse``:
