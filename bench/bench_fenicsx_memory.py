@@ -62,6 +62,12 @@ def _garbage(engine) -> int:
     return sum(compat.petsc_garbage_count(c) for c in (engine.comm, engine.dolfinx_mesh.comm))
 
 
+def _mumps(engine) -> str:
+    """MUMPS's own report of the current layout's factorization (MB, 10^6 bytes)."""
+    factor = engine.solver_for(engine._solver.layout).snes.getKSP().getPC().getFactorMatrix()
+    return f"MUMPS INFOG(17) {factor.getMumpsInfog(17)} MB allocated, INFOG(22) {factor.getMumpsInfog(22)} MB used"
+
+
 def stages(args) -> None:
     if args.trace:
         tracemalloc.start()
@@ -71,7 +77,7 @@ def stages(args) -> None:
     print("|---|---|---|---|---|")
     _line("start (Python, psutil)")
     import morphofold
-    from morphofold.fenicsx import dolfinx_compat as compat
+    from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx and PETSc: counted in the imports line)
     from morphofold.io.checkpoint import CheckpointStore
     from morphofold.simulation.checkpointing import restored_state
     from morphofold.simulation.simulation import Simulation
@@ -97,13 +103,11 @@ def stages(args) -> None:
             break
         report = sim.step()
         if i == 0:
-            factor = engine.solver_for(engine._solver.layout).snes.getKSP().getPC().getFactorMatrix()
-            _line(f"first step ({sim.time_s / 3600:g} h; MUMPS analysis + factors)",
-                  f"MUMPS INFOG(17) {factor.getMumpsInfog(17)} MB allocated, INFOG(22) {factor.getMumpsInfog(22)} MB used")
+            _line(f"first step ({sim.time_s / 3600:g} h; MUMPS analysis + factors)", _mumps(engine))
         elif (i + 1) % args.every == 0 or i + 1 == args.steps:
             counts = {k: v for k, v in report.counts.items() if isinstance(v, (int, float))}
             extra = (f"{time.perf_counter() - t:.0f} s; {counts}; {len(engine.binding_rebuild_s)} layout rebuilds; "
-                     f"{_garbage(engine)} PETSc objects on the garbage lists"
+                     f"{_garbage(engine)} PETSc objects on the garbage lists; {_mumps(engine)}"
                      + (f"; largest heap: {_heap_top()}" if args.trace else ""))
             _line(f"step {i + 1} ({sim.time_s / 3600:g} h)", extra)
 
