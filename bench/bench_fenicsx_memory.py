@@ -9,7 +9,9 @@ Stages (one process, in order): the imports; the Simulation (mesh, TissueProblem
 DOLFINx mesh, forms JIT, cell kernels, P, K_r's pattern, the SNES); the first step (MUMPS's
 analysis and factors: its own report INFOG(17)/(22) is printed beside the RSS); then every
 ``--every`` steps: RSS, peak RSS so far (``resource.getrusage``), the step's counts (bindings,
-barrier pairs, rebuilds of the reduced layout), and with ``--trace`` the Python heap traced by
+barrier pairs, rebuilds of the reduced layout), the PETSc objects Python dropped that wait on
+petsc4py's garbage lists (``dolfinx_compat.petsc_garbage_count``: 0 while the engine collects
+them at every sub-step), and with ``--trace`` the Python heap traced by
 ``tracemalloc`` (NumPy arrays included; PETSc's, MUMPS's and DOLFINx's C++ allocations are not:
 they are RSS minus the heap) and its three largest files. ``--state``: start from a
 ``bench/bench_fig5g_speed.py --make-state`` checkpoint (the late contact steps). ``--reuse``:
@@ -52,6 +54,20 @@ def _heap_top() -> str:
     return "; ".join(f"{Path(st.traceback[0].filename).name} {st.size / 2**20:.0f} MiB" for st in top)
 
 
+def _garbage(engine) -> int:
+    """Dropped PETSc objects waiting for ``garbage_cleanup`` on the engine's communicators (its
+    own and the DOLFINx mesh's duplicate: PETSc keeps one list per communicator)."""
+    from morphofold.fenicsx import dolfinx_compat as compat
+
+    return sum(compat.petsc_garbage_count(c) for c in (engine.comm, engine.dolfinx_mesh.comm))
+
+
+def _mumps(engine) -> str:
+    """MUMPS's own report of the current layout's factorization (MB, 10^6 bytes)."""
+    factor = engine.solver_for(engine._solver.layout).snes.getKSP().getPC().getFactorMatrix()
+    return f"MUMPS INFOG(17) {factor.getMumpsInfog(17)} MB allocated, INFOG(22) {factor.getMumpsInfog(22)} MB used"
+
+
 def stages(args) -> None:
     if args.trace:
         tracemalloc.start()
@@ -61,6 +77,7 @@ def stages(args) -> None:
     print("|---|---|---|---|---|")
     _line("start (Python, psutil)")
     import morphofold
+    from morphofold.fenicsx import dolfinx_compat  # noqa: F401  (DOLFINx and PETSc: counted in the imports line)
     from morphofold.io.checkpoint import CheckpointStore
     from morphofold.simulation.checkpointing import restored_state
     from morphofold.simulation.simulation import Simulation
@@ -86,12 +103,11 @@ def stages(args) -> None:
             break
         report = sim.step()
         if i == 0:
-            factor = engine.solver_for(engine._solver.layout).snes.getKSP().getPC().getFactorMatrix()
-            _line(f"first step ({sim.time_s / 3600:g} h; MUMPS analysis + factors)",
-                  f"MUMPS INFOG(17) {factor.getMumpsInfog(17)} MB allocated, INFOG(22) {factor.getMumpsInfog(22)} MB used")
+            _line(f"first step ({sim.time_s / 3600:g} h; MUMPS analysis + factors)", _mumps(engine))
         elif (i + 1) % args.every == 0 or i + 1 == args.steps:
             counts = {k: v for k, v in report.counts.items() if isinstance(v, (int, float))}
-            extra = (f"{time.perf_counter() - t:.0f} s; {counts}; {len(engine.binding_rebuild_s)} layout rebuilds"
+            extra = (f"{time.perf_counter() - t:.0f} s; {counts}; {len(engine.binding_rebuild_s)} layout rebuilds; "
+                     f"{_garbage(engine)} PETSc objects on the garbage lists; {_mumps(engine)}"
                      + (f"; largest heap: {_heap_top()}" if args.trace else ""))
             _line(f"step {i + 1} ({sim.time_s / 3600:g} h)", extra)
 
