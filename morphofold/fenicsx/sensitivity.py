@@ -114,6 +114,9 @@ class FenicsxSensitivity:
         exact here. ``linear_solver`` (the driver's; None on this engine) is not used: K_r is
         factorized with the engine's PETSc options."""
         engine = self.engine
+        # the previous backward sub-step's dropped PETSc objects (petsc4py only queues them;
+        # every rank walks the same tape, so this is a collective point)
+        engine.collect_petsc_garbage()
         terms = engine.problem.terms
         adaptive = {index: terms[index].adaptive for index in part_stiffness or {}}
         try:
@@ -127,6 +130,7 @@ class FenicsxSensitivity:
             step.rl.set_reduced_from_positions(x_r, np.asarray(positions_flat, float))
             K = step._jacobian_matrix()  # K_r, or K_step with the parts' blocks: what SNES factorizes
             step.jacobian(None, x_r, K, None)  # assembles K at x_r (no SNES: no factorization there)
+            x_r.destroy()
         finally:
             for index, flag in adaptive.items():
                 terms[index].adaptive = flag
