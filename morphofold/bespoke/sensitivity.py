@@ -149,3 +149,9 @@ class BespokeSensitivity:
                       * d_area.reshape(-1, 3))
         drag = (c / dt_s)[:, None] * w
         return xn_bar + drag, xp_bar - drag, fg_bar, e_bar, nu_bar, eta_bars[0], eta_bars[1]
+
+    def tangent_linear(self):
+        """The forward sensitivities' part of this engine (``morphofold.bespoke.sensitivity_forward``)."""
+        from morphofold.bespoke.sensitivity_forward import BespokeTangentLinear
+
+        return BespokeTangentLinear(self.engine)

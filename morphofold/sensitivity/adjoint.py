@@ -54,6 +54,8 @@ __all__ = ["GradientResult", "gradient_of_run", "RecordedSubstep", "RecordedUpda
 
 #: the engine a gradient runs on unless one is named (the one with an adjoint backend)
 DEFAULT_ENGINE = "bespoke"
+#: the ways a gradient is taken: the discrete adjoint (the default) or forward sensitivities
+MODES = ("adjoint", "forward")
 #: the key of the ECM's remodelling half-life (enters through the remodelling's pullback)
 HALF_LIFE_KEY = "ecm.remodelling_half_life_s"
 
@@ -257,10 +259,14 @@ def _growth_pullback(problem, sub: RecordedSubstep, fg_bar, directions: GrowthDi
 
 
 def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objective, *, engine: str | None = None,
-                    values: dict[str, float] | None = None) -> GradientResult:
+                    values: dict[str, float] | None = None, mode: str = "adjoint") -> GradientResult:
     """J of the run of ``scene`` (with ``values`` by key path put in first) and, for each key of
-    ``parameter_keys``, dJ/d(key) by the discrete adjoint (module docstring)."""
+    ``parameter_keys``, dJ/d(key) by the discrete adjoint (module docstring), or with
+    ``mode="forward"`` by forward sensitivities over the same tape (``morphofold.sensitivity.forward``)."""
     from morphofold.simulation.simulation import Simulation
+
+    if mode not in MODES:
+        raise ValueError(f"mode {mode!r}: one of {', '.join(MODES)}")
 
     keys = list(parameter_keys)
     for key in keys:
@@ -293,6 +299,12 @@ def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objec
         term, direct = objective.parameter_term(dict(parameters))
         J += float(term)
     _check_tape(recorder.tape, initial_x, initial_fg)
+    if mode == "forward":  # the tangent-linear sweep over the same tape
+        from morphofold.sensitivity.forward import forward_sweep
+
+        grad = forward_sweep(scene, model, keys, recorder.tape, x_bar, sim.linear_solver)
+        return GradientResult(J, {key: float(grad[k]) + float(direct.get(key, 0.0)) for k, key in enumerate(keys)},
+                              parameters, x_final)
 
     problem = model.problem
     mesh = problem.mesh

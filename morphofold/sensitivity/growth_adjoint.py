@@ -6,7 +6,8 @@ with θ_z(x_{n-1}) the rotation about z of the polar rotation of F = dx/dX at ea
 (eq. 16-19). ``morphofold.physics.tissue_growth.TissueGrowth.grown`` computes the same in NumPy
 for the run; here the same function is written in JAX so that ``growth_vjp`` gives the
 derivatives of Fg_n with respect to x_{n-1} (through θ_z), Fg_{n-1}, and each source's rates and
-orientations. The polar rotation is the fixed point of Newton's iteration R <- (R + R^-T)/2
+orientations (``growth_jvp``: the forward-mode derivatives of the same function, for the forward
+sensitivities). The polar rotation is the fixed point of Newton's iteration R <- (R + R^-T)/2
 (quadratic convergence from R = F for det F > 0; the iterations' derivative converges with it);
 TissueFolding's threshold on θ_z (``rotation_correction_min_deg``) is held as it happened (a
 mask of the corrected elements).
@@ -20,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["growth_vjp", "grown_jax", "rotation_angle_z_jax"]
+__all__ = ["growth_vjp", "growth_jvp", "grown_jax", "rotation_angle_z_jax"]
 
 try:  # jax >= 0.6 spells the scoped switch jax.enable_x64
     _enable_x64 = jax.enable_x64
@@ -89,3 +90,28 @@ def growth_vjp(x_prev: np.ndarray, fg_prev: np.ndarray, rates: np.ndarray, orien
                    jnp.asarray(durations, jnp.float64), jnp.asarray(elements), jnp.asarray(centre_gradients),
                    jnp.asarray(corrected, jnp.float64), jnp.asarray(fg_bar, jnp.float64))
         return tuple(np.asarray(o) for o in out)
+
+
+@jax.jit
+def _jvp(x_prev, fg_prev, rates, orientations, durations, elements, centre_gradients, corrected,
+         x_dot, fg_dot, rates_dot, orientations_dot):
+    f = functools.partial(grown_jax, durations=durations, elements=elements, centre_gradients=centre_gradients,
+                          corrected=corrected)
+    _, linear = jax.linearize(f, x_prev, fg_prev, rates, orientations)  # the primal once, P directions
+    return jax.vmap(linear, in_axes=-1, out_axes=-1)(x_dot, fg_dot, rates_dot, orientations_dot)
+
+
+def growth_jvp(x_prev: np.ndarray, fg_prev: np.ndarray, rates: np.ndarray, orientations: np.ndarray,
+               durations: np.ndarray, elements: np.ndarray, centre_gradients: np.ndarray, corrected: np.ndarray,
+               x_dot: np.ndarray, fg_dot: np.ndarray, rates_dot: np.ndarray, orientations_dot: np.ndarray) -> np.ndarray:
+    """Ḟg_n (E, 3, 3, P) of ``grown_jax`` along P directions: x_{n-1} dot (N, 3, P) µm, Fg_{n-1} dot
+    (E, 3, 3, P), rates dot (S, E, 3, P) 1/s and orientations dot (S, E, P) rad (the transpose of
+    ``growth_vjp``)."""
+    with _enable_x64(True):
+        out = _jvp(jnp.asarray(x_prev, jnp.float64), jnp.asarray(fg_prev, jnp.float64),
+                   jnp.asarray(rates, jnp.float64), jnp.asarray(orientations, jnp.float64),
+                   jnp.asarray(durations, jnp.float64), jnp.asarray(elements), jnp.asarray(centre_gradients),
+                   jnp.asarray(corrected, jnp.float64), jnp.asarray(x_dot, jnp.float64),
+                   jnp.asarray(fg_dot, jnp.float64), jnp.asarray(rates_dot, jnp.float64),
+                   jnp.asarray(orientations_dot, jnp.float64))
+        return np.asarray(out)

@@ -260,6 +260,42 @@ class GrowthDirections:
             out[k] += np.sum(d_rates * rates_mask * rates_bar) + np.dot(d_angle, angles_bar)
         return out
 
+    def push_forward(self, context: GrowthContext, source_index: int, base,
+                     rates_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(d rates/d key (E, 3, P) 1/s per unit of each key (times ``rates_mask``), d θ_g/d key
+        (E, P) rad) of source ``source_index`` at the step of ``context``: the transpose of
+        ``pullback`` (Σ r̄ · ṙ + θ̄ · θ̇ over the elements is ``pullback``'s row), for the forward
+        sensitivities; ``base`` its planar growth there (durations must not move)."""
+        E, P = context.num_elements, len(self.keys)
+        d_rates, d_angles = np.zeros((E, 3, P)), np.zeros((E, P))
+        control = [(k, h) for k, h, plus, minus in self.moved
+                   if plus[source_index] is not minus[source_index] and self._paths[k][2] == "control"]
+        if control:
+            # linear in the control grid: d rates / d control[a, b] = the rates without the grid
+            # times the bilinear weight of node (a, b) at the positions the map is read at
+            plain = moved_source(self.sources[source_index], self._paths[control[0][0]][1], ["control"], None)
+            grid = _grid_source(plain)
+            rel, shape = grid.positions(context), np.shape(_grid_source(self.sources[source_index]).control)
+            plain_rates = np.broadcast_to(np.asarray(plain.growth(context).rates_per_s, float), (E, 3)) * rates_mask
+            i0, f = _corners(shape, rel)
+            for (dx, wx) in ((0, 1 - f[:, 0]), (1, f[:, 0])):
+                for (dy, wy) in ((0, 1 - f[:, 1]), (1, f[:, 1])):
+                    node = np.ravel_multi_index((i0[:, 0] + dx, i0[:, 1] + dy), shape)  # (E,)
+                    for k, _ in control:
+                        a, b = self._paths[k][3:5]
+                        d_rates[:, :, k] += plain_rates * (wx * wy * (node == a * shape[1] + b))[:, None]
+        for k, h, plus, minus in self.moved:
+            if plus[source_index] is minus[source_index] or self._paths[k][2] == "control":
+                continue  # the key does not touch this source / was done above
+            p, m = plus[source_index].growth(context), minus[source_index].growth(context)
+            if p is None or m is None:
+                continue
+            if not (np.array_equal(p.duration_s, base.duration_s) and np.array_equal(m.duration_s, base.duration_s)):
+                raise ParameterError(self.keys[k], "moves a growth window (durations are not differentiated)")
+            d_rates[:, :, k] += (np.asarray(p.rates_per_s) - np.asarray(m.rates_per_s)) / (2.0 * h) * rates_mask
+            d_angles[:, k] += (np.broadcast_to(p.orientation_rad, (E,)) - np.broadcast_to(m.orientation_rad, (E,))) / (2.0 * h)
+        return d_rates, d_angles
+
 
 def _grid_source(source):
     """The grid map inside a source (a clone's wrappers unwrapped)."""

@@ -1,5 +1,6 @@
 """ECM remodelling (eq. 20-23, ``morphofold.simulation.remodelling.ECMRemodelling``) in JAX, for
-its reverse-mode derivatives in the adjoint of a run.
+its reverse-mode derivatives in the adjoint of a run (and its forward-mode ones in the forward
+sensitivities: ``RemodellingAdjoint.push_forward``).
 
 At the start of each nominal step the remodelling elements get Fg <- Fr Fg with
 
@@ -76,6 +77,13 @@ def _pullback(x, fg, factor, elements, gradients, normals, seed, cotangent):
     return pull(cotangent)
 
 
+@jax.jit
+def _push_forward(x, fg, factor, elements, gradients, normals, seed, x_dot, fg_dot, factor_dot):
+    f = functools.partial(_remodelled, elements=elements, gradients=gradients, normals=normals, seed=seed)
+    _, linear = jax.linearize(f, x, fg, factor)  # the primal once, P directions
+    return jax.vmap(linear, in_axes=-1, out_axes=-1)(x_dot, fg_dot, factor_dot)
+
+
 class RemodellingAdjoint:
     """The pullback of one ``ECMRemodelling.before_step`` (Fg of its elements)."""
 
@@ -119,3 +127,19 @@ class RemodellingAdjoint:
         # factor = 2^(-Δt/t½): d factor / d t½ = factor ln 2 Δt / t½²
         dfactor = factor * np.log(2.0) * dt_s / self.half_life_s**2
         return np.asarray(x_bar), out, float(factor_bar) * dfactor
+
+    def push_forward(self, x, fg, dt_s: float, x_dot, fg_dot, half_life_dot):
+        """Ḟg after (E, 3, 3, P) along P directions: x dot (N, 3, P) µm, Ḟg before (E, 3, 3, P) and
+        the half-life's t½ dot (P,) s (the transpose of ``pullback``)."""
+        factor = self.factor(dt_s)
+        # factor = 2^(-Δt/t½): d factor / d t½ = factor ln 2 Δt / t½²
+        factor_dot = np.asarray(half_life_dot, float) * factor * np.log(2.0) * dt_s / self.half_life_s**2
+        with _enable_x64(True):
+            ids_dot = _push_forward(
+                jnp.asarray(x, jnp.float64), jnp.asarray(fg[self.ids], jnp.float64), jnp.float64(factor),
+                jnp.asarray(self.elements), jnp.asarray(self.gradients), jnp.asarray(self.normals),
+                jnp.asarray(self._seed(fg)), jnp.asarray(x_dot, jnp.float64),
+                jnp.asarray(fg_dot[self.ids], jnp.float64), jnp.asarray(factor_dot))
+        out = np.array(fg_dot, float)
+        out[self.ids] = np.asarray(ids_dot)
+        return out
