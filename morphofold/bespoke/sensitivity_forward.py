@@ -39,6 +39,9 @@ def _element_directional(x_e, dN_dX, vol_q, fg, mu, lam, x_dot, fg_dot, mu_dot, 
 
 
 _batched_directional = jax.jit(jax.vmap(_element_directional))
+#: directions per call of the batched element derivative: its intermediates grow with E × Q × P
+#: (hundreds of MB at 5440 prisms and 24 directions at once)
+DIRECTIONS_PER_CALL = 8
 
 
 def lame_directional_derivatives(youngs_modulus_pa, poisson_ratio, e_dot, nu_dot):
@@ -100,11 +103,14 @@ class BespokeTangentLinear:
         lam = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
         mu_dot, lam_dot = lame_directional_derivatives(E, nu, e_dot, nu_dot)
         xe_dot = x_dot.reshape(-1, 3, P)[self._elements]  # (E, 6, 3, P)
+        out = np.empty((len(self._elements), 18, P))
         with enable_x64(True):
-            out = np.asarray(_batched_directional(
-                jnp.asarray(x[self._elements]), self._dN_dX, self._vol_q, jnp.asarray(growth_gradients, jnp.float64),
-                jnp.asarray(mu), jnp.asarray(lam), jnp.asarray(xe_dot), jnp.asarray(fg_dot, jnp.float64),
-                jnp.asarray(mu_dot), jnp.asarray(lam_dot)))  # (E, 18, P)
+            xe, fg = jnp.asarray(x[self._elements]), jnp.asarray(growth_gradients, jnp.float64)
+            for s in range(0, P, DIRECTIONS_PER_CALL):
+                d = slice(s, s + DIRECTIONS_PER_CALL)
+                out[..., d] = np.asarray(_batched_directional(
+                    xe, self._dN_dX, self._vol_q, fg, jnp.asarray(mu), jnp.asarray(lam), jnp.asarray(xe_dot[..., d]),
+                    jnp.asarray(fg_dot[..., d], jnp.float64), jnp.asarray(mu_dot[:, d]), jnp.asarray(lam_dot[:, d])))
         return self._scatter(out, 3 * x.shape[0])
 
     def drag_coefficients(self, previous_positions_um, apical_viscosity, basal_viscosity) -> np.ndarray:

@@ -1,6 +1,7 @@
 """``morphofold gradient SCENE --param KEY ... --objective SPEC [--json]``: one run of the scene
 and the gradient of an objective of its final positions with respect to the named parameters
-(the discrete adjoint, ``morphofold.sensitivity.gradient_of_run``; docs/fitting.md).
+(the discrete adjoint, ``morphofold.sensitivity.gradient_of_run``; docs/fitting.md; ``--mode
+forward``: forward sensitivities over the same run).
 
 The objective spec is read by ``morphofold.fitting.objectives.objective_from_spec`` when that
 module is installed, else by ``morphofold.sensitivity.objective.objective_from_spec``
@@ -42,6 +43,8 @@ def gradient(
         show_default=False)] = None,
     engine: Annotated[Optional[str], typer.Option("--engine", help="Engine of the run (default bespoke).",
                                                   show_default=False)] = None,
+    mode: Annotated[str, typer.Option("--mode", help="adjoint (default) or forward: forward sensitivities over "
+                                      "the same run, the adjoint's cross-check (docs/fitting.md).")] = "adjoint",
     as_json: Annotated[bool, typer.Option("--json", help="Print {objective, gradient, parameters} as JSON.")] = False,
     data_dir: DataDirOption = None,
     debug: DebugOption = False,
@@ -50,8 +53,11 @@ def gradient(
     from morphofold.config.loader import load_scenario
     from morphofold.sensitivity import gradient_of_run
     from morphofold.sensitivity.parameters import NotDifferentiableError, ParameterError, check_differentiable, parameter_value
+    from morphofold.sensitivity.adjoint import MODES
     from morphofold.simulation.stepper import StepFailedError
 
+    if mode not in MODES:
+        fail(f"--mode {mode}: one of {', '.join(MODES)}")
     data = resolve_data_dir(data_dir)
     scene = guard(lambda: load_scenario(scene_file, data_dir=data), debug=debug)
     keys = list(param or [])
@@ -66,7 +72,7 @@ def gradient(
     except (ValueError, OSError) as exc:
         fail(f"--objective {objective}: {exc}")
     try:
-        result = guard(lambda: gradient_of_run(scene, keys, obj, engine=engine), debug=debug, context=str(scene_file))
+        result = guard(lambda: gradient_of_run(scene, keys, obj, engine=engine, mode=mode), debug=debug, context=str(scene_file))
     except (ParameterError, NotDifferentiableError) as exc:
         fail(f"{scene_file}: {exc}")
     except StepFailedError as exc:  # the run itself failed: one line, exit 1 (as morphofold run)
