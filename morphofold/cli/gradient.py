@@ -1,7 +1,7 @@
 """``morphofold gradient SCENE --param KEY ... --objective SPEC [--json]``: one run of the scene
 and the gradient of an objective of its final positions with respect to the named parameters
-(the discrete adjoint, ``morphofold.sensitivity.gradient_of_run``; docs/fitting.md; ``--mode
-forward``: forward sensitivities over the same run).
+(the discrete adjoint or forward sensitivities, ``morphofold.sensitivity.gradient_of_run``;
+``--mode``; docs/fitting.md).
 
 The objective spec is read by ``morphofold.fitting.objectives.objective_from_spec`` when that
 module is installed, else by ``morphofold.sensitivity.objective.objective_from_spec``
@@ -43,8 +43,8 @@ def gradient(
         show_default=False)] = None,
     engine: Annotated[Optional[str], typer.Option("--engine", help="Engine of the run (default bespoke).",
                                                   show_default=False)] = None,
-    mode: Annotated[str, typer.Option("--mode", help="adjoint (default) or forward: forward sensitivities over "
-                                      "the same run, the adjoint's cross-check (docs/fitting.md).")] = "adjoint",
+    mode: Annotated[str, typer.Option("--mode", help="auto (forward up to 4 parameters, else adjoint), adjoint or "
+                                      "forward (forward sensitivities over the same run; docs/fitting.md).")] = "auto",
     as_json: Annotated[bool, typer.Option("--json", help="Print {objective, gradient, parameters} as JSON.")] = False,
     data_dir: DataDirOption = None,
     debug: DebugOption = False,

@@ -20,8 +20,9 @@ The forward run is the ordinary run (``Simulation`` with the stepper's sub-steps
 its converged sub-steps are recorded on the way (x_{n-1}, Fg_{n-1}, Fg_n, Δt, x_n: one (N, 3)
 and one (E, 3, 3) array per sub-step), then walked backwards once: per sub-step one tangent
 assembly and factorization, one solve and the pullbacks (the engine's residual: JAX; the
-growth kinematics: ``growth_adjoint``). The adjoint was chosen over forward sensitivities
-because its cost does not grow with the number of parameters (docs/fitting.md has the measured
+growth kinematics: ``growth_adjoint``). The adjoint's cost does not grow with the number of
+parameters; forward sensitivities over the same tape (``morphofold.sensitivity.forward``) cost
+less for a few parameters, so ``mode="auto"`` takes them there (docs/fitting.md has the measured
 costs). Between steps, ECM remodelling (eq. 20-23) is pulled back too (``remodelling_adjoint``); other
 changes of x or Fg between steps (force relaxation, the tissue's realignment) are not
 differentiated: such a run is refused. Adhesion
@@ -54,8 +55,13 @@ __all__ = ["GradientResult", "gradient_of_run", "RecordedSubstep", "RecordedUpda
 
 #: the engine a gradient runs on unless one is named (the one with an adjoint backend)
 DEFAULT_ENGINE = "bespoke"
-#: the ways a gradient is taken: the discrete adjoint (the default) or forward sensitivities
-MODES = ("adjoint", "forward")
+#: the ways a gradient is taken: the cheaper of the two for the number of parameters (the
+#: default), the discrete adjoint, or forward sensitivities (``morphofold.sensitivity.forward``)
+MODES = ("auto", "adjoint", "forward")
+#: "auto" takes forward sensitivities up to this many parameters (where the engine has them):
+#: their sweep costs about 0.9 s + 0.17 s per parameter against the adjoint's 1.5 s (CPU, 3 steps
+#: at 5440 prisms; docs/fitting.md, Forward sensitivities)
+AUTO_FORWARD_MAX_PARAMETERS = 4
 #: the key of the ECM's remodelling half-life (enters through the remodelling's pullback)
 HALF_LIFE_KEY = "ecm.remodelling_half_life_s"
 
@@ -259,10 +265,12 @@ def _growth_pullback(problem, sub: RecordedSubstep, fg_bar, directions: GrowthDi
 
 
 def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objective, *, engine: str | None = None,
-                    values: dict[str, float] | None = None, mode: str = "adjoint") -> GradientResult:
+                    values: dict[str, float] | None = None, mode: str = "auto") -> GradientResult:
     """J of the run of ``scene`` (with ``values`` by key path put in first) and, for each key of
-    ``parameter_keys``, dJ/d(key) by the discrete adjoint (module docstring), or with
-    ``mode="forward"`` by forward sensitivities over the same tape (``morphofold.sensitivity.forward``)."""
+    ``parameter_keys``, dJ/d(key) by the discrete adjoint (module docstring, ``mode="adjoint"``)
+    or by forward sensitivities over the same tape (``mode="forward"``,
+    ``morphofold.sensitivity.forward``); ``mode="auto"`` takes the cheaper (forward up to
+    ``AUTO_FORWARD_MAX_PARAMETERS`` keys where the engine has it)."""
     from morphofold.simulation.simulation import Simulation
 
     if mode not in MODES:
@@ -299,6 +307,8 @@ def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objec
         term, direct = objective.parameter_term(dict(parameters))
         J += float(term)
     _check_tape(recorder.tape, initial_x, initial_fg)
+    if mode == "auto":
+        mode = "forward" if len(keys) <= AUTO_FORWARD_MAX_PARAMETERS and hasattr(backend, "tangent_linear") else "adjoint"
     if mode == "forward":  # the tangent-linear sweep over the same tape
         from morphofold.sensitivity.forward import forward_sweep
 

@@ -42,7 +42,7 @@ def objective_of(scene, seed):
 
 def largest_relative_difference(scene, keys, objective):
     """max over the keys of |forward − adjoint| / |adjoint| (the adjoint's gradients nonzero)."""
-    adjoint = gradient_of_run(scene, keys, objective)
+    adjoint = gradient_of_run(scene, keys, objective, mode="adjoint")
     forward = forward_gradient_of_run(scene, keys, objective)
     assert forward.objective == pytest.approx(adjoint.objective, rel=1e-12)  # the barrier's sums are threaded
     for key in keys:
@@ -116,6 +116,18 @@ def test_dropping_the_drag_s_dependence_on_the_previous_positions_breaks_the_agr
     assert largest_relative_difference(scene, SMALL_KEYS[:2], objective_of(scene, 1)) > 1e-6
 
 
+def test_auto_takes_forward_sensitivities_up_to_four_parameters(monkeypatch):
+    import morphofold.sensitivity.forward as forward
+
+    swept, exact = [], forward.forward_sweep
+    monkeypatch.setattr(forward, "forward_sweep", lambda *args: swept.append(len(args[2])) or exact(*args))
+    scene = scenario_from_dict(tomllib.loads(default_tolerances(SMALL).replace("end_s = 1800.0", "end_s = 900.0")))
+    objective = objective_of(scene, 1)
+    few, more = (gradient_of_run(scene, SMALL_KEYS[:n], objective) for n in (4, 5))  # mode="auto"
+    assert swept == [4]
+    assert few.gradient == pytest.approx({k: more.gradient[k] for k in few.gradient}, rel=1e-9)
+
+
 def test_an_unknown_mode_is_refused():
     scene = scenario_from_dict(tomllib.loads(default_tolerances(SMALL)))
     with pytest.raises(ValueError, match="mode 'backward'"):
@@ -123,7 +135,7 @@ def test_an_unknown_mode_is_refused():
 
 
 def test_the_gradient_command_s_forward_mode_prints_the_adjoint_s_gradient(tmp_path):
-    """``morphofold gradient ... --mode forward`` against the default (adjoint) on one step, with a
+    """``morphofold gradient ... --mode forward`` against ``--mode adjoint`` on one step, with a
     run directory as the target; a bad mode is one line, exit 2."""
     from typer.testing import CliRunner
 
@@ -137,11 +149,11 @@ def test_the_gradient_command_s_forward_mode_prints_the_adjoint_s_gradient(tmp_p
     assert run.exit_code == 0, run.output
     args = ["gradient", str(tmp_path / "scene.toml"), "--objective", f"positions:{tmp_path / 'target'}", "--json",
             "--param", "growth[0].rates_per_h[0]", "--param", "drag.apical_pa_s_per_um"]
-    adjoint, forward = (runner.invoke(app, args + extra) for extra in ([], ["--mode", "forward"]))
+    adjoint, forward = (runner.invoke(app, args + ["--mode", mode]) for mode in ("adjoint", "forward"))
     assert adjoint.exit_code == 0 and forward.exit_code == 0, adjoint.output + forward.output
     adjoint, forward = json.loads(adjoint.stdout), json.loads(forward.stdout)
     assert all(abs(v) > 0 for v in adjoint["gradient"].values())
     assert forward["gradient"] == pytest.approx(adjoint["gradient"], rel=1e-9)
     bad = runner.invoke(app, args + ["--mode", "backward"])
     assert bad.exit_code == 2
-    assert bad.stderr.strip().splitlines() == ["error: --mode backward: one of adjoint, forward"]
+    assert bad.stderr.strip().splitlines() == ["error: --mode backward: one of auto, adjoint, forward"]
