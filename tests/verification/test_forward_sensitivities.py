@@ -71,11 +71,12 @@ lateral = true
 
 
 def test_forward_equals_adjoint_through_the_barrier():
-    """The IPC barrier active from the start (d̂ 2 µm on 3 µm sides): its exact Hessian in the
-    tangent (one step: Newton on the PSD-projected Hessian converges linearly, so a second step
-    costs minutes; the steps' chaining is checked above)."""
-    text = default_tolerances(SMALL).replace("end_s = 1800.0", "end_s = 900.0").replace(
-        "[solver]", "[solver]\nmax_newton_iterations = 80")
+    """The IPC barrier active from the start (d̂ 2 µm on 3 µm sides: 462 pairs): its exact Hessian
+    in the tangent (without it the two differ by 0.1). One step of 450 s: Newton on the
+    PSD-projected Hessian converges linearly, so longer runs cost minutes; the steps' chaining is
+    checked above."""
+    text = default_tolerances(SMALL).replace("end_s = 1800.0", "end_s = 450.0").replace(
+        "step_s = 900.0", "step_s = 450.0").replace("[solver]", "[solver]\nmax_newton_iterations = 80")
     scene = scenario_from_dict(tomllib.loads(text + "\n[contact.barrier]\nactivation_distance_um = 2.0\nstiffness = 10.0\n"))
     keys = ["growth[1].rates_per_h[0]", "drag.apical_pa_s_per_um"]
     assert largest_relative_difference(scene, keys, objective_of(scene, 0)) < 1e-9
