@@ -113,32 +113,25 @@ class BespokeTangentLinear:
                     jnp.asarray(fg_dot[..., d], jnp.float64), jnp.asarray(mu_dot[:, d]), jnp.asarray(lam_dot[:, d])))
         return self._scatter(out, 3 * x.shape[0])
 
-    def drag_coefficients(self, previous_positions_um, apical_viscosity, basal_viscosity) -> np.ndarray:
-        """(N,) c_i = Σ_triangles∋i η A(x_{n-1}) / 3 (Pa s µm) of eq. 14."""
-        x_prev = np.asarray(previous_positions_um, float)
-        n = x_prev.shape[0]
-        c = np.zeros(n)
-        for (tri, el), eta in zip(self._drag_faces, (apical_viscosity, basal_viscosity)):
-            area = area_directional_derivatives(x_prev[tri], np.zeros(tri.shape + (3, 0)))[0]
-            c += np.bincount(tri.reshape(-1), weights=np.repeat(np.asarray(eta, float)[el] * area / 3.0, 3), minlength=n)
-        return c
-
-    def drag_coefficient_directional(self, previous_positions_um, apical_viscosity, basal_viscosity,
-                                     x_prev_dot, eta_apical_dot, eta_basal_dot) -> np.ndarray:
-        """(N, P) ċ_i of eq. 14 along x_{n-1} dot (3N, P) (the areas at x_{n-1}) and η̇ (E, P)."""
+    def drag_coefficients(self, previous_positions_um, apical_viscosity, basal_viscosity, x_prev_dot,
+                          eta_apical_dot, eta_basal_dot) -> tuple[np.ndarray, np.ndarray]:
+        """c (N,) Pa s µm of eq. 14, c_i = Σ_triangles∋i η A(x_{n-1}) / 3, and ċ (N, P) along
+        x_{n-1} dot (3N, P) (the areas at x_{n-1}) and η̇ (E, P)."""
         x_prev = np.asarray(previous_positions_um, float)
         n, P = x_prev.shape[0], x_prev_dot.shape[-1]
         xp_dot = x_prev_dot.reshape(n, 3, P)
-        c_dot = np.zeros((n, P))
+        c, c_dot = np.zeros(n), np.zeros((n, P))
         for (tri, el), eta, eta_dot in zip(self._drag_faces, (apical_viscosity, basal_viscosity),
                                            (eta_apical_dot, eta_basal_dot)):
+            eta = np.asarray(eta, float)[el]  # (T,)
             area, d_area = area_directional_derivatives(x_prev[tri], xp_dot[tri])
-            per_triangle = (np.asarray(eta, float)[el][:, None] * d_area + eta_dot[el] * area[:, None]) / 3.0
+            c += np.bincount(tri.reshape(-1), weights=np.repeat(eta * area / 3.0, 3), minlength=n)
+            per_triangle = (eta[:, None] * d_area + eta_dot[el] * area[:, None]) / 3.0  # (T, P)
             np.add.at(c_dot, tri.reshape(-1), np.repeat(per_triangle, 3, axis=0))
-        return c_dot
+        return c, c_dot
 
     def parts_tangent_matrix_product(self, system, positions_flat, vectors_full) -> np.ndarray:
-        """(3N, P) the parts' tangent at x_n (all but drag, which ``drag_*`` hold) times (3N, P)."""
+        """(3N, P) the parts' tangent at x_n (all but drag, which ``drag_coefficients`` holds) times (3N, P)."""
         terms = [t for t, name in zip(system.prepared.terms, system.prepared.names) if name != "drag"]
         diagonal, block_dofs, blocks = gathered_tangents(terms, np.asarray(positions_flat, float))
         out = np.zeros_like(vectors_full)
@@ -159,9 +152,7 @@ class BespokeTangentLinear:
         out += self.parts_tangent_matrix_product(system, x.reshape(-1), x_dot)
         # drag (eq. 14): (c/Δt)(ẋ_n − ẋ_{n-1}) + (ċ/Δt)(x_n − x_{n-1})
         n, P = x.shape[0], x_dot.shape[-1]
-        c = self.drag_coefficients(x_prev, apical_viscosity, basal_viscosity)
-        c_dot = self.drag_coefficient_directional(x_prev, apical_viscosity, basal_viscosity, x_prev_dot,
-                                                  eta_a_dot, eta_b_dot)
+        c, c_dot = self.drag_coefficients(x_prev, apical_viscosity, basal_viscosity, x_prev_dot, eta_a_dot, eta_b_dot)
         drag = ((c / dt_s)[:, None, None] * (x_dot - x_prev_dot).reshape(n, 3, P)
                 + (c_dot / dt_s)[:, None, :] * (x - x_prev)[:, :, None])
         return out + drag.reshape(3 * n, P)

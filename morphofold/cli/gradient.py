@@ -52,8 +52,8 @@ def gradient(
     """The objective J of one run and dJ/d(KEY) for every --param KEY."""
     from morphofold.config.loader import load_scenario
     from morphofold.sensitivity import gradient_of_run
-    from morphofold.sensitivity.parameters import NotDifferentiableError, ParameterError, check_differentiable, parameter_value
     from morphofold.sensitivity.adjoint import MODES
+    from morphofold.sensitivity.parameters import NotDifferentiableError, ParameterError, check_differentiable, parameter_value
     from morphofold.simulation.stepper import StepFailedError
 
     if mode not in MODES:
