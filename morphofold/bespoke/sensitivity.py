@@ -103,3 +103,9 @@ class BespokeSensitivity:
         xn_drag, xp_bar, eta_apical_bar, eta_basal_bar = self._drag.pullback(
             x, x_prev, apical_viscosity, basal_viscosity, dt_s, w)
         return xn_bar + xn_drag, xp_bar, fg_bar, e_bar, nu_bar, eta_apical_bar, eta_basal_bar
+
+    def tangent_linear(self):
+        """The forward sensitivities' part of this engine (``morphofold.bespoke.sensitivity_forward``)."""
+        from morphofold.bespoke.sensitivity_forward import BespokeTangentLinear
+
+        return BespokeTangentLinear(self.engine)

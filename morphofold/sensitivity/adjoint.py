@@ -23,8 +23,9 @@ assembly and factorization, one solve and the pullbacks (the engine's residual: 
 growth kinematics: ``growth_adjoint``; the sources' rates and orientations as functions of the
 positions they are read at, ring sources and grid maps at current or pinned relative positions,
 pins taken again during the run carried back to the sub-step that took them:
-``source_position_adjoint``). The adjoint was chosen over forward sensitivities
-because its cost does not grow with the number of parameters (docs/fitting.md has the measured
+``source_position_adjoint``). The adjoint's cost does not grow with the number of
+parameters; forward sensitivities over the same tape (``morphofold.sensitivity.forward``) cost
+less for a few parameters, so ``mode="auto"`` takes them there (docs/fitting.md has the measured
 costs). Between steps, ECM remodelling (eq. 20-23) is pulled back too (``remodelling_adjoint``); other
 changes of x or Fg between steps (force relaxation, the tissue's realignment) are not
 differentiated: such a run is refused. Adhesion
@@ -66,6 +67,13 @@ __all__ = ["GradientResult", "gradient_of_run", "RecordedSubstep", "RecordedUpda
 #: the engine a gradient runs on unless one is named: None, the scene's own ([solver] engine;
 #: both engines have an adjoint backend and their gradients agree, docs/fitting.md)
 DEFAULT_ENGINE = None
+#: the ways a gradient is taken: the cheaper of the two for the number of parameters (the
+#: default), the discrete adjoint, or forward sensitivities (``morphofold.sensitivity.forward``)
+MODES = ("auto", "adjoint", "forward")
+#: "auto" takes forward sensitivities up to this many parameters (where the engine has them):
+#: their sweep costs about 0.9 s + 0.17 s per parameter against the adjoint's 1.5 s (CPU, 3 steps
+#: at 5440 prisms; docs/fitting.md, Forward sensitivities)
+AUTO_FORWARD_MAX_PARAMETERS = 4
 #: the key of the ECM's remodelling half-life (enters through the remodelling's pullback)
 HALF_LIFE_KEY = "ecm.remodelling_half_life_s"
 
@@ -333,10 +341,16 @@ def _source_positions_pullback(problem, sub, ctx, active, rates_bar, angles_bar,
 
 
 def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objective, *, engine: str | None = None,
-                    values: dict[str, float] | None = None) -> GradientResult:
+                    values: dict[str, float] | None = None, mode: str = "auto") -> GradientResult:
     """J of the run of ``scene`` (with ``values`` by key path put in first) and, for each key of
-    ``parameter_keys``, dJ/d(key) by the discrete adjoint (module docstring)."""
+    ``parameter_keys``, dJ/d(key) by the discrete adjoint (module docstring, ``mode="adjoint"``)
+    or by forward sensitivities over the same tape (``mode="forward"``,
+    ``morphofold.sensitivity.forward``); ``mode="auto"`` takes the cheaper (forward up to
+    ``AUTO_FORWARD_MAX_PARAMETERS`` keys where the engine has it)."""
     from morphofold.simulation.simulation import Simulation
+
+    if mode not in MODES:
+        raise ValueError(f"mode {mode!r}: one of {', '.join(MODES)}")
 
     keys = list(parameter_keys)
     for key in keys:
@@ -369,6 +383,16 @@ def gradient_of_run(scene: Scenario, parameter_keys: list[str], objective: Objec
         term, direct = objective.parameter_term(dict(parameters))
         J += float(term)
     pins = _check_tape(recorder.tape, initial_x, initial_fg)
+    from morphofold.sensitivity.forward import forward_sweep, forward_unsupported  # it builds on this module
+
+    if mode == "auto":
+        forward = (len(keys) <= AUTO_FORWARD_MAX_PARAMETERS and hasattr(backend, "tangent_linear")
+                   and forward_unsupported(model.problem, recorder.tape) is None)
+        mode = "forward" if forward else "adjoint"
+    if mode == "forward":  # the tangent-linear sweep over the same tape
+        grad = forward_sweep(scene, model, keys, recorder.tape, x_bar, sim.linear_solver)
+        return GradientResult(J, {key: float(grad[k]) + float(direct.get(key, 0.0)) for k, key in enumerate(keys)},
+                              parameters, x_final)
 
     problem = model.problem
     mesh = problem.mesh

@@ -44,7 +44,9 @@ def central_difference(scene, key, objective, rel_step=1e-4):
 
 
 def assert_gradient_matches_differences(scene, keys, objective, rtol=1e-5):
-    result = gradient_of_run(scene, keys, objective)
+    # the adjoint itself (mode="auto" would take forward sensitivities for a few keys: those are
+    # checked against the adjoint in test_forward_sensitivities.py)
+    result = gradient_of_run(scene, keys, objective, mode="adjoint")
     for key in keys:
         fd = central_difference(scene, key, objective)
         assert abs(fd) > 0, key

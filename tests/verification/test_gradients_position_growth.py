@@ -153,3 +153,24 @@ def test_gradients_of_a_grid_map_read_at_current_positions_match_central_differe
     assert_match(pairs)
     dropped = _without_position_pullback(monkeypatch, sc, keys, objective)
     assert max(abs(dropped[k] / pairs[k][1] - 1.0) for k in keys) > 1e-4
+
+
+def test_forward_sensitivities_refuse_position_dependent_growth_and_auto_takes_the_adjoint(monkeypatch):
+    """The positions' part of the growth has a pullback (the adjoint), no push-forward: a forward
+    sweep of a ring-source run is refused, and mode="auto" with one key (where it would take the
+    forward sweep) takes the adjoint."""
+    import morphofold.sensitivity.forward as forward
+    from morphofold.sensitivity.parameters import NotDifferentiableError
+
+    sc = scene(RING)
+    sc = sc.model_copy(update={"solver": sc.solver.model_copy(update={"engine": "bespoke"})})
+    objective = random_target(build_mesh(sc), 3)
+    key = "growth[0].rates_per_h[0]"
+    with pytest.raises(NotDifferentiableError, match="reads the current positions"):
+        gradient_of_run(sc, [key], objective, mode="forward")
+    swept = []
+    monkeypatch.setattr(forward, "forward_sweep", lambda *a: swept.append(a) or pytest.fail("forward sweep"))
+    auto = gradient_of_run(sc, [key], objective)
+    assert swept == []
+    assert auto.gradient[key] == pytest.approx(gradient_of_run(sc, [key], objective, mode="adjoint").gradient[key],
+                                               rel=1e-12)

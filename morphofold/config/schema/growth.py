@@ -9,7 +9,6 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 from pydantic import BeforeValidator, Discriminator, Field, Tag, model_validator
 
 from morphofold.config.schema.base import (
-    DataPath,
     DataPathMarker,
     _as_tuple,
     _check_window,
