@@ -74,3 +74,45 @@ residual_tolerance = 1e-13
 def small_scene():
     """The scene of ``SMALL``, validated."""
     return scenario_from_dict(tomllib.loads(SMALL))
+
+
+#: the apical actin of compartment b shortening along x (makes the tissue bend in every scene)
+APICAL_ACTIN_GROWTH = """
+[[growth]]
+type = "uniform"
+rates_per_h = [-0.1, 0.03, 0.0]
+layers = ["apical_actin"]
+compartments = ["b"]
+"""
+
+#: the explicit ECM (basal and lateral, remodelling with a half-life of 0.5 h) and the IPC barrier
+#: between the boundary's primitives (d̂ 2 µm on 3 µm sides: pairs from the start)
+ECM_AND_BARRIER = """
+[ecm]
+youngs_modulus_pa = 400.0
+remodelling_half_life_h = 0.5
+lateral = true
+
+[contact.barrier]
+activation_distance_um = 2.0
+stiffness = 10.0
+"""
+
+
+def with_growth(growth: str, base: str = SMALL) -> str:
+    """``base`` (a variant of SMALL) with its [[growth]] tables replaced by ``growth``."""
+    return base.split("[[growth]]")[0] + growth + "[boundary]" + base.split("[boundary]")[1]
+
+
+def grid_control_growth(positions: str = "pinned", extra: str = "") -> str:
+    """The columnar cells grown by the experimental 48-64 h map read at ``positions`` under a
+    3 × 4 control grid (not flat, so every control value matters differently), and the apical
+    actin of APICAL_ACTIN_GROWTH; ``extra``: more keys of the map's table."""
+    return f"""
+[[growth]]
+type = "grid"
+file = "tissuefolding/growth_maps/Growth48-64hr"
+positions = "{positions}"
+layers = ["columnar"]
+control = [[1.0, 1.5, 0.5, 1.0], [0.8, 1.2, 2.0, 1.0], [1.0, 0.6, 1.0, 1.4]]
+{extra}""" + APICAL_ACTIN_GROWTH

@@ -284,27 +284,23 @@ def _growth_context(problem, sub: RecordedSubstep) -> GrowthContext:
                          window_rule=growth.rules.window_rule)
 
 
-def _growth_pullback(problem, sub: RecordedSubstep, fg_bar, directions: GrowthDirections | None, grad: np.ndarray,
-                     pins: "_PinnedPositions | None" = None):
-    """(x̄_{n-1}, F̄_{n-1}) of the sub-step's growth; adds the rates' and orientations' part to ``grad``.
-    x̄_{n-1} holds the kinematics' part (θ_z, eq. 16-19), the sources' dependence on the positions
-    they are read at (``source_position_adjoint``) and, at a sub-step that took grid-map pins, the
-    pins' cotangent summed over the later sub-steps that read them (``pins``)."""
+def growth_inputs(problem, sub: RecordedSubstep):
+    """What the growth kinematics (eq. 15-19) of a sub-step take, as ``TissueGrowth.grown`` gave
+    it: (context, [(source index, planar growth)] of the active sources, the z mask (E, 3), the
+    rotation correction's 0/1 per element, rates (S, E, 3) 1/s, orientations (S, E) rad,
+    durations (S, E) s), or None without an active source."""
     growth = problem.growth
     if not growth.growth_sources:
-        return np.zeros_like(sub.previous_positions_um), fg_bar
+        return None
     ctx = _growth_context(problem, sub)
     E = problem.mesh.num_elements
     z_mask = np.ones((E, 3))
     if growth.rules.no_z_growth is not None:
         z_mask[growth.rules.no_z_growth, 2] = 0.0
-    active = []
-    for index, source in enumerate(growth.growth_sources):
-        planar = source.growth(ctx)
-        if planar is not None:
-            active.append((index, planar))
+    active = [(index, planar) for index, source in enumerate(growth.growth_sources)
+              if (planar := source.growth(ctx)) is not None]
     if not active:
-        return np.zeros_like(sub.previous_positions_um), fg_bar
+        return None
     corrected = np.ones(E)
     if growth.rules.rotation_correction_min_deg > 0.0:
         theta = rigid_rotation_angle_z(growth.deformation_gradient_at_centres(sub.previous_positions_um))
@@ -312,6 +308,20 @@ def _growth_pullback(problem, sub: RecordedSubstep, fg_bar, directions: GrowthDi
     rates = np.stack([np.asarray(p.rates_per_s, float) * z_mask for _, p in active])
     angles = np.stack([np.broadcast_to(np.asarray(p.orientation_rad, float), (E,)) for _, p in active])
     durations = np.stack([np.broadcast_to(np.asarray(p.duration_s, float), (E,)) for _, p in active])
+    return ctx, active, z_mask, corrected, rates, angles, durations
+
+
+def _growth_pullback(problem, sub: RecordedSubstep, fg_bar, directions: GrowthDirections | None, grad: np.ndarray,
+                     pins: "_PinnedPositions | None" = None):
+    """(x̄_{n-1}, F̄_{n-1}) of the sub-step's growth; adds the rates' and orientations' part to ``grad``.
+    x̄_{n-1} holds the kinematics' part (θ_z, eq. 16-19), the sources' dependence on the positions
+    they are read at (``source_position_adjoint``) and, at a sub-step that took grid-map pins, the
+    pins' cotangent summed over the later sub-steps that read them (``pins``)."""
+    growth = problem.growth
+    inputs = growth_inputs(problem, sub)
+    if inputs is None:
+        return np.zeros_like(sub.previous_positions_um), fg_bar
+    ctx, active, z_mask, corrected, rates, angles, durations = inputs
     x_bar, fg_prev_bar, rates_bar, angles_bar = growth_vjp(
         sub.previous_positions_um, sub.previous_growth, rates, angles, durations, problem.mesh.elements,
         growth._centre_grad, corrected, fg_bar)

@@ -33,14 +33,13 @@ import scipy.sparse as sp
 
 from morphofold.config.schema import Scenario
 from morphofold.growth.pinning import PINNED_AT_KEY
-from morphofold.physics.growth_kinematics import rigid_rotation_angle_z
 from morphofold.sensitivity.adjoint import (
     HALF_LIFE_KEY,
     GradientResult,
     RecordedUpdate,
-    _growth_context,
     _remodelling_adjoint,
     gradient_of_run,
+    growth_inputs,
 )
 from morphofold.sensitivity.engines import sensitivity_backend
 from morphofold.sensitivity.growth_adjoint import growth_jvp
@@ -85,24 +84,11 @@ def _growth_push_forward(problem, sub, x_dot, fg_dot, directions: GrowthDirectio
     """Ḟg_n (E, 3, 3, P) of the sub-step's growth (eq. 15-19) from ẋ_{n-1} (3N, P) and Ḟg_{n-1}
     (the same inputs ``adjoint._growth_pullback`` pulls back)."""
     growth = problem.growth
-    if not growth.growth_sources:
+    inputs = growth_inputs(problem, sub)
+    if inputs is None:
         return fg_dot
-    ctx = _growth_context(problem, sub)
-    E, P = problem.mesh.num_elements, x_dot.shape[-1]
-    z_mask = np.ones((E, 3))
-    if growth.rules.no_z_growth is not None:
-        z_mask[growth.rules.no_z_growth, 2] = 0.0
-    active = [(index, planar) for index, source in enumerate(growth.growth_sources)
-              if (planar := source.growth(ctx)) is not None]
-    if not active:
-        return fg_dot
-    corrected = np.ones(E)
-    if growth.rules.rotation_correction_min_deg > 0.0:
-        theta = rigid_rotation_angle_z(growth.deformation_gradient_at_centres(sub.previous_positions_um))
-        corrected = (np.degrees(np.abs(theta)) > growth.rules.rotation_correction_min_deg).astype(float)
-    rates = np.stack([np.asarray(p.rates_per_s, float) * z_mask for _, p in active])
-    angles = np.stack([np.broadcast_to(np.asarray(p.orientation_rad, float), (E,)) for _, p in active])
-    durations = np.stack([np.broadcast_to(np.asarray(p.duration_s, float), (E,)) for _, p in active])
+    ctx, active, z_mask, corrected, rates, angles, durations = inputs
+    P = x_dot.shape[-1]
     rates_dot, angles_dot = np.zeros(rates.shape + (P,)), np.zeros(angles.shape + (P,))
     if directions is not None and directions.moved:
         for s, (index, planar) in enumerate(active):

@@ -223,40 +223,55 @@ class GrowthDirections:
                 raise ParameterError(key, "names no field of the run's growth sources")
             self.moved.append((k, h, plus, minus))
 
-    def pullback(self, context: GrowthContext, source_index: int, base, rates_bar: np.ndarray,
-                 angles_bar: np.ndarray, rates_mask: np.ndarray) -> np.ndarray:
-        """(P,) Σ r̄ · d rates/d key + θ̄ · d θ_g/d key of source ``source_index`` at the step of
-        ``context``, for the cotangents r̄ (E, 3) of its rates (times ``rates_mask``) and θ̄ (E,) of its
-        orientations; ``base`` its planar growth there (durations must not move)."""
+    def _control_corners(self, context: GrowthContext, source_index: int, control: list):
+        """(the source's rates (E, 3) 1/s without its control grid, the grid's shape, the four
+        (node (E,), bilinear weight (E,)) corners of each element's cell): the rates are linear
+        in the control grid, d rates / d control[a, b] = the rates without the grid times the
+        bilinear weight of node (a, b) at the positions the map is read at."""
+        plain = moved_source(self.sources[source_index], self._paths[control[0][0]][1], ["control"], None)
+        rel, shape = _grid_source(plain).positions(context), np.shape(_grid_source(self.sources[source_index]).control)
+        plain_rates = np.broadcast_to(np.asarray(plain.growth(context).rates_per_s, float), (context.num_elements, 3))
+        i0, f = _corners(shape, rel)
+        corners = [(np.ravel_multi_index((i0[:, 0] + dx, i0[:, 1] + dy), shape), wx * wy)
+                   for dx, wx in ((0, 1 - f[:, 0]), (1, f[:, 0])) for dy, wy in ((0, 1 - f[:, 1]), (1, f[:, 1]))]
+        return plain_rates, shape, corners
+
+    def _differences(self, context: GrowthContext, source_index: int, base):
+        """(key index, d rates/d key (E, 3) 1/s, d θ_g/d key (E,) rad) of the keys other than
+        control values that move source ``source_index``: central differences of the moved
+        sources (exact: the rates are linear in those keys)."""
         E = context.num_elements
-        out = np.zeros(len(self.keys))
-        control = [(k, h) for k, h, plus, minus in self.moved
-                   if plus[source_index] is not minus[source_index] and self._paths[k][2] == "control"]
-        if control:
-            # linear in the control grid: d rates / d control[a, b] = the rates without the grid
-            # times the bilinear weight of node (a, b) at the positions the map is read at
-            plain = moved_source(self.sources[source_index], self._paths[control[0][0]][1], ["control"], None)
-            grid = _grid_source(plain)
-            rel, shape = grid.positions(context), np.shape(_grid_source(self.sources[source_index]).control)
-            weighted = np.sum(np.asarray(plain.growth(context).rates_per_s) * rates_mask * rates_bar, axis=1)  # (E,)
-            i0, f = _corners(shape, rel)
-            for (dx, wx) in ((0, 1 - f[:, 0]), (1, f[:, 0])):
-                for (dy, wy) in ((0, 1 - f[:, 1]), (1, f[:, 1])):
-                    node = np.ravel_multi_index((i0[:, 0] + dx, i0[:, 1] + dy), shape)  # (E,)
-                    per_node = np.bincount(node, weights=weighted * wx * wy, minlength=shape[0] * shape[1])
-                    for k, _ in control:
-                        a, b = self._paths[k][3:5]
-                        out[k] += per_node[a * shape[1] + b]
         for k, h, plus, minus in self.moved:
             if plus[source_index] is minus[source_index] or self._paths[k][2] == "control":
-                continue  # the key does not touch this source / was done above
+                continue  # the key does not touch this source / is a control value
             p, m = plus[source_index].growth(context), minus[source_index].growth(context)
             if p is None or m is None:
                 continue
             if not (np.array_equal(p.duration_s, base.duration_s) and np.array_equal(m.duration_s, base.duration_s)):
                 raise ParameterError(self.keys[k], "moves a growth window (durations are not differentiated)")
-            d_rates = (np.asarray(p.rates_per_s) - np.asarray(m.rates_per_s)) / (2.0 * h)
-            d_angle = (np.broadcast_to(p.orientation_rad, (E,)) - np.broadcast_to(m.orientation_rad, (E,))) / (2.0 * h)
+            yield (k, (np.asarray(p.rates_per_s) - np.asarray(m.rates_per_s)) / (2.0 * h),
+                   (np.broadcast_to(p.orientation_rad, (E,)) - np.broadcast_to(m.orientation_rad, (E,))) / (2.0 * h))
+
+    def _control_keys(self, source_index: int) -> list:
+        return [(k, h) for k, h, plus, minus in self.moved
+                if plus[source_index] is not minus[source_index] and self._paths[k][2] == "control"]
+
+    def pullback(self, context: GrowthContext, source_index: int, base, rates_bar: np.ndarray,
+                 angles_bar: np.ndarray, rates_mask: np.ndarray) -> np.ndarray:
+        """(P,) Σ r̄ · d rates/d key + θ̄ · d θ_g/d key of source ``source_index`` at the step of
+        ``context``, for the cotangents r̄ (E, 3) of its rates (times ``rates_mask``) and θ̄ (E,) of its
+        orientations; ``base`` its planar growth there (durations must not move)."""
+        out = np.zeros(len(self.keys))
+        control = self._control_keys(source_index)
+        if control:
+            plain_rates, shape, corners = self._control_corners(context, source_index, control)
+            weighted = np.sum(plain_rates * rates_mask * rates_bar, axis=1)  # (E,)
+            for node, weight in corners:
+                per_node = np.bincount(node, weights=weighted * weight, minlength=shape[0] * shape[1])
+                for k, _ in control:
+                    a, b = self._paths[k][3:5]
+                    out[k] += per_node[a * shape[1] + b]
+        for k, d_rates, d_angle in self._differences(context, source_index, base):
             out[k] += np.sum(d_rates * rates_mask * rates_bar) + np.dot(d_angle, angles_bar)
         return out
 
@@ -268,32 +283,17 @@ class GrowthDirections:
         sensitivities; ``base`` its planar growth there (durations must not move)."""
         E, P = context.num_elements, len(self.keys)
         d_rates, d_angles = np.zeros((E, 3, P)), np.zeros((E, P))
-        control = [(k, h) for k, h, plus, minus in self.moved
-                   if plus[source_index] is not minus[source_index] and self._paths[k][2] == "control"]
+        control = self._control_keys(source_index)
         if control:
-            # linear in the control grid: d rates / d control[a, b] = the rates without the grid
-            # times the bilinear weight of node (a, b) at the positions the map is read at
-            plain = moved_source(self.sources[source_index], self._paths[control[0][0]][1], ["control"], None)
-            grid = _grid_source(plain)
-            rel, shape = grid.positions(context), np.shape(_grid_source(self.sources[source_index]).control)
-            plain_rates = np.broadcast_to(np.asarray(plain.growth(context).rates_per_s, float), (E, 3)) * rates_mask
-            i0, f = _corners(shape, rel)
-            for (dx, wx) in ((0, 1 - f[:, 0]), (1, f[:, 0])):
-                for (dy, wy) in ((0, 1 - f[:, 1]), (1, f[:, 1])):
-                    node = np.ravel_multi_index((i0[:, 0] + dx, i0[:, 1] + dy), shape)  # (E,)
-                    for k, _ in control:
-                        a, b = self._paths[k][3:5]
-                        d_rates[:, :, k] += plain_rates * (wx * wy * (node == a * shape[1] + b))[:, None]
-        for k, h, plus, minus in self.moved:
-            if plus[source_index] is minus[source_index] or self._paths[k][2] == "control":
-                continue  # the key does not touch this source / was done above
-            p, m = plus[source_index].growth(context), minus[source_index].growth(context)
-            if p is None or m is None:
-                continue
-            if not (np.array_equal(p.duration_s, base.duration_s) and np.array_equal(m.duration_s, base.duration_s)):
-                raise ParameterError(self.keys[k], "moves a growth window (durations are not differentiated)")
-            d_rates[:, :, k] += (np.asarray(p.rates_per_s) - np.asarray(m.rates_per_s)) / (2.0 * h) * rates_mask
-            d_angles[:, k] += (np.broadcast_to(p.orientation_rad, (E,)) - np.broadcast_to(m.orientation_rad, (E,))) / (2.0 * h)
+            plain_rates, shape, corners = self._control_corners(context, source_index, control)
+            plain_rates = plain_rates * rates_mask
+            for node, weight in corners:
+                for k, _ in control:
+                    a, b = self._paths[k][3:5]
+                    d_rates[:, :, k] += plain_rates * (weight * (node == a * shape[1] + b))[:, None]
+        for k, dr, da in self._differences(context, source_index, base):
+            d_rates[:, :, k] += dr * rates_mask
+            d_angles[:, k] += da
         return d_rates, d_angles
 
 

@@ -10,37 +10,15 @@ from pathlib import Path
 from morphofold.config.loader import scenario_from_dict
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from gradient_scene import SMALL  # noqa: E402
+from gradient_scene import ECM_AND_BARRIER, grid_control_growth, with_growth  # noqa: E402
 
 #: the small scene's tissue grown by the experimental 48-64 h map read at pinned positions under a
 #: 3 × 4 control grid, with the explicit ECM (basal and lateral, remodelling with a half-life of
 #: 0.5 h) and the IPC barrier between the boundary's primitives (d̂ 2 µm on 3 µm sides), two steps;
 #: Newton converged less tightly (the run's PSD-projected barrier Hessian converges linearly)
-GRID_ECM_BARRIER = (SMALL.split("[[growth]]")[0] + """
-[[growth]]
-type = "grid"
-file = "tissuefolding/growth_maps/Growth48-64hr"
-positions = "pinned"
-layers = ["columnar"]
-control = [[1.0, 1.5, 0.5, 1.0], [0.8, 1.2, 2.0, 1.0], [1.0, 0.6, 1.0, 1.4]]
-
-[[growth]]
-type = "uniform"
-rates_per_h = [-0.1, 0.03, 0.0]
-layers = ["apical_actin"]
-compartments = ["b"]
-""" + "[boundary]" + SMALL.split("[boundary]")[1]).replace(
+GRID_ECM_BARRIER = with_growth(grid_control_growth()).replace(
     "update_tolerance_um = 1e-11", "update_tolerance_um = 1e-10\nmax_newton_iterations = 80").replace(
-    "residual_tolerance = 1e-13", "residual_tolerance = 1e-12") + """
-[ecm]
-youngs_modulus_pa = 400.0
-remodelling_half_life_h = 0.5
-lateral = true
-
-[contact.barrier]
-activation_distance_um = 2.0
-stiffness = 10.0
-"""
+    "residual_tolerance = 1e-13", "residual_tolerance = 1e-12") + ECM_AND_BARRIER
 
 
 def grid_ecm_barrier_scene(data_dir):

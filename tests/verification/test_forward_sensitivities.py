@@ -21,7 +21,7 @@ from morphofold.sensitivity.forward import forward_gradient_of_run
 from morphofold.simulation.setup import build_mesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from gradient_scene import SMALL  # noqa: E402
+from gradient_scene import SMALL, grid_control_growth, with_growth  # noqa: E402
 
 #: nine keys: more than one call of the batched element derivative (bespoke_forward.DIRECTIONS_PER_CALL)
 SMALL_KEYS = ["growth[0].rates_per_h[0]", "growth[1].rates_per_h[0]", "growth[1].rates_per_h[2]", "growth[1].angle_deg",
@@ -84,20 +84,7 @@ def test_forward_equals_adjoint_through_the_barrier():
 
 def test_forward_equals_adjoint_over_a_grid_map_control_grid(data_dir):
     """The 48-64 h experimental map at pinned positions under a 3 × 4 control grid."""
-    text = default_tolerances(SMALL).split("[[growth]]")[0] + """
-[[growth]]
-type = "grid"
-file = "tissuefolding/growth_maps/Growth48-64hr"
-positions = "pinned"
-layers = ["columnar"]
-control = [[1.0, 1.5, 0.5, 1.0], [0.8, 1.2, 2.0, 1.0], [1.0, 0.6, 1.0, 1.4]]
-
-[[growth]]
-type = "uniform"
-rates_per_h = [-0.1, 0.03, 0.0]
-layers = ["apical_actin"]
-compartments = ["b"]
-""" + "[boundary]" + default_tolerances(SMALL).split("[boundary]")[1]
+    text = with_growth(grid_control_growth(), default_tolerances(SMALL))
     scene = scenario_from_dict(tomllib.loads(text), data_dir=data_dir)
     keys = ["growth[0].control[0,1]", "growth[0].control[1][2]", "growth[0].control[2,3]", "growth[0].scale"]
     assert largest_relative_difference(scene, keys, objective_of(scene, 5)) < 1e-9

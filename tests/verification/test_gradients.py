@@ -25,7 +25,7 @@ from morphofold.sensitivity.growth_adjoint import growth_vjp, rotation_angle_z_j
 from morphofold.simulation.setup import build_mesh, growth_sources
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from gradient_scene import SMALL, small_scene  # noqa: E402
+from gradient_scene import SMALL, grid_control_growth, small_scene, with_growth  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -130,20 +130,7 @@ def test_the_jax_remodelling_equals_the_numpy_updater():
 def grid_scene(data_dir):
     """The small scene grown by the experimental 48-64 h map read at pinned positions, under a 3 × 4
     control grid (not flat, so every control value matters differently)."""
-    text = SMALL.split("[[growth]]")[0] + """
-[[growth]]
-type = "grid"
-file = "tissuefolding/growth_maps/Growth48-64hr"
-positions = "pinned"
-layers = ["columnar"]
-control = [[1.0, 1.5, 0.5, 1.0], [0.8, 1.2, 2.0, 1.0], [1.0, 0.6, 1.0, 1.4]]
-
-[[growth]]
-type = "uniform"
-rates_per_h = [-0.1, 0.03, 0.0]
-layers = ["apical_actin"]
-compartments = ["b"]
-""" + "[boundary]" + SMALL.split("[boundary]")[1]
+    text = with_growth(grid_control_growth())
     return scenario_from_dict(tomllib.loads(text), data_dir=data_dir)
 
 
