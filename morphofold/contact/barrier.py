@@ -39,12 +39,14 @@ from __future__ import annotations
 
 import ipctk
 import numpy as np
+import scipy.sparse
 
 from morphofold.config.schema.contact import BarrierSettings
 from morphofold.contact.surface import CollisionSurface, boundary_triangles
 from morphofold.physics.terms import SubstepContext, Tangent
 
-__all__ = ["BarrierSettings", "BarrierTerm", "PreparedBarrier", "DEFAULT_ACTIVATION_FRACTION", "nodal_stiffness"]
+__all__ = ["BarrierSettings", "BarrierTerm", "PreparedBarrier", "DEFAULT_ACTIVATION_FRACTION", "hessian_blocks",
+           "nodal_stiffness"]
 
 DEFAULT_ACTIVATION_FRACTION = 0.1  # d̂ / mean surface edge length when no d̂ is given
 MAX_STIFFNESS_RATIO = 100.0  # IPC's κ_max / κ_min
@@ -73,6 +75,37 @@ def nodal_stiffness(reference_um: np.ndarray, elements: np.ndarray, youngs_modul
 
 def _bbox_diagonal(vertices: np.ndarray) -> float:
     return float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0)))
+
+
+def hessian_blocks(hessian, vertex_dofs: np.ndarray, vertex_sign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sᵀ H S of a sparse Hessian H on the collision vertices' DOFs (3 v + component) as 2 x 2
+    blocks in input DOFs: (P, 2) DOFs, (P, 2, 2) values. S maps a collision vertex's DOFs to its
+    node's, times ``vertex_sign`` (a mirror image's y flips). One block per stored entry (a, b)
+    of H with a < b, [[0, H_ab], [H_ba, 0]] at (S a, S b), and one per stored diagonal entry,
+    [[H_aa, 0], [0, 0]] at (S a, S a): every entry of H is added once where Sᵀ H S has it and
+    the zeros add nothing (a repeated DOF, a node and its mirror image in one pair, sums as in
+    any assembly). H's pattern must be symmetric (ipctk sums dense symmetric pair blocks)."""
+    H = scipy.sparse.csr_matrix(hessian)
+    H.sum_duplicates()
+    T = H.T.tocsr()  # T_ab = H_ba
+    T.sum_duplicates()
+    if not (np.array_equal(H.indptr, T.indptr) and np.array_equal(H.indices, T.indices)):
+        raise ValueError("the barrier Hessian's nonzero pattern is not symmetric")
+    sign = np.asarray(vertex_sign, float).reshape(-1)
+    full = np.asarray(vertex_dofs, np.int64).reshape(-1)
+    a = np.repeat(np.arange(H.shape[0], dtype=np.int64), np.diff(H.indptr))
+    b = H.indices.astype(np.int64)
+    flip = sign[a] * sign[b]
+    upper, diagonal = a < b, a == b
+    n_upper = int(upper.sum())
+    dofs = np.empty((n_upper + int(diagonal.sum()), 2), np.int64)
+    blocks = np.zeros((dofs.shape[0], 2, 2))
+    dofs[:n_upper, 0], dofs[:n_upper, 1] = full[a[upper]], full[b[upper]]
+    blocks[:n_upper, 0, 1] = H.data[upper] * flip[upper]
+    blocks[:n_upper, 1, 0] = T.data[upper] * flip[upper]
+    dofs[n_upper:, 0] = dofs[n_upper:, 1] = full[a[diagonal]]
+    blocks[n_upper:, 0, 0] = H.data[diagonal] * flip[diagonal]
+    return dofs, blocks
 
 
 class BarrierTerm:
@@ -219,35 +252,19 @@ class PreparedBarrier:
         return self._last_exact
 
     def tangent(self, positions_flat: np.ndarray) -> Tangent:
-        """PSD-projected Hessian of B: one (12, 12) block per active pair (pN/µm), in input DOFs.
-
-        A pair of fewer than 4 vertices (vertex-vertex, edge-vertex) pads its block with zero rows
-        on its first vertex's DOFs; on a half mesh a block may name a DOF twice (a node and its
-        mirror image in one pair): entries at a repeated DOF add, as in any assembly."""
+        """The Hessian of B (pN/µm), PSD-projected pair by pair until Newton has settled, in input
+        DOFs: ipctk's Hessian on the collision vertices (its pairs' 12 x 12 blocks summed), Sᵀ H S
+        (``hessian_blocks``)."""
         V, collisions = self._active(positions_flat)
         settled = self._settled(V)
-        P = len(collisions)
-        dofs = np.zeros((P, 12), np.int64)
-        blocks = np.zeros((P, 12, 12))
-        if P == 0:
-            return Tangent(block_dofs=dofs, blocks=blocks)
+        if len(collisions) == 0:
+            return Tangent(block_dofs=np.zeros((0, 2), np.int64), blocks=np.zeros((0, 2, 2)))
         psd = self.psd_projection
         if settled and self.exact_when_settled:
             psd = ipctk.PSDProjectionMethod.NONE
             self.exact_tangents += 1
-        potential, mesh = self._potential(), self.surface.mesh
-        E, F = mesh.edges, mesh.faces
-        for k in range(P):
-            c = collisions[k]
-            ids = np.asarray(c.vertex_ids(E, F), np.int64)
-            ids = ids[ids >= 0]
-            n = 3 * ids.size
-            H = potential.hessian(c, c.dof(V, E, F), psd)
-            sign = self.surface.vertex_sign[ids].reshape(-1)
-            blocks[k, :n, :n] = H * sign[:, None] * sign[None, :]  # Sᵀ H S for the pair's vertices
-            d = self.surface.vertex_dofs[ids].reshape(-1)
-            dofs[k, :n] = d
-            dofs[k, n:] = d[0]
+        H = self._potential().hessian(collisions, self.surface.mesh, V, psd)
+        dofs, blocks = hessian_blocks(H, self.surface.vertex_dofs, self.surface.vertex_sign)
         return Tangent(block_dofs=dofs, blocks=blocks)
 
     def max_step_fraction(self, positions_flat: np.ndarray, update_flat: np.ndarray) -> float:

@@ -264,3 +264,47 @@ def test_with_the_barrier_a_binding_must_leave_the_welded_surface_clean():
     x, none = bind_pairs(mesh.positions_um, candidates, np.ones(mesh.num_nodes, bool), model._node_elements,
                          model._elements, dN_dX, None, admissible=lambda x, accepted: False)
     assert none.shape == (0, 2) and x is mesh.positions_um
+
+
+def _per_pair_tangent(part, x, psd):
+    """Sᵀ H S assembled pair by pair from ipctk's 12 x 12 pair Hessians (dense, (3N, 3N))."""
+    V, collisions = part._active(x)
+    mesh, surface, potential = part.surface.mesh, part.surface, part._potential()
+    K = np.zeros((x.size, x.size))
+    for k in range(len(collisions)):
+        c = collisions[k]
+        ids = np.asarray(c.vertex_ids(mesh.edges, mesh.faces), np.int64)
+        ids = ids[ids >= 0]
+        H = potential.hessian(c, c.dof(V, mesh.edges, mesh.faces), psd)
+        sign = surface.vertex_sign[ids].reshape(-1)
+        d = surface.vertex_dofs[ids].reshape(-1)
+        np.add.at(K, (d[:, None], d[None, :]), H * sign[:, None] * sign[None, :])
+    return K
+
+
+@pytest.mark.parametrize("psd", [ipctk.PSDProjectionMethod.CLAMP, ipctk.PSDProjectionMethod.NONE])
+@pytest.mark.parametrize("scene", ["two_sheets", "mirror"])
+def test_tangent_from_the_global_hessian_equals_the_pair_by_pair_sum(scene, psd):
+    """The tangent's 2 x 2 blocks from ipctk's global Hessian (``hessian_blocks``) assemble to
+    the sum of the pairs' 12 x 12 blocks, on two sheets and on a half mesh whose nodes meet their
+    mirror images (a DOF repeated within a pair)."""
+    if scene == "two_sheets":
+        positions, elements, _ = two_sheets(GAP_UM, jitter=0.1)
+        _, part = prepared(positions, elements)
+        x = positions.reshape(-1)
+    else:
+        mesh = slab_mesh(4, 3, 1, lx=2.0, ly=1.5)
+        sym = np.isclose(mesh.positions_um[:, 1], 0.0)
+        x0 = mesh.positions_um.copy()
+        row1 = np.isclose(x0[:, 1], 0.5)
+        x0[row1, 1] = 0.03 + 0.005 * np.random.default_rng(3).uniform(-1, 1, int(row1.sum()))
+        _, part = prepared(x0, mesh.elements, symmetry=sym)
+        x = x0.reshape(-1)
+    part.psd_projection = psd
+    t = part.tangent(x)
+    assert part.active_pairs > 10 and t.block_dofs.shape[1] == 2
+    K = np.zeros((x.size, x.size))
+    np.add.at(K, (t.block_dofs[:, :, None], t.block_dofs[:, None, :]), t.blocks)
+    reference = _per_pair_tangent(part, x, psd)
+    assert np.abs(reference).max() > 0
+    np.testing.assert_allclose(K, reference, rtol=0, atol=1e-12 * np.abs(reference).max())
