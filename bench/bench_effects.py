@@ -122,11 +122,11 @@ def contact_share(checkpoint: Path, engine: str, steps: int) -> str:
     timed(tissue_problem.TissueProblem, "reduced_for", "binding set: P and K_r rebuilt")
     if engine == "fenicsx":
         from morphofold.fenicsx import engine as fx
-        from morphofold.fenicsx import substep
+        from morphofold.fenicsx import step_matrix
 
         timed(fx.FenicsxEngine, "reduced_layout_for", "binding set: P and K_r rebuilt")
-        timed(substep._BlockPattern, "__init__", "pair pattern in K_r (per sub-step)")
-        timed(substep._BlockPattern, "set_values", "pair forces and blocks (per evaluation)")
+        timed(step_matrix.BlockEntries, "__init__", "pair pattern in K_r (per sub-step)")
+        timed(step_matrix.BlockEntries, "summed", "pair forces and blocks (per evaluation)")
     else:
         from morphofold.bespoke import assembly
         from morphofold.bespoke import engine as bespoke_engine

@@ -35,6 +35,7 @@ from morphofold.convergence import (
 )
 from morphofold.engine import SubstepResult
 from morphofold.fenicsx.dofs import ReducedLayout
+from morphofold.fenicsx.step_matrix import BlockEntries, StepMatrix
 from morphofold.physics.terms import gathered_tangents, term_couples_nodes
 from morphofold.problem import PreparedSubstep
 
@@ -47,41 +48,16 @@ _KEPT_BLOCK_PATTERNS = 4  # C_r patterns kept per sub-step (an active set that f
 _STEP_PATTERN_GROWTH = 2.0  # K_step's pattern restarts from K_r's when it holds more than this x K_r's nonzeros
 
 
-class _BlockPattern:
-    """The blocks' entries of one set of block DOFs in the reduced unknowns, this rank's rows, and
-    their matrix C_r (``values`` fills it)."""
-
-    def __init__(self, rl: ReducedLayout, block_dofs: list[np.ndarray], K_r: PETSc.Mat, comm):
-        rows, cols = [], []
-        for dofs in block_dofs:  # (P, k) input DOFs
-            red = rl.reduced.dof_map[dofs]  # reduced unknown (master of a slave), -1 fixed
-            glob = np.where(red >= 0, rl.petsc_index[np.maximum(red, 0)], -1)  # PETSc index
-            k = dofs.shape[1]
-            rows.append(np.broadcast_to(glob[:, :, None], glob.shape + (k,)).ravel())
-            cols.append(np.broadcast_to(glob[:, None, :], glob.shape + (k,)).ravel())
-        self.rows, self.cols = np.concatenate(rows), np.concatenate(cols)
-        self.row_range = lo, hi = K_r.getOwnershipRange()
-        self.keep = (self.rows >= lo) & (self.rows < hi) & (self.cols >= 0)  # no communication
-        self.num_columns = K_r.getSize()[1]
-        self.matrix = PETSc.Mat().createAIJ(size=K_r.getSizes(), csr=self.csr(np.ones(int(self.keep.sum()))),
-                                            comm=comm)
-        self.matrix.assemble()
-
-    def csr(self, values: np.ndarray):
-        """This rank's rows of the blocks as CSR (indptr, global columns, values), summed."""
-        lo, hi = self.row_range
-        keep = self.keep
-        m = scipy.sparse.coo_matrix((values, (self.rows[keep] - lo, self.cols[keep])),
-                                    shape=(hi - lo, self.num_columns)).tocsr()
-        m.sort_indices()
-        return (m.indptr.astype(PETSc.IntType), m.indices.astype(PETSc.IntType), m.data)
-
-    def set_values(self, blocks: list[np.ndarray]) -> None:
-        values = np.concatenate([np.asarray(b, float).ravel() for b in blocks])[self.keep]
-        indptr, indices, data = self.csr(values)
-        self.matrix.zeroEntries()
-        self.matrix.setValuesCSR(indptr, indices + 0, data, addv=PETSc.InsertMode.INSERT_VALUES)
-        self.matrix.assemble()
+def _block_entries(rl: ReducedLayout, block_dofs: list[np.ndarray], K_r: PETSc.Mat) -> BlockEntries:
+    """The blocks' entries of one set of block DOFs in the reduced unknowns, this rank's rows."""
+    rows, cols = [], []
+    for dofs in block_dofs:  # (P, k) input DOFs
+        red = rl.reduced.dof_map[dofs]  # reduced unknown (master of a slave), -1 fixed
+        glob = np.where(red >= 0, rl.petsc_index[np.maximum(red, 0)], -1)  # PETSc index
+        k = dofs.shape[1]
+        rows.append(np.broadcast_to(glob[:, :, None], glob.shape + (k,)).ravel())
+        cols.append(np.broadcast_to(glob[:, None, :], glob.shape + (k,)).ravel())
+    return BlockEntries(np.concatenate(rows), np.concatenate(cols), K_r.getOwnershipRange(), K_r.getSize()[1])
 
 
 class StepBlocks:
@@ -94,24 +70,20 @@ class StepBlocks:
 
     def __init__(self, layout: ReducedLayout):
         self.layout = layout
-        self.step_matrix: PETSc.Mat | None = None
-        self.patterns: dict[bytes, _BlockPattern] = {}
-        self.merged: set[bytes] = set()  # digests of the block patterns step_matrix already holds
+        self.step_matrix: StepMatrix | None = None
+        self.patterns: dict[bytes, BlockEntries] = {}
         self.layout_nonzeros = float("inf")  # K_r's, set with step_matrix
 
     def outgrown(self) -> bool:
         """K_step holds more than ``_STEP_PATTERN_GROWTH`` x K_r's nonzeros (blocks of old contacts)."""
         if self.step_matrix is None:
             return False
-        return self.step_matrix.getInfo()["nz_allocated"] > _STEP_PATTERN_GROWTH * self.layout_nonzeros
+        return self.step_matrix.mat.getInfo()["nz_allocated"] > _STEP_PATTERN_GROWTH * self.layout_nonzeros
 
     def destroy(self) -> None:
-        for pattern in self.patterns.values():
-            pattern.matrix.destroy()
         if self.step_matrix is not None:
             self.step_matrix.destroy()
         self.patterns.clear()
-        self.merged.clear()
         self.step_matrix = None
 
 
@@ -178,9 +150,9 @@ class FenicsxSubstep:
         if not self._couples:
             return K_r
         if self._blocks.step_matrix is None:
-            self._blocks.step_matrix = K_r.copy()
+            self._blocks.step_matrix = StepMatrix(K_r)
             self._blocks.layout_nonzeros = K_r.getInfo()["nz_allocated"]
-        return self._blocks.step_matrix
+        return self._blocks.step_matrix.mat
 
     def _add_blocks(self, block_dofs: list[np.ndarray], blocks: list[np.ndarray]) -> None:
         """K_step = K_r + C_r of these blocks; K_step's pattern grows when the block DOFs are new."""
@@ -192,18 +164,14 @@ class FenicsxSubstep:
         key = digest.digest()  # 16 bytes a pattern: K_step's history of patterns stays small
         patterns = self._blocks.patterns
         pattern = patterns.get(key)
+        self._jacobian_matrix()
+        step = self._blocks.step_matrix
         if pattern is None:
             if len(patterns) >= _KEPT_BLOCK_PATTERNS:
-                patterns.pop(next(iter(patterns))).matrix.destroy()  # K_step keeps its entries
-            pattern = patterns[key] = _BlockPattern(self.rl, block_dofs, K_r, self.engine.comm)
-        pattern.set_values(blocks)
-        K_step = self._jacobian_matrix()
-        K_r.copy(K_step, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-        if key in self._blocks.merged:
-            K_step.axpy(1.0, pattern.matrix, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-        else:  # the union of the patterns, in the same Mat object that SNES holds
-            K_step.axpy(1.0, pattern.matrix, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
-            self._blocks.merged.add(key)
+                step.forget(patterns.pop(next(iter(patterns))))  # K_step keeps its entries
+            pattern = patterns[key] = _block_entries(self.rl, block_dofs, K_r)
+        # the union of the patterns, in the same Mat object that SNES holds
+        step.assemble(K_r, pattern, np.concatenate([np.asarray(b, float).ravel() for b in blocks]))
 
     # --- checks (serial) ---------------------------------------------------------------------------
     def reduced_residual(self, positions_flat: np.ndarray) -> np.ndarray:
@@ -298,8 +266,7 @@ class FenicsxSubstep:
         if block_dofs:  # K_step = Pᵀ K P + Pᵀ C P, C the parts' blocks (eq. 26 for packing)
             self._add_blocks(block_dofs, blocks)
         elif self._couples and self._blocks.step_matrix is not None:
-            e.solver_for(self.rl).jacobian.copy(self._blocks.step_matrix,
-                                                structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+            self._blocks.step_matrix.assemble(e.solver_for(self.rl).jacobian)
 
     def precheck(self, x_r, y, *args):
         """Shorten the update to the parts' step limit, then halve it while it inverts an element
