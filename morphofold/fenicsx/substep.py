@@ -72,6 +72,7 @@ class StepBlocks:
         self.layout = layout
         self.step_matrix: StepMatrix | None = None
         self.patterns: dict[bytes, BlockEntries] = {}
+        self.pc_version = 0  # the step matrix's pattern version the PC last saw
         self.layout_nonzeros = float("inf")  # K_r's, set with step_matrix
 
     def outgrown(self) -> bool:
@@ -229,6 +230,13 @@ class FenicsxSubstep:
         if snes is not None:  # factorize (or set up the AMG) here, so that it is timed apart from the solve
             with self._timed("factorization"):
                 ksp = snes.getKSP()
+                step = self._blocks.step_matrix
+                if step is not None and step.version != self._blocks.pc_version:
+                    # K_step was re-preallocated: under MPI its nonzero state (the sum of its local
+                    # blocks') may repeat an old one, so the PC is handed another matrix first,
+                    # which makes its next set-up a symbolic one (PCSetOperators)
+                    ksp.setOperators(self.engine.solver_for(self.rl).jacobian)
+                    self._blocks.pc_version = step.version
                 ksp.setOperators(K_r)
                 reuse = self.engine.factorization_reuse
                 if reuse.refactorize(self.dt_s):  # else the last one preconditions the Krylov solve
