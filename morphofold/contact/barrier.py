@@ -53,6 +53,9 @@ MAX_STIFFNESS_RATIO = 100.0  # IPC's κ_max / κ_min
 FRACTION_TO_BOUNDARY = 0.5  # no Newton iterate comes closer than this x the current smallest distance
 EXACT_WHEN_SETTLED = True  # the exact barrier Hessian once Newton has settled (PreparedBarrier._settled)
 SETTLED_MOVE_FRACTION = 0.01  # settled: the surface moved less than this x the smallest distance
+# the CCD is skipped when the pairs' distances provably stay above the floor by this fraction of
+# their gap to it and more (TightInclusion is conservative only within its tolerance of the floor)
+SURE_CLEARANCE_FRACTION = 0.5
 _IPC_D0_FRACTION = 1e-8  # IPC's reference distance for κ_min, as a fraction of the bbox diagonal
 # TightInclusion's default iteration cap (1e7) costs tens of seconds on a near-degenerate pair
 # (faces moving exactly towards each other with a minimum distance); past the cap it returns a
@@ -275,8 +278,18 @@ class PreparedBarrier:
         # fraction to the boundary (interior-point rule): no iterate comes closer than half the
         # current smallest distance (d̂ when no pair is active), so that one Newton update does
         # not jump deep into the barrier, where its gradient is huge
-        floor = FRACTION_TO_BOUNDARY * min(self.min_distance_um(x), self.term.activation_distance_um)
-        alpha = float(ipctk.compute_collision_free_stepsize(self.surface.mesh, V0, V1, floor, None, _NARROW_PHASE_CCD))
+        nearest = min(self.min_distance_um(x), self.term.activation_distance_um)
+        floor = FRACTION_TO_BOUNDARY * nearest
+        # every pair of primitives is at least ``nearest`` apart at x (the active set holds all
+        # pairs closer than d̂), and along the linear trajectory a point-triangle or edge-edge
+        # distance shrinks by at most twice the largest vertex move: when that leaves the pairs
+        # well clear of the floor, no CCD can cut the update (Newton's last, small updates)
+        moved = float(np.max(np.linalg.norm(V1 - V0, axis=1), initial=0.0))
+        if 2.0 * moved <= SURE_CLEARANCE_FRACTION * (nearest - floor):
+            alpha = 1.0
+        else:
+            alpha = float(ipctk.compute_collision_free_stepsize(self.surface.mesh, V0, V1, floor, None,
+                                                                _NARROW_PHASE_CCD))
         self._last_step_cut = alpha < 1.0
         if alpha < 1.0:
             self.ccd_cuts += 1

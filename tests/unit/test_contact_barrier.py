@@ -308,3 +308,29 @@ def test_tangent_from_the_global_hessian_equals_the_pair_by_pair_sum(scene, psd)
     reference = _per_pair_tangent(part, x, psd)
     assert np.abs(reference).max() > 0
     np.testing.assert_allclose(K, reference, rtol=0, atol=1e-12 * np.abs(reference).max())
+
+
+@pytest.mark.parametrize("gap_um", [GAP_UM, 0.5])
+def test_step_fraction_without_ccd_for_small_updates_equals_the_ccd(gap_um):
+    """Updates small against the gap to the floor skip the CCD (``SURE_CLEARANCE_FRACTION``):
+    for random updates from 1e-6 to 1 µm, pairs active (0.05 µm gap) or not (0.5 µm), the step
+    fraction is IPC's collision-free step size of the same update, skipped or not."""
+    from morphofold.contact import barrier
+
+    x0, el, n = two_sheets(gap_um, jitter=0.1)
+    _, part = prepared(x0, el)
+    x = x0.reshape(-1)
+    rng = np.random.default_rng(7)
+    nearest = min(part.min_distance_um(x), DHAT_UM)
+    floor = barrier.FRACTION_TO_BOUNDARY * nearest
+    skipped = cut = 0
+    for scale in np.logspace(-6, 0, 25):
+        u = scale * rng.uniform(-1, 1, x.size)
+        u.reshape(-1, 3)[n:, 2] -= scale  # the upper sheet towards the lower one
+        V0, V1 = part.surface.vertices(x), part.surface.vertices(x + u)
+        ccd = ipctk.compute_collision_free_stepsize(part.surface.mesh, V0, V1, floor, None, barrier._NARROW_PHASE_CCD)
+        alpha = part.max_step_fraction(x, u)
+        assert alpha == ccd
+        skipped += 2 * np.linalg.norm(V1 - V0, axis=1).max() <= barrier.SURE_CLEARANCE_FRACTION * (nearest - floor)
+        cut += alpha < 1.0
+    assert skipped >= 5 and cut >= 3  # both branches taken, and the CCD cut some updates
