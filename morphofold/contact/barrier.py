@@ -56,6 +56,8 @@ SETTLED_MOVE_FRACTION = 0.01  # settled: the surface moved less than this x the 
 # the CCD is skipped when the pairs' distances provably stay above the floor by this fraction of
 # their gap to it and more (TightInclusion is conservative only within its tolerance of the floor)
 SURE_CLEARANCE_FRACTION = 0.5
+# the active set's broad-phase candidates are kept while no vertex moves more than this x d̂
+CANDIDATE_MARGIN_FRACTION = 0.5
 _IPC_D0_FRACTION = 1e-8  # IPC's reference distance for κ_min, as a fraction of the bbox diagonal
 # TightInclusion's default iteration cap (1e7) costs tens of seconds on a near-degenerate pair
 # (faces moving exactly towards each other with a minimum distance); past the cap it returns a
@@ -187,6 +189,7 @@ class PreparedBarrier:
         self.ccd_cuts = 0  # updates shortened by the CCD in this sub-step
         self._key: bytes | None = None
         self._collisions = ipctk.NormalCollisions()
+        self._broad_phase: tuple[np.ndarray, ipctk.Candidates] | None = None  # (surface at its build, candidates)
         self._min_distance_sq = np.inf
         # CLAMP: IPC's PSD projection of each pair's Hessian; NONE gives the exact Hessian (tests)
         self.psd_projection = ipctk.PSDProjectionMethod.CLAMP
@@ -206,13 +209,28 @@ class PreparedBarrier:
         if key != self._key:
             dhat = self.term.activation_distance_um
             self._collisions = ipctk.NormalCollisions()
-            self._collisions.build(self.surface.mesh, V, dhat)
+            self._collisions.build(self._candidates(V), self.surface.mesh, V, dhat)
             d2 = self._collisions.compute_minimum_distance(self.surface.mesh, V)
             self.term.raise_stiffness(self._min_distance_sq, d2)
             self._min_distance_sq = d2
             self._key = key
             self.active_pairs = len(self._collisions)
         return V, self._collisions
+
+    def _candidates(self, V: np.ndarray) -> ipctk.Candidates:
+        """The broad phase's candidate pairs for the active set at V: built with bounding boxes
+        inflated by d̂/2 + ``CANDIDATE_MARGIN_FRACTION`` d̂ at some earlier iterate, and kept while
+        no vertex has moved more than that margin from there, so that they hold every pair closer
+        than d̂ at V (IPC's own build inflates by d̂/2 at V itself)."""
+        margin = CANDIDATE_MARGIN_FRACTION * self.term.activation_distance_um
+        if self._broad_phase is not None:
+            V_built, candidates = self._broad_phase
+            if V_built.shape == V.shape and float(np.max(np.linalg.norm(V - V_built, axis=1), initial=0.0)) <= margin:
+                return candidates
+        candidates = ipctk.Candidates()
+        candidates.build(self.surface.mesh, V, 0.5 * self.term.activation_distance_um + margin)
+        self._broad_phase = (V.copy(), candidates)
+        return candidates
 
     def _potential(self) -> ipctk.BarrierPotential:
         return ipctk.BarrierPotential(self.term.activation_distance_um, self.term.stiffness)

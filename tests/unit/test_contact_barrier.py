@@ -334,3 +334,36 @@ def test_step_fraction_without_ccd_for_small_updates_equals_the_ccd(gap_um):
         skipped += 2 * np.linalg.norm(V1 - V0, axis=1).max() <= barrier.SURE_CLEARANCE_FRACTION * (nearest - floor)
         cut += alpha < 1.0
     assert skipped >= 5 and cut >= 3  # both branches taken, and the CCD cut some updates
+
+
+def test_active_set_from_kept_candidates_equals_ipcs_own_build():
+    """The active set at iterates within the candidates' margin of where they were built is IPC's
+    own (the same pairs, smallest distance, energy and gradient), and past the margin the
+    candidates are rebuilt."""
+    from morphofold.contact import barrier
+
+    x0, el, _ = two_sheets(GAP_UM, jitter=0.1)
+    _, part = prepared(x0, el)
+    x = x0.reshape(-1)
+    part.energy(x)
+    kept = part._broad_phase[1]
+    rng = np.random.default_rng(11)
+    margin = barrier.CANDIDATE_MARGIN_FRACTION * DHAT_UM
+    reused = []
+    for step in (0.2, 0.5, 0.9, 3.0):
+        xi = x + step * margin / np.sqrt(3) * rng.uniform(-1, 1, x.size)  # no vertex moves more than step x margin
+        e = part.energy(xi)
+        V = part.surface.vertices(xi)
+        moved = np.linalg.norm(V - part.surface.vertices(x), axis=1).max()
+        reused.append(part._broad_phase[1] is kept)
+        assert reused[-1] == (moved <= margin)
+        own = ipctk.NormalCollisions()
+        own.build(part.surface.mesh, V, DHAT_UM)
+        assert len(own) == part.active_pairs > 10
+        assert part.min_distance_um(xi) ** 2 == pytest.approx(own.compute_minimum_distance(part.surface.mesh, V),
+                                                              rel=1e-14)
+        potential = part._potential()
+        assert e == pytest.approx(potential(own, part.surface.mesh, V), rel=1e-12)
+        g_own = part.surface.to_full(potential.gradient(own, part.surface.mesh, V))
+        np.testing.assert_allclose(part.residual(xi), g_own, rtol=0, atol=1e-12 * np.abs(g_own).max())
+    assert reused == [True, True, True, False]
