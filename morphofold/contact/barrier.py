@@ -7,15 +7,19 @@ The barrier energy B(x) = κ Σ_k b(d_k², d̂²) over the active pairs k of the
 barrier b(s, ŝ) = -(s - ŝ)² ln(s/ŝ) of the squared distance s = d²) enters each backward-Euler
 sub-step's incremental potential:
 
-- residual += ∇B (pN), tangent += the Hessian of B, one 12 x 12 block per pair (ipctk's per-pair
-  Hessians): projected with ``PSDProjectionMethod.CLAMP`` until Newton has settled, exact from
+- residual += ∇B (pN), tangent += the Hessian of B (ipctk's sum of the pairs' 12 x 12 Hessians,
+  handed on as 2 x 2 blocks in input DOFs, ``hessian_blocks``), each pair's Hessian projected
+  with ``PSDProjectionMethod.CLAMP`` until Newton has settled, exact from
   then on (``PreparedBarrier._settled``: the projection drops the barrier's negative curvature
   and makes Newton converge linearly; the exact Hessian far from the solution sends updates into
   the barrier). The block pattern changes from one iterate to the next as pairs enter and leave
   the active set;
 - every Newton update is cut to IPC's collision-free step size (continuous collision detection,
   ``compute_collision_free_stepsize``, TightInclusion CCD with its conservative rescaling 0.8),
-  so every iterate, hence every converged sub-step, is intersection-free.
+  so every iterate, hence every converged sub-step, is intersection-free. An update too small to
+  bring any pair near the floor (``SURE_CLEARANCE_FRACTION``) gets 1 without the CCD, which is
+  what the CCD returns for it. The active set's broad-phase candidates are kept across iterates
+  that stay within a margin of where they were built (``CANDIDATE_MARGIN_FRACTION``).
 
 Units: positions µm, d̂ µm, κ pN/µm³ (B in pN·µm, since b is in µm⁴).
 
