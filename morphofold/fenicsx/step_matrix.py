@@ -8,8 +8,9 @@ blocks' summed entries at theirs (``np.searchsorted`` on the sorted row-major ke
 pattern, once per block pattern). PETSc's ``MatCopy``/``MatAXPY`` with a subset or different
 pattern, which this replaces, insert row by row with a sorted search per entry and, for a new
 pattern, build a new matrix. The union grows only when a block names a nonzero K_step lacks;
-then the Mat is re-preallocated in place (the object SNES holds), and its nonzero state changes,
-so MUMPS's symbolic analysis is redone at the next factorization, and only then.
+then the Mat is re-preallocated in place (the object SNES holds) and ``version`` counts up, so
+that the engine can make the next factorization redo MUMPS's symbolic analysis, and only then
+(under MPI the Mat's own nonzero state, the sum of its local blocks', may repeat an old value).
 
 Per rank: the owned rows (PETSc's row ownership of K_r), global columns; entries of blocks on
 rows of another rank are dropped by the caller (each rank assembles its own rows).
