@@ -7,15 +7,19 @@ The barrier energy B(x) = κ Σ_k b(d_k², d̂²) over the active pairs k of the
 barrier b(s, ŝ) = -(s - ŝ)² ln(s/ŝ) of the squared distance s = d²) enters each backward-Euler
 sub-step's incremental potential:
 
-- residual += ∇B (pN), tangent += the Hessian of B, one 12 x 12 block per pair (ipctk's per-pair
-  Hessians): projected with ``PSDProjectionMethod.CLAMP`` until Newton has settled, exact from
+- residual += ∇B (pN), tangent += the Hessian of B (ipctk's sum of the pairs' 12 x 12 Hessians,
+  handed on as 2 x 2 blocks in input DOFs, ``hessian_blocks``), each pair's Hessian projected
+  with ``PSDProjectionMethod.CLAMP`` until Newton has settled, exact from
   then on (``PreparedBarrier._settled``: the projection drops the barrier's negative curvature
   and makes Newton converge linearly; the exact Hessian far from the solution sends updates into
   the barrier). The block pattern changes from one iterate to the next as pairs enter and leave
   the active set;
 - every Newton update is cut to IPC's collision-free step size (continuous collision detection,
   ``compute_collision_free_stepsize``, TightInclusion CCD with its conservative rescaling 0.8),
-  so every iterate, hence every converged sub-step, is intersection-free.
+  so every iterate, hence every converged sub-step, is intersection-free. An update too small to
+  bring any pair near the floor (``SURE_CLEARANCE_FRACTION``) gets 1 without the CCD, which is
+  what the CCD returns for it. The active set's broad-phase candidates are kept across iterates
+  that stay within a margin of where they were built (``CANDIDATE_MARGIN_FRACTION``).
 
 Units: positions µm, d̂ µm, κ pN/µm³ (B in pN·µm, since b is in µm⁴).
 
@@ -39,18 +43,25 @@ from __future__ import annotations
 
 import ipctk
 import numpy as np
+import scipy.sparse
 
 from morphofold.config.schema.contact import BarrierSettings
 from morphofold.contact.surface import CollisionSurface, boundary_triangles
 from morphofold.physics.terms import SubstepContext, Tangent
 
-__all__ = ["BarrierSettings", "BarrierTerm", "PreparedBarrier", "DEFAULT_ACTIVATION_FRACTION", "nodal_stiffness"]
+__all__ = ["BarrierSettings", "BarrierTerm", "PreparedBarrier", "DEFAULT_ACTIVATION_FRACTION", "hessian_blocks",
+           "nodal_stiffness"]
 
 DEFAULT_ACTIVATION_FRACTION = 0.1  # d̂ / mean surface edge length when no d̂ is given
 MAX_STIFFNESS_RATIO = 100.0  # IPC's κ_max / κ_min
 FRACTION_TO_BOUNDARY = 0.5  # no Newton iterate comes closer than this x the current smallest distance
 EXACT_WHEN_SETTLED = True  # the exact barrier Hessian once Newton has settled (PreparedBarrier._settled)
 SETTLED_MOVE_FRACTION = 0.01  # settled: the surface moved less than this x the smallest distance
+# the CCD is skipped when the pairs' distances provably stay above the floor by this fraction of
+# their gap to it and more (TightInclusion is conservative only within its tolerance of the floor)
+SURE_CLEARANCE_FRACTION = 0.5
+# the active set's broad-phase candidates are kept while no vertex moves more than this x d̂
+CANDIDATE_MARGIN_FRACTION = 0.5
 _IPC_D0_FRACTION = 1e-8  # IPC's reference distance for κ_min, as a fraction of the bbox diagonal
 # TightInclusion's default iteration cap (1e7) costs tens of seconds on a near-degenerate pair
 # (faces moving exactly towards each other with a minimum distance); past the cap it returns a
@@ -73,6 +84,37 @@ def nodal_stiffness(reference_um: np.ndarray, elements: np.ndarray, youngs_modul
 
 def _bbox_diagonal(vertices: np.ndarray) -> float:
     return float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0)))
+
+
+def hessian_blocks(hessian, vertex_dofs: np.ndarray, vertex_sign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sᵀ H S of a sparse Hessian H on the collision vertices' DOFs (3 v + component) as 2 x 2
+    blocks in input DOFs: (P, 2) DOFs, (P, 2, 2) values. S maps a collision vertex's DOFs to its
+    node's, times ``vertex_sign`` (a mirror image's y flips). One block per stored entry (a, b)
+    of H with a < b, [[0, H_ab], [H_ba, 0]] at (S a, S b), and one per stored diagonal entry,
+    [[H_aa, 0], [0, 0]] at (S a, S a): every entry of H is added once where Sᵀ H S has it and
+    the zeros add nothing (a repeated DOF, a node and its mirror image in one pair, sums as in
+    any assembly). H's pattern must be symmetric (ipctk sums dense symmetric pair blocks)."""
+    H = scipy.sparse.csr_matrix(hessian)
+    H.sum_duplicates()
+    T = H.T.tocsr()  # T_ab = H_ba
+    T.sum_duplicates()
+    if not (np.array_equal(H.indptr, T.indptr) and np.array_equal(H.indices, T.indices)):
+        raise ValueError("the barrier Hessian's nonzero pattern is not symmetric")
+    sign = np.asarray(vertex_sign, float).reshape(-1)
+    full = np.asarray(vertex_dofs, np.int64).reshape(-1)
+    a = np.repeat(np.arange(H.shape[0], dtype=np.int64), np.diff(H.indptr))
+    b = H.indices.astype(np.int64)
+    flip = sign[a] * sign[b]
+    upper, diagonal = a < b, a == b
+    n_upper = int(upper.sum())
+    dofs = np.empty((n_upper + int(diagonal.sum()), 2), np.int64)
+    blocks = np.zeros((dofs.shape[0], 2, 2))
+    dofs[:n_upper, 0], dofs[:n_upper, 1] = full[a[upper]], full[b[upper]]
+    blocks[:n_upper, 0, 1] = H.data[upper] * flip[upper]
+    blocks[:n_upper, 1, 0] = T.data[upper] * flip[upper]
+    dofs[n_upper:, 0] = dofs[n_upper:, 1] = full[a[diagonal]]
+    blocks[n_upper:, 0, 0] = H.data[diagonal] * flip[diagonal]
+    return dofs, blocks
 
 
 class BarrierTerm:
@@ -151,6 +193,7 @@ class PreparedBarrier:
         self.ccd_cuts = 0  # updates shortened by the CCD in this sub-step
         self._key: bytes | None = None
         self._collisions = ipctk.NormalCollisions()
+        self._broad_phase: tuple[np.ndarray, ipctk.Candidates] | None = None  # (surface at its build, candidates)
         self._min_distance_sq = np.inf
         # CLAMP: IPC's PSD projection of each pair's Hessian; NONE gives the exact Hessian (tests)
         self.psd_projection = ipctk.PSDProjectionMethod.CLAMP
@@ -170,13 +213,28 @@ class PreparedBarrier:
         if key != self._key:
             dhat = self.term.activation_distance_um
             self._collisions = ipctk.NormalCollisions()
-            self._collisions.build(self.surface.mesh, V, dhat)
+            self._collisions.build(self._candidates(V), self.surface.mesh, V, dhat)
             d2 = self._collisions.compute_minimum_distance(self.surface.mesh, V)
             self.term.raise_stiffness(self._min_distance_sq, d2)
             self._min_distance_sq = d2
             self._key = key
             self.active_pairs = len(self._collisions)
         return V, self._collisions
+
+    def _candidates(self, V: np.ndarray) -> ipctk.Candidates:
+        """The broad phase's candidate pairs for the active set at V: built with bounding boxes
+        inflated by d̂/2 + ``CANDIDATE_MARGIN_FRACTION`` d̂ at some earlier iterate, and kept while
+        no vertex has moved more than that margin from there, so that they hold every pair closer
+        than d̂ at V (IPC's own build inflates by d̂/2 at V itself)."""
+        margin = CANDIDATE_MARGIN_FRACTION * self.term.activation_distance_um
+        if self._broad_phase is not None:
+            V_built, candidates = self._broad_phase
+            if V_built.shape == V.shape and float(np.max(np.linalg.norm(V - V_built, axis=1), initial=0.0)) <= margin:
+                return candidates
+        candidates = ipctk.Candidates()
+        candidates.build(self.surface.mesh, V, 0.5 * self.term.activation_distance_um + margin)
+        self._broad_phase = (V.copy(), candidates)
+        return candidates
 
     def _potential(self) -> ipctk.BarrierPotential:
         return ipctk.BarrierPotential(self.term.activation_distance_um, self.term.stiffness)
@@ -219,35 +277,19 @@ class PreparedBarrier:
         return self._last_exact
 
     def tangent(self, positions_flat: np.ndarray) -> Tangent:
-        """PSD-projected Hessian of B: one (12, 12) block per active pair (pN/µm), in input DOFs.
-
-        A pair of fewer than 4 vertices (vertex-vertex, edge-vertex) pads its block with zero rows
-        on its first vertex's DOFs; on a half mesh a block may name a DOF twice (a node and its
-        mirror image in one pair): entries at a repeated DOF add, as in any assembly."""
+        """The Hessian of B (pN/µm), PSD-projected pair by pair until Newton has settled, in input
+        DOFs: ipctk's Hessian on the collision vertices (its pairs' 12 x 12 blocks summed), Sᵀ H S
+        (``hessian_blocks``)."""
         V, collisions = self._active(positions_flat)
         settled = self._settled(V)
-        P = len(collisions)
-        dofs = np.zeros((P, 12), np.int64)
-        blocks = np.zeros((P, 12, 12))
-        if P == 0:
-            return Tangent(block_dofs=dofs, blocks=blocks)
+        if len(collisions) == 0:
+            return Tangent(block_dofs=np.zeros((0, 2), np.int64), blocks=np.zeros((0, 2, 2)))
         psd = self.psd_projection
         if settled and self.exact_when_settled:
             psd = ipctk.PSDProjectionMethod.NONE
             self.exact_tangents += 1
-        potential, mesh = self._potential(), self.surface.mesh
-        E, F = mesh.edges, mesh.faces
-        for k in range(P):
-            c = collisions[k]
-            ids = np.asarray(c.vertex_ids(E, F), np.int64)
-            ids = ids[ids >= 0]
-            n = 3 * ids.size
-            H = potential.hessian(c, c.dof(V, E, F), psd)
-            sign = self.surface.vertex_sign[ids].reshape(-1)
-            blocks[k, :n, :n] = H * sign[:, None] * sign[None, :]  # Sᵀ H S for the pair's vertices
-            d = self.surface.vertex_dofs[ids].reshape(-1)
-            dofs[k, :n] = d
-            dofs[k, n:] = d[0]
+        H = self._potential().hessian(collisions, self.surface.mesh, V, psd)
+        dofs, blocks = hessian_blocks(H, self.surface.vertex_dofs, self.surface.vertex_sign)
         return Tangent(block_dofs=dofs, blocks=blocks)
 
     def max_step_fraction(self, positions_flat: np.ndarray, update_flat: np.ndarray) -> float:
@@ -258,8 +300,18 @@ class PreparedBarrier:
         # fraction to the boundary (interior-point rule): no iterate comes closer than half the
         # current smallest distance (d̂ when no pair is active), so that one Newton update does
         # not jump deep into the barrier, where its gradient is huge
-        floor = FRACTION_TO_BOUNDARY * min(self.min_distance_um(x), self.term.activation_distance_um)
-        alpha = float(ipctk.compute_collision_free_stepsize(self.surface.mesh, V0, V1, floor, None, _NARROW_PHASE_CCD))
+        nearest = min(self.min_distance_um(x), self.term.activation_distance_um)
+        floor = FRACTION_TO_BOUNDARY * nearest
+        # every pair of primitives is at least ``nearest`` apart at x (the active set holds all
+        # pairs closer than d̂), and along the linear trajectory a point-triangle or edge-edge
+        # distance shrinks by at most twice the largest vertex move: when that leaves the pairs
+        # well clear of the floor, no CCD can cut the update (Newton's last, small updates)
+        moved = float(np.max(np.linalg.norm(V1 - V0, axis=1), initial=0.0))
+        if 2.0 * moved <= SURE_CLEARANCE_FRACTION * (nearest - floor):
+            alpha = 1.0
+        else:
+            alpha = float(ipctk.compute_collision_free_stepsize(self.surface.mesh, V0, V1, floor, None,
+                                                                _NARROW_PHASE_CCD))
         self._last_step_cut = alpha < 1.0
         if alpha < 1.0:
             self.ccd_cuts += 1

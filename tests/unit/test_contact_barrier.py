@@ -264,3 +264,106 @@ def test_with_the_barrier_a_binding_must_leave_the_welded_surface_clean():
     x, none = bind_pairs(mesh.positions_um, candidates, np.ones(mesh.num_nodes, bool), model._node_elements,
                          model._elements, dN_dX, None, admissible=lambda x, accepted: False)
     assert none.shape == (0, 2) and x is mesh.positions_um
+
+
+def _per_pair_tangent(part, x, psd):
+    """Sᵀ H S assembled pair by pair from ipctk's 12 x 12 pair Hessians (dense, (3N, 3N))."""
+    V, collisions = part._active(x)
+    mesh, surface, potential = part.surface.mesh, part.surface, part._potential()
+    K = np.zeros((x.size, x.size))
+    for k in range(len(collisions)):
+        c = collisions[k]
+        ids = np.asarray(c.vertex_ids(mesh.edges, mesh.faces), np.int64)
+        ids = ids[ids >= 0]
+        H = potential.hessian(c, c.dof(V, mesh.edges, mesh.faces), psd)
+        sign = surface.vertex_sign[ids].reshape(-1)
+        d = surface.vertex_dofs[ids].reshape(-1)
+        np.add.at(K, (d[:, None], d[None, :]), H * sign[:, None] * sign[None, :])
+    return K
+
+
+@pytest.mark.parametrize("psd", [ipctk.PSDProjectionMethod.CLAMP, ipctk.PSDProjectionMethod.NONE])
+@pytest.mark.parametrize("scene", ["two_sheets", "mirror"])
+def test_tangent_from_the_global_hessian_equals_the_pair_by_pair_sum(scene, psd):
+    """The tangent's 2 x 2 blocks from ipctk's global Hessian (``hessian_blocks``) assemble to
+    the sum of the pairs' 12 x 12 blocks, on two sheets and on a half mesh whose nodes meet their
+    mirror images (a DOF repeated within a pair)."""
+    if scene == "two_sheets":
+        positions, elements, _ = two_sheets(GAP_UM, jitter=0.1)
+        _, part = prepared(positions, elements)
+        x = positions.reshape(-1)
+    else:
+        mesh = slab_mesh(4, 3, 1, lx=2.0, ly=1.5)
+        sym = np.isclose(mesh.positions_um[:, 1], 0.0)
+        x0 = mesh.positions_um.copy()
+        row1 = np.isclose(x0[:, 1], 0.5)
+        x0[row1, 1] = 0.03 + 0.005 * np.random.default_rng(3).uniform(-1, 1, int(row1.sum()))
+        _, part = prepared(x0, mesh.elements, symmetry=sym)
+        x = x0.reshape(-1)
+    part.psd_projection = psd
+    t = part.tangent(x)
+    assert part.active_pairs > 10 and t.block_dofs.shape[1] == 2
+    K = np.zeros((x.size, x.size))
+    np.add.at(K, (t.block_dofs[:, :, None], t.block_dofs[:, None, :]), t.blocks)
+    reference = _per_pair_tangent(part, x, psd)
+    assert np.abs(reference).max() > 0
+    np.testing.assert_allclose(K, reference, rtol=0, atol=1e-12 * np.abs(reference).max())
+
+
+@pytest.mark.parametrize("gap_um", [GAP_UM, 0.5])
+def test_step_fraction_without_ccd_for_small_updates_equals_the_ccd(gap_um):
+    """Updates small against the gap to the floor skip the CCD (``SURE_CLEARANCE_FRACTION``):
+    for random updates from 1e-6 to 1 µm, pairs active (0.05 µm gap) or not (0.5 µm), the step
+    fraction is IPC's collision-free step size of the same update, skipped or not."""
+    from morphofold.contact import barrier
+
+    x0, el, n = two_sheets(gap_um, jitter=0.1)
+    _, part = prepared(x0, el)
+    x = x0.reshape(-1)
+    rng = np.random.default_rng(7)
+    nearest = min(part.min_distance_um(x), DHAT_UM)
+    floor = barrier.FRACTION_TO_BOUNDARY * nearest
+    skipped = cut = 0
+    for scale in np.logspace(-6, 0, 25):
+        u = scale * rng.uniform(-1, 1, x.size)
+        u.reshape(-1, 3)[n:, 2] -= scale  # the upper sheet towards the lower one
+        V0, V1 = part.surface.vertices(x), part.surface.vertices(x + u)
+        ccd = ipctk.compute_collision_free_stepsize(part.surface.mesh, V0, V1, floor, None, barrier._NARROW_PHASE_CCD)
+        alpha = part.max_step_fraction(x, u)
+        assert alpha == ccd
+        skipped += 2 * np.linalg.norm(V1 - V0, axis=1).max() <= barrier.SURE_CLEARANCE_FRACTION * (nearest - floor)
+        cut += alpha < 1.0
+    assert skipped >= 5 and cut >= 3  # both branches taken, and the CCD cut some updates
+
+
+def test_active_set_from_kept_candidates_equals_ipcs_own_build():
+    """The active set at iterates within the candidates' margin of where they were built is IPC's
+    own (the same pairs, smallest distance, energy and gradient), and past the margin the
+    candidates are rebuilt."""
+    from morphofold.contact import barrier
+
+    x0, el, _ = two_sheets(GAP_UM, jitter=0.1)
+    _, part = prepared(x0, el)
+    x = x0.reshape(-1)
+    part.energy(x)
+    kept = part._broad_phase[1]
+    rng = np.random.default_rng(11)
+    margin = barrier.CANDIDATE_MARGIN_FRACTION * DHAT_UM
+    reused = []
+    for step in (0.2, 0.5, 0.9, 3.0):
+        xi = x + step * margin / np.sqrt(3) * rng.uniform(-1, 1, x.size)  # no vertex moves more than step x margin
+        e = part.energy(xi)
+        V = part.surface.vertices(xi)
+        moved = np.linalg.norm(V - part.surface.vertices(x), axis=1).max()
+        reused.append(part._broad_phase[1] is kept)
+        assert reused[-1] == (moved <= margin)
+        own = ipctk.NormalCollisions()
+        own.build(part.surface.mesh, V, DHAT_UM)
+        assert len(own) == part.active_pairs > 10
+        assert part.min_distance_um(xi) ** 2 == pytest.approx(own.compute_minimum_distance(part.surface.mesh, V),
+                                                              rel=1e-14)
+        potential = part._potential()
+        assert e == pytest.approx(potential(own, part.surface.mesh, V), rel=1e-12)
+        g_own = part.surface.to_full(potential.gradient(own, part.surface.mesh, V))
+        np.testing.assert_allclose(part.residual(xi), g_own, rtol=0, atol=1e-12 * np.abs(g_own).max())
+    assert reused == [True, True, True, False]
