@@ -116,3 +116,15 @@ positions = "{positions}"
 layers = ["columnar"]
 control = [[1.0, 1.5, 0.5, 1.0], [0.8, 1.2, 2.0, 1.0], [1.0, 0.6, 1.0, 1.4]]
 {extra}""" + APICAL_ACTIN_GROWTH
+
+
+def central_difference_of_runs(scene, key: str, objective, rel_step: float = 1e-4) -> float:
+    """dJ/d(key) by a central difference of two whole runs of ``scene`` (key moved by ±rel_step
+    of its value)."""
+    from morphofold.sensitivity import gradient_of_run, parameter_value
+
+    v = parameter_value(scene, key)
+    h = rel_step * abs(v)
+    up = gradient_of_run(scene, [], objective, values={key: v + h}).objective
+    down = gradient_of_run(scene, [], objective, values={key: v - h}).objective
+    return (up - down) / (2 * h)

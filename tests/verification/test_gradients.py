@@ -26,6 +26,7 @@ from morphofold.simulation.setup import build_mesh, growth_sources
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from gradient_scene import SMALL, grid_control_growth, small_scene, with_growth  # noqa: E402
+from gradient_scene import central_difference_of_runs as central_difference  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -34,13 +35,6 @@ def tight(scene):
     solver = scene.solver.model_copy(update={"update_tolerance_um": 1e-11, "residual_tolerance": 1e-13})
     return scene.model_copy(update={"solver": solver})
 
-
-def central_difference(scene, key, objective, rel_step=1e-4):
-    v = parameter_value(scene, key)
-    h = rel_step * abs(v)
-    up = gradient_of_run(scene, [], objective, values={key: v + h}).objective
-    down = gradient_of_run(scene, [], objective, values={key: v - h}).objective
-    return (up - down) / (2 * h)
 
 
 def assert_gradient_matches_differences(scene, keys, objective, rtol=1e-5):

@@ -13,19 +13,12 @@ import pytest
 
 import morphofold.sensitivity.adjoint as adjoint
 from morphofold.growth.pinning import PINNED_AT_KEY
-from morphofold.sensitivity import TargetPositions, gradient_of_run, parameter_value
+from morphofold.sensitivity import TargetPositions, gradient_of_run
 from morphofold.simulation.setup import build_mesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from gradient_scene import central_difference_of_runs as central_difference  # noqa: E402
 from gradient_scenes_combined import COMBINED, scene  # noqa: E402
-
-
-def central_difference(sc, key, objective, rel_step=1e-4):
-    v = parameter_value(sc, key)
-    h = rel_step * abs(v)
-    up = gradient_of_run(sc, [], objective, values={key: v + h}).objective
-    down = gradient_of_run(sc, [], objective, values={key: v - h}).objective
-    return (up - down) / (2 * h)
 
 
 def test_the_combined_scene_s_gradients_match_central_differences(monkeypatch, data_dir):

@@ -15,7 +15,7 @@ import pytest
 import morphofold.sensitivity.adjoint as adjoint
 from morphofold.growth.base import GrowthContext
 from morphofold.physics.tissue_growth import TissueGrowth
-from morphofold.sensitivity import TargetPositions, gradient_of_run, parameter_value
+from morphofold.sensitivity import TargetPositions, gradient_of_run
 from morphofold.sensitivity.source_position_adjoint import (
     SourcePositionCotangents,
     centres_pullback,
@@ -26,15 +26,8 @@ from morphofold.sensitivity.source_position_adjoint import (
 from morphofold.simulation.setup import build_mesh, growth_sources
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from gradient_scene import central_difference_of_runs as central_difference  # noqa: E402
 from gradient_scenes_combined import CURRENT_GRID, RING, scene  # noqa: E402
-
-
-def central_difference(sc, key, objective, rel_step=1e-4):
-    v = parameter_value(sc, key)
-    h = rel_step * abs(v)
-    up = gradient_of_run(sc, [], objective, values={key: v + h}).objective
-    down = gradient_of_run(sc, [], objective, values={key: v - h}).objective
-    return (up - down) / (2 * h)
 
 
 def relative_errors(sc, keys, objective):
