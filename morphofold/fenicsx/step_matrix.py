@@ -13,12 +13,14 @@ that the engine can make the next factorization redo MUMPS's symbolic analysis, 
 (under MPI the Mat's own nonzero state, the sum of its local blocks', may repeat an old value).
 
 Per rank: the owned rows (PETSc's row ownership of K_r), global columns; entries of blocks on
-rows of another rank are dropped by the caller (each rank assembles its own rows).
+rows of another rank are dropped by the caller (each rank assembles its own rows). ``assemble``
+is collective (the ranks agree on growing the pattern).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from morphofold.fenicsx import dolfinx_compat as compat
@@ -60,6 +62,7 @@ class StepMatrix:
         indptr, indices, _ = K_r.getValuesCSR()
         self._layout_keys = _csr_keys(indptr, indices, self.row_range[0], self.num_columns)
         self.mat = PETSc.Mat().create(comm=K_r.getComm())
+        self._comm = K_r.getComm().tompi4py()
         self.mat.setSizes(K_r.getSizes(), bsize=K_r.getBlockSizes())
         self.mat.setType(K_r.getType())
         self.keys = np.zeros(0, np.int64)
@@ -78,15 +81,29 @@ class StepMatrix:
         self.values = np.zeros(self.keys.size)
         compat.set_values_coo(self.mat, self.values)
 
-    def _block_positions(self, block: BlockEntries) -> np.ndarray:
-        cached = self._positions.get(id(block))
-        if cached is not None and cached[0] == self.version:
-            return cached[1]
-        at = np.searchsorted(self.keys, block.keys)
-        if np.any(at >= self.keys.size) or np.any(self.keys[np.minimum(at, self.keys.size - 1)] != block.keys):
-            self._extend(block.keys)
-            at = np.searchsorted(self.keys, block.keys)
-        self._positions[id(block)] = (self.version, at)
+    def _block_positions(self, block: BlockEntries | None) -> np.ndarray | None:
+        """The positions of ``block``'s keys in the pattern, the pattern grown first where a block
+        names a new nonzero. Collective: re-preallocation is (MatSetPreallocationCOO), and under MPI
+        a new nonzero may lie on one rank's rows only, so the ranks agree on growing first (a
+        rank's own decision left the other ranks in the next collective: a hang at 63.5 h of the
+        Fig. 5G demo on 2 ranks)."""
+        at, new = None, False
+        if block is not None:
+            cached = self._positions.get(id(block))
+            if cached is not None and cached[0] == self.version:
+                at = cached[1]
+            else:
+                at = np.searchsorted(self.keys, block.keys)
+                new = bool(np.any(at >= self.keys.size)
+                           or np.any(self.keys[np.minimum(at, self.keys.size - 1)] != block.keys))
+        if self._comm.size > 1:
+            new = self._comm.allreduce(new, op=MPI.LOR)
+        if new:
+            self._extend(np.zeros(0, np.int64) if block is None else block.keys)
+            if block is not None:
+                at = np.searchsorted(self.keys, block.keys)
+        if block is not None:
+            self._positions[id(block)] = (self.version, at)
         return at
 
     def forget(self, block: BlockEntries) -> None:
@@ -96,7 +113,7 @@ class StepMatrix:
     def assemble(self, K_r: PETSc.Mat, block: BlockEntries | None = None, values: np.ndarray | None = None) -> None:
         """mat = K_r + the blocks' summed entries (``values``: one per block entry, as ``block``'s rows);
         K_r alone without them. The pattern grows first if the blocks name new entries."""
-        at = None if block is None else self._block_positions(block)
+        at = self._block_positions(block)  # collective: every rank calls it, with or without blocks
         _, _, data = K_r.getValuesCSR()
         if data.size != self._layout_keys.size:
             raise ValueError("K_r's pattern changed under its K_step")
