@@ -1,15 +1,17 @@
-"""Fig. 5G (demos/wing_disc_ecm.toml, contact with the IPC barrier) on the FEniCSx engine with
-and without the reuse options of ``[solver] factorization_reuse`` / ``first_iterate``, back to
-back, optionally against a checkout of the commit before the change: CPU and wall seconds,
-Newton iterations, MUMPS factorizations and symbolic analyses (PETSc's event log), Krylov
-iterations, halvings, peak RSS, and the largest difference of the final positions from the
-first case's. A bench, not a timed test.
+"""Fig. 5G (demos/wing_disc_ecm.toml, contact with the IPC barrier) on the FEniCSx engine (or,
+``--engine bespoke``, the bespoke one) with and without the reuse options of ``[solver]
+factorization_reuse`` / ``first_iterate``, back to back, optionally against a checkout of the
+commit before the change: CPU and wall seconds, Newton iterations, MUMPS factorizations and
+symbolic analyses (PETSc's event log; on the bespoke engine the sub-steps' factorization counts
+and the linear solver's analyses), Krylov iterations, halvings, peak RSS, and the largest
+difference of the final positions from the first case's. A bench, not a timed test.
 
     python bench/bench_fig5g_speed.py --steps 40 --repeats 1
     git worktree add --detach /tmp/base25 main
     python bench/bench_fig5g_speed.py --baseline /tmp/base25 --steps 40 --cases lagged/extrapolated
     python bench/bench_fig5g_speed.py --make-state /tmp/fig5g_70h --until-h 70      # once
     python bench/bench_fig5g_speed.py --baseline /tmp/base25 --state /tmp/fig5g_70h --steps 32
+    python bench/bench_fig5g_speed.py --engine bespoke --steps 32 --cases off/extrapolated lagged/extrapolated
 
 Each case runs in a fresh subprocess (its peak RSS is its own: ``resource.getrusage``),
 ``--steps`` steps of 900 s from 48 h, or from the checkpoint of ``--state`` (a folder written by
@@ -36,19 +38,21 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "demos" / "wing_disc_ecm.toml"
 
-# argv: scene, steps, reuse ("-": the tree's defaults), first iterate, out stem, state folder ("-": 48 h)
+# argv: scene, steps, reuse ("-": the tree's defaults), first iterate, out stem, state folder ("-": 48 h), engine
 _CHILD = r"""
 import json, resource, sys, time
 import numpy as np
-from petsc4py import PETSc
-PETSc.Log.begin()  # MUMPS's analyses and factorizations, counted by PETSc on either tree
+engine = sys.argv[7]
+if engine == "fenicsx":
+    from petsc4py import PETSc
+    PETSc.Log.begin()  # MUMPS's analyses and factorizations, counted by PETSc on either tree
 import morphofold
 from morphofold.io.checkpoint import CheckpointStore
 from morphofold.simulation.checkpointing import restored_state
 from morphofold.simulation.simulation import Simulation
 scene, steps, reuse, first, out, state_dir = sys.argv[1:7]
 scenario = morphofold.load_scenario(scene)
-update = {"engine": "fenicsx"}
+update = {"engine": engine}
 if reuse != "-":
     update.update(factorization_reuse=reuse, first_iterate=first)
 scenario = scenario.model_copy(update={"solver": scenario.solver.model_copy(update=update)})
@@ -58,7 +62,8 @@ if state_dir != "-":
     sim.state = restored_state(path, arrays, meta, sim.mesh, scenario_file=scene)
 t0_h = sim.time_s / 3600
 t, c = time.perf_counter(), time.process_time()
-its = lin = halv = ext = 0
+its = lin = halv = ext = fact = 0
+analyses0 = getattr(sim.linear_solver, "analyses", 0)
 for _ in range(int(steps)):
     if sim.finished:
         break
@@ -66,9 +71,13 @@ for _ in range(int(steps)):
     its += r.newton_iterations; halv += r.halvings
     lin += int(r.timings_s.get("linear_iterations", 0))
     ext += int(r.timings_s.get("extrapolated_start", 0))
+    fact += int(r.timings_s.get("factorizations", 0))
 wall, cpu = time.perf_counter() - t, time.process_time() - c
-fact = PETSc.Log.Event("MatCholFctrNum").getPerfInfo()["count"]
-analyses = PETSc.Log.Event("MatCholFctrSym").getPerfInfo()["count"]
+if engine == "fenicsx":
+    fact = PETSc.Log.Event("MatCholFctrNum").getPerfInfo()["count"]
+    analyses = PETSc.Log.Event("MatCholFctrSym").getPerfInfo()["count"]
+else:  # the sub-steps' own counts (failed sub-steps' too), the direct solver's orderings
+    analyses = getattr(sim.linear_solver, "analyses", 0) - analyses0
 np.save(out + ".npy", sim.positions_um)
 json.dump({"wall_s": wall, "cpu_s": cpu, "newton": its, "factorizations": fact, "analyses": analyses, "krylov": lin,
            "halvings": halv, "extrapolated": ext, "from_h": t0_h, "time_h": sim.time_s / 3600,
@@ -102,8 +111,8 @@ def run_case(case: str, args, folder: Path, tag: str) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     state = "-" if args.state is None else str(args.state)
     scene = tree / SCENE.relative_to(ROOT)  # the tree's own demo (the base may not know this tree's keys)
-    subprocess.run([sys.executable, "-c", _CHILD, str(scene), str(args.steps), reuse, first, out, state], check=True,
-                   cwd=tree, env=env)
+    subprocess.run([sys.executable, "-c", _CHILD, str(scene), str(args.steps), reuse, first, out, state, args.engine],
+                   check=True, cwd=tree, env=env)
     result = json.loads(Path(out + ".json").read_text())
     result["positions"] = np.load(out + ".npy")
     return result
@@ -120,6 +129,8 @@ def main() -> None:
     ap.add_argument("--state", type=Path, default=None, help="start from this --make-state folder")
     ap.add_argument("--make-state", type=Path, default=None, help="write the state at --until-h here, then stop")
     ap.add_argument("--until-h", type=float, default=70.0)
+    ap.add_argument("--engine", choices=("fenicsx", "bespoke"), default="fenicsx",
+                    help="the engine of every case (--make-state always steps on the FEniCSx engine)")
     ap.add_argument("--keep", type=Path, default=None,
                     help="keep each case's final positions (.npy) and numbers (.json) in this folder")
     args = ap.parse_args()

@@ -11,6 +11,9 @@ with the problem's parts (``morphofold.physics.terms``: drag c/dt (x - x_{n-1}) 
 applied forces, packing, ...) added by one loop: their diagonals into the element pattern's
 diagonal, their blocks through the pattern extended by the blocks' DOFs (``BlockScatter``,
 cached by the block DOFs).
+
+With ``factorization_reuse = "lagged"`` the engine keeps the last factorization of K_r across
+Newton iterations and sub-steps as GMRES's preconditioner (``morphofold.bespoke.lagged``).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numpy as np
 
 from morphofold.bespoke.assembly import BlockScatter, ReducedAssembler
 from morphofold.bespoke.elasticity import ElasticModel, ElementFields
+from morphofold.bespoke.lagged import LaggedFactorization
 from morphofold.bespoke.neohookean import lame_parameters
 from morphofold.bespoke.newton import Evaluation, newton_solve
 from morphofold.constraints import ReducedDofs
@@ -92,10 +96,15 @@ class BespokeEngine(ProblemEngine):
     ``BespokeEngine(problem)`` with a ``TissueProblem``, or ``BespokeEngine(mesh, **keywords)``
     with the keywords of ``TissueProblem.build`` (youngs_modulus_pa, poisson_ratio, viscosities,
     constraints, growth_sources, applied_forces_pn, state_updaters, contact, growth_rules, terms).
+    ``factorization_reuse``: "off" (a factorization per Newton iteration) or "lagged" (the last
+    one preconditions GMRES on the current K_r: ``morphofold.bespoke.lagged``).
     """
 
-    def __init__(self, problem: TissueProblem | object, *, first_iterate: str = "previous", **problem_keywords):
+    def __init__(self, problem: TissueProblem | object, *, first_iterate: str = "previous",
+                 factorization_reuse: str = "off", **problem_keywords):
         self.problem = problem_of(problem, problem_keywords)
+        #: the kept factorization of K_r and when it is refreshed ("off": never kept)
+        self.factorization_reuse = LaggedFactorization(factorization_reuse)
         #: where Newton starts a sub-step ("previous" or "extrapolated": ``morphofold.first_iterate``)
         self.first_iterate = check_first_iterate(first_iterate)
         self.step_history = StepHistory()
@@ -132,7 +141,8 @@ class BespokeEngine(ProblemEngine):
         problem = self.substep_system(previous_positions_um, growth_gradients, dt_s, extras)
         x_prev = np.asarray(previous_positions_um, float).reshape(-1)
         x0 = self._first_iterate(problem, x_prev, dt_s)
-        result = newton_solve(problem, x0, linear_solver=linear_solver, options=options)
+        result = newton_solve(problem, x0, linear_solver=linear_solver, options=options,
+                              lagged=self.factorization_reuse, dt_s=dt_s)
         result.timings_s["extrapolated_start"] = int(x0 is not x_prev)
         if result.converged:
             self.step_history.remember(x_prev, result.positions_flat, dt_s)

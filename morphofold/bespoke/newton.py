@@ -10,6 +10,10 @@ Every update is first shortened to the largest admissible fraction the problem's
 (``max_step_fraction``, e.g. the continuous collision check of a barrier term), then, if it still
 inverts an element, halved (``inversion_damping``). The trial points are checked with
 residual-only evaluations.
+
+Each linear system K_r δ = -g_r is solved by a new factorization of K_r, or, with ``lagged``
+(``[solver] factorization_reuse = "lagged"``: ``morphofold.bespoke.lagged``), by GMRES
+preconditioned by a kept one.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from typing import Protocol
 
 import numpy as np
 
+from morphofold.bespoke.lagged import LaggedFactorization
 from morphofold.constraints import ReducedDofs
 from morphofold.convergence import (
     NON_FINITE_RESIDUAL,
@@ -60,13 +65,17 @@ def _bad(ev: Evaluation) -> np.ndarray:
 
 
 def newton_solve(
-    problem: NonlinearProblem, x0_flat: np.ndarray, *, linear_solver, options: NewtonOptions
+    problem: NonlinearProblem, x0_flat: np.ndarray, *, linear_solver, options: NewtonOptions,
+    lagged: LaggedFactorization | None = None, dt_s: float | None = None,
 ) -> SubstepResult:
+    """Newton from ``x0_flat``; ``lagged`` (with the sub-step's ``dt_s``): the engine's kept
+    factorization, used when its mode is "lagged"."""
     red = problem.reduced
+    lagged = lagged if lagged is not None and lagged.lagged else None
     x = red.with_fixed_values(x0_flat)  # slaves keep their offsets: the binding acts on increments
     residual_norms: list[float] = []
     update_norms: list[float] = []
-    timing = {"assembly": 0.0, "factorization": 0.0, "solve": 0.0}
+    timing = {"assembly": 0.0, "factorization": 0.0, "solve": 0.0, "factorizations": 0}
     step_limit = getattr(problem, "max_step_fraction", None)
     r0 = None
     damped = 0
@@ -113,15 +122,22 @@ def newton_solve(
                                  damped)
         if not need_matrix:
             break
-        t = time.perf_counter()
-        try:
-            factor = linear_solver.factorize(ev.matrix)
-        except Exception as exc:  # singular matrix or backend failure: a failed step
-            return fail(f"linear solver failed: {exc}")
-        timing["factorization"] += time.perf_counter() - t
-        t = time.perf_counter()
-        delta = -factor.solve(ev.residual)
-        timing["solve"] += time.perf_counter() - t
+        if lagged is None:
+            t = time.perf_counter()
+            try:
+                factor = linear_solver.factorize(ev.matrix)
+            except Exception as exc:  # singular matrix or backend failure: a failed step
+                return fail(f"linear solver failed: {exc}")
+            timing["factorization"] += time.perf_counter() - t
+            timing["factorizations"] += 1
+            t = time.perf_counter()
+            delta = -factor.solve(ev.residual)
+            timing["solve"] += time.perf_counter() - t
+        else:
+            try:
+                delta = -lagged.solve(linear_solver, ev.matrix, ev.residual, layout=red, dt_s=dt_s, timing=timing)
+            except Exception as exc:  # singular matrix or backend failure: a failed step
+                return fail(f"linear solver failed: {exc}")
         if not np.all(np.isfinite(delta)):
             return fail(NON_FINITE_UPDATE)
         previous_x, step = x, red.expand_increment(delta)

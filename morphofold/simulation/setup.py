@@ -217,7 +217,7 @@ def engine_for(scenario: Scenario, problem: TissueProblem) -> Engine:
                              factorization_reuse=solver.factorization_reuse, first_iterate=solver.first_iterate)
     from morphofold.bespoke.engine import BespokeEngine  # JAX loads here only
 
-    return BespokeEngine(problem, first_iterate=solver.first_iterate)
+    return BespokeEngine(problem, first_iterate=solver.first_iterate, factorization_reuse=solver.factorization_reuse)
 
 
 def build_engine(scenario: Scenario, mesh: PrismMesh, source: str = "scenario") -> Engine:

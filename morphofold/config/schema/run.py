@@ -249,12 +249,12 @@ class SolverSettings(_Model):
     factorization_reuse: Literal["off", "lagged"] = Field(
         default="off",
         description=(
-            "How the FEniCSx engine solves each Newton system: 'off' factorizes K_r at every Newton "
-            "iteration; 'lagged' keeps the last factorization as the preconditioner of GMRES on the "
-            "current K_r (relative residual 1e-10) and refactorizes when GMRES needs more than 8 "
-            "iterations or the sub-step's dt changes. Same equations and convergence test (not "
-            "hashed). The bespoke engine factorizes at every iteration whatever this says, so a "
-            "scene with 'lagged' runs there unchanged."
+            "How each Newton system is solved (both engines): 'off' factorizes K_r at every Newton "
+            "iteration; 'lagged' keeps the last factorization (MUMPS on the FEniCSx engine, the "
+            "[solver] linear_solver on the bespoke one) as the preconditioner of GMRES on the "
+            "current K_r (relative residual 1e-10) and refactorizes at a new binding set, when the "
+            "sub-step's dt changes, after GMRES needed more than 8 iterations, or when it failed "
+            "(that solve is redone). Same equations and convergence test (not hashed)."
         ),
     )
     first_iterate: Literal["previous", "extrapolated"] = Field(
