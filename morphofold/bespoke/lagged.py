@@ -39,12 +39,16 @@ class _RightPreconditioned(spla.LinearOperator):
     def __init__(self, matrix, factor):
         super().__init__(np.float64, matrix.shape)
         self._matrix, self._factor = matrix, factor
+        # the backend's solve without the residual check of every direct solve (one SpMV with
+        # the old matrix, ~1/3 of a PARDISO solve at 10k unknowns): GMRES checks the residual
+        # of the current K_r itself, and NaN from a failed backend solve fails GMRES
+        self._solve = getattr(factor, "solve_unchecked", factor.solve)
         self.last_in: np.ndarray | None = None
         self.last_out: np.ndarray | None = None
 
     def _matvec(self, y):
         y = np.asarray(y, np.float64).reshape(-1)
-        z = self._factor.solve(y)
+        z = self._solve(y)
         self.last_in, self.last_out = y.copy(), z
         return self._matrix @ z
 
@@ -52,7 +56,7 @@ class _RightPreconditioned(spla.LinearOperator):
         """M⁻¹ y (the kept product when y is the last one GMRES applied)."""
         if self.last_in is not None and np.array_equal(self.last_in, y):
             return self.last_out
-        return self._factor.solve(y)
+        return self._solve(y)
 
 
 class LaggedFactorization:

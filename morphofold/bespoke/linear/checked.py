@@ -68,6 +68,14 @@ class CheckedFactorization:
             logger.debug("%s: solve failed (%s)", self.backend, err)
             return np.full(b.shape, np.nan)
 
+    def solve_unchecked(self, rhs: np.ndarray) -> np.ndarray:
+        """The backend's answer to ``A x = rhs`` (n,) without the residual check, NaN where the
+        backend failed: for a preconditioner, whose caller checks its own residual (GMRES in
+        ``morphofold.bespoke.lagged``). Raises ``LinearSolverError`` when stale, as ``solve``."""
+        if self._generation is not None and not self._generation.alive:
+            raise LinearSolverError(f"stale {self.backend} factorisation")
+        return self._native_solve(np.asarray(rhs, dtype=np.float64))
+
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """Solve ``A x = rhs``.
 
