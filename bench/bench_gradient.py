@@ -32,7 +32,9 @@ OTHER_KEYS = ["ecm.youngs_modulus_pa", "ecm.remodelling_half_life_s", "drag.apic
               "drag.basal_pa_s_per_um"]
 
 
-def scene_and_keys(steps: int, grid: tuple[int, int]):
+def controlled_scene(steps: int, grid: tuple[int, int]):
+    """(the demo cut to ``steps`` steps with a flat k × m control grid over its first map, the
+    grid's keys)."""
     from morphofold.config.loader import load_scenario
     from morphofold.config.schema import Scenario
 
@@ -42,8 +44,12 @@ def scene_and_keys(steps: int, grid: tuple[int, int]):
     data["growth"] = list(data["growth"])
     data["growth"][0] = {**data["growth"][0], "control": [[1.0] * m for _ in range(k)]}
     data["time"] = {**data["time"], "end_s": scene.time.start_s + steps * scene.time.step_s}
-    scene = Scenario.model_validate(data)
-    keys = [f"growth[0].control[{a},{b}]" for a in range(k) for b in range(m)]
+    return Scenario.model_validate(data), [f"growth[0].control[{a},{b}]" for a in range(k) for b in range(m)]
+
+
+def scene_and_keys(steps: int, grid: tuple[int, int]):
+    scene, keys = controlled_scene(steps, grid)
+    k, m = grid
     return scene, keys[: k * m - len(OTHER_KEYS)] + OTHER_KEYS if k * m > len(OTHER_KEYS) else keys
 
 

@@ -31,26 +31,15 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENE = ROOT / "demos" / "wing_disc_ecm.toml"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_gradient import OTHER_KEYS, controlled_scene  # noqa: E402  (the same scene)
+
 GRID = (4, 5)
-OTHER_KEYS = ["ecm.youngs_modulus_pa", "ecm.remodelling_half_life_s", "drag.apical_pa_s_per_um",
-              "drag.basal_pa_s_per_um"]
 
 
 def scene_and_keys(steps: int, count: int):
     """The cut scene with the control grid, and its first ``count`` keys (1, 4 or 24)."""
-    from morphofold.config.loader import load_scenario
-    from morphofold.config.schema import Scenario
-
-    scene = load_scenario(SCENE)
-    data = scene.model_dump(mode="python", exclude_none=True)
-    k, m = GRID
-    data["growth"] = list(data["growth"])
-    data["growth"][0] = {**data["growth"][0], "control": [[1.0] * m for _ in range(k)]}
-    data["time"] = {**data["time"], "end_s": scene.time.start_s + steps * scene.time.step_s}
-    scene = Scenario.model_validate(data)
-    control = [f"growth[0].control[{a},{b}]" for a in range(k) for b in range(m)]
+    scene, control = controlled_scene(steps, GRID)
     keys = {0: [], 1: ["growth[0].control[1,2]"], 4: OTHER_KEYS, 8: control[5:9] + OTHER_KEYS, 24: control + OTHER_KEYS}
     if count not in keys:
         raise SystemExit(f"--parameters: {count} is not one of {sorted(keys)}")
