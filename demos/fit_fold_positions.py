@@ -13,8 +13,8 @@ morphofold.sensitivity, and runs the fitted scene (OUT/fitted). Numbers: grid_re
 (|c - c_true| / |c_true| of the 18 control values), fold_x_error_um (largest |x_fit - x_true| of
 the detected folds) against element_side_um (3 µm), iterations, runs.
 
-Run time here (shared 2-core machine, load ~9-12): full (20 steps of 0.5 h, up to 40 iterations)
-116 s (57 s CPU); --small (5 steps of 2 h, up to 20 iterations) 31 s.
+Run time here (shared 2-core machine, load ~2-3): full (20 steps of 0.5 h, up to 40 iterations)
+about 3.5 min; --small (5 steps of 2 h, up to 20 iterations) about 50 s.
 Pictures in OUT/: fit/convergence.png (J, projected gradient, control-grid error per iteration),
 fit/growth_map.png (true and fitted actin growth of the map times the control grid, their
 difference, and the control values along x), profiles.png (apical midline of the truth, the

@@ -27,6 +27,10 @@ def small_scene():
     """The demo's strip with six actin stripes of uniform rates instead of the growth map."""
     raw, path = scene_dict("fit_fold_positions")
     raw = copy.deepcopy(raw)
+    # the scene these checks were written for: no contact (the demo's barrier keeps its own closed
+    # folds apart; these -40 %/h troughs end in one lowest point each without it)
+    raw.pop("contact", None)
+    raw.pop("solver", None)
     columnar = [g for g in raw["growth"] if g["layers"] == ["columnar"]]
     raw["mesh"]["compartments"] = [{"name": f"s{i}", "x_rel_max": x} for i, x in enumerate(STRIPE_ENDS_REL)]
     raw["growth"] = [{"type": "uniform", "rates_per_h": [0.0, 0.0, 0.0], "compartments": [f"s{i}"],
