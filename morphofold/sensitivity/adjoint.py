@@ -49,6 +49,7 @@ from morphofold.sensitivity.parameters import (
     GrowthDirections,
     NotDifferentiableError,
     check_differentiable,
+    innermost_source,
     material_directions,
     parameter_value,
     with_parameters,
@@ -267,9 +268,7 @@ def _check_growth_sources(problem) -> None:
     if problem.growth.rules.frame_axis_nodes is not None:
         raise NotDifferentiableError("[tissuefolding_compat] rotation_frame_basal_axis is not differentiated")
     for source in problem.growth_sources:
-        inner = source
-        while hasattr(inner, "inner"):
-            inner = inner.inner
+        inner = innermost_source(source)
         kind = type(inner).__name__
         if kind not in POSITION_DEPENDENT + POSITION_FREE:
             raise NotDifferentiableError(f"{source.name} ({kind}): a growth source without an adjoint")

@@ -44,7 +44,7 @@ from morphofold.sensitivity.adjoint import (
 from morphofold.sensitivity.engines import sensitivity_backend
 from morphofold.sensitivity.growth_adjoint import growth_jvp
 from morphofold.sensitivity.objective import Objective
-from morphofold.sensitivity.parameters import GrowthDirections, NotDifferentiableError, material_directions
+from morphofold.sensitivity.parameters import GrowthDirections, NotDifferentiableError, innermost_source, material_directions
 
 __all__ = ["forward_gradient_of_run", "forward_sweep", "forward_unsupported"]
 
@@ -60,9 +60,7 @@ def forward_unsupported(problem, tape: list) -> str | None:
     ring sources, grid maps read at current positions, pins taken again after the start), or
     None."""
     for source in problem.growth_sources:
-        inner = source
-        while hasattr(inner, "inner"):
-            inner = inner.inner
+        inner = innermost_source(source)
         kind = type(inner).__name__
         if kind == "RingGrowth" or (kind == "GridGrowth" and not getattr(inner, "pinned", False)):
             return f"{source.name} ({kind}) reads the current positions"

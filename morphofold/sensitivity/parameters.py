@@ -33,7 +33,8 @@ from morphofold.mesh.prism_mesh import PrismMesh
 
 __all__ = [
     "ParameterError", "NotDifferentiableError", "parse_key", "parameter_value", "with_parameters", "check_differentiable",
-    "normalised_key", "moved_source", "MaterialDirections", "material_directions", "GrowthDirections", "DIFFERENTIABLE",
+    "normalised_key", "moved_source", "innermost_source", "MaterialDirections", "material_directions", "GrowthDirections",
+    "DIFFERENTIABLE",
 ]
 
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+(?:,\d+)*\])*)")
@@ -229,7 +230,7 @@ class GrowthDirections:
         in the control grid, d rates / d control[a, b] = the rates without the grid times the
         bilinear weight of node (a, b) at the positions the map is read at."""
         plain = moved_source(self.sources[source_index], self._paths[control[0][0]][1], ["control"], None)
-        rel, shape = _grid_source(plain).positions(context), np.shape(_grid_source(self.sources[source_index]).control)
+        rel, shape = innermost_source(plain).positions(context), np.shape(innermost_source(self.sources[source_index]).control)
         plain_rates = np.broadcast_to(np.asarray(plain.growth(context).rates_per_s, float), (context.num_elements, 3))
         i0, f = _corners(shape, rel)
         corners = [(np.ravel_multi_index((i0[:, 0] + dx, i0[:, 1] + dy), shape), wx * wy)
@@ -297,8 +298,9 @@ class GrowthDirections:
         return d_rates, d_angles
 
 
-def _grid_source(source):
-    """The grid map inside a source (a clone's wrappers unwrapped)."""
+def innermost_source(source):
+    """The source inside a clone's wrappers (``ScaledGrowth.inner``, possibly nested): the one
+    whose class says how its rates are made."""
     while hasattr(source, "inner"):
         source = source.inner
     return source
