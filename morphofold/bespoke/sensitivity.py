@@ -24,6 +24,7 @@ import numpy as np
 
 from morphofold.bespoke._jax import enable_x64
 from morphofold.bespoke.elasticity import _element_residual
+from morphofold.physics.elastic_constants import lame_parameters, lame_parameters_pullback
 from morphofold.sensitivity.drag_adjoint import DragAdjoint
 from morphofold.sensitivity.parts_adjoint import exact_hessians, parts_tangent_product
 
@@ -88,8 +89,7 @@ class BespokeSensitivity:
         x, x_prev = np.asarray(positions_um, float), np.asarray(previous_positions_um, float)
         w = np.asarray(cotangent_full, float)
         E, nu = np.asarray(youngs_modulus_pa, float), np.asarray(poisson_ratio, float)
-        mu = E / (2.0 * (1.0 + nu))
-        lam = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
+        mu, lam = lame_parameters(E, nu)
         with enable_x64(True):
             xe_bar, fg_bar, mu_bar, lam_bar = (np.asarray(o) for o in _batched_pullback(
                 jnp.asarray(x[self._elements]), self._dN_dX, self._vol_q, jnp.asarray(growth_gradients, jnp.float64),
@@ -97,8 +97,7 @@ class BespokeSensitivity:
         n = x.shape[0]
         xn_bar = np.bincount(self._dofs.reshape(-1), weights=xe_bar.reshape(-1), minlength=3 * n).reshape(n, 3)
         # eq. 8: μ = E / (2 (1 + ν)), λ = E ν / ((1 + ν)(1 − 2ν))
-        e_bar = mu_bar / (2.0 * (1.0 + nu)) + lam_bar * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
-        nu_bar = -mu_bar * E / (2.0 * (1.0 + nu) ** 2) + lam_bar * E * (1.0 + 2.0 * nu**2) / ((1.0 + nu) * (1.0 - 2.0 * nu)) ** 2
+        e_bar, nu_bar = lame_parameters_pullback(E, nu, mu_bar, lam_bar)
         # drag (eq. 14), shared with the FEniCSx engine (morphofold.sensitivity.drag_adjoint)
         xn_drag, xp_bar, eta_apical_bar, eta_basal_bar = self._drag.pullback(
             x, x_prev, apical_viscosity, basal_viscosity, dt_s, w)

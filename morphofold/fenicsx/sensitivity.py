@@ -31,7 +31,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from morphofold.fenicsx import dolfinx_compat as compat
-from morphofold.physics.elastic_constants import lame_parameters
+from morphofold.physics.elastic_constants import lame_parameters, lame_parameters_pullback
 from morphofold.sensitivity.drag_adjoint import DragAdjoint
 from morphofold.sensitivity.parts_adjoint import exact_hessians, parts_tangent_product
 
@@ -206,8 +206,7 @@ class FenicsxSensitivity:
         fg_bar = -inverse_t @ inverse_bar @ inverse_t + (det_bar * np.linalg.det(fg))[:, None, None] * inverse_t
         E, nu = np.asarray(youngs_modulus_pa, float), np.asarray(poisson_ratio, float)
         # eq. 8: μ = E / (2 (1 + ν)), λ = E ν / ((1 + ν)(1 − 2ν))
-        e_bar = mu_bar / (2.0 * (1.0 + nu)) + lam_bar * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
-        nu_bar = -mu_bar * E / (2.0 * (1.0 + nu) ** 2) + lam_bar * E * (1.0 + 2.0 * nu**2) / ((1.0 + nu) * (1.0 - 2.0 * nu)) ** 2
+        e_bar, nu_bar = lame_parameters_pullback(E, nu, mu_bar, lam_bar)
         # the DG0 μ, λ the forms hold are those of E, ν (the run's): the derivative above is at them
         mu, lam = lame_parameters(E, nu)
         held_mu, held_lam = engine._lame_pa

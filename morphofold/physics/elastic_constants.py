@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["lame_parameters", "element_moduli"]
+__all__ = ["lame_parameters", "lame_parameters_pullback", "element_moduli"]
 
 
 def lame_parameters(youngs_modulus_pa, poisson_ratio):
@@ -15,6 +15,17 @@ def lame_parameters(youngs_modulus_pa, poisson_ratio):
     mu = E / (2.0 * (1.0 + nu))
     lam = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
     return mu, lam
+
+
+def lame_parameters_pullback(youngs_modulus_pa, poisson_ratio, mu_bar, lam_bar):
+    """(Ē, ν̄): the cotangents of E and ν from those of mu and lambda (the transpose of the
+    derivative of eq. 8's ``lame_parameters``), for the adjoints of both engines."""
+    E = np.asarray(youngs_modulus_pa, dtype=float)
+    nu = np.asarray(poisson_ratio, dtype=float)
+    e_bar = mu_bar / (2.0 * (1.0 + nu)) + lam_bar * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
+    nu_bar = (-mu_bar * E / (2.0 * (1.0 + nu) ** 2)
+              + lam_bar * E * (1.0 + 2.0 * nu**2) / ((1.0 + nu) * (1.0 - 2.0 * nu)) ** 2)
+    return e_bar, nu_bar
 
 
 def element_moduli(youngs_modulus_pa, poisson_ratio, num_elements: int) -> tuple[np.ndarray, np.ndarray]:
